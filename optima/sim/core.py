@@ -1,0 +1,301 @@
+"""The batched `intersection-40` environment: E environments x N vehicles as arrays.
+
+`reset(seed)` and `step(actions[E, N, 2])`; finished environments reset automatically (their last
+observation and episode metrics come back in the step result). A done vehicle's slot stays in the arrays,
+masked by `active`. The same logic drives the fast backend and the highway-env reference backend; only the
+physics object differs.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from optima.config import ScenarioConfig
+from optima.sim import kernels, obs
+from optima.sim.geometry import Intersection, build_intersection, sample_spawn
+from optima.sim.metrics import EpisodeMetrics
+from optima.sim.physics import FastPhysics, Geometry, VehicleState
+from optima.sim.rules import RULES, PairState, assign_fault
+
+REWARD_TERMS = ("progress", "speed", "arrival", "crash", "out_of_road", "safe_distance", "svo")
+EXIT_SEGMENT = 2
+
+
+@dataclass
+class StepResult:
+    """One batched transition. Per-agent arrays are [E, N]; `active` says which agents act next."""
+
+    observation: np.ndarray  # [E, N, O] float32
+    neighbours: np.ndarray  # [E, N, k, 7] float32
+    neighbour_index: np.ndarray  # [E, N, k] int64, -1 = none
+    global_state: np.ndarray  # [E, N * 10] float32
+    active: np.ndarray  # [E, N] bool
+    reward: np.ndarray  # [E, N] float32, 0 for agents that did not act
+    reward_terms: dict[str, np.ndarray]
+    terminated: np.ndarray  # [E, N] bool: the agent finished this step (arrived, crashed-out, off-road-out)
+    truncated: np.ndarray  # [E, N] bool: the horizon cut the agent off
+    env_done: np.ndarray  # [E] bool: the environment finished this step and was reset
+    final_observation: np.ndarray | None = None  # [E, N, O] last observation of finished envs (rows env_done)
+    episode_metrics: dict[int, dict[str, float]] = field(default_factory=dict)
+    events: dict[str, np.ndarray] = field(default_factory=dict)  # per-agent arrived/crash/out_of_road
+
+
+class IntersectionVecEnv:
+    """E independent `intersection-40` environments stepped together."""
+
+    def __init__(self, config: ScenarioConfig | None = None, num_envs: int = 1, backend: str = "optima",
+                 **overrides):
+        cfg = (config or ScenarioConfig())
+        if overrides:
+            cfg = cfg.replace(**overrides)
+        if num_envs < 1:
+            raise ValueError(f"num_envs must be >= 1, got {num_envs}")
+        self.config, self.num_envs, self.num_vehicles = cfg, num_envs, cfg.num_vehicles
+        self.geo: Intersection = build_intersection(cfg)
+        self.layout = obs.ObservationLayout.of(cfg)
+        self.physics = _make_physics(backend, self.geo, num_envs)
+        self.state = VehicleState.empty(num_envs, cfg.num_vehicles)
+        self.metrics = EpisodeMetrics(num_envs, cfg.num_vehicles)
+        self.steps = np.zeros(num_envs, dtype=np.int64)
+        self._rngs = [np.random.default_rng(s) for s in np.random.SeedSequence().spawn(num_envs)]
+        self._s_route = np.zeros((num_envs, cfg.num_vehicles))
+        self._front = _front_beams(cfg)
+        self._started = False
+
+    # sizes -----------------------------------------------------------------------------------------
+    @property
+    def observation_size(self) -> int:
+        return self.layout.size
+
+    @property
+    def global_state_size(self) -> int:
+        return self.num_vehicles * len(obs.GLOBAL_FEATURES)
+
+    @property
+    def neighbour_shape(self) -> tuple[int, int]:
+        return (self.config.neighbours, len(obs.NEIGHBOUR_FEATURES))
+
+    # api -------------------------------------------------------------------------------------------
+    def reset(self, seed: int | None = None) -> StepResult:
+        self._rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(self.num_envs)]
+        for e in range(self.num_envs):
+            self._reset_env(e)
+        self._started = True
+        zb = np.zeros((self.num_envs, self.num_vehicles), dtype=bool)
+        return self._observe(self.physics.measure(self.state), self.state.alive, terminated=zb, truncated=zb,
+                             env_done=np.zeros(self.num_envs, dtype=bool))
+
+    def step(self, actions) -> StepResult:
+        if not self._started:
+            raise RuntimeError("call reset() before step()")
+        cfg, st = self.config, self.state
+        action = self._validate(actions)
+        acted = st.alive.copy()
+        previous_s = self._s_route
+        st.last_action[acted] = action[acted]
+        st.steering = np.where(acted, action[..., 0] * cfg.max_steering, st.steering)
+        st.acceleration = np.where(acted, action[..., 1] * cfg.max_acceleration, 0.0)
+        self.physics.integrate(st, acted | (st.halted & st.present))
+        geo = self.physics.measure(st)
+        self.steps += 1
+
+        in_zone = (np.abs(st.x) <= self.geo.box_half) & (np.abs(st.y) <= self.geo.box_half) & st.present
+        bounds = self.geo.routes.lateral_bounds[st.route]
+        arrived = (acted & (geo.segment == EXIT_SEGMENT)
+                   & (geo.s_route >= self.geo.routes.length[st.route] - cfg.arrival_zone)
+                   & (geo.lateral <= bounds[..., 0]) & (geo.lateral >= bounds[..., 1]))
+        off_road = geo.off_road & acted
+        crash_events, crash_penalty, rule_counts = self._crashes(geo, acted)
+
+        crashed = acted & (crash_events > 0) & ~arrived
+        if cfg.crash_mode == "stop":
+            st.halted |= crashed
+            st.alive &= ~crashed
+        elif cfg.crash_mode == "remove":
+            st.alive &= ~crashed
+            st.present &= ~crashed
+        leaving = arrived | (off_road & cfg.out_of_road_terminal)
+        st.alive &= ~leaving
+        st.present &= ~leaving
+        st.zone_entry = np.where(np.isinf(st.zone_entry) & in_zone, self.steps[:, None], st.zone_entry)
+        terminated = acted & ~st.alive
+        horizon = self.steps >= cfg.horizon
+        truncated = st.alive & horizon[:, None]
+        env_done = ~st.alive.any(axis=1) | horizon
+        st.alive &= ~truncated
+
+        result = self._observe(geo, acted, terminated=terminated, truncated=truncated, env_done=env_done)
+        lidar_norm = self._lidar_normalized
+        terms = self._rewards(geo, previous_s, acted, arrived, off_road, crash_penalty,
+                             lidar_norm * cfg.lidar_range)
+        result.reward_terms = {k: v.astype(np.float32) for k, v in terms.items()}
+        result.reward = sum(terms.values()).astype(np.float32)
+        self.metrics.record_step(
+            acted=acted, speed=st.speed, acceleration=st.acceleration, in_zone=in_zone, present=st.present | leaving,
+            front=lidar_norm[..., self._front].min(axis=-1), limited=(lidar_norm >= 1.0).mean(axis=-1),
+            crash_events=crash_events, off_road=off_road, arrived_now=arrived, steps_now=self.steps,
+            distance=geo.distance, rule_counts=rule_counts)
+        result.events = {"arrived": arrived, "crash": crash_events, "out_of_road": off_road}
+        if env_done.any():
+            result.final_observation = result.observation.copy()
+            for e in np.flatnonzero(env_done):
+                result.episode_metrics[int(e)] = self.metrics.finish(e)
+                self._reset_env(e)
+            fresh = self._observe(self.physics.measure(st), st.alive, terminated=terminated,
+                                  truncated=truncated, env_done=env_done)
+            for name in ("observation", "neighbours", "neighbour_index", "global_state", "active"):
+                getattr(result, name)[env_done] = getattr(fresh, name)[env_done]
+        return result
+
+    def place(self, env: int, *, x, y, heading, speed, route, present=None) -> StepResult:
+        """Hand-build the scene of environment `env` (tests, scripted scenarios); absent slots leave it.
+
+        Every other environment keeps its state; the episode of `env` restarts at step 0.
+        """
+        if not self._started:
+            self.reset()
+        st, n = self.state, self.num_vehicles
+        present = np.ones(n, dtype=bool) if present is None else np.asarray(present, dtype=bool)
+        for name, value in (("x", x), ("y", y), ("heading", heading), ("speed", speed)):
+            getattr(st, name)[env] = np.broadcast_to(np.asarray(value, dtype=float), (n,))
+        st.route[env] = np.broadcast_to(np.asarray(route, dtype=np.int64), (n,))
+        for arr in (st.steering, st.acceleration, st.last_action):
+            arr[env] = 0.0
+        st.alive[env] = st.present[env] = present
+        st.halted[env] = False
+        inside = (np.abs(st.x[env]) <= self.geo.box_half) & (np.abs(st.y[env]) <= self.geo.box_half)
+        st.zone_entry[env] = np.where(inside & present, 0.0, np.inf)
+        self.steps[env] = 0
+        self.metrics.sums[env] = 0.0
+        self.physics.spawn(st, env)
+        zb = np.zeros((self.num_envs, n), dtype=bool)
+        return self._observe(self.physics.measure(st), st.alive, terminated=zb, truncated=zb,
+                             env_done=np.zeros(self.num_envs, dtype=bool))
+
+    # internals -------------------------------------------------------------------------------------
+    def _validate(self, actions) -> np.ndarray:
+        expected = (self.num_envs, self.num_vehicles, 2)
+        a = np.asarray(actions)
+        if a.shape != expected:
+            raise ValueError(f"actions must have shape {expected} (envs, vehicles, [steering, throttle]), "
+                             f"got {a.shape}")
+        if not np.issubdtype(a.dtype, np.floating):
+            raise TypeError(f"actions must be a floating-point array, got dtype {a.dtype}")
+        bad = ~np.isfinite(a).all(axis=-1) & self.state.alive
+        if bad.any():
+            e, i = np.argwhere(bad)[0]
+            raise ValueError(f"actions contain NaN or inf for {int(bad.sum())} active agent(s), "
+                             f"first at env {e}, vehicle {i}: {a[e, i].tolist()}")
+        return np.clip(np.where(np.isfinite(a), a, 0.0), -1.0, 1.0).astype(np.float64)
+
+    def _reset_env(self, e: int) -> None:
+        plan = sample_spawn(self.geo, self._rngs[e])
+        st = self.state
+        st.x[e], st.y[e], st.heading[e], st.speed[e], st.route[e] = plan.x, plan.y, plan.heading, plan.speed, plan.route
+        for arr in (st.steering, st.acceleration, st.last_action):
+            arr[e] = 0.0
+        st.alive[e] = st.present[e] = True
+        st.halted[e] = False
+        st.zone_entry[e] = np.inf
+        self.steps[e] = 0
+        self.physics.spawn(st, e)
+
+    def _crashes(self, geo: Geometry, acted: np.ndarray):
+        """Crash events per agent, crash penalty per agent (right-of-way weighted) and rule counts per env."""
+        cfg, st = self.config, self.state
+        events = geo.contact.sum(axis=-1)
+        penalty = events * cfg.penalty_crash
+        rule_counts = np.zeros((self.num_envs, len(RULES)))
+        e, i, j = np.nonzero(np.triu(geo.contact, 1))
+        keep = acted[e, i] | acted[e, j]
+        e, i, j = e[keep], i[keep], j[keep]
+        if e.size:
+            turn, arm = self.geo.routes.turn[st.route], self.geo.routes.entry_arm[st.route]
+            pairs = PairState(
+                xa=st.x[e, i], ya=st.y[e, i], ha=st.heading[e, i], xb=st.x[e, j], yb=st.y[e, j], hb=st.heading[e, j],
+                lateral_a=geo.lateral[e, i], lateral_b=geo.lateral[e, j], speed_a=st.speed[e, i],
+                speed_b=st.speed[e, j], zone_entry_a=st.zone_entry[e, i], zone_entry_b=st.zone_entry[e, j],
+                arm_a=arm[e, i], arm_b=arm[e, j], turn_a=turn[e, i], turn_b=turn[e, j])
+            fault, rule = assign_fault(pairs, cfg.lane_width, cfg.vehicle_width)
+            np.add.at(rule_counts, (e, rule), 1)
+            if cfg.right_of_way:
+                penalty = np.zeros_like(penalty)
+                weight_i = np.where(fault == -1, 1.0, np.where(fault == 0, 2.0, 0.0))
+                weight_j = np.where(fault == -1, 1.0, np.where(fault == 1, 2.0, 0.0))
+                np.add.at(penalty, (e, i), weight_i * cfg.penalty_crash)
+                np.add.at(penalty, (e, j), weight_j * cfg.penalty_crash)
+        return np.where(acted, events, 0), np.where(acted, penalty, 0.0), rule_counts
+
+    def _rewards(self, geo: Geometry, previous_s, acted, arrived, off_road, crash_penalty, lidar) -> dict[str, np.ndarray]:
+        cfg, st = self.config, self.state
+        limit = cfg.max_speed / cfg.policy_frequency + 1.0  # a jump between route segments is not progress
+        progress = np.clip(geo.s_route - previous_s, -limit, limit)
+        terms = {
+            "progress": cfg.reward_progress * progress,
+            "speed": cfg.reward_speed * st.speed / cfg.max_speed,
+            "arrival": cfg.reward_arrival * arrived,
+            "crash": -crash_penalty,
+            "out_of_road": -cfg.penalty_out_of_road * off_road,
+            "safe_distance": np.zeros_like(progress),
+            "svo": np.zeros_like(progress),
+        }
+        if cfg.safe_distance:
+            d = lidar[..., self._front].min(axis=-1)
+            close = d < cfg.safe_distance_threshold
+            terms["safe_distance"] = np.where(close, -cfg.safe_distance_coef * (cfg.safe_distance_threshold - d)
+                                              / cfg.safe_distance_threshold, 0.0)
+        terms = {k: np.where(acted, v, 0.0) for k, v in terms.items()}
+        if cfg.svo:
+            own = sum(terms.values())
+            near = (geo.distance <= cfg.svo_radius) & acted[:, :, None] & acted[:, None, :]
+            count = near.sum(axis=-1)
+            mean = np.einsum("eij,ej->ei", near, own) / np.maximum(count, 1)
+            mixed = np.cos(cfg.svo_phi) * own + np.sin(cfg.svo_phi) * np.where(count > 0, mean, own)
+            terms["svo"] = np.where(acted, mixed - own, 0.0)
+        return terms
+
+    def _observe(self, geo: Geometry, observers, *, terminated, truncated, env_done) -> StepResult:
+        """Observations of the current state; lidar also for `observers` that just finished (metrics)."""
+        cfg, st, routes = self.config, self.state, self.geo.routes
+        s, lat, lane_heading = geo.s_route, geo.lateral, geo.lane_heading
+        self._s_route = s
+        px, py = self.physics.route_points(st, s)
+        lidar = self.physics.lidar(st, observers | st.alive)
+        self._lidar_normalized = lidar / cfg.lidar_range
+        observation = obs.build_observation(
+            cfg, self.layout, speed=st.speed, steering=st.steering, heading=st.heading, lane_heading=lane_heading,
+            lateral=lat, lateral_bounds=routes.lateral_bounds[st.route], last_action=st.last_action,
+            turn=routes.turn[st.route], s_route=s, route_length=routes.length[st.route], route_px=px, route_py=py,
+            x=st.x, y=st.y, lidar=lidar)
+        observation[~(st.alive | observers)] = 0.0  # agents that finished now keep their last observation
+        dist = np.where(st.present[:, :, None] & st.present[:, None, :], geo.distance, np.inf)
+        index = np.empty((self.num_envs, self.num_vehicles, cfg.neighbours), dtype=np.int64)
+        kernels.nearest_neighbours(dist, cfg.neighbour_radius, index)
+        index[~st.alive] = -1
+        neighbours = obs.build_neighbours(cfg, index, st.x, st.y, st.heading, st.speed)
+        global_state = obs.build_global_state(cfg, x=st.x, y=st.y, heading=st.heading, speed=st.speed,
+                                              turn=routes.turn[st.route], s_route=s,
+                                              route_length=routes.length[st.route], present=st.present)
+        zero = np.zeros((self.num_envs, self.num_vehicles), dtype=np.float32)
+        return StepResult(observation=observation, neighbours=neighbours, neighbour_index=index,
+                          global_state=global_state, active=st.alive.copy(), reward=zero,
+                          reward_terms={t: zero for t in REWARD_TERMS}, terminated=terminated, truncated=truncated,
+                          env_done=env_done)
+
+
+def _front_beams(cfg: ScenarioConfig) -> np.ndarray:
+    """The safe_distance_beams beams centred on the heading (beam 0 straight ahead): 10 -> -5..4."""
+    half = cfg.safe_distance_beams // 2
+    return np.arange(-half, cfg.safe_distance_beams - half) % cfg.lidar_beams
+
+
+def _make_physics(backend: str, geo: Intersection, num_envs: int):
+    if backend == "optima":
+        return FastPhysics(geo, num_envs)
+    if backend == "highway":
+        from optima.sim.reference import HighwayPhysics
+
+        return HighwayPhysics(geo, num_envs)
+    raise ValueError(f"unknown backend {backend!r} (expected 'optima' or 'highway')")

@@ -1,0 +1,274 @@
+"""Numba kernels for the loops numpy cannot express well: route projection, lidar, box contacts.
+
+Each kernel is plain loops over (environment, vehicle[, other]) on float64 arrays, compiled once and cached
+on disk. Each has a slow reference it is tested against (highway-env's lanes and polygon test, a pure-Python
+ray caster).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from optima.sim.geometry import SEGMENT_CIRCLE
+
+
+@njit(cache=True, inline="always")
+def _wrap_to_pi(x):
+    return ((x + math.pi) % (2.0 * math.pi)) - math.pi
+
+
+@njit(cache=True, inline="always")
+def _segment_local(seg, x, y):
+    """(longitudinal, lateral, heading) of a point on one segment, as highway-env's lanes compute them."""
+    if seg[0] == SEGMENT_CIRCLE:
+        cx, cy, radius, phase0, direction = seg[1], seg[2], seg[3], seg[4], seg[5]
+        dx, dy = x - cx, y - cy
+        phi = math.atan2(dy, dx)
+        phi = phase0 + _wrap_to_pi(phi - phase0)
+        r = math.sqrt(dx * dx + dy * dy)
+        s = direction * (phi - phase0) * radius
+        lat = direction * (radius - r)
+        heading = direction * s / radius + phase0 + math.pi / 2 * direction
+        return s, lat, heading
+    dx, dy = x - seg[1], y - seg[2]
+    ux, uy = seg[3], seg[4]
+    return dx * ux + dy * uy, -dx * uy + dy * ux, math.atan2(uy, ux)
+
+
+@njit(cache=True)
+def route_coordinates(x, y, route, segments, out_s, out_lat, out_heading, out_segment):
+    """Project points on their routes: route coordinate s, lateral offset (left +), lane heading, segment.
+
+    The segment is the route lane nearest to the point by highway-env's `AbstractLane.distance`.
+    """
+    for m in range(x.shape[0]):
+        segs = segments[route[m]]
+        best = 1e300
+        for k in range(segs.shape[0]):
+            s, lat, heading = _segment_local(segs[k], x[m], y[m])
+            length = segs[k, 6]
+            dist = abs(lat) + max(s - length, 0.0) + max(-s, 0.0)
+            if dist < best:
+                best = dist
+                out_s[m] = segs[k, 7] + s
+                out_lat[m] = lat
+                out_heading[m] = heading
+                out_segment[m] = k
+
+
+@njit(cache=True)
+def route_points(route, s_query, segments, route_length, out_x, out_y):
+    """World position of route coordinates s_query[m, j] (lateral 0), clamped to the route's ends."""
+    for m in range(route.shape[0]):
+        segs = segments[route[m]]
+        for j in range(s_query.shape[1]):
+            s = min(max(s_query[m, j], 0.0), route_length[route[m]])
+            k = 0
+            while k < segs.shape[0] - 1 and s > segs[k, 7] + segs[k, 6]:
+                k += 1
+            seg = segs[k]
+            local = s - seg[7]
+            if seg[0] == SEGMENT_CIRCLE:
+                phi = seg[5] * local / seg[3] + seg[4]
+                out_x[m, j] = seg[1] + seg[3] * math.cos(phi)
+                out_y[m, j] = seg[2] + seg[3] * math.sin(phi)
+            else:
+                out_x[m, j] = seg[1] + local * seg[3]
+                out_y[m, j] = seg[2] + local * seg[4]
+
+
+@njit(cache=True, inline="always")
+def _ray_box(ox, oy, ux, uy, cx, cy, heading, half_length, half_width):
+    """Distance along unit ray (o, u) to the oriented box, inf if missed; 0 if o is inside (slab method)."""
+    c, s = math.cos(heading), math.sin(heading)
+    px, py = c * (ox - cx) + s * (oy - cy), -s * (ox - cx) + c * (oy - cy)
+    dx, dy = c * ux + s * uy, -s * ux + c * uy
+    t_min, t_max = -1e300, 1e300
+    for axis in range(2):
+        p = px if axis == 0 else py
+        d = dx if axis == 0 else dy
+        half = half_length if axis == 0 else half_width
+        if abs(d) < 1e-12:
+            if abs(p) > half:
+                return math.inf
+        else:
+            t1, t2 = (-half - p) / d, (half - p) / d
+            if t1 > t2:
+                t1, t2 = t2, t1
+            t_min = max(t_min, t1)
+            t_max = min(t_max, t2)
+            if t_min > t_max:
+                return math.inf
+    if t_max < 0.0:
+        return math.inf
+    return max(t_min, 0.0)
+
+
+@njit(cache=True)
+def lidar(x, y, heading, solid, observe, length, width, beams, max_range, out):
+    """Exact ray casts: out[e, i, k] = distance to the nearest solid other box along beam k, else max_range.
+
+    Beam k points at heading + k * 2 pi / beams. Only beams inside each box's angular sector are cast.
+    """
+    num_envs, num_vehicles = x.shape
+    step = 2.0 * math.pi / beams
+    half_length, half_width = 0.5 * length, 0.5 * width
+    half_diag = math.sqrt(half_length * half_length + half_width * half_width)
+    for e in range(num_envs):
+        for i in range(num_vehicles):
+            for k in range(beams):
+                out[e, i, k] = max_range
+            if not observe[e, i]:
+                continue
+            ox, oy, oh = x[e, i], y[e, i], heading[e, i]
+            for j in range(num_vehicles):
+                if j == i or not solid[e, j]:
+                    continue
+                dx, dy = x[e, j] - ox, y[e, j] - oy
+                dist = math.sqrt(dx * dx + dy * dy)
+                if dist - half_diag > max_range:
+                    continue
+                c, s = math.cos(heading[e, j]), math.sin(heading[e, j])
+                lx, ly = -(c * dx + s * dy), -(-s * dx + c * dy)
+                if abs(lx) <= half_length and abs(ly) <= half_width:
+                    for k in range(beams):
+                        out[e, i, k] = 0.0
+                    continue
+                center_angle = math.atan2(dy, dx)
+                lo, hi = 1e300, -1e300
+                for corner in range(4):
+                    sl = half_length if corner < 2 else -half_length
+                    sw = half_width if corner % 2 == 0 else -half_width
+                    cx, cy = dx + c * sl - s * sw, dy + s * sl + c * sw
+                    rel = _wrap_to_pi(math.atan2(cy, cx) - center_angle)
+                    lo, hi = min(lo, rel), max(hi, rel)
+                first = int(math.ceil((center_angle + lo - oh) / step - 1e-9))
+                last = int(math.floor((center_angle + hi - oh) / step + 1e-9))
+                for b in range(first, last + 1):
+                    angle = oh + b * step
+                    d = _ray_box(ox, oy, math.cos(angle), math.sin(angle), x[e, j], y[e, j], heading[e, j],
+                                 half_length, half_width)
+                    k = b % beams
+                    if d < out[e, i, k]:
+                        out[e, i, k] = d
+
+
+@njit(cache=True, inline="always")
+def boxes_overlap(ax, ay, ah, bx, by, bh, half_length, half_width):
+    """Separating-axis test of two equal oriented boxes; touching counts as overlap (as in highway-env)."""
+    dx, dy = bx - ax, by - ay
+    ca, sa, cb, sb = math.cos(ah), math.sin(ah), math.cos(bh), math.sin(bh)
+    for axis in range(4):
+        if axis == 0:
+            ux, uy = ca, sa
+        elif axis == 1:
+            ux, uy = -sa, ca
+        elif axis == 2:
+            ux, uy = cb, sb
+        else:
+            ux, uy = -sb, cb
+        ra = half_length * abs(ux * ca + uy * sa) + half_width * abs(-ux * sa + uy * ca)
+        rb = half_length * abs(ux * cb + uy * sb) + half_width * abs(-ux * sb + uy * cb)
+        if abs(dx * ux + dy * uy) > ra + rb:
+            return False
+    return True
+
+
+@njit(cache=True)
+def pairwise(x, y, heading, solid, length, width, out_contact, out_distance):
+    """Centre distances between solid vehicles (inf otherwise) and their box contacts."""
+    num_envs, num_vehicles = x.shape
+    half_length, half_width = 0.5 * length, 0.5 * width
+    reach = math.sqrt(length * length + width * width)
+    for e in range(num_envs):
+        for i in range(num_vehicles):
+            out_distance[e, i, i] = math.inf
+            out_contact[e, i, i] = False
+            for j in range(i + 1, num_vehicles):
+                touching = False
+                dist = math.inf
+                if solid[e, i] and solid[e, j]:
+                    dx, dy = x[e, j] - x[e, i], y[e, j] - y[e, i]
+                    dist = math.sqrt(dx * dx + dy * dy)
+                    if dist <= reach:
+                        touching = boxes_overlap(x[e, i], y[e, i], heading[e, i], x[e, j], y[e, j],
+                                                 heading[e, j], half_length, half_width)
+                out_distance[e, i, j] = out_distance[e, j, i] = dist
+                out_contact[e, i, j] = out_contact[e, j, i] = touching
+
+
+@njit(cache=True)
+def nearest_neighbours(distance, radius, out_index):
+    """Indices of the k nearest others within radius, nearest first, -1 padded."""
+    num_envs, num_vehicles, k_max = out_index.shape
+    for e in range(num_envs):
+        for i in range(num_vehicles):
+            row = distance[e, i]
+            count = 0
+            for k in range(k_max):
+                out_index[e, i, k] = -1
+            for j in range(num_vehicles):
+                d = row[j]
+                if d > radius:
+                    continue
+                pos = count if count < k_max else k_max
+                while pos > 0 and row[out_index[e, i, pos - 1]] > d:
+                    if pos < k_max:
+                        out_index[e, i, pos] = out_index[e, i, pos - 1]
+                    pos -= 1
+                if pos < k_max:
+                    out_index[e, i, pos] = j
+                if count < k_max:
+                    count += 1
+
+
+@njit(cache=True)
+def off_road(x, y, heading, present, length, width, params, out):
+    """True where any corner of a present vehicle lies outside the drivable area.
+
+    Drivable: the four arms (|lateral| <= road half width, out to arm_end) and the intersection box less
+    a kerb disc of corner_radius at each of its corners.
+    """
+    half_width_road, box, kerb, arm_end = params[0], params[1], params[2], params[3]
+    half_length, half_width = 0.5 * length, 0.5 * width
+    num_envs, num_vehicles = x.shape
+    for e in range(num_envs):
+        for i in range(num_vehicles):
+            out[e, i] = False
+            if not present[e, i]:
+                continue
+            c, s = math.cos(heading[e, i]), math.sin(heading[e, i])
+            for corner in range(4):
+                sl = half_length if corner < 2 else -half_length
+                sw = half_width if corner % 2 == 0 else -half_width
+                px = abs(x[e, i] + c * sl - s * sw)
+                py = abs(y[e, i] + s * sl + c * sw)
+                on_arm = (px <= half_width_road and py <= arm_end) or (py <= half_width_road and px <= arm_end)
+                in_box = px <= box and py <= box and (box - px) ** 2 + (box - py) ** 2 >= kerb * kerb
+                if not (on_arm or in_box):
+                    out[e, i] = True
+                    break
+
+
+def warm_up() -> None:
+    """Compile (or load from cache) every kernel on tiny inputs."""
+    from optima.config import ScenarioConfig
+    from optima.sim.geometry import build_intersection
+
+    geo = build_intersection(ScenarioConfig(num_vehicles=2))
+    x = np.zeros((1, 2))
+    x[0, 1] = 10.0
+    z = np.zeros((1, 2))
+    solid = np.ones((1, 2), dtype=np.bool_)
+    route_coordinates(x[0], z[0], np.zeros(2, dtype=np.int64), geo.routes.segments, np.zeros(2), np.zeros(2),
+                      np.zeros(2), np.zeros(2, dtype=np.int64))
+    route_points(np.zeros(2, dtype=np.int64), np.zeros((2, 1)), geo.routes.segments, geo.routes.length,
+                 np.zeros((2, 1)), np.zeros((2, 1)))
+    lidar(x, z, z, solid, solid, 5.0, 2.0, 8, 50.0, np.zeros((1, 2, 8)))
+    dist = np.zeros((1, 2, 2))
+    pairwise(x, z, z, solid, 5.0, 2.0, np.zeros((1, 2, 2), dtype=np.bool_), dist)
+    nearest_neighbours(dist, 20.0, np.zeros((1, 2, 1), dtype=np.int64))
+    off_road(x, z, z, solid, 5.0, 2.0, geo.drivable_params, np.zeros((1, 2), dtype=np.bool_))

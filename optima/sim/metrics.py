@@ -1,0 +1,116 @@
+"""The paper's 17 episode metrics (plus success_rate and right-of-way shares), accumulated per environment.
+
+Definitions (docs/simulator.md repeats them with units). "Agent-steps" are the steps at which a vehicle's
+agent acted; "in the conflict zone" means the vehicle's centre is inside the intersection box after the step.
+
+- success: vehicles that arrived (count); success_rate: success / vehicles
+- out_of_road: out-of-road events, i.e. agent-steps ending with a corner off the road (count)
+- crash_vehicle: crash events, i.e. (agent, other vehicle, step) contacts (count)
+- velocity_mean[_in_conflict_zone]: mean speed over agent-steps [m/s]
+- acceleration[_in_conflict_zone]: mean |applied acceleration| over agent-steps [m/s^2]
+- arrive_steps: mean policy steps from reset to arrival over arrived vehicles (NaN if none)
+- episode_steps: policy steps of the episode
+- mean_/max_conflict_zone_num: mean / max over steps of vehicles in the conflict zone
+- conflict_zone_when_crash: mean vehicles in the conflict zone over steps with a crash event (NaN if none)
+- front_end_distance[_in_conflict_zone]: mean over agent-steps of the nearest front-beam reading (normalized
+  lidar, 1 = nothing within range)
+- limited_lidar[_in_conflict_zone]: mean over agent-steps of the fraction of beams that see nothing
+- pair_distance: mean over steps of the mean centre distance between vehicles present [m]
+- right_of_way_<rule>: share of colliding pairs decided by each rule (NaN if no collision)
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from optima.sim.rules import RULES
+
+PAPER_METRICS = (
+    "success", "out_of_road", "crash_vehicle", "velocity_mean", "velocity_mean_in_conflict_zone",
+    "acceleration", "acceleration_in_conflict_zone", "arrive_steps", "episode_steps", "mean_conflict_zone_num",
+    "max_conflict_zone_num", "conflict_zone_when_crash", "front_end_distance", "limited_lidar",
+    "limited_lidar_in_conflict_zone", "front_end_distance_in_conflict_zone", "pair_distance",
+)
+EXTRA_METRICS = ("success_rate",) + tuple(f"right_of_way_{r}" for r in RULES)
+ALL_METRICS = PAPER_METRICS + EXTRA_METRICS
+
+_SUMS = ("success", "out_of_road", "crash_vehicle", "agent_steps", "speed", "acceleration", "front", "limited",
+         "zone_agent_steps", "zone_speed", "zone_acceleration", "zone_front", "zone_limited", "arrive_steps",
+         "steps", "zone_count", "zone_max", "crash_steps", "zone_count_at_crash", "pair_distance",
+         "pair_steps") + tuple(f"rule_{r}" for r in RULES)
+_INDEX = {name: i for i, name in enumerate(_SUMS)}
+
+
+class EpisodeMetrics:
+    """Running sums for E environments; `finish(e)` returns env e's metrics and clears its sums."""
+
+    def __init__(self, num_envs: int, num_vehicles: int):
+        self.num_vehicles = num_vehicles
+        self.sums = np.zeros((num_envs, len(_SUMS)))
+
+    def _add(self, name: str, value) -> None:
+        self.sums[:, _INDEX[name]] += value
+
+    def record_step(self, *, acted, speed, acceleration, in_zone, present, front, limited, crash_events,
+                    off_road, arrived_now, steps_now, distance, rule_counts) -> None:
+        """All per-vehicle arrays [E, N] after the step; `acted` masks agent-steps; front/limited normalized."""
+        zone = acted & in_zone
+        self._add("success", (arrived_now & acted).sum(1))
+        self._add("out_of_road", (off_road & acted).sum(1))
+        events = np.where(acted, crash_events, 0).sum(1)
+        self._add("crash_vehicle", events)
+        self._add("agent_steps", acted.sum(1))
+        self._add("speed", np.where(acted, speed, 0).sum(1))
+        self._add("acceleration", np.where(acted, np.abs(acceleration), 0).sum(1))
+        self._add("front", np.where(acted, front, 0).sum(1))
+        self._add("limited", np.where(acted, limited, 0).sum(1))
+        self._add("zone_agent_steps", zone.sum(1))
+        self._add("zone_speed", np.where(zone, speed, 0).sum(1))
+        self._add("zone_acceleration", np.where(zone, np.abs(acceleration), 0).sum(1))
+        self._add("zone_front", np.where(zone, front, 0).sum(1))
+        self._add("zone_limited", np.where(zone, limited, 0).sum(1))
+        self._add("arrive_steps", np.where(arrived_now & acted, steps_now[:, None], 0).sum(1))
+        self._add("steps", 1)
+        zone_count = (present & in_zone).sum(1)
+        self._add("zone_count", zone_count)
+        idx = _INDEX["zone_max"]
+        self.sums[:, idx] = np.maximum(self.sums[:, idx], zone_count)
+        crashed = events > 0
+        self._add("crash_steps", crashed)
+        self._add("zone_count_at_crash", np.where(crashed, zone_count, 0))
+        pair_mask = present[:, :, None] & present[:, None, :] & ~np.eye(present.shape[1], dtype=bool)
+        pairs = pair_mask.sum((1, 2))
+        mean_dist = np.where(pair_mask, distance, 0).sum((1, 2)) / np.maximum(pairs, 1)
+        self._add("pair_distance", np.where(pairs > 0, mean_dist, 0))
+        self._add("pair_steps", pairs > 0)
+        for r, name in enumerate(RULES):
+            self._add(f"rule_{name}", rule_counts[:, r])
+
+    def finish(self, env: int) -> dict[str, float]:
+        s = dict(zip(_SUMS, self.sums[env]))
+        self.sums[env] = 0.0
+
+        def ratio(num: float, den: float) -> float:
+            return float(num / den) if den > 0 else float("nan")
+
+        rule_total = sum(s[f"rule_{r}"] for r in RULES)
+        out = {
+            "success": s["success"], "out_of_road": s["out_of_road"], "crash_vehicle": s["crash_vehicle"],
+            "velocity_mean": ratio(s["speed"], s["agent_steps"]),
+            "velocity_mean_in_conflict_zone": ratio(s["zone_speed"], s["zone_agent_steps"]),
+            "acceleration": ratio(s["acceleration"], s["agent_steps"]),
+            "acceleration_in_conflict_zone": ratio(s["zone_acceleration"], s["zone_agent_steps"]),
+            "arrive_steps": ratio(s["arrive_steps"], s["success"]),
+            "episode_steps": s["steps"],
+            "mean_conflict_zone_num": ratio(s["zone_count"], s["steps"]),
+            "max_conflict_zone_num": s["zone_max"],
+            "conflict_zone_when_crash": ratio(s["zone_count_at_crash"], s["crash_steps"]),
+            "front_end_distance": ratio(s["front"], s["agent_steps"]),
+            "limited_lidar": ratio(s["limited"], s["agent_steps"]),
+            "limited_lidar_in_conflict_zone": ratio(s["zone_limited"], s["zone_agent_steps"]),
+            "front_end_distance_in_conflict_zone": ratio(s["zone_front"], s["zone_agent_steps"]),
+            "pair_distance": ratio(s["pair_distance"], s["pair_steps"]),
+            "success_rate": s["success"] / self.num_vehicles,
+        }
+        out.update({f"right_of_way_{r}": ratio(s[f"rule_{r}"], rule_total) for r in RULES})
+        return {k: float(v) for k, v in out.items()}

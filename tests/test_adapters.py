@@ -1,0 +1,46 @@
+"""PettingZoo and Gymnasium adapters pass the ecosystem's own checks."""
+
+import gymnasium
+import numpy as np
+from pettingzoo.test import parallel_api_test
+
+import optima.sim as sim
+
+
+def test_pettingzoo_parallel_api_test():
+    parallel_api_test(sim.parallel_env(num_vehicles=8, horizon=60), num_cycles=200)
+
+
+def test_pettingzoo_episode_runs_to_the_end_and_reports_metrics():
+    env = sim.parallel_env(num_vehicles=8, horizon=30, render_mode="rgb_array")
+    obs, infos = env.reset(seed=0)
+    assert set(obs) == set(env.possible_agents) and env.state().shape == (80,)
+    frame = env.render()
+    assert frame.shape == (640, 640, 3) and frame.dtype == np.uint8
+    last_infos = {}
+    while env.agents:
+        actions = {a: env.action_space(a).sample() for a in env.agents}
+        obs, rewards, terms, truncs, last_infos = env.step(actions)
+        assert set(obs) == set(rewards) == set(terms) == set(truncs) == set(actions)
+    some = next(iter(last_infos.values()))
+    assert "episode_metrics" in some and some["episode_metrics"]["episode_steps"] <= 30
+
+
+def test_gymnasium_vector_env_slots_pad_and_autoreset():
+    env = gymnasium.make_vec("optima/Intersection40-v0", num_envs=2, num_vehicles=8, horizon=40)
+    assert env.num_envs == 16
+    obs, info = env.reset(seed=1)
+    assert obs.shape == (16, 93) and info["active"].all()
+    assert env.single_action_space.shape == (2,)
+    ended_once = np.zeros(16, dtype=int)
+    for t in range(40):
+        obs, rew, term, trunc, info = env.step(env.action_space.sample())
+        assert obs.shape == (16, 93) and rew.shape == (16,)
+        if "final_obs" in info:
+            assert (info["final_obs"][term | trunc] != 0).any()
+        padded = ~info["active"]  # finished slots pad with zeros until their environment resets
+        assert (obs[padded] == 0).all()
+        ended_once += term
+    assert t == 39 and (trunc | term).any()
+    assert ended_once.max() <= 1
+    env.close()

@@ -1,0 +1,119 @@
+"""The batched core's interface: shapes, masks, auto-reset, observations, and clear errors for bad input."""
+
+import math
+
+import numpy as np
+import pytest
+
+from optima.config import ConfigError, ScenarioConfig, from_dict
+from optima.sim import obs
+from optima.sim.core import REWARD_TERMS, IntersectionVecEnv
+from conftest import route_id
+
+
+def test_shapes_and_layout():
+    env = IntersectionVecEnv(num_envs=3)
+    res = env.reset(seed=1)
+    assert env.observation_size == 93 and env.layout.lidar == slice(21, 93)
+    assert res.observation.shape == (3, 40, 93) and res.observation.dtype == np.float32
+    assert res.global_state.shape == (3, 400) and res.neighbours.shape == (3, 40, 6, 7)
+    assert res.active.all()
+    res = env.step(np.zeros((3, 40, 2), dtype=np.float32))
+    assert set(res.reward_terms) == set(REWARD_TERMS)
+    np.testing.assert_allclose(res.reward, sum(res.reward_terms.values()), atol=1e-5)
+    lidar = res.observation[..., env.layout.lidar]
+    assert lidar.min() >= 0 and lidar.max() <= 1 and (lidar < 1).any()
+
+
+def test_spawn_layout_five_per_lane_and_spacing():
+    env = IntersectionVecEnv(num_envs=1)
+    env.reset(seed=3)
+    st, routes = env.state, env.geo.routes
+    lanes = {}
+    for i in range(40):
+        key = (int(routes.entry_arm[st.route[0, i]]), int(routes.lane[st.route[0, i]]))
+        lanes.setdefault(key, []).append((st.x[0, i], st.y[0, i]))
+    assert len(lanes) == 8 and all(len(v) == 5 for v in lanes.values())
+    for points in lanes.values():
+        p = np.array(points)
+        gaps = np.linalg.norm(np.diff(p, axis=0), axis=1)
+        assert gaps.min() >= 8.0
+
+
+def test_neighbours_nearest_first_within_radius():
+    env = IntersectionVecEnv(num_envs=1, num_vehicles=4, neighbours=2)
+    env.reset(seed=0)
+    r = route_id(env.geo, 0, 1, "straight")
+    res = env.place(0, x=5.25, y=[-60.0, -52.0, -45.0, -30.0], heading=math.pi / 2, speed=0.0, route=r)
+    assert res.neighbour_index[0, 0].tolist() == [1, 2]  # 8 m and 15 m; 30 m is beyond the 20 m radius
+    assert res.neighbour_index[0, 3].tolist() == [2, -1]
+    n = res.neighbours[0, 0, 0]
+    assert n[0] == pytest.approx(8.0 / 20.0, abs=1e-6) and n[1] == pytest.approx(0.0, abs=1e-6) and n[6] == 1.0
+    assert (res.neighbours[0, 3, 1] == 0).all()
+
+
+def test_auto_reset_returns_final_observation_and_metrics():
+    env = IntersectionVecEnv(num_envs=2, num_vehicles=8, horizon=5)
+    env.reset(seed=0)
+    for t in range(5):
+        res = env.step(np.zeros((2, 8, 2)))
+    assert res.env_done.all() and res.truncated.all() and res.final_observation is not None
+    assert set(res.episode_metrics) == {0, 1} and res.episode_metrics[0]["episode_steps"] == 5
+    assert res.active.all() and (env.steps == 0).all()
+    assert not np.array_equal(res.final_observation, res.observation)
+
+
+def test_done_slots_are_masked_and_ignore_actions():
+    env = IntersectionVecEnv(num_envs=1, num_vehicles=2, crash_mode="remove")
+    env.reset(seed=0)
+    r = route_id(env.geo, 0, 1, "straight")
+    env.place(0, x=[5.25, 5.25, ], y=[-40.0, -37.0], heading=math.pi / 2, speed=0.0, route=r)
+    env.step(np.zeros((1, 2, 2)))  # both crash and are removed: the env ends and resets
+    env.place(0, x=[5.25, 1.75], y=[-40.0, -60.0], heading=math.pi / 2, speed=0.0, route=r,
+              present=[True, False])
+    actions = np.zeros((1, 2, 2))
+    actions[0, 1] = np.nan  # a masked slot may carry anything
+    res = env.step(actions)
+    assert not res.active[0, 1] and (res.observation[0, 1] == 0).all() and res.reward[0, 1] == 0
+
+
+@pytest.mark.parametrize("actions, error, text", [
+    (np.zeros((1, 40, 3)), ValueError, "shape"),
+    (np.zeros((2, 40, 2)), ValueError, "shape"),
+    (np.zeros((1, 40, 2), dtype=np.int64), TypeError, "floating"),
+    (np.full((1, 40, 2), np.nan), ValueError, "NaN"),
+    (np.full((1, 40, 2), np.inf), ValueError, "NaN or inf"),
+])
+def test_bad_actions_are_rejected_by_name(actions, error, text):
+    env = IntersectionVecEnv(num_envs=1)
+    env.reset(seed=0)
+    with pytest.raises(error, match=text):
+        env.step(actions)
+
+
+def test_step_before_reset_is_an_error():
+    with pytest.raises(RuntimeError, match="reset"):
+        IntersectionVecEnv(num_envs=1).step(np.zeros((1, 40, 2)))
+
+
+def test_config_errors_name_the_problem():
+    with pytest.raises(ConfigError, match="unknown config key.*'vehicles'"):
+        from_dict(ScenarioConfig, {"vehicles": 40})
+    with pytest.raises(ConfigError, match="exceeds the spawn slots"):
+        ScenarioConfig(num_vehicles=41)
+    with pytest.raises(ConfigError, match="crash_mode"):
+        ScenarioConfig(crash_mode="bounce")
+    with pytest.raises(ConfigError, match="max_speed"):
+        ScenarioConfig(max_speed=-1.0)
+    with pytest.raises(ConfigError, match="num_vehicles: expected"):
+        from_dict(ScenarioConfig, {"num_vehicles": "forty"})
+    with pytest.raises(ConfigError, match="unknown config key"):
+        IntersectionVecEnv(num_envs=1, lidar_cells=16)
+    cfg = from_dict(ScenarioConfig, {"num_vehicles": 8, "initial_speed": [1, 2]})
+    assert cfg.initial_speed == (1.0, 2.0)
+
+
+def test_observation_features_are_named():
+    layout = obs.ObservationLayout.of(ScenarioConfig())
+    assert len(layout.names) == layout.size == 93
+    assert layout.names[:3] == ("speed", "steering", "yaw_rate") and layout.names[-1] == "lidar_71"

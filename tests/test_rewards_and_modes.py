@@ -1,0 +1,148 @@
+"""Every reward term and crash mode on small hand-built scenes, with numbers worked out by hand."""
+
+import math
+
+import numpy as np
+import pytest
+
+from optima.sim.core import IntersectionVecEnv
+from conftest import route_id
+
+NORTH = math.pi / 2
+
+
+def scene(geo, n=2, **overrides):
+    env = IntersectionVecEnv(num_envs=1, num_vehicles=n, **overrides)
+    env.reset(seed=0)
+    return env
+
+
+def still(env):
+    return np.zeros((1, env.num_vehicles, 2))
+
+
+def test_progress_and_speed_terms(geo):
+    env = scene(geo, n=1)
+    r = route_id(env.geo, 0, 1, "straight")
+    env.place(0, x=[5.25], y=[-50.0], heading=[NORTH], speed=[10.0], route=[r])
+    res = env.step(still(env))
+    # 2 sub-steps of 0.05 s at 10 m/s straight along the lane: 1.0 m of progress
+    assert res.reward_terms["progress"][0, 0] == pytest.approx(1.0, abs=1e-9)
+    assert res.reward_terms["speed"][0, 0] == pytest.approx(0.1 * 10 / 15, abs=1e-6)
+    assert res.reward[0, 0] == pytest.approx(1.0 + 0.1 * 10 / 15, abs=1e-6)
+    assert res.active[0, 0] and not res.terminated[0, 0]
+
+
+def test_arrival_once_then_leaves_the_scene(geo):
+    env = scene(geo, n=2)
+    r = route_id(env.geo, 0, 1, "right")  # exit on the east arm at y = -5.25, heading east
+    cfg = env.config
+    x_exit = env.geo.box_half + cfg.exit_length - cfg.arrival_zone - 0.5
+    env.place(0, x=[x_exit, 5.25], y=[-5.25, -60.0], heading=[0.0, NORTH], speed=[10.0, 0.0], route=r)
+    res = env.step(still(env))
+    assert res.reward_terms["arrival"][0].tolist() == [10.0, 0.0]
+    assert res.terminated[0].tolist() == [True, False] and res.active[0].tolist() == [False, True]
+    assert not env.state.present[0, 0] and not res.env_done[0]
+    res = env.step(still(env))
+    assert res.reward[0, 0] == 0.0 and res.reward_terms["arrival"][0, 0] == 0.0  # paid once, then masked
+    env.state.x[0, 1] = 1000.0  # vehicle 1 is sent off-road far away; end the episode by the horizon instead
+    while not res.env_done[0]:
+        res = env.step(still(env))
+    assert res.env_done[0]
+    metrics = res.episode_metrics[0]
+    assert metrics["success"] == 1 and metrics["arrive_steps"] == 1 and metrics["success_rate"] == 0.5
+
+
+@pytest.mark.parametrize("mode", ["continue", "stop", "remove"])
+def test_crash_modes(geo, mode):
+    env = scene(geo, n=3, crash_mode=mode)
+    r = route_id(env.geo, 0, 1, "straight")
+    # vehicles 0 and 1 overlap side by side, vehicle 2 is far away
+    env.place(0, x=[5.25, 6.25, 5.25], y=[-40.0, -40.0, -70.0], heading=NORTH, speed=0.0, route=r)
+    res = env.step(still(env))
+    assert res.events["crash"][0].tolist() == [1, 1, 0]
+    assert res.reward_terms["crash"][0].tolist() == [-10.0, -10.0, 0.0]
+    if mode == "continue":
+        assert res.active[0].tolist() == [True, True, True]
+        res = env.step(np.tile([0.0, 1.0], (1, 3, 1)))
+        assert res.events["crash"][0].tolist() == [1, 1, 0]  # every step in contact is a crash event
+        assert env.state.speed[0, 0] > 0  # and crashed vehicles keep driving
+    elif mode == "stop":
+        assert res.terminated[0].tolist() == [True, True, False]
+        assert env.state.present[0, :2].all() and env.state.halted[0, :2].all()
+        env.state.speed[0, 0] = 3.0  # a halted vehicle brakes to a stand-still and stays an obstacle
+        for _ in range(60):
+            env.step(still(env))
+        assert abs(env.state.speed[0, 0]) < 0.01 and env.state.present[0, 0]
+    else:
+        assert res.terminated[0].tolist() == [True, True, False]
+        assert not env.state.present[0, :2].any()
+
+
+def test_out_of_road_penalty_and_terminal_switch(geo):
+    for terminal in (False, True):
+        env = scene(geo, n=1, out_of_road_terminal=terminal)
+        r = route_id(env.geo, 0, 1, "straight")
+        env.place(0, x=[6.5], y=[-40.0], heading=[NORTH], speed=[0.0], route=[r])  # right corners past x = 7
+        res = env.step(still(env))
+        assert res.events["out_of_road"][0, 0]
+        assert res.reward_terms["out_of_road"][0, 0] == -10.0
+        assert res.terminated[0, 0] == terminal
+
+
+def test_on_road_in_the_box_but_not_on_the_kerb(geo):
+    env = scene(geo, n=2)
+    r = route_id(env.geo, 0, 1, "right")
+    box = env.geo.box_half
+    # vehicle 0 inside the box near its middle; vehicle 1 on the kerb disc at the south-east corner
+    env.place(0, x=[0.0, box - 1.0], y=[0.0, -box + 1.0], heading=NORTH, speed=0.0, route=r)
+    res = env.step(still(env))
+    assert res.events["out_of_road"][0].tolist() == [False, True]
+
+
+@pytest.mark.parametrize("gap, expected", [(8.5, 0.0), (6.5, -0.5 * (5 - 4.0) / 5)])
+def test_safe_distance_term(geo, gap, expected):
+    env = scene(geo, n=2, safe_distance=True)
+    r = route_id(env.geo, 0, 1, "straight")
+    env.place(0, x=5.25, y=[-40.0, -40.0 + gap], heading=NORTH, speed=0.0, route=r)
+    res = env.step(still(env))
+    # the follower's front beam reads gap - half a length; the leader sees nothing ahead
+    assert res.reward_terms["safe_distance"][0, 0] == pytest.approx(expected, abs=1e-9)
+    assert res.reward_terms["safe_distance"][0, 1] == 0.0
+
+
+def test_svo_mixing(geo):
+    phi = 0.3
+    env = scene(geo, n=3, svo=True, svo_phi=phi)
+    r = route_id(env.geo, 0, 1, "straight")
+    # 0 and 1 are 15 m apart (neighbours), 2 is 40 m away from both
+    env.place(0, x=5.25, y=[-30.0, -45.0, -70.0], heading=NORTH, speed=[3.0, 6.0, 9.0], route=r)
+    res = env.step(still(env))
+    own = np.array([0.3 + 0.1 * 3 / 15, 0.6 + 0.1 * 6 / 15, 0.9 + 0.1 * 9 / 15])
+    expected = [math.cos(phi) * own[0] + math.sin(phi) * own[1], math.cos(phi) * own[1] + math.sin(phi) * own[0],
+                (math.cos(phi) + math.sin(phi)) * own[2]]
+    np.testing.assert_allclose(res.reward[0], expected, atol=1e-5)
+    np.testing.assert_allclose(res.reward_terms["svo"][0], np.array(expected) - own, atol=1e-5)
+
+
+def test_right_of_way_doubles_the_at_fault_penalty(geo):
+    env = scene(geo, n=2, right_of_way=True)
+    r = route_id(env.geo, 0, 1, "straight")
+    env.place(0, x=5.25, y=[-40.0, -36.0], heading=NORTH, speed=0.0, route=r)  # 0 rear-ends 1
+    res = env.step(still(env))
+    assert res.reward_terms["crash"][0].tolist() == [-20.0, 0.0]
+
+
+def test_determinism_by_seed():
+    def rollout(seed):
+        env = IntersectionVecEnv(num_envs=2, num_vehicles=16)
+        res = env.reset(seed=seed)
+        rng = np.random.default_rng(0)
+        observations = [res.observation]
+        for _ in range(30):
+            res = env.step(rng.uniform(-1, 1, (2, 16, 2)))
+            observations.append(res.observation)
+        return np.stack(observations)
+
+    np.testing.assert_array_equal(rollout(5), rollout(5))
+    assert not np.array_equal(rollout(5), rollout(6))
