@@ -1,0 +1,37 @@
+"""The command line as a user runs it: real subprocesses, real files."""
+
+import json
+import subprocess
+import sys
+
+from PIL import Image
+
+
+def run(*args, timeout=300):
+    return subprocess.run([sys.executable, "-m", "optima.cli", *args], capture_output=True, text=True,
+                          timeout=timeout, check=False)
+
+
+def test_render_writes_png_and_gif(tmp_path):
+    png, gif = tmp_path / "step.png", tmp_path / "episode.gif"
+    proc = run("render", "--png", str(png), "--gif", str(gif), "--steps", "30", "--lidar", "0",
+               "--set", "num_vehicles=16")
+    assert proc.returncode == 0, proc.stderr
+    assert Image.open(png).size == (640, 640)
+    with Image.open(gif) as img:
+        assert img.n_frames >= 10
+
+
+def test_render_rejects_unknown_override(tmp_path):
+    proc = run("render", "--png", str(tmp_path / "x.png"), "--set", "num_vehicle=3")
+    assert proc.returncode != 0 and "unknown config key" in proc.stderr
+
+
+def test_bench_sim_json_last_line():
+    proc = run("bench", "sim", "--json", "--seconds", "0.5", "--reference-seconds", "1")
+    assert proc.returncode == 0, proc.stderr
+    result = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert result["agents"] == 40 and result["optima"]["threads"] == 1
+    assert result["optima"]["num_envs"] in (1, 64)
+    assert result["speedup"] == result["optima"]["agent_steps_per_s"] / result["highway_env"]["agent_steps_per_s"]
+    assert result["highway_env"]["agent_steps_per_s"] > 0
