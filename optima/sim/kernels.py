@@ -81,28 +81,22 @@ def route_points(route, s_query, segments, route_length, out_x, out_y):
 
 
 @njit(cache=True, inline="always")
-def _ray_box(ox, oy, ux, uy, cx, cy, heading, half_length, half_width):
-    """Distance along unit ray (o, u) to the oriented box, inf if missed; 0 if o is inside (slab method)."""
-    c, s = math.cos(heading), math.sin(heading)
-    px, py = c * (ox - cx) + s * (oy - cy), -s * (ox - cx) + c * (oy - cy)
-    dx, dy = c * ux + s * uy, -s * ux + c * uy
+def _slab(px, py, dx, dy, half_length, half_width):
+    """Entry distance of the ray p + t d (box frame, |d| = 1) into the centred box, inf if missed."""
     t_min, t_max = -1e300, 1e300
-    for axis in range(2):
-        p = px if axis == 0 else py
-        d = dx if axis == 0 else dy
-        half = half_length if axis == 0 else half_width
-        if abs(d) < 1e-12:
-            if abs(p) > half:
-                return math.inf
-        else:
-            t1, t2 = (-half - p) / d, (half - p) / d
-            if t1 > t2:
-                t1, t2 = t2, t1
-            t_min = max(t_min, t1)
-            t_max = min(t_max, t2)
-            if t_min > t_max:
-                return math.inf
-    if t_max < 0.0:
+    if abs(dx) < 1e-12:
+        if abs(px) > half_length:
+            return math.inf
+    else:
+        t1, t2 = (-half_length - px) / dx, (half_length - px) / dx
+        t_min, t_max = min(t1, t2), max(t1, t2)
+    if abs(dy) < 1e-12:
+        if abs(py) > half_width:
+            return math.inf
+    else:
+        t1, t2 = (-half_width - py) / dy, (half_width - py) / dy
+        t_min, t_max = max(t_min, min(t1, t2)), min(t_max, max(t1, t2))
+    if t_min > t_max or t_max < 0.0:
         return math.inf
     return max(t_min, 0.0)
 
@@ -111,49 +105,54 @@ def _ray_box(ox, oy, ux, uy, cx, cy, heading, half_length, half_width):
 def lidar(x, y, heading, solid, observe, length, width, beams, max_range, out):
     """Exact ray casts: out[e, i, k] = distance to the nearest solid other box along beam k, else max_range.
 
-    Beam k points at heading + k * 2 pi / beams. Only beams inside each box's angular sector are cast.
+    Beam k points at heading + k * 2 pi / beams; a beam starting inside a box reads 0. Only the beams within
+    each box's bounding-circle sector are cast (slab method in the box's frame).
     """
     num_envs, num_vehicles = x.shape
     step = 2.0 * math.pi / beams
     half_length, half_width = 0.5 * length, 0.5 * width
     half_diag = math.sqrt(half_length * half_length + half_width * half_width)
+    reach = max_range + half_diag
+    beam_cos = np.cos(np.arange(beams) * step)
+    beam_sin = np.sin(np.arange(beams) * step)
+    cos_h, sin_h = np.empty(num_vehicles), np.empty(num_vehicles)
     for e in range(num_envs):
+        for j in range(num_vehicles):
+            cos_h[j], sin_h[j] = math.cos(heading[e, j]), math.sin(heading[e, j])
         for i in range(num_vehicles):
+            row = out[e, i]
             for k in range(beams):
-                out[e, i, k] = max_range
+                row[k] = max_range
             if not observe[e, i]:
                 continue
             ox, oy, oh = x[e, i], y[e, i], heading[e, i]
+            co, so = cos_h[i], sin_h[i]
             for j in range(num_vehicles):
                 if j == i or not solid[e, j]:
                     continue
                 dx, dy = x[e, j] - ox, y[e, j] - oy
-                dist = math.sqrt(dx * dx + dy * dy)
-                if dist - half_diag > max_range:
+                dist2 = dx * dx + dy * dy
+                if dist2 > reach * reach:
                     continue
-                c, s = math.cos(heading[e, j]), math.sin(heading[e, j])
-                lx, ly = -(c * dx + s * dy), -(-s * dx + c * dy)
-                if abs(lx) <= half_length and abs(ly) <= half_width:
+                c, s = cos_h[j], sin_h[j]
+                px, py = -(c * dx + s * dy), -(-s * dx + c * dy)  # the observer in the box's frame
+                if abs(px) <= half_length and abs(py) <= half_width:
                     for k in range(beams):
-                        out[e, i, k] = 0.0
-                    continue
-                center_angle = math.atan2(dy, dx)
-                lo, hi = 1e300, -1e300
-                for corner in range(4):
-                    sl = half_length if corner < 2 else -half_length
-                    sw = half_width if corner % 2 == 0 else -half_width
-                    cx, cy = dx + c * sl - s * sw, dy + s * sl + c * sw
-                    rel = _wrap_to_pi(math.atan2(cy, cx) - center_angle)
-                    lo, hi = min(lo, rel), max(hi, rel)
-                first = int(math.ceil((center_angle + lo - oh) / step - 1e-9))
-                last = int(math.floor((center_angle + hi - oh) / step + 1e-9))
+                        row[k] = 0.0
+                    break
+                dist = math.sqrt(dist2)
+                # a box whose bounding circle holds the observer can span more than 180 degrees: cast all
+                spread = math.asin(half_diag / dist) if dist > half_diag else math.pi
+                centre = math.atan2(dy, dx) - oh
+                first = int(math.ceil((centre - spread) / step))
+                last = int(math.floor((centre + spread) / step))
                 for b in range(first, last + 1):
-                    angle = oh + b * step
-                    d = _ray_box(ox, oy, math.cos(angle), math.sin(angle), x[e, j], y[e, j], heading[e, j],
-                                 half_length, half_width)
                     k = b % beams
-                    if d < out[e, i, k]:
-                        out[e, i, k] = d
+                    ux = co * beam_cos[k] - so * beam_sin[k]
+                    uy = so * beam_cos[k] + co * beam_sin[k]
+                    d = _slab(px, py, c * ux + s * uy, -s * ux + c * uy, half_length, half_width)
+                    if d < row[k]:
+                        row[k] = d
 
 
 @njit(cache=True, inline="always")
