@@ -1,4 +1,4 @@
-"""The `optima` command line: render, bench (and, with the training system, train/eval/serve)."""
+"""The `optima` command line: train, eval, serve, render, bench."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import os
 import sys
 from pathlib import Path
 
-import yaml
+from optima.config import parse_value
 
 
 def _single_thread() -> None:
@@ -24,12 +24,18 @@ def parse_overrides(pairs: list[str]) -> dict:
         key, sep, value = pair.partition("=")
         if not sep or not key:
             raise SystemExit(f"--set expects key=value, got {pair!r}")
-        key = key.removeprefix("scenario.")
-        out[key] = yaml.safe_load(value)
+        out[key.removeprefix("scenario.")] = parse_value(value)
     return out
 
 
 def cmd_render(args) -> int:
+    if args.mcap:
+        from optima.sim.render import gif_from_mcap
+
+        gif = args.gif or args.mcap.with_suffix(".gif")
+        frames = gif_from_mcap(args.mcap, gif, lidar_vehicle=args.lidar)
+        print(f"wrote {gif} ({frames} frames)")
+        return 0
     import numpy as np
     from rich.progress import Progress
 
@@ -57,12 +63,87 @@ def cmd_render(args) -> int:
     return 0
 
 
+def _config(args):
+    from optima.config import ConfigError, load_config
+
+    overrides = list(getattr(args, "set", []))
+    if getattr(args, "budget", None):
+        overrides.append(f"run.budget={args.budget}")
+    if getattr(args, "name", None):
+        overrides.append(f"run.name={args.name}")
+    try:
+        return load_config(getattr(args, "config", None), overrides)
+    except ConfigError as exc:
+        raise SystemExit(f"error: {exc}")
+
+
+def cmd_serve(args) -> int:
+    import importlib
+
+    from optima.runtime import run_service
+
+    config = _config(args)
+    main = importlib.import_module(f"services.{args.service}.main").main
+    run_service(args.service, main, config, index=args.instance, resume=args.resume)
+    return 0
+
+
+def cmd_train(args) -> int:
+    from optima.train import train
+
+    train(_config(args), resume=args.resume)
+    return 0
+
+
+def cmd_eval(args) -> int:
+    from rich.console import Console
+
+    from optima.config import load_config
+    from optima.evaluate import evaluate, summarize, table
+    from optima.rl.checkpoint import load_model, resolve_checkpoint
+
+    path = resolve_checkpoint(args.checkpoint)
+    model, meta = load_model(path)
+    config = load_config(None, []) if "config" not in meta else _config_from_text(meta["config"], args.set)
+    recorder = None
+    if args.record:
+        from optima.recording import McapRecorder
+
+        recorder = McapRecorder(args.record)
+    try:
+        results = evaluate(model, config.scenario, args.episodes, num_envs=min(args.episodes, config.run.eval_envs),
+                           seed=args.seed, recorder=recorder, progress=not args.json)
+    finally:
+        if recorder is not None:
+            recorder.close()
+    summary = summarize(results)
+    if args.json:
+        print(json.dumps({"checkpoint": str(path), "version": meta["version"], "summary": summary}))
+    else:
+        Console().print(table(summary, f"{path} (version {meta['version']}), {args.episodes} episodes"))
+    return 0
+
+
+def _config_from_text(text: str, overrides: list[str]):
+    import tempfile
+
+    from optima.config import load_config
+
+    with tempfile.NamedTemporaryFile("w", suffix=".yaml") as f:
+        f.write(text)
+        f.flush()
+        return load_config(f.name, overrides)
+
+
 def cmd_bench(args) -> int:
     from optima.bench import bench_sim
 
-    if args.target != "sim":
-        raise SystemExit(f"unknown benchmark {args.target!r}")
-    result = bench_sim(seconds=args.seconds, reference_seconds=args.reference_seconds)
+    if args.target == "pipeline":
+        from optima.bench_pipeline import bench_pipeline
+
+        result = bench_pipeline(_config(args), seconds=args.seconds)
+    else:
+        result = bench_sim(seconds=args.seconds, reference_seconds=args.reference_seconds)
     if args.out:
         Path(args.out).write_text(json.dumps(result, indent=2))
     if args.json:
@@ -82,11 +163,38 @@ def build_parser() -> argparse.ArgumentParser:
                         help="follow: scripted route follower; random: uniform actions")
     render.add_argument("--lidar", type=int, default=None, metavar="VEHICLE", help="draw this vehicle's lidar")
     render.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="scenario override")
+    render.add_argument("--mcap", type=Path, default=None, help="turn this `optima eval --record` file into --gif")
     render.set_defaults(func=cmd_render)
+
+    def config_args(p):
+        p.add_argument("--config", default=None, help="YAML config (default: the embedded local one)")
+        p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE", help="config override")
+
+    train = sub.add_parser("train", help="train on the embedded default: all services as local processes")
+    config_args(train)
+    train.add_argument("--budget", default=None, help="wall-clock budget, e.g. 2m (run.budget)")
+    train.add_argument("--name", default=None, help="run name (run.name)")
+    train.add_argument("--resume", action="store_true", help="continue the named run from its last checkpoint")
+    train.set_defaults(func=cmd_train)
+    serve = sub.add_parser("serve", help="run one service in the foreground")
+    serve.add_argument("service", choices=("actor", "inference", "buffer", "learner"))
+    config_args(serve)
+    serve.add_argument("--instance", type=int, default=0, help="replica / rank / actor index")
+    serve.add_argument("--resume", action="store_true", help="learner: continue from the run's last checkpoint")
+    serve.set_defaults(func=cmd_serve)
+    evaluate = sub.add_parser("eval", help="the paper's metrics of a checkpoint")
+    evaluate.add_argument("--checkpoint", type=Path, required=True, help="checkpoint, checkpoints or run folder")
+    evaluate.add_argument("--episodes", type=int, default=100)
+    evaluate.add_argument("--seed", type=int, default=1000)
+    evaluate.add_argument("--json", action="store_true")
+    evaluate.add_argument("--record", type=Path, default=None, help="write the first episode to this MCAP file")
+    evaluate.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE")
+    evaluate.set_defaults(func=cmd_eval)
     bench = sub.add_parser("bench", help="benchmarks (JSON on the last line with --json)")
-    bench.add_argument("target", choices=("sim",))
+    bench.add_argument("target", choices=("sim", "pipeline"))
+    config_args(bench)
     bench.add_argument("--json", action="store_true")
-    bench.add_argument("--seconds", type=float, default=5.0, help="timed seconds per fast-backend run")
+    bench.add_argument("--seconds", type=float, default=5.0, help="timed seconds per run (pipeline: 60)")
     bench.add_argument("--reference-seconds", type=float, default=10.0, help="timed seconds for highway-env")
     bench.add_argument("--out", type=Path, default=None, help="also write the JSON here")
     bench.set_defaults(func=cmd_bench)

@@ -169,6 +169,246 @@ class ScenarioConfig:
         return from_dict(ScenarioConfig, {**to_dict(self), **overrides}, section="scenario")
 
 
+@dataclass(frozen=True)
+class TransportConfig:
+    """Zenoh session options shared by every service (one place, as in the zenoh-python examples)."""
+
+    router: str = "tcp/127.0.0.1:7447"
+    """endpoint of the Zenoh router every service connects to (the launcher runs it locally)"""
+    mode: Literal["client", "peer"] = "client"
+    """Zenoh mode of the services"""
+    max_message_bytes: int = 64 * 1024 * 1024
+    """largest message a service sends or accepts; larger received ones are dropped and counted"""
+    block_wait_before_close_ms: int = 60_000
+    """how long a BLOCKed publisher waits for a stalled receiver before Zenoh closes the link"""
+    query_timeout_s: float = 10.0
+    """timeout of one request (inference, batch, latest weights)"""
+    status_interval_s: float = 0.5
+    """how often each service publishes its ServiceStatus"""
+
+    def __post_init__(self) -> None:
+        _check_types(self)
+        if self.max_message_bytes < 1024:
+            raise ConfigError("transport.max_message_bytes must be >= 1024")
+
+
+@dataclass(frozen=True)
+class ActorConfig:
+    """Actors step environments and send observations to inference, segments to the buffer."""
+
+    instances: int = 1
+    """actor processes"""
+    num_envs: int = 16
+    """environments per actor, stepped as one batch"""
+    segment_horizon: int = 128
+    """steps per trajectory segment"""
+    seed: int = 0
+    """base seed; actor i of a start seeds with (seed, i, a fresh instance id)"""
+
+    def __post_init__(self) -> None:
+        _check_types(self)
+        for name in ("instances", "num_envs", "segment_horizon"):
+            if getattr(self, name) < 1:
+                raise ConfigError(f"actor.{name} must be >= 1")
+
+
+@dataclass(frozen=True)
+class InferenceConfig:
+    """Inference replicas batch requests from many actors on a dedicated device."""
+
+    replicas: int = 1
+    """inference processes; actors spread requests over them and fail over"""
+    max_batch: int = 8
+    """most requests answered by one forward pass"""
+    max_wait_ms: float = 2.0
+    """longest a request waits for others to join its batch"""
+    device: str = "auto"
+    """auto (CUDA when present, else CPU), cpu, cuda, cuda:N"""
+    threads: int = 1
+    """torch intra-op threads on CPU"""
+
+    def __post_init__(self) -> None:
+        _check_types(self)
+        if self.replicas < 1 or self.max_batch < 1 or self.max_wait_ms < 0:
+            raise ConfigError("inference: replicas and max_batch must be >= 1, max_wait_ms >= 0")
+
+
+@dataclass(frozen=True)
+class BufferConfig:
+    """The central buffer: freshness, normalization, batches for the learners."""
+
+    max_version_gap: float = 8.0
+    """agent-sequences whose mean policy-version gap to the learner exceeds this are discarded"""
+    batch_sequences: int = 4096
+    """agent-sequences (of segment_horizon steps) per training batch, split over the learners"""
+    capacity_batches: float = 2.0
+    """queue capacity in batches; actors are held back (backpressure) while it is full"""
+    normalization: Literal["off", "reward", "advantage"] = "advantage"
+    """off; reward: divide rewards by the running std of discounted returns; advantage: running mean/std"""
+
+    def __post_init__(self) -> None:
+        _check_types(self)
+        if self.max_version_gap < 0 or self.batch_sequences < 1 or self.capacity_batches < 1:
+            raise ConfigError("buffer: max_version_gap >= 0, batch_sequences >= 1, capacity_batches >= 1")
+
+
+@dataclass(frozen=True)
+class LearnerConfig:
+    """PPO with parameter sharing and a centralized critic (CTDE)."""
+
+    instances: int = 1
+    """learner processes; they average gradients with torch.distributed, rank 0 publishes weights"""
+    lr: float = 2.5e-4
+    """Adam learning rate"""
+    epochs: int = 8
+    """passes over each batch"""
+    minibatches: int = 4
+    """minibatches per epoch"""
+    clip: float = 0.2
+    """PPO ratio clip"""
+    value_clip: float = 10.0
+    """value-function clip around the behaviour value"""
+    vf_coef: float = 0.1
+    """value-loss coefficient"""
+    ent_coef: float = 2e-3
+    """entropy bonus coefficient"""
+    max_grad_norm: float = 0.5
+    """gradient-norm clip"""
+    gamma: float = 0.99
+    """discount"""
+    gae_lambda: float = 0.95
+    """GAE lambda"""
+    hidden: tuple[int, ...] = (256, 256)
+    """hidden layer sizes of actor and critic (tanh)"""
+    log_std_init: float = -0.5
+    """initial log standard deviation of the Gaussian policy"""
+    checkpoint_every: int = 20
+    """updates between checkpoints (and one at shutdown)"""
+    device: str = "auto"
+    """auto (CUDA when present, else CPU), cpu, cuda"""
+    threads: int = 1
+    """torch intra-op threads on CPU"""
+    dist_port: int = 29511
+    """TCP port of the torch.distributed rendezvous on the first learner's host"""
+
+    def __post_init__(self) -> None:
+        _check_types(self)
+        if self.instances < 1 or self.epochs < 1 or self.minibatches < 1 or not self.hidden:
+            raise ConfigError("learner: instances, epochs, minibatches >= 1 and at least one hidden layer")
+        if not (0 < self.gamma <= 1 and 0 <= self.gae_lambda <= 1):
+            raise ConfigError("learner: gamma in (0, 1], gae_lambda in [0, 1]")
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """One training run: name, budget, outputs."""
+
+    name: str = "intersection-40"
+    """run id (key-space chunk and folder name under runs_dir)"""
+    runs_dir: str = "runs"
+    """where runs are written"""
+    budget: str = "60m"
+    """wall-clock training budget: 90s, 2m, 1h"""
+    seed: int = 0
+    """seed of model initialization and evaluation"""
+    eval_episodes: int = 100
+    """episodes of the final evaluation"""
+    eval_envs: int = 10
+    """environments stepped together during evaluation"""
+    metrics_port_base: int = 9400
+    """Prometheus port of the first service; each service instance takes the next one; 0 disables"""
+
+    def __post_init__(self) -> None:
+        _check_types(self)
+        parse_duration(self.budget)
+        if self.eval_episodes < 1 or self.eval_envs < 1:
+            raise ConfigError("run: eval_episodes and eval_envs must be >= 1")
+
+
+@dataclass(frozen=True)
+class OptimaConfig:
+    """Everything a run needs; the same file drives local processes, compose and Kubernetes."""
+
+    scenario: ScenarioConfig = field(default_factory=ScenarioConfig)
+    transport: TransportConfig = field(default_factory=TransportConfig)
+    actor: ActorConfig = field(default_factory=ActorConfig)
+    inference: InferenceConfig = field(default_factory=InferenceConfig)
+    buffer: BufferConfig = field(default_factory=BufferConfig)
+    learner: LearnerConfig = field(default_factory=LearnerConfig)
+    run: RunConfig = field(default_factory=RunConfig)
+
+    def __post_init__(self) -> None:
+        _check_types(self)
+
+    @property
+    def batch_agent_steps(self) -> int:
+        return self.buffer.batch_sequences * self.actor.segment_horizon
+
+
+def parse_duration(text: str) -> float:
+    """'90s', '2m', '1.5h', '3600' -> seconds."""
+    units = {"s": 1.0, "m": 60.0, "h": 3600.0}
+    t = text.strip().lower()
+    try:
+        value = float(t[:-1]) * units[t[-1]] if t and t[-1] in units else float(t)
+    except ValueError:
+        raise ConfigError(f"budget {text!r} is not a duration like 90s, 2m or 1h") from None
+    if value <= 0:
+        raise ConfigError(f"budget {text!r} must be positive")
+    return value
+
+
+def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any]:
+    """`section.key=value` strings (YAML values) merged into nested plain data."""
+    out = {k: dict(v) if isinstance(v, dict) else v for k, v in data.items()}
+    for item in overrides:
+        key, sep, raw = item.partition("=")
+        parts = key.split(".")
+        if not sep or len(parts) != 2 or not all(parts):
+            raise ConfigError(f"override {item!r} must look like section.key=value")
+        section, name = parts
+        out.setdefault(section, {})
+        if not isinstance(out[section], dict):
+            raise ConfigError(f"override {item!r}: {section!r} is not a section")
+        out[section][name] = parse_value(raw)
+    return out
+
+
+def parse_value(raw: str) -> Any:
+    """A YAML scalar or list; also '1e-3', which YAML 1.1 leaves a string."""
+    import yaml
+
+    value = yaml.safe_load(raw)
+    if isinstance(value, str):
+        try:
+            return float(value)
+        except ValueError:
+            return value
+    return value
+
+
+def load_config(path: str | None = None, overrides: list[str] | tuple[str, ...] = ()) -> OptimaConfig:
+    """The embedded default (configs/local.yaml in the package) or `path`, plus overrides."""
+    import yaml
+    from importlib import resources
+
+    if path is None:
+        text = resources.files("optima").joinpath("configs/local.yaml").read_text()
+    else:
+        with open(path) as f:
+            text = f.read()
+    data = yaml.safe_load(text) or {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"config {path or 'local.yaml'} must be a mapping of sections")
+    return from_dict(OptimaConfig, apply_overrides(data, list(overrides)))
+
+
+def dump_config(config: OptimaConfig) -> str:
+    import yaml
+
+    return yaml.safe_dump(to_dict(config), sort_keys=False)
+
+
 def _type_ok(value: Any, annotation: Any) -> bool:
     origin = typing.get_origin(annotation)
     if annotation is float:
@@ -259,4 +499,6 @@ def _plain(value: Any) -> Any:
     return value
 
 
-__all__ = ["ConfigError", "ScenarioConfig", "from_dict", "to_dict", "field", "CRASH_MODES"]
+__all__ = ["ConfigError", "ScenarioConfig", "TransportConfig", "ActorConfig", "InferenceConfig", "BufferConfig",
+           "LearnerConfig", "RunConfig", "OptimaConfig", "from_dict", "to_dict", "load_config", "dump_config",
+           "parse_duration", "apply_overrides", "CRASH_MODES"]

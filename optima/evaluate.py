@@ -1,0 +1,85 @@
+"""Evaluation of a checkpoint: the paper's metrics over N episodes (mean and std), tables, MCAP recordings."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import torch
+from rich.console import Console
+from rich.progress import Progress
+from rich.table import Table
+
+from optima.config import ScenarioConfig
+from optima.rl.model import ActorCritic
+from optima.sim.core import IntersectionVecEnv, StepResult
+from optima.sim.metrics import ALL_METRICS, PAPER_METRICS
+
+
+def policy_actions(model: ActorCritic, res: StepResult, deterministic: bool = True) -> np.ndarray:
+    e, n = res.active.shape
+    with torch.no_grad():
+        obs = torch.as_tensor(res.observation.reshape(e * n, -1))
+        nbr = torch.as_tensor(res.neighbours.reshape(e * n, *res.neighbours.shape[2:]))
+        glob = torch.as_tensor(np.repeat(res.global_state, n, axis=0))
+        action, _, _ = model.act(obs, nbr, glob, deterministic=deterministic)
+    return np.clip(action.numpy().reshape(e, n, -1), -1.0, 1.0)
+
+
+def evaluate(model: ActorCritic, scenario: ScenarioConfig, episodes: int, num_envs: int = 10, seed: int = 1000,
+             recorder=None, progress: bool = True) -> list[dict[str, float]]:
+    """Run until `episodes` episodes have finished; returns their metrics in order of completion."""
+    model.eval()
+    env = IntersectionVecEnv(scenario, num_envs=min(num_envs, episodes))
+    res = env.reset(seed=seed)
+    results: list[dict[str, float]] = []
+    with Progress(disable=not progress, transient=True) as bar:
+        task = bar.add_task("evaluating", total=episodes)
+        while len(results) < episodes:
+            actions = policy_actions(model, res)
+            if recorder is not None:
+                recorder.before_step(env, actions)
+            res = env.step(actions)
+            if recorder is not None:
+                recorder.after_step(env, res)
+            for _, metrics in sorted(res.episode_metrics.items()):
+                if len(results) < episodes:
+                    results.append(metrics)
+                    bar.update(task, completed=len(results))
+    return results
+
+
+def summarize(results: list[dict[str, float]]) -> dict[str, dict[str, float]]:
+    out = {}
+    for key in ALL_METRICS:
+        values = np.array([r[key] for r in results], dtype=float)
+        finite = values[np.isfinite(values)]
+        out[key] = {"mean": float(finite.mean()) if finite.size else math.nan,
+                    "std": float(finite.std()) if finite.size else math.nan, "episodes": int(finite.size)}
+    return out
+
+
+def table(summary: dict[str, dict[str, float]], title: str) -> Table:
+    t = Table(title=title)
+    for col in ("metric", "mean", "std"):
+        t.add_column(col, justify="right" if col != "metric" else "left")
+    for key in PAPER_METRICS + ("success_rate",):
+        t.add_row(key, f"{summary[key]['mean']:.3f}", f"{summary[key]['std']:.3f}")
+    return t
+
+
+def markdown(summary: dict[str, dict[str, float]], title: str) -> str:
+    lines = [f"# {title}", "", "| metric | mean | std |", "|---|---|---|"]
+    for key in PAPER_METRICS + ("success_rate",):
+        lines.append(f"| {key} | {summary[key]['mean']:.3f} | {summary[key]['std']:.3f} |")
+    return "\n".join(lines) + "\n"
+
+
+def write_reports(summary: dict, results: list[dict], out_dir: Path, title: str, console: Console | None = None) -> None:
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "eval.json").write_text(json.dumps({"summary": summary, "episodes": results}, indent=2))
+    (out_dir / "eval.md").write_text(markdown(summary, title))
+    if console is not None:
+        console.print(table(summary, title))

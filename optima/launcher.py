@@ -1,0 +1,233 @@
+"""The embedded default deployment: every service a local process, a Zenoh router in this process.
+
+`LocalDeployment` starts, stops and restarts service processes; `Monitor` follows their status and episode
+metrics over Zenoh (the same messages a compose or Kubernetes deployment would show).
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from optima.config import OptimaConfig, dump_config
+from optima.wire.codec import WireError, decode, messages_pb2
+from optima.wire.keys import KeySpace
+from optima.wire.session import open_router, open_session
+
+START_ORDER = ("inference", "buffer", "learner", "actor")
+STOP_ORDER = ("actor", "learner", "buffer", "inference")
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@dataclass
+class ServiceProcess:
+    service: str
+    index: int
+    popen: subprocess.Popen
+    log_path: Path
+
+    @property
+    def running(self) -> bool:
+        return self.popen.poll() is None
+
+
+class LocalDeployment:
+    """The four services as separate processes of this machine, talking through a local router."""
+
+    def __init__(self, config: OptimaConfig, run_dir: Path):
+        self.config, self.run_dir = config, Path(run_dir)
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        (self.run_dir / "logs").mkdir(exist_ok=True)
+        self.config_path = self.run_dir / "config.yaml"
+        self.config_path.write_text(dump_config(config))
+        self.router = open_router(config.transport)
+        self.processes: dict[tuple[str, int], ServiceProcess] = {}
+        self._starts: dict[tuple[str, int], int] = {}
+
+    def counts(self) -> dict[str, int]:
+        c = self.config
+        return {"inference": c.inference.replicas, "buffer": 1, "learner": c.learner.instances,
+                "actor": c.actor.instances}
+
+    def spawn(self, service: str, index: int = 0, resume: bool = False) -> ServiceProcess:
+        key = (service, index)
+        self._starts[key] = self._starts.get(key, 0) + 1
+        log_path = self.run_dir / "logs" / f"{service}-{index}.log"
+        cmd = [sys.executable, "-m", "optima.cli", "serve", service, "--config", str(self.config_path),
+               "--instance", str(index)] + (["--resume"] if resume else [])
+        env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "PYTHONUNBUFFERED": "1"}
+        log_file = open(log_path, "a")
+        popen = subprocess.Popen(cmd, stdout=log_file, stderr=subprocess.STDOUT, env=env,
+                                 start_new_session=True)
+        log_file.close()
+        proc = ServiceProcess(service, index, popen, log_path)
+        self.processes[key] = proc
+        return proc
+
+    def start_all(self, resume: bool = False) -> None:
+        for service in START_ORDER:
+            for index in range(self.counts()[service]):
+                self.spawn(service, index, resume=resume and service == "learner")
+
+    def stop(self, service: str, index: int, timeout: float = 60.0, kill: bool = False) -> int | None:
+        proc = self.processes.get((service, index))
+        if proc is None or not proc.running:
+            return None if proc is None else proc.popen.returncode
+        proc.popen.send_signal(signal.SIGKILL if kill else signal.SIGTERM)
+        try:
+            return proc.popen.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            proc.popen.kill()
+            return proc.popen.wait()
+
+    def stop_all(self, timeout: float = 60.0) -> None:
+        for service in STOP_ORDER:
+            for (name, index) in list(self.processes):
+                if name == service:
+                    self.stop(name, index, timeout=timeout)
+
+    def failed(self) -> list[ServiceProcess]:
+        return [p for p in self.processes.values() if not p.running and p.popen.returncode not in (0, -15)]
+
+    def close(self) -> None:
+        self.stop_all()
+        self.router.close()
+
+
+@dataclass
+class Monitor:
+    """Latest status per service instance and a window of episode metrics, from Zenoh."""
+
+    config: OptimaConfig
+    status: dict[str, messages_pb2.ServiceStatus] = field(default_factory=dict)
+    episodes: deque = field(default_factory=lambda: deque(maxlen=50))
+    episode_count: int = 0
+    rejected: int = 0
+    changed: threading.Condition = field(default_factory=threading.Condition)
+
+    def __post_init__(self) -> None:
+        keys = KeySpace(self.config.run.name)
+        self.session = open_session(self.config.transport)
+        self._subs = [self.session.declare_subscriber(f"{keys.root}/status/**", self._on_status),
+                      self.session.declare_subscriber(keys.episode_metrics, self._on_episode)]
+        self._max = self.config.transport.max_message_bytes
+        self._run = self.config.run.name
+
+    def _on_status(self, sample) -> None:
+        try:
+            msg = decode(messages_pb2.ServiceStatus, sample.payload.to_bytes(), self._max, self._run)
+        except WireError:
+            self.rejected += 1
+            return
+        with self.changed:
+            self.status[msg.header.instance] = msg
+            self.changed.notify_all()
+
+    def _on_episode(self, sample) -> None:
+        try:
+            msg = decode(messages_pb2.EpisodeMetrics, sample.payload.to_bytes(), self._max, self._run)
+        except WireError:
+            self.rejected += 1
+            return
+        with self.changed:
+            self.episodes.append({**dict(msg.metrics), "episode_return": msg.episode_return,
+                                  "policy_version": msg.policy_version})
+            self.episode_count += 1
+            self.changed.notify_all()
+
+    def of(self, service: str) -> list[messages_pb2.ServiceStatus]:
+        with self.changed:
+            return [s for s in self.status.values() if s.header.service == service]
+
+    def total(self, service: str, counter: str) -> float:
+        """Sum of a counter over the instances of a service (restarted instances keep their last report)."""
+        return float(sum(s.counters.get(counter, 0.0) for s in self.of(service)))
+
+    def wait_for(self, predicate, timeout: float) -> bool:
+        """Block until predicate(self) holds (re-checked on every message), or timeout."""
+        deadline = time.monotonic() + timeout
+        with self.changed:
+            while not predicate(self):
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    return False
+                self.changed.wait(timeout=min(remaining, 0.5))
+        return True
+
+    def summary(self) -> dict[str, float]:
+        learners = self.of("learner")
+        buffers = self.of("buffer")
+        window = list(self.episodes)
+        return {
+            "samples": self.total("learner", "samples"),
+            "generated": self.total("actor", "agent_steps"),
+            "updates": max((s.counters.get("updates", 0.0) for s in learners), default=0.0),
+            "version": max((s.policy_version for s in learners), default=0),
+            "version_gap": max((s.counters.get("mean_version_gap", 0.0) for s in learners), default=0.0),
+            "discarded": max((s.counters.get("discarded_fraction", 0.0) for s in buffers), default=0.0),
+            "success_rate": float(np.mean([e["success_rate"] for e in window])) if window else float("nan"),
+            "episode_return": float(np.mean([e["episode_return"] for e in window])) if window else float("nan"),
+            "episodes": float(self.episode_count),
+        }
+
+    def close(self) -> None:
+        for sub in self._subs:
+            sub.undeclare()
+        self.session.close()
+
+
+class CurveLog:
+    """curves.csv: one row per progress tick, the source of the learning-curve plot."""
+
+    COLUMNS = ("seconds", "samples", "generated", "updates", "version", "version_gap", "discarded", "success_rate",
+               "episode_return", "episodes")
+
+    def __init__(self, path: Path):
+        self.path = path
+        with open(path, "w", newline="") as f:
+            csv.writer(f).writerow(self.COLUMNS)
+
+    def append(self, seconds: float, summary: dict[str, float]) -> None:
+        with open(self.path, "a", newline="") as f:
+            csv.writer(f).writerow([f"{seconds:.1f}"] + [summary[c] for c in self.COLUMNS[1:]])
+
+
+def plot_curves(csv_path: Path, png_path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    with open(csv_path) as f:
+        rows = list(csv.DictReader(f))
+    if not rows:
+        return
+    col = lambda name: np.array([float(r[name]) for r in rows])
+    samples = col("samples")
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
+    for ax, name, label in zip(axes, ("success_rate", "episode_return", "discarded"),
+                               ("success rate (last 50 episodes)", "mean episode return per vehicle",
+                                "discarded fraction")):
+        ax.plot(samples, col(name))
+        ax.set_xlabel("training samples (agent-steps)")
+        ax.set_title(label)
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(png_path, dpi=100)
+    plt.close(fig)

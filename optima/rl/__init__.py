@@ -1,0 +1,1 @@
+"""Policies and algorithms. Imports torch, never zenoh: everything here runs on tensors alone."""

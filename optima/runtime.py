@@ -1,0 +1,104 @@
+"""What every service process shares: logging, its Zenoh session, liveliness token, Prometheus metrics,
+status publishing and a stop event set by SIGTERM/SIGINT. A service is `main(config, ctx) -> None`."""
+
+from __future__ import annotations
+
+import logging
+import os
+import signal
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import prometheus_client as prom
+import zenoh
+
+from optima.config import OptimaConfig
+from optima.wire.codec import Rejections, Sender, encode, messages_pb2
+from optima.wire.keys import KeySpace
+from optima.wire.session import open_session
+
+SERVICE_ORDER = ("inference", "buffer", "learner", "actor")  # Prometheus port offsets follow this order
+log = logging.getLogger("optima")
+
+
+@dataclass
+class ServiceContext:
+    """Handles a service's loop needs; built by `run_service`, or by tests around a real session."""
+
+    config: OptimaConfig
+    session: zenoh.Session
+    service: str
+    index: int
+    sender: Sender
+    keys: KeySpace
+    stop: threading.Event = field(default_factory=threading.Event)
+    registry: prom.CollectorRegistry = field(default_factory=prom.CollectorRegistry)
+    resume: bool = False
+    extra: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.rejected = prom.Counter("optima_rejected_messages", "received messages dropped", ["kind", "reason"],
+                                     registry=self.registry)
+        self.rejections = Rejections(self.service, on_reject=lambda k, r: self.rejected.labels(k, r).inc())
+        self._status_pub = self.session.declare_publisher(self.keys.status(self.service, self.sender.instance))
+
+    @property
+    def max_bytes(self) -> int:
+        return self.config.transport.max_message_bytes
+
+    def publish_status(self, state: str, counters: dict[str, float], accepting: bool = False,
+                       policy_version: int = 0) -> None:
+        counters = {**counters, "rejected_messages": float(self.rejections.total)}
+        message = messages_pb2.ServiceStatus(header=self.sender.header(), state=state, counters=counters,
+                                             accepting=accepting, policy_version=policy_version)
+        self._status_pub.put(encode(message, self.max_bytes))
+
+    def every(self, seconds: float, action: Callable[[], None]) -> threading.Thread:
+        """Run `action` every `seconds` until stop (a daemon thread; waits on the stop event, not sleep)."""
+        def loop():
+            while not self.stop.wait(seconds):
+                action()
+
+        thread = threading.Thread(target=loop, daemon=True, name=f"{self.service}-periodic")
+        thread.start()
+        return thread
+
+
+def setup_logging(service: str, instance: str) -> None:
+    logging.basicConfig(level=os.environ.get("OPTIMA_LOG_LEVEL", "INFO"), stream=sys.stderr,
+                        format=f"%(asctime)s {service}/{instance} %(levelname)s %(message)s")
+
+
+def metrics_port(config: OptimaConfig, service: str, index: int) -> int:
+    base = config.run.metrics_port_base
+    if base == 0:
+        return 0
+    offsets = {"inference": 0, "buffer": config.inference.replicas, "learner": config.inference.replicas + 1,
+               "actor": config.inference.replicas + 1 + config.learner.instances}
+    return base + offsets[service] + index
+
+
+def run_service(service: str, main: Callable[[OptimaConfig, ServiceContext], None], config: OptimaConfig,
+                index: int = 0, resume: bool = False) -> None:
+    keys = KeySpace(config.run.name)
+    sender = Sender(service, config.run.name, instance=f"{service}-{index}-{os.getpid()}-{int(time.time())}")
+    setup_logging(service, sender.instance)
+    session = open_session(config.transport)
+    ctx = ServiceContext(config=config, session=session, service=service, index=index, sender=sender, keys=keys,
+                         resume=resume)
+    port = metrics_port(config, service, index)
+    if port:
+        prom.start_http_server(port, addr="127.0.0.1", registry=ctx.registry)
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, lambda *_: ctx.stop.set())
+    token = session.liveliness().declare_token(keys.alive(service, index, sender.instance))
+    log.info("started (metrics port %s)", port or "off")
+    try:
+        main(config, ctx)
+    finally:
+        log.info("stopping")
+        token.undeclare()
+        session.close()
