@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 BUDGET ?= 60m
 
-.PHONY: install test bench clean
+.PHONY: install test train bench clean
 
 install: $(STAMP)
 
@@ -21,8 +21,12 @@ $(STAMP): requirements.lock pyproject.toml
 test: install
 	$(PY) -m pytest -q
 
+train: install
+	$(PY) -m optima.cli train --budget $(BUDGET)
+
 bench: install
 	$(PY) -m optima.cli bench sim --json
+	$(PY) -m optima.cli bench pipeline --json
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache

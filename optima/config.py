@@ -243,8 +243,9 @@ class BufferConfig:
     """agent-sequences (of segment_horizon steps) per training batch, split over the learners"""
     capacity_batches: float = 2.0
     """queue capacity in batches; actors are held back (backpressure) while it is full"""
-    normalization: Literal["off", "reward", "advantage"] = "advantage"
-    """off; reward: divide rewards by the running std of discounted returns; advantage: running mean/std"""
+    normalization: Literal["off", "reward", "advantage", "reward_and_advantage"] = "reward_and_advantage"
+    """off; reward: divide rewards by the running std of discounted returns (per agent stream); advantage:
+    subtract the running mean and divide by the running std of advantages; reward_and_advantage: both"""
 
     def __post_init__(self) -> None:
         _check_types(self)

@@ -52,7 +52,7 @@ def ppo_loss(new_log_prob, entropy, new_value, old_log_prob, old_value, advantag
     with torch.no_grad():
         approx_kl = ((ratio - 1) - (new_log_prob - old_log_prob)).sum() / normalizer
         clip_fraction = ((ratio - 1).abs() > cfg.clip).float().sum() / normalizer
-    return total, {"policy_loss": policy, "value_loss": value, "entropy": ent, "approx_kl": approx_kl,
+    return total, {"policy_loss": policy.detach(), "value_loss": value.detach(), "entropy": ent.detach(), "approx_kl": approx_kl,
                    "clip_fraction": clip_fraction}
 
 

@@ -17,7 +17,7 @@ import prometheus_client as prom
 from optima.config import OptimaConfig
 from optima.runtime import ServiceContext
 from optima.wire.codec import WireError, array, decode, encode, messages_pb2, tensor
-from services.buffer.store import GAP_BUCKETS, BufferStore, Segment
+from optima.rl.store import GAP_BUCKETS, BufferStore, Segment
 
 log = logging.getLogger("optima.buffer")
 

@@ -1,4 +1,4 @@
-"""The buffer's data structure, free of transport: segments in, fresh training batches out.
+"""The central buffer's data structure, free of transport: segments in, fresh training batches out.
 
 Unit of storage: the agent-sequence (one vehicle slot over one segment). Every sequence received is, at
 any time, exactly one of queued, served or discarded; the counters add up.
@@ -74,11 +74,11 @@ class BufferStore:
     def add(self, seg: Segment) -> None:
         cfg, lcfg = self.config.buffer, self.config.learner
         reward = seg.reward
-        if cfg.normalization == "reward":
+        if cfg.normalization in ("reward", "reward_and_advantage"):
             reward = self.reward_scaler.scale(seg.source, reward, seg.done, seg.mask)
         advantage, returns = gae(reward, seg.value, seg.done, seg.mask, seg.bootstrap_value, lcfg.gamma,
                                  lcfg.gae_lambda)
-        if cfg.normalization == "advantage":
+        if cfg.normalization in ("advantage", "reward_and_advantage"):
             self.advantage_stats.update(advantage[seg.mask])
             advantage = ((advantage - self.advantage_stats.mean) / self.advantage_stats.std).astype(np.float32)
         self.counters["segments_received"] += 1

@@ -1,0 +1,20 @@
+"""PPO learns the small scenario: 4 vehicles, one per approach, >= 90% arrivals within 200K samples."""
+
+import torch
+
+from optima.config import OptimaConfig, from_dict
+from optima.evaluate import evaluate, summarize
+from optima.rl.sync import train_sync
+
+
+def test_ppo_reaches_90_percent_arrivals_on_four_vehicles():
+    torch.set_num_threads(1)  # determinism of the fixed-seed run
+    config = from_dict(OptimaConfig, {
+        "scenario": {"num_vehicles": 4, "horizon": 300},
+        "actor": {"num_envs": 8, "segment_horizon": 128},
+        "buffer": {"batch_sequences": 64, "normalization": "advantage"},
+        "learner": {"epochs": 4, "minibatches": 4, "lr": 3e-4, "vf_coef": 0.5},
+        "run": {"seed": 0}})
+    model = train_sync(config, max_samples=200_000)
+    summary = summarize(evaluate(model, config.scenario, episodes=20, num_envs=10, progress=False))
+    assert summary["success_rate"]["mean"] >= 0.9, summary["success_rate"]

@@ -1,0 +1,141 @@
+"""The learning math against slow references and hand-computed values."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from safetensors.numpy import load_file
+
+from optima.config import LearnerConfig
+from optima.rl.checkpoint import load_model, load_optimizer, save_checkpoint
+from optima.rl.gae import gae, gae_reference
+from optima.rl.model import ActorCritic, PolicySpec, load_weights, weights_to_bytes
+from optima.rl.normalize import RewardScaler, RunningMeanStd
+from optima.rl.ppo import ppo_loss
+from optima.rl.staleness import is_fresh, version_gap
+
+HERE = Path(__file__).resolve().parent
+
+
+def test_gae_matches_slow_reference_with_dones_and_masks(rng):
+    steps, agents = 40, 12
+    reward = rng.normal(size=(steps, agents))
+    value = rng.normal(size=(steps, agents))
+    done = rng.random((steps, agents)) < 0.08
+    mask = np.ones((steps, agents), bool)
+    for i in range(agents):  # after a done the slot idles for a while, then a new episode starts
+        for t in np.flatnonzero(done[:, i]):
+            mask[t + 1:t + 1 + rng.integers(0, 5), i] = False
+    done &= mask
+    bootstrap = rng.normal(size=agents)
+    adv, ret = gae(reward, value, done, mask, bootstrap, 0.99, 0.95)
+    ref_adv, ref_ret = gae_reference(reward, value, done, mask, bootstrap, 0.99, 0.95)
+    np.testing.assert_allclose(adv, ref_adv, atol=1e-4)
+    np.testing.assert_allclose(ret, ref_ret, atol=1e-4)
+    assert (adv[~mask] == 0).all()
+
+
+def test_gae_by_hand():
+    # two steps, gamma 0.5, lambda 1: delta1 = 1 + 0.5*4 - 2 = 1 (bootstrap 4); delta0 = 0 + 0.5*2 - 1 = 0
+    adv, ret = gae(np.array([[0.0], [1.0]]), np.array([[1.0], [2.0]]), np.zeros((2, 1), bool),
+                   np.ones((2, 1), bool), np.array([4.0]), gamma=0.5, lam=1.0)
+    np.testing.assert_allclose(adv[:, 0], [0.0 + 0.5 * 1.0, 1.0])
+    np.testing.assert_allclose(ret[:, 0], [1.5, 3.0])
+
+
+def test_ppo_loss_by_hand():
+    cfg = LearnerConfig(clip=0.2, value_clip=0.5, vf_coef=0.5, ent_coef=0.01)
+    new_lp, old_lp = torch.tensor([0.0, np.log(2.0)]), torch.tensor([0.0, 0.0])
+    adv = torch.tensor([1.0, 1.0])
+    new_v, old_v, ret = torch.tensor([1.0, 3.0]), torch.tensor([0.0, 0.0]), torch.tensor([2.0, 3.0])
+    entropy = torch.tensor([1.0, 3.0])
+    total, parts = ppo_loss(new_lp, entropy, new_v, old_lp, old_v, adv, ret, cfg, normalizer=2.0)
+    # ratios 1 and 2; clipped surrogate: -(1*1) and -(1*1.2) -> policy loss mean -1.1
+    assert float(parts["policy_loss"]) == pytest.approx(-1.1)
+    # values: sample 0: unclipped (1-2)^2 = 1, clipped 0.5 -> (0.5-2)^2 = 2.25 -> max 2.25
+    #         sample 1: unclipped 0, clipped (0.5-3)^2 = 6.25 -> 6.25; loss 0.5 * mean = 2.125
+    assert float(parts["value_loss"]) == pytest.approx(2.125)
+    assert float(parts["entropy"]) == pytest.approx(2.0)
+    assert float(total) == pytest.approx(-1.1 - 0.01 * 2.0 + 0.5 * 2.125)
+
+
+def test_running_mean_std_matches_numpy(rng):
+    stats = RunningMeanStd(epsilon=0.0)
+    chunks = [rng.normal(3, 2, size=n) for n in (5, 100, 1, 37)]
+    for c in chunks:
+        stats.update(c)
+    allx = np.concatenate(chunks)
+    assert stats.mean == pytest.approx(allx.mean()) and stats.var == pytest.approx(allx.var())
+
+
+def test_reward_scaler_divides_by_std_of_discounted_returns():
+    scaler = RewardScaler(gamma=0.5)
+    reward = np.ones((3, 1))
+    out = scaler.scale(("a", 0), reward, np.zeros((3, 1), bool), np.ones((3, 1), bool))
+    returns = np.array([1.0, 1.5, 1.75])  # running discounted return of the stream at each step
+    # the running statistics' prior (count 1e-4) is negligible: the scale is the std of these returns
+    np.testing.assert_allclose(out[:, 0], 1.0 / returns.std(), rtol=1e-3)
+    again = scaler.scale(("a", 0), reward, np.zeros((3, 1), bool), np.ones((3, 1), bool))
+    assert again[0, 0] != out[0, 0]  # the stream's return carries over to its next segment
+
+
+def test_staleness_rule_on_scripted_versions():
+    mask = np.ones(4, bool)
+    assert version_gap(10, np.array([2, 2, 3, 3]), mask) == 7.5
+    assert is_fresh(10, np.array([2, 2, 3, 3]), mask, 8.0)
+    assert not is_fresh(11, np.array([2, 2, 3, 3]), mask, 8.0)
+    assert version_gap(10, np.array([0, 9, 9, 9]), np.array([False, True, True, True])) == 1.0
+
+
+def tiny_spec():
+    return PolicySpec(observation_size=5, neighbour_size=4, global_size=6, hidden=(8,))
+
+
+def test_weights_round_trip_and_mismatch_errors():
+    a, b = ActorCritic(tiny_spec()), ActorCritic(tiny_spec())
+    load_weights(b, weights_to_bytes(a))
+    for pa, pb in zip(a.parameters(), b.parameters()):
+        assert torch.equal(pa, pb)
+    other = ActorCritic(PolicySpec(observation_size=6, neighbour_size=4, global_size=6, hidden=(8,)))
+    with pytest.raises(ValueError, match="shape"):
+        load_weights(other, weights_to_bytes(a))
+
+
+def test_checkpoint_round_trip_restores_model_optimizer_and_version(tmp_path):
+    model = ActorCritic(tiny_spec())
+    opt = torch.optim.Adam(model.parameters(), lr=1e-3)
+    model.value(torch.ones(1, 5), torch.ones(1, 2, 2), torch.ones(1, 6)).sum().backward()
+    opt.step()
+    path = save_checkpoint(tmp_path, model, opt, 7, {"normalizer": {"mean": 1.0}})
+    assert not any(p.suffix in (".pt", ".pkl") for p in path.iterdir())
+    loaded, meta = load_model(tmp_path)
+    assert meta["version"] == 7 and meta["normalizer"]["mean"] == 1.0
+    opt2 = torch.optim.Adam(loaded.parameters(), lr=1e-3)
+    load_optimizer(tmp_path, opt2)
+    s1, s2 = opt.state_dict()["state"], opt2.state_dict()["state"]
+    assert s1.keys() == s2.keys()
+    for k in s1:
+        assert torch.equal(s1[k]["exp_avg"], s2[k]["exp_avg"]) and float(s1[k]["step"]) == float(s2[k]["step"])
+
+
+def test_two_learners_average_to_one_learner_gradient(tmp_path):
+    """Two gloo processes on the two halves of a batch produce the one-process full-batch gradient."""
+    script = HERE / "helpers" / "grad_rank.py"
+    port = str(__import__("optima.launcher", fromlist=["free_port"]).free_port())
+    procs = [subprocess.Popen([sys.executable, str(script), str(rank), "2", port, str(tmp_path)])
+             for rank in range(2)]
+    assert all(p.wait(timeout=120) == 0 for p in procs)
+    single = subprocess.run([sys.executable, str(script), "0", "1", port, str(tmp_path)], timeout=120)
+    assert single.returncode == 0
+    g_single = load_file(tmp_path / "grad-world1-rank0.safetensors")
+    for rank in range(2):
+        g = load_file(tmp_path / f"grad-world2-rank{rank}.safetensors")
+        for name in g_single:
+            np.testing.assert_allclose(g[name], g_single[name], rtol=1e-5, atol=1e-7, err_msg=name)
+    parts = json.loads((tmp_path / "parts-world2-rank0.json").read_text())
+    assert parts["policy_loss"] == pytest.approx(json.loads((tmp_path / "parts-world1-rank0.json").read_text())
+                                                 ["policy_loss"], rel=1e-5)

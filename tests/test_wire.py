@@ -1,0 +1,89 @@
+"""Schema, codec and key space."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from optima.wire.codec import SCHEMA_VERSION, Sender, WireError, array, decode, encode, messages_pb2, tensor
+from optima.wire.keys import KeySpace
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_generated_code_is_up_to_date(tmp_path):
+    protos = sorted(str(p.relative_to(ROOT / "proto")) for p in (ROOT / "proto").rglob("*.proto"))
+    subprocess.run([sys.executable, "-m", "grpc_tools.protoc", "-I", str(ROOT / "proto"), f"--python_out={tmp_path}",
+                    f"--pyi_out={tmp_path}", *protos], check=True, cwd=ROOT / "proto")
+    generated = sorted(tmp_path.rglob("*_pb2.py*"))
+    assert generated
+    for path in generated:
+        committed = ROOT / path.relative_to(tmp_path)
+        assert committed.exists(), f"{committed} is not committed"
+        assert committed.read_text() == path.read_text(), f"{committed} differs from regenerated code"
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64, np.int64, np.int32, np.bool_, np.uint8])
+def test_tensor_round_trip(dtype):
+    a = (np.arange(24).reshape(2, 3, 4) % 3).astype(dtype)
+    b = array(tensor(a), dtype=dtype, ndim=3)
+    assert b.dtype == np.dtype(dtype) and b.shape == a.shape
+    np.testing.assert_array_equal(a, b)
+
+
+def test_tensor_byte_count_is_checked():
+    t = tensor(np.zeros((2, 3), np.float32))
+    t.shape[:] = [2, 4]
+    with pytest.raises(WireError, match="do not fit shape"):
+        array(t)
+    with pytest.raises(WireError, match="expected 3 dimensions"):
+        array(tensor(np.zeros((2, 3), np.float32)), ndim=3)
+    with pytest.raises(WireError, match="expected float32"):
+        array(tensor(np.zeros(3, np.float64)), dtype=np.float32)
+
+
+def status(sender, **kw):
+    return messages_pb2.ServiceStatus(header=sender.header(), state="serving", **kw)
+
+
+def test_decode_checks_size_parse_schema_and_run():
+    sender = Sender("buffer", "run1")
+    good = encode(status(sender), 1 << 20)
+    msg = decode(messages_pb2.ServiceStatus, good, 1 << 20, "run1")
+    assert msg.header.schema_version == SCHEMA_VERSION and msg.header.sequence == 0
+    assert decode(messages_pb2.ServiceStatus, encode(status(sender), 1 << 20), 1 << 20).header.sequence == 1
+    with pytest.raises(WireError) as err:
+        decode(messages_pb2.ServiceStatus, good, 4, "run1")
+    assert err.value.reason == "too_large"
+    with pytest.raises(WireError) as err:
+        decode(messages_pb2.ServiceStatus, b"\xff\xff\xff garbage", 1 << 20)
+    assert err.value.reason == "malformed"
+    with pytest.raises(WireError) as err:
+        decode(messages_pb2.ServiceStatus, messages_pb2.ServiceStatus(state="x").SerializeToString(), 1 << 20)
+    assert err.value.reason == "malformed"  # no header
+    old = status(sender)
+    old.header.schema_version = SCHEMA_VERSION + 1
+    with pytest.raises(WireError) as err:
+        decode(messages_pb2.ServiceStatus, old.SerializeToString(), 1 << 20)
+    assert err.value.reason == "schema_version"
+    with pytest.raises(WireError) as err:
+        decode(messages_pb2.ServiceStatus, good, 1 << 20, "other-run")
+    assert err.value.reason == "wrong_run"
+
+
+def test_encode_refuses_oversized_messages():
+    with pytest.raises(ValueError, match="max_message_bytes"):
+        encode(messages_pb2.WeightsBlob(safetensors=b"x" * 2000), 1024)
+
+
+def test_key_space():
+    keys = KeySpace("run-1")
+    assert keys.infer(2) == "optima/run-1/infer/2"
+    assert keys.index_of(keys.alive("inference", 3, "inference-3-99")) == 3
+    assert keys.status("buffer", "b-1").startswith(keys.root + "/status/buffer/")
+    with pytest.raises(ValueError, match="run id"):
+        KeySpace("bad/run")
+    with pytest.raises(ValueError, match="unknown service"):
+        keys.status("trainer", "x")
