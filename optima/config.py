@@ -243,7 +243,7 @@ class BufferConfig:
     """agent-sequences (of segment_horizon steps) per training batch, split over the learners"""
     capacity_batches: float = 2.0
     """queue capacity in batches; actors are held back (backpressure) while it is full"""
-    normalization: Literal["off", "reward", "advantage", "reward_and_advantage"] = "reward_and_advantage"
+    normalization: Literal["off", "reward", "advantage", "reward_and_advantage"] = "advantage"
     """off; reward: divide rewards by the running std of discounted returns (per agent stream); advantage:
     subtract the running mean and divide by the running std of advantages; reward_and_advantage: both"""
 

@@ -137,6 +137,7 @@ def test_learner_resumes_its_version_counter(system):
     _, meta = load_model(latest_checkpoint(deployment.run_dir / "checkpoints"))
     version = meta["version"]
     assert version >= 3
+    assert meta["normalizer"]["advantage_count"] > 1  # the buffer's running statistics are checkpointed
     deployment.spawn("learner", 0, resume=True)
     assert monitor.wait_for(lambda m: max((s.policy_version for s in m.of("learner")), default=0) >= version + 2,
                             WAIT)

@@ -126,6 +126,14 @@ class BufferStore:
         self.counters["sequences_queued"] = len(self.queue)
         return out
 
+    def normalizer_state(self) -> dict[str, float]:
+        adv, ret = self.advantage_stats.state(), self.reward_scaler.stats.state()
+        return {**{f"advantage_{k}": v for k, v in adv.items()}, **{f"return_{k}": v for k, v in ret.items()}}
+
+    def load_normalizer_state(self, state: dict[str, float]) -> None:
+        self.advantage_stats.load({k: state[f"advantage_{k}"] for k in ("mean", "var", "count")})
+        self.reward_scaler.stats.load({k: state[f"return_{k}"] for k in ("mean", "var", "count")})
+
     @property
     def discarded_fraction(self) -> float:
         total = self.counters["agent_steps_received"]

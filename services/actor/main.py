@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import logging
 import threading
+import time
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -169,12 +171,18 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
     ctx.every(config.transport.status_interval_s, lambda: ctx.publish_status("serving", dict(counters)))
     recorder = SegmentRecorder()
     returns = np.zeros(res.active.shape)
+    latencies: deque = deque(maxlen=2000)
     while not ctx.stop.is_set():
         if len(recorder) == 0:
             backpressure.wait(ctx.stop)
+        started = time.perf_counter()
         reply = request_actions(ctx, replicas, res, counters)
         if reply is None:
             break
+        latencies.append(time.perf_counter() - started)
+        if len(latencies) >= 20:
+            counters["rpc_p50_ms"], counters["rpc_p99_ms"] = (1000 * float(q) for q in
+                                                              np.percentile(latencies, [50, 99]))
         if len(recorder) == cfg.segment_horizon:
             for message, sequences in recorder.messages(ctx, reply["value"]):
                 segments_pub.put(encode(message, ctx.max_bytes))

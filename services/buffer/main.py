@@ -7,14 +7,17 @@ back while it is full, so data is not produced only to be discarded.
 
 from __future__ import annotations
 
+import json
 import logging
 import queue
 import time
+from pathlib import Path
 
 import numpy as np
 import prometheus_client as prom
 
 from optima.config import OptimaConfig
+from optima.rl.checkpoint import latest_checkpoint
 from optima.runtime import ServiceContext
 from optima.wire.codec import WireError, array, decode, encode, messages_pb2, tensor
 from optima.rl.store import GAP_BUCKETS, BufferStore, Segment
@@ -42,6 +45,18 @@ def parse_segment(ctx: ServiceContext, payload: bytes) -> Segment:
     return seg
 
 
+def restore_normalizer(config: OptimaConfig, store: BufferStore):
+    """A restarted buffer continues the running statistics saved with the run's latest checkpoint."""
+    path = latest_checkpoint(Path(config.run.runs_dir) / config.run.name / "checkpoints")
+    if path is None:
+        return None
+    state = json.loads((path / "meta.json").read_text()).get("normalizer")
+    if not state:
+        return None
+    store.load_normalizer_state(state)
+    return path
+
+
 def batch_message(ctx: ServiceContext, store: BufferStore, arrays: dict) -> messages_pb2.TrainingBatch:
     return messages_pb2.TrainingBatch(
         header=ctx.sender.header(), observation=tensor(arrays["observation"]), neighbours=tensor(arrays["neighbours"]),
@@ -53,6 +68,9 @@ def batch_message(ctx: ServiceContext, store: BufferStore, arrays: dict) -> mess
 
 def main(config: OptimaConfig, ctx: ServiceContext) -> None:
     store = BufferStore(config)
+    restored = restore_normalizer(config, store)
+    if restored:
+        log.info("normalizer statistics restored from %s", restored)
     # one queue for both inputs, in arrival order; its depth is bounded by the backpressure flag
     work: queue.Queue = queue.Queue()
     segments = ctx.session.declare_subscriber(ctx.keys.segments, lambda s: work.put(("segment", s.payload)))
@@ -80,7 +98,8 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
         discarded.set(store.discarded_fraction)
         for bucket in GAP_BUCKETS:
             gap_hist.labels(str(bucket)).set(store.gap_histogram[bucket])
-        ctx.publish_status("serving", {**store.counters, "discarded_fraction": store.discarded_fraction,
+        ctx.publish_status("serving", {**store.counters, **store.normalizer_state(),
+                                       "discarded_fraction": store.discarded_fraction,
                                        "learner_version": float(store.learner_version),
                                        "capacity_sequences": float(store.capacity),
                                        **{f"gap_{b}": float(n) for b, n in store.gap_histogram.items()}},

@@ -108,6 +108,21 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
         publishers["announce"].put(encode(announcement, ctx.max_bytes))
 
     counters = {"updates": 0.0, "samples": 0.0, "policy_version": float(version), "mean_version_gap": 0.0}
+    normalizer: dict[str, float] = {}
+
+    def on_buffer_status(sample) -> None:
+        try:
+            status = decode(messages_pb2.ServiceStatus, sample.payload.to_bytes(), ctx.max_bytes, ctx.keys.run)
+        except WireError as exc:
+            ctx.rejections.record("ServiceStatus", exc)
+            return
+        normalizer.update({k: v for k, v in status.counters.items() if k.startswith(("advantage_", "return_"))})
+
+    buffer_status = ctx.session.declare_subscriber(ctx.keys.status_of("buffer"), on_buffer_status)
+
+    def checkpoint():
+        return save_checkpoint(checkpoints, model, optimizer, version,
+                               {"config": dump_config(config), "normalizer": dict(normalizer)})
     updates_total = prom.Counter("optima_learner_updates", "PPO updates", registry=ctx.registry)
     version_gauge = prom.Gauge("optima_learner_policy_version", "latest policy version", registry=ctx.registry)
     lock = threading.Lock()
@@ -136,9 +151,10 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
                 writer.add_scalar(f"ppo/{key}", value, version)
             writer.add_scalar("buffer/mean_version_gap", arrays["mean_version_gap"], version)
             if version % cfg.checkpoint_every == 0:
-                save_checkpoint(checkpoints, model, optimizer, version, {"config": dump_config(config)})
+                checkpoint()
+    buffer_status.undeclare()
     if rank == 0:
-        path = save_checkpoint(checkpoints, model, optimizer, version, {"config": dump_config(config)})
+        path = checkpoint()
         log.info("final checkpoint %s", path)
         writer.close()
         publishers["latest"].undeclare()

@@ -1,0 +1,67 @@
+"""`optima train`, `eval --record`, `render --mcap` and `bench pipeline` as a user runs them."""
+
+import json
+import subprocess
+import sys
+
+import torch
+from PIL import Image
+
+from optima.config import dump_config, from_dict, OptimaConfig
+from optima.rl.checkpoint import save_checkpoint
+from optima.rl.model import ActorCritic
+from optima.sim.metrics import PAPER_METRICS
+from optima.weights import spec_for
+
+TINY = ["--set", "scenario.num_vehicles=8", "--set", "scenario.horizon=60", "--set", "actor.num_envs=2",
+        "--set", "actor.segment_horizon=16", "--set", "buffer.batch_sequences=16", "--set", "learner.epochs=1",
+        "--set", "learner.hidden=[32, 32]", "--set", "run.metrics_port_base=0", "--set", "run.eval_envs=2"]
+
+
+def optima(*args, timeout=600):
+    return subprocess.run([sys.executable, "-m", "optima.cli", *args], capture_output=True, text=True,
+                          timeout=timeout, check=False)
+
+
+def test_train_writes_every_output(tmp_path):
+    proc = optima("train", "--budget", "25s", "--name", "short", "--set", f"run.runs_dir={tmp_path}",
+                  "--set", "run.eval_episodes=2", *TINY)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    run = tmp_path / "short"
+    for name in ("config.yaml", "curves.csv", "eval.json", "eval.md", "eval.gif", "learning_curves.png",
+                 "checkpoints/latest"):
+        assert (run / name).exists(), name
+    assert any((run / "tensorboard").iterdir())
+    summary = json.loads((run / "eval.json").read_text())["summary"]
+    assert set(PAPER_METRICS) <= set(summary)
+    assert "success" in proc.stdout and "episode_steps" in proc.stdout  # the evaluation table is printed
+
+
+def test_eval_record_and_render_mcap(tmp_path):
+    config = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 4, "horizon": 40}})
+    model = ActorCritic(spec_for(config))
+    save_checkpoint(tmp_path / "checkpoints", model, torch.optim.Adam(model.parameters()), 3,
+                    {"config": dump_config(config)})
+    mcap = tmp_path / "episodes.mcap"
+    proc = optima("eval", "--checkpoint", str(tmp_path), "--episodes", "3", "--json", "--record", str(mcap))
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    result = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert result["version"] == 3 and set(PAPER_METRICS) <= set(result["summary"])
+    assert result["summary"]["episode_steps"]["mean"] == 40
+    gif = tmp_path / "episodes.gif"
+    proc = optima("render", "--mcap", str(mcap), "--gif", str(gif), "--lidar", "0")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    with Image.open(gif) as img:
+        assert img.n_frames == 20  # 40 steps, every second frame
+
+
+def test_bench_pipeline_json(tmp_path):
+    proc = optima("bench", "pipeline", "--json", "--seconds", "4", *TINY)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    result = json.loads(proc.stdout.strip().splitlines()[-1])
+    for key in ("samples_per_s", "sim_plus_inference_samples_per_s", "learner_alone_samples_per_s",
+                "discarded_fraction", "ratio", "updates_per_min", "rpc_p50_ms", "rpc_p99_ms"):
+        assert key in result, key
+    assert result["samples_per_s"] > 0 and 0 <= result["discarded_fraction"] <= 1
+    bottleneck = min(result["sim_plus_inference_samples_per_s"], result["learner_alone_samples_per_s"])
+    assert abs(result["ratio"] - result["samples_per_s"] / bottleneck) < 1e-9
