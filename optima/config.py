@@ -275,6 +275,10 @@ class LearnerConfig:
     """entropy bonus coefficient"""
     max_grad_norm: float = 0.5
     """gradient-norm clip"""
+    target_kl: float = 0.02
+    """stop a batch's epochs early once an epoch's mean approximate KL exceeds this (0 disables)"""
+    anneal_lr: bool = True
+    """decay the learning rate linearly to 10% over the run's wall-clock budget"""
     gamma: float = 0.99
     """discount"""
     gae_lambda: float = 0.95

@@ -84,10 +84,11 @@ def ppo_update(model: ActorCritic, optimizer: torch.optim.Optimizer, batch: Batc
                generator: torch.Generator) -> dict[str, float]:
     """Epochs x minibatches over this rank's batch; returns the mean of each loss part."""
     totals: dict[str, float] = {}
-    count = 0
+    count = epochs = 0
     n = len(batch)
     for _ in range(cfg.epochs):
         order = torch.randperm(n, generator=generator).to(batch.log_prob.device)
+        epoch_kl = 0.0
         for chunk in torch.tensor_split(order, cfg.minibatches):
             parts = compute_gradients(model, batch.take(chunk), cfg)
             grad_norm = torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.max_grad_norm)
@@ -96,7 +97,13 @@ def ppo_update(model: ActorCritic, optimizer: torch.optim.Optimizer, batch: Batc
             for k, v in parts.items():
                 totals[k] = totals.get(k, 0.0) + v
             count += 1
+            epoch_kl += parts["approx_kl"] / cfg.minibatches
+        epochs += 1
+        # the KL is summed over ranks like every loss part, so all learners stop at the same epoch
+        if cfg.target_kl > 0 and epoch_kl > cfg.target_kl:
+            break
     out = {k: v / count for k, v in totals.items()}
+    out["epochs"] = float(epochs)
     with torch.no_grad():
         var_returns = batch.returns.var()
         out["explained_variance"] = float(1 - (batch.returns - batch.value).var() / var_returns) \

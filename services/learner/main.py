@@ -10,6 +10,7 @@ from __future__ import annotations
 import logging
 import os
 import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -18,7 +19,7 @@ import torch
 import torch.distributed as dist
 import zenoh
 
-from optima.config import OptimaConfig, dump_config
+from optima.config import OptimaConfig, dump_config, parse_duration
 from optima.rl.checkpoint import latest_checkpoint, load_model, load_optimizer, save_checkpoint
 from optima.rl.model import ActorCritic, resolve_device
 from optima.rl.ppo import batch_from_arrays, ppo_update
@@ -131,12 +132,17 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
     if rank == 0:
         publish_weights()
     generator = torch.Generator().manual_seed(config.run.seed + rank)
+    budget, started = parse_duration(config.run.budget), time.monotonic()
     log.info("rank %d/%d on %s, version %d", rank, world, device, version)
     while not agree(ctx.stop.is_set()):
         arrays = fetch_batch(ctx, rank)
         if not agree(arrays is not None, dist.ReduceOp.MIN):
             continue
+        if cfg.anneal_lr:
+            for group in optimizer.param_groups:
+                group["lr"] = cfg.lr * max(0.1, 1.0 - (time.monotonic() - started) / budget)
         stats = ppo_update(model, optimizer, batch_from_arrays(arrays, device), cfg, generator)
+        stats["lr"] = optimizer.param_groups[0]["lr"]
         with lock:
             version += 1
             counters["updates"] += 1
