@@ -16,7 +16,7 @@ import prometheus_client as prom
 import zenoh
 
 from optima.config import OptimaConfig
-from optima.wire.codec import Rejections, Sender, encode, messages_pb2
+from optima.wire.codec import Rejections, Sender, WireError, decode, encode, messages_pb2
 from optima.wire.keys import KeySpace
 from optima.wire.session import open_session
 
@@ -48,6 +48,14 @@ class ServiceContext:
     @property
     def max_bytes(self) -> int:
         return self.config.transport.max_message_bytes
+
+    def receive(self, cls, sample):
+        """Decode a received sample's payload as `cls`, or count and log the rejection and return None."""
+        try:
+            return decode(cls, sample.payload.to_bytes(), self.max_bytes, self.keys.run)
+        except WireError as exc:
+            self.rejections.record(cls.__name__, exc)
+            return None
 
     def publish_status(self, state: str, counters: dict[str, float], accepting: bool = False,
                        policy_version: int = 0) -> None:

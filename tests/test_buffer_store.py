@@ -1,18 +1,14 @@
 """The buffer's freshness rule, accounting and shares, without transport."""
 
-import dataclasses
-
 import numpy as np
 import pytest
 
 from optima.config import OptimaConfig, from_dict
 from optima.rl.store import BufferStore, Segment
 
-
 def config(**buffer):
     return from_dict(OptimaConfig, {"buffer": {"batch_sequences": 4, "capacity_batches": 2.0, **buffer},
                                     "learner": {"instances": 2}})
-
 
 def segment(version: int, horizon=4, agents=3, active_agents=3, source=("actor-x", 0)):
     mask = np.zeros((horizon, agents), bool)
@@ -22,7 +18,6 @@ def segment(version: int, horizon=4, agents=3, active_agents=3, source=("actor-x
                    global_state=f(horizon, 10), action=f(horizon, agents, 2), log_prob=f(horizon, agents),
                    value=f(horizon, agents), reward=f(horizon, agents), done=np.zeros((horizon, agents), bool),
                    mask=mask, version=np.full(horizon, version, np.int64), bootstrap_value=np.zeros(agents, np.float32))
-
 
 def test_each_learner_gets_a_distinct_share_and_counts_add_up():
     store = BufferStore(config())
@@ -34,7 +29,6 @@ def test_each_learner_gets_a_distinct_share_and_counts_add_up():
     assert store.take_batch() is not None and store.take_batch() is None
     c = store.counters
     assert c["sequences_received"] == c["sequences_served"] + c["sequences_discarded"] + c["sequences_queued"]
-
 
 def test_stale_sequences_are_discarded_and_batches_stay_fresh():
     store = BufferStore(config(max_version_gap=2.0))
@@ -49,7 +43,6 @@ def test_stale_sequences_are_discarded_and_batches_stay_fresh():
     assert c["sequences_received"] == c["sequences_served"] + c["sequences_discarded"] + c["sequences_queued"]
     assert sum(store.gap_histogram.values()) == 8  # served agent-steps, bucketed by gap
 
-
 def test_backpressure_flag_follows_capacity():
     store = BufferStore(config())
     assert store.capacity == 8 and store.accepting
@@ -58,7 +51,6 @@ def test_backpressure_flag_follows_capacity():
     assert not store.accepting  # 9 queued >= 8
     store.take_batch()
     assert store.accepting
-
 
 @pytest.mark.parametrize("mode", ["off", "advantage", "reward"])
 def test_normalization_modes(mode):

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from optima.sim.core import IntersectionVecEnv
-from optima.sim.geometry import TURN_LEFT, TURN_RIGHT, TURN_STRAIGHT
+from optima.sim.geometry import TURN_LEFT, TURN_STRAIGHT
 from optima.sim.metrics import PAPER_METRICS
 from optima.sim.rules import (FIRST_IN_ZONE, LEFT_TURN_YIELDS, OFF_ROUTE, REAR_END, UNDETERMINED, YIELD_TO_RIGHT,
                               PairState, assign_fault)

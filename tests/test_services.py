@@ -14,7 +14,7 @@ import zenoh
 from optima.config import OptimaConfig, from_dict
 from optima.launcher import LocalDeployment, Monitor, free_port
 from optima.rl.checkpoint import latest_checkpoint, load_model
-from optima.wire.codec import SCHEMA_VERSION, Sender, encode, messages_pb2, tensor
+from optima.wire.codec import SCHEMA_VERSION, Sender, messages_pb2, tensor
 from optima.wire.keys import KeySpace
 from optima.wire.session import open_session
 

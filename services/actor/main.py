@@ -62,10 +62,8 @@ class Backpressure:
         self.cond = threading.Condition()
 
     def on_status(self, ctx: ServiceContext, sample) -> None:
-        try:
-            status = decode(messages_pb2.ServiceStatus, sample.payload.to_bytes(), ctx.max_bytes, ctx.keys.run)
-        except WireError as exc:
-            ctx.rejections.record("ServiceStatus", exc)
+        status = ctx.receive(messages_pb2.ServiceStatus, sample)
+        if status is None:
             return
         with self.cond:
             self.accepting = status.accepting

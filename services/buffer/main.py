@@ -77,12 +77,9 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
     batches = ctx.session.declare_queryable(ctx.keys.batch_any, lambda q: work.put(("request", q)))
 
     def on_announce(sample) -> None:
-        try:
-            msg = decode(messages_pb2.WeightsAnnouncement, sample.payload.to_bytes(), ctx.max_bytes, ctx.keys.run)
-        except WireError as exc:
-            ctx.rejections.record("WeightsAnnouncement", exc)
-            return
-        store.learner_version = max(store.learner_version, int(msg.version))
+        msg = ctx.receive(messages_pb2.WeightsAnnouncement, sample)
+        if msg is not None:
+            store.learner_version = max(store.learner_version, int(msg.version))
 
     announcements = ctx.session.declare_subscriber(ctx.keys.weights_announce, on_announce)
     gauges = {name: prom.Gauge(f"optima_buffer_{name}", name.replace("_", " "), registry=ctx.registry)

@@ -63,12 +63,9 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
     version_gauge = prom.Gauge("optima_inference_policy_version", "policy version in use", registry=ctx.registry)
 
     def on_weights(sample) -> None:
-        try:
-            blob = decode(messages_pb2.WeightsBlob, sample.payload.to_bytes(), ctx.max_bytes, ctx.keys.run)
-        except WireError as exc:
-            ctx.rejections.record("WeightsBlob", exc)
-            return
-        slot.offer(blob.version, blob.safetensors)
+        blob = ctx.receive(messages_pb2.WeightsBlob, sample)
+        if blob is not None:
+            slot.offer(blob.version, blob.safetensors)
 
     weights_sub = ctx.session.declare_subscriber(ctx.keys.weights, on_weights)
     pending: queue.Queue = queue.Queue()

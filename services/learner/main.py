@@ -112,12 +112,9 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
     normalizer: dict[str, float] = {}
 
     def on_buffer_status(sample) -> None:
-        try:
-            status = decode(messages_pb2.ServiceStatus, sample.payload.to_bytes(), ctx.max_bytes, ctx.keys.run)
-        except WireError as exc:
-            ctx.rejections.record("ServiceStatus", exc)
-            return
-        normalizer.update({k: v for k, v in status.counters.items() if k.startswith(("advantage_", "return_"))})
+        status = ctx.receive(messages_pb2.ServiceStatus, sample)
+        if status is not None:
+            normalizer.update({k: v for k, v in status.counters.items() if k.startswith(("advantage_", "return_"))})
 
     buffer_status = ctx.session.declare_subscriber(ctx.keys.status_of("buffer"), on_buffer_status)
 
