@@ -10,6 +10,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
+import zlib
 from collections import deque
 from dataclasses import dataclass, field
 
@@ -153,7 +154,7 @@ def request_actions(ctx: ServiceContext, replicas: Replicas, res: StepResult, co
 def main(config: OptimaConfig, ctx: ServiceContext) -> None:
     cfg = config.actor
     env = IntersectionVecEnv(config.scenario, num_envs=cfg.num_envs)
-    seed = np.random.SeedSequence([cfg.seed, ctx.index, abs(hash(ctx.sender.instance)) % (2**31)])
+    seed = np.random.SeedSequence([cfg.seed, ctx.index, zlib.crc32(ctx.sender.instance.encode())])
     res = env.reset(seed=int(seed.generate_state(1)[0]))
     replicas, backpressure = Replicas(), Backpressure()
     live_sub = ctx.session.liveliness().declare_subscriber(ctx.keys.alive_of("inference"), replicas.on_token,

@@ -1,0 +1,38 @@
+"""Two learner processes train together: gloo group, one share of each batch each, the same versions."""
+
+from pathlib import Path
+
+from optima.config import OptimaConfig, from_dict
+from optima.launcher import LocalDeployment, Monitor, free_port
+from optima.rl.checkpoint import latest_checkpoint, load_model
+
+
+def test_two_learners_share_batches_and_agree_on_versions(tmp_path):
+    config = from_dict(OptimaConfig, {
+        "scenario": {"num_vehicles": 8, "horizon": 120},
+        "transport": {"router": f"tcp/127.0.0.1:{free_port()}", "query_timeout_s": 5.0, "status_interval_s": 0.2},
+        "actor": {"instances": 1, "num_envs": 2, "segment_horizon": 16},
+        "buffer": {"batch_sequences": 16},
+        "learner": {"instances": 2, "epochs": 1, "minibatches": 2, "hidden": [32, 32], "dist_port": free_port()},
+        "run": {"name": "two", "runs_dir": str(tmp_path), "metrics_port_base": 0},
+    })
+    deployment = LocalDeployment(config, Path(config.run.runs_dir) / config.run.name)
+    monitor = Monitor(config)
+    try:
+        deployment.start_all()
+        ranks = lambda m: m.of("learner")
+        assert monitor.wait_for(lambda m: len(ranks(m)) == 2 and min(s.counters["updates"] for s in ranks(m)) >= 3,
+                                120), deployment.failed()
+        buffer = monitor.of("buffer")[0].counters
+        updates = sum(s.counters["updates"] for s in ranks(monitor))
+        assert buffer["batches_served"] >= updates - 2  # each rank's update consumed its own share
+        for s in ranks(monitor):  # every share is half the batch
+            assert s.counters["samples"] <= s.counters["updates"] * 8 * 16
+        assert deployment.stop("learner", 1) == 0
+        assert deployment.processes["learner", 0].popen.wait(timeout=60) == 0  # a SIGTERM to one rank ends both
+        _, meta = load_model(latest_checkpoint(deployment.run_dir / "checkpoints"))
+        versions = {s.policy_version for s in ranks(monitor) if s.state == "stopping"}
+        assert len(versions) == 1 and meta["version"] in versions  # the ranks stepped in lockstep
+    finally:
+        monitor.close()
+        deployment.close()
