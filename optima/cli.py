@@ -83,6 +83,11 @@ def cmd_serve(args) -> int:
     from optima.runtime import run_service
 
     config = _config(args)
+    if args.service == "router":
+        from optima.runtime import run_router
+
+        run_router(config)
+        return 0
     main = importlib.import_module(f"services.{args.service}.main").main
     run_service(args.service, main, config, index=args.instance, resume=args.resume)
     return 0
@@ -177,7 +182,7 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--resume", action="store_true", help="continue the named run from its last checkpoint")
     train.set_defaults(func=cmd_train)
     serve = sub.add_parser("serve", help="run one service in the foreground")
-    serve.add_argument("service", choices=("actor", "inference", "buffer", "learner"))
+    serve.add_argument("service", choices=("router", "actor", "inference", "buffer", "learner"))
     config_args(serve)
     serve.add_argument("--instance", type=int, default=0, help="replica / rank / actor index")
     serve.add_argument("--resume", action="store_true", help="learner: continue from the run's last checkpoint")

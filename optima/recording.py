@@ -34,7 +34,7 @@ class McapRecorder:
         frame = scene_pb2.SceneFrame(
             episode=self.episode, step=int(env.steps[0]) if not res.env_done[0] else 0,
             x=st.x[0], y=st.y[0], heading=st.heading[0], speed=st.speed[0], present=st.present[0],
-            halted=st.halted[0], crashed=res.events["crash"][0] > 0, steering=self._actions[:, 0],
+            halted=st.halted[0], arrived=st.arrived[0], crashed=res.events["crash"][0] > 0, steering=self._actions[:, 0],
             throttle=self._actions[:, 1], lidar=lidar.ravel(), lidar_beams=cfg.lidar_beams, box_half=geo.box_half,
             road_half_width=geo.road_half_width, arm_length=geo.arm_length, corner_radius=cfg.corner_radius,
             lane_width=cfg.lane_width, vehicle_length=cfg.vehicle_length, vehicle_width=cfg.vehicle_width,

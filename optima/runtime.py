@@ -89,6 +89,20 @@ def metrics_port(config: OptimaConfig, service: str, index: int) -> int:
     return base + offsets[service] + index
 
 
+def run_router(config: OptimaConfig) -> None:
+    """A Zenoh router on transport.router, for deployments where the launcher does not hold one."""
+    from optima.wire.session import open_router
+
+    stop = threading.Event()
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, lambda *_: stop.set())
+    setup_logging("router", str(os.getpid()))
+    router = open_router(config.transport)
+    log.info("router listening on %s", config.transport.router)
+    stop.wait()
+    router.close()
+
+
 def run_service(service: str, main: Callable[[OptimaConfig, ServiceContext], None], config: OptimaConfig,
                 index: int = 0, resume: bool = False) -> None:
     keys = KeySpace(config.run.name)

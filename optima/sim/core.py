@@ -116,6 +116,7 @@ class IntersectionVecEnv:
         elif cfg.crash_mode == "remove":
             st.alive &= ~crashed
             st.present &= ~crashed
+        st.arrived |= arrived
         leaving = arrived | (off_road & cfg.out_of_road_terminal)
         st.alive &= ~leaving
         st.present &= ~leaving
@@ -164,7 +165,7 @@ class IntersectionVecEnv:
         for arr in (st.steering, st.acceleration, st.last_action):
             arr[env] = 0.0
         st.alive[env] = st.present[env] = present
-        st.halted[env] = False
+        st.halted[env] = st.arrived[env] = False
         inside = (np.abs(st.x[env]) <= self.geo.box_half) & (np.abs(st.y[env]) <= self.geo.box_half)
         st.zone_entry[env] = np.where(inside & present, 0.0, np.inf)
         self.steps[env] = 0
@@ -197,7 +198,7 @@ class IntersectionVecEnv:
         for arr in (st.steering, st.acceleration, st.last_action):
             arr[e] = 0.0
         st.alive[e] = st.present[e] = True
-        st.halted[e] = False
+        st.halted[e] = st.arrived[e] = False
         st.zone_entry[e] = np.inf
         self.steps[e] = 0
         self.physics.spawn(st, e)

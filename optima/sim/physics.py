@@ -29,6 +29,7 @@ class VehicleState:
     alive: np.ndarray  # the agent acts (not done)
     present: np.ndarray  # the vehicle is in the scene (solid for lidar and collisions)
     halted: np.ndarray  # crashed in 'stop' mode: brakes to a stand-still, stays an obstacle
+    arrived: np.ndarray  # reached the end of its route and left the scene
     zone_entry: np.ndarray  # step at which the vehicle first entered the conflict zone, inf if not yet
 
     @classmethod
@@ -37,7 +38,7 @@ class VehicleState:
         b = lambda: np.zeros((num_envs, num_vehicles), dtype=bool)
         return cls(x=f(), y=f(), heading=f(), speed=f(), steering=f(), acceleration=f(),
                    last_action=np.zeros((num_envs, num_vehicles, 2)), route=np.zeros((num_envs, num_vehicles),
-                   dtype=np.int64), alive=b(), present=b(), halted=b(), zone_entry=np.full((num_envs, num_vehicles),
+                   dtype=np.int64), alive=b(), present=b(), halted=b(), arrived=b(), zone_entry=np.full((num_envs, num_vehicles),
                    np.inf))
 
 

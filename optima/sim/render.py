@@ -12,7 +12,7 @@ from optima.sim.core import IntersectionVecEnv
 
 COLOURS = {"road": (70, 70, 76), "grass": (44, 88, 52), "line": (235, 235, 235), "centre": (240, 200, 40),
            "zone": (92, 84, 60), "driving": (60, 130, 235), "crashed": (225, 50, 50), "in_zone": (245, 160, 40),
-           "halted": (140, 40, 40), "lidar": (120, 255, 160)}
+           "halted": (140, 40, 40), "arrived": (90, 230, 90), "lidar": (120, 255, 160)}
 
 
 def _to_px(points: np.ndarray, scale: float, size: int) -> list[tuple[float, float]]:
@@ -36,6 +36,7 @@ class Scene:
     present: np.ndarray
     halted: np.ndarray
     crashed: np.ndarray
+    arrived: np.ndarray
     lidar_origin: int | None = None
     lidar_metres: np.ndarray | None = None  # [beams] of the lidar_origin vehicle
     title: str = ""
@@ -53,8 +54,8 @@ def scene_of(env: IntersectionVecEnv, env_index: int = 0, lidar_vehicle: int | N
                  corner_radius=cfg.corner_radius, lane_width=cfg.lane_width, vehicle_length=cfg.vehicle_length,
                  vehicle_width=cfg.vehicle_width, x=st.x[e], y=st.y[e], heading=st.heading[e], present=st.present[e],
                  halted=st.halted[e], crashed=np.zeros_like(st.present[e]) if crashed is None else crashed,
-                 lidar_origin=lidar_vehicle if lidar is not None else None, lidar_metres=lidar,
-                 title=title or f"step {int(env.steps[e])}  alive {int(st.alive[e].sum())}/{cfg.num_vehicles}")
+                 arrived=st.arrived[e], lidar_origin=lidar_vehicle if lidar is not None else None, lidar_metres=lidar,
+                 title=title or f"step {int(env.steps[e])}")
 
 
 def draw_frame(env: IntersectionVecEnv, env_index: int = 0, size: int = 640, lidar_vehicle: int | None = None,
@@ -96,6 +97,10 @@ def draw_scene(sc: Scene, size: int = 640) -> Image.Image:
             d.line(_to_px(np.array([origin, tip]), scale, size), fill=COLOURS["lidar"], width=1)
     in_zone = (np.abs(sc.x) <= box) & (np.abs(sc.y) <= box)
     hl, hwv = sc.vehicle_length / 2, sc.vehicle_width / 2
+    for i in np.flatnonzero(sc.arrived & ~sc.present):  # where each arrived vehicle left the scene
+        c, s = np.cos(sc.heading[i]), np.sin(sc.heading[i])
+        corners = np.array([[hl, hwv], [hl, -hwv], [-hl, -hwv], [-hl, hwv]]) @ np.array([[c, s], [-s, c]])
+        d.polygon(_to_px(corners + [sc.x[i], sc.y[i]], scale, size), outline=COLOURS["arrived"])
     for i in np.flatnonzero(sc.present):
         colour = COLOURS["in_zone"] if in_zone[i] else COLOURS["driving"]
         if sc.halted[i]:
@@ -108,8 +113,11 @@ def draw_scene(sc: Scene, size: int = 640) -> Image.Image:
         d.polygon(_to_px(corners, scale, size), fill=colour, outline=(20, 20, 20))
         nose = np.array([[hl, 0.0], [hl - 1.2, 0.0]]) @ rot + [sc.x[i], sc.y[i]]
         d.line(_to_px(nose, scale, size), fill=(255, 255, 255), width=2)
+    counts = (f"driving {int((sc.present & ~sc.halted & ~sc.crashed).sum())}  crashed "
+              f"{int((sc.present & (sc.halted | sc.crashed)).sum())}  in zone {int((sc.present & in_zone).sum())}  "
+              f"arrived {int(sc.arrived.sum())}")
     d.rectangle([0, 0, size, 18], fill=(0, 0, 0))
-    d.text((6, 3), sc.title, fill=(255, 255, 255))
+    d.text((6, 3), f"{sc.title}   {counts}", fill=(255, 255, 255))
     return img
 
 
@@ -134,7 +142,7 @@ def gif_from_mcap(mcap_path: Path, gif_path: Path, every: int = 2, lidar_vehicle
                    corner_radius=f.corner_radius, lane_width=f.lane_width, vehicle_length=f.vehicle_length,
                    vehicle_width=f.vehicle_width, x=np.asarray(f.x), y=np.asarray(f.y), heading=np.asarray(f.heading),
                    present=np.asarray(f.present, bool), halted=np.asarray(f.halted, bool),
-                   crashed=np.asarray(f.crashed, bool), lidar_origin=lidar_vehicle if lidar is not None else None,
+                   crashed=np.asarray(f.crashed, bool), arrived=np.asarray(f.arrived, bool), lidar_origin=lidar_vehicle if lidar is not None else None,
                    lidar_metres=lidar, title=f"episode {f.episode} step {f.step}")
         images.append(draw_scene(sc))
     if not images:
