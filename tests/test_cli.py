@@ -35,3 +35,33 @@ def test_bench_sim_json_last_line():
     assert result["optima"]["num_envs"] in (1, 64)
     assert result["speedup"] == result["optima"]["agent_steps_per_s"] / result["highway_env"]["agent_steps_per_s"]
     assert result["highway_env"]["agent_steps_per_s"] > 0
+
+
+def test_serve_router_carries_traffic_and_stops_on_sigterm(tmp_path):
+    import signal
+    import threading
+
+    from optima.config import TransportConfig
+    from optima.launcher import free_port
+    from optima.wire.session import open_session
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    proc = subprocess.Popen([sys.executable, "-m", "optima.cli", "serve", "router", "--set",
+                             f"transport.router={endpoint}"], stderr=subprocess.PIPE, text=True)
+    try:
+        assert "router listening" in proc.stderr.readline()
+        transport = TransportConfig(router=endpoint)
+        a, b = open_session(transport), open_session(transport)
+        got = threading.Event()
+        sub = b.declare_subscriber("optima/test/ping", lambda s: got.set())
+        for _ in range(50):  # the subscription needs a moment to propagate through the router
+            a.put("optima/test/ping", b"x")
+            if got.wait(0.1):
+                break
+        assert got.is_set()
+        sub.undeclare()
+        a.close()
+        b.close()
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=30) == 0
