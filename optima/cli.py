@@ -146,9 +146,9 @@ def cmd_bench(args) -> int:
     if args.target == "pipeline":
         from optima.bench_pipeline import bench_pipeline
 
-        result = bench_pipeline(_config(args), seconds=args.seconds)
+        result = bench_pipeline(_config(args), seconds=args.seconds or 60.0)
     else:
-        result = bench_sim(seconds=args.seconds, reference_seconds=args.reference_seconds)
+        result = bench_sim(seconds=args.seconds or 5.0, reference_seconds=args.reference_seconds)
     if args.out:
         Path(args.out).write_text(json.dumps(result, indent=2))
     if args.json:
@@ -199,7 +199,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("target", choices=("sim", "pipeline"))
     config_args(bench)
     bench.add_argument("--json", action="store_true")
-    bench.add_argument("--seconds", type=float, default=5.0, help="timed seconds per run (pipeline: 60)")
+    bench.add_argument("--seconds", type=float, default=None, help="timed seconds per run (sim: 5, pipeline: 60)")
     bench.add_argument("--reference-seconds", type=float, default=10.0, help="timed seconds for highway-env")
     bench.add_argument("--out", type=Path, default=None, help="also write the JSON here")
     bench.set_defaults(func=cmd_bench)
