@@ -27,7 +27,7 @@ def test_pettingzoo_episode_runs_to_the_end_and_reports_metrics():
 
 
 def test_gymnasium_vector_env_slots_pad_and_autoreset():
-    env = gymnasium.make_vec("optima/Intersection40-v0", num_envs=2, num_vehicles=8, horizon=40)
+    env = gymnasium.make_vec(sim.GYMNASIUM_ID, num_envs=2, num_vehicles=8, horizon=40)
     assert env.num_envs == 16
     obs, info = env.reset(seed=1)
     assert obs.shape == (16, 93) and info["active"].all()

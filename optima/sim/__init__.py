@@ -3,6 +3,8 @@
 Usable alone: imports neither the RL code nor the transport.
 """
 
+import gymnasium
+
 from optima.sim.core import REWARD_TERMS, IntersectionVecEnv, StepResult
 
 
@@ -20,4 +22,8 @@ def vector_env(num_envs: int = 1, **overrides):
     return VehicleSlotVectorEnv(num_envs=num_envs, **overrides)
 
 
-__all__ = ["IntersectionVecEnv", "StepResult", "REWARD_TERMS", "parallel_env", "vector_env"]
+GYMNASIUM_ID = "optima/Intersection40-v0"
+if GYMNASIUM_ID not in gymnasium.registry:  # by name: the adapters load only when the env is made
+    gymnasium.register(id=GYMNASIUM_ID, vector_entry_point="optima.sim.adapters:VehicleSlotVectorEnv")
+
+__all__ = ["IntersectionVecEnv", "StepResult", "REWARD_TERMS", "GYMNASIUM_ID", "parallel_env", "vector_env"]

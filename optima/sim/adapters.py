@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import functools
 
-import gymnasium
 import numpy as np
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
@@ -145,5 +144,3 @@ class VehicleSlotVectorEnv(VectorEnv):
     def close_extras(self, **kwargs) -> None:
         pass
 
-
-gymnasium.register(id="optima/Intersection40-v0", vector_entry_point=VehicleSlotVectorEnv)
