@@ -7,20 +7,13 @@ names the key, so a typo never silently falls back to a default.
 
 from __future__ import annotations
 
-import dataclasses
 import math
-import types
-import typing
 from dataclasses import dataclass, field
-from typing import Any, Literal, TypeVar
+from typing import Any, Literal
 
-T = TypeVar("T")
+from optima.configtools import ConfigError, check_types, apply_overrides, from_dict, parse_value, to_dict
 
 CRASH_MODES = ("continue", "stop", "remove")
-
-
-class ConfigError(ValueError):
-    """A config value or key is wrong; the message names it."""
 
 
 @dataclass(frozen=True)
@@ -121,7 +114,7 @@ class ScenarioConfig:
         return 4 * self.lanes_per_direction
 
     def __post_init__(self) -> None:
-        _check_types(self)
+        check_types(self)
         if self.crash_mode not in CRASH_MODES:
             raise ConfigError(f"scenario.crash_mode must be one of {CRASH_MODES}, got {self.crash_mode!r}")
         positive = ("lane_width", "approach_length", "exit_length", "vehicle_length", "vehicle_width",
@@ -187,7 +180,7 @@ class TransportConfig:
     """how often each service publishes its ServiceStatus"""
 
     def __post_init__(self) -> None:
-        _check_types(self)
+        check_types(self)
         if self.max_message_bytes < 1024:
             raise ConfigError("transport.max_message_bytes must be >= 1024")
 
@@ -206,7 +199,7 @@ class ActorConfig:
     """base seed; actor i of a start seeds with (seed, i, a fresh instance id)"""
 
     def __post_init__(self) -> None:
-        _check_types(self)
+        check_types(self)
         for name in ("instances", "num_envs", "segment_horizon"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"actor.{name} must be >= 1")
@@ -228,7 +221,7 @@ class InferenceConfig:
     """torch intra-op threads on CPU"""
 
     def __post_init__(self) -> None:
-        _check_types(self)
+        check_types(self)
         if self.replicas < 1 or self.max_batch < 1 or self.max_wait_ms < 0:
             raise ConfigError("inference: replicas and max_batch must be >= 1, max_wait_ms >= 0")
 
@@ -248,7 +241,7 @@ class BufferConfig:
     subtract the running mean and divide by the running std of advantages; reward_and_advantage: both"""
 
     def __post_init__(self) -> None:
-        _check_types(self)
+        check_types(self)
         if self.max_version_gap < 0 or self.batch_sequences < 1 or self.capacity_batches < 1:
             raise ConfigError("buffer: max_version_gap >= 0, batch_sequences >= 1, capacity_batches >= 1")
 
@@ -297,7 +290,7 @@ class LearnerConfig:
     """TCP port of the torch.distributed rendezvous on the first learner's host"""
 
     def __post_init__(self) -> None:
-        _check_types(self)
+        check_types(self)
         if self.instances < 1 or self.epochs < 1 or self.minibatches < 1 or not self.hidden:
             raise ConfigError("learner: instances, epochs, minibatches >= 1 and at least one hidden layer")
         if not (0 < self.gamma <= 1 and 0 <= self.gae_lambda <= 1):
@@ -324,7 +317,7 @@ class RunConfig:
     """Prometheus port of the first service; each service instance takes the next one; 0 disables"""
 
     def __post_init__(self) -> None:
-        _check_types(self)
+        check_types(self)
         parse_duration(self.budget)
         if self.eval_episodes < 1 or self.eval_envs < 1:
             raise ConfigError("run: eval_episodes and eval_envs must be >= 1")
@@ -343,7 +336,7 @@ class OptimaConfig:
     run: RunConfig = field(default_factory=RunConfig)
 
     def __post_init__(self) -> None:
-        _check_types(self)
+        check_types(self)
 
     @property
     def batch_agent_steps(self) -> int:
@@ -360,35 +353,6 @@ def parse_duration(text: str) -> float:
         raise ConfigError(f"budget {text!r} is not a duration like 90s, 2m or 1h") from None
     if value <= 0:
         raise ConfigError(f"budget {text!r} must be positive")
-    return value
-
-
-def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any]:
-    """`section.key=value` strings (YAML values) merged into nested plain data."""
-    out = {k: dict(v) if isinstance(v, dict) else v for k, v in data.items()}
-    for item in overrides:
-        key, sep, raw = item.partition("=")
-        parts = key.split(".")
-        if not sep or len(parts) != 2 or not all(parts):
-            raise ConfigError(f"override {item!r} must look like section.key=value")
-        section, name = parts
-        out.setdefault(section, {})
-        if not isinstance(out[section], dict):
-            raise ConfigError(f"override {item!r}: {section!r} is not a section")
-        out[section][name] = parse_value(raw)
-    return out
-
-
-def parse_value(raw: str) -> Any:
-    """A YAML scalar or list; also '1e-3', which YAML 1.1 leaves a string."""
-    import yaml
-
-    value = yaml.safe_load(raw)
-    if isinstance(value, str):
-        try:
-            return float(value)
-        except ValueError:
-            return value
     return value
 
 
@@ -414,96 +378,6 @@ def dump_config(config: OptimaConfig) -> str:
     return yaml.safe_dump(to_dict(config), sort_keys=False)
 
 
-def _type_ok(value: Any, annotation: Any) -> bool:
-    origin = typing.get_origin(annotation)
-    if annotation is float:
-        return isinstance(value, (int, float)) and not isinstance(value, bool)
-    if annotation is int:
-        return isinstance(value, int) and not isinstance(value, bool)
-    if annotation is bool:
-        return isinstance(value, bool)
-    if annotation is str:
-        return isinstance(value, str)
-    if origin is Literal:
-        return value in typing.get_args(annotation)
-    if origin is tuple:
-        args = typing.get_args(annotation)
-        if not isinstance(value, tuple):
-            return False
-        if len(args) == 2 and args[1] is Ellipsis:
-            return all(_type_ok(v, args[0]) for v in value)
-        return len(value) == len(args) and all(_type_ok(v, a) for v, a in zip(value, args))
-    if origin in (typing.Union, types.UnionType):
-        return any(_type_ok(value, a) for a in typing.get_args(annotation))
-    if annotation is type(None):
-        return value is None
-    if dataclasses.is_dataclass(annotation):
-        return isinstance(value, annotation)
-    return True
-
-
-def _check_types(instance: Any) -> None:
-    hints = typing.get_type_hints(type(instance))
-    for f in dataclasses.fields(instance):
-        value = getattr(instance, f.name)
-        if not _type_ok(value, hints[f.name]):
-            raise ConfigError(f"{type(instance).__name__}.{f.name}: expected {hints[f.name]}, got {value!r}")
-
-
-def _coerce(value: Any, annotation: Any) -> Any:
-    """Turn YAML/JSON shapes into the annotated ones (lists to tuples, ints to floats)."""
-    origin = typing.get_origin(annotation)
-    if annotation is float and isinstance(value, int) and not isinstance(value, bool):
-        return float(value)
-    if origin is tuple and isinstance(value, list):
-        args = typing.get_args(annotation)
-        inner = [args[0]] * len(value) if len(args) == 2 and args[1] is Ellipsis else list(args)
-        if len(inner) != len(value):
-            return tuple(value)
-        return tuple(_coerce(v, a) for v, a in zip(value, inner))
-    if origin in (typing.Union, types.UnionType):
-        for arg in typing.get_args(annotation):
-            coerced = _coerce(value, arg)
-            if _type_ok(coerced, arg):
-                return coerced
-    return value
-
-
-def from_dict(cls: type[T], data: dict[str, Any] | None, section: str = "") -> T:
-    """Build dataclass `cls` from `data`, recursing into nested sections; unknown keys are errors."""
-    data = dict(data or {})
-    hints = typing.get_type_hints(cls)
-    names = {f.name for f in dataclasses.fields(cls)}
-    unknown = sorted(set(data) - names)
-    where = section or cls.__name__
-    if unknown:
-        raise ConfigError(f"unknown config key(s) {unknown} in '{where}' (known: {sorted(names)})")
-    kwargs = {}
-    for name, value in data.items():
-        annotation = hints[name]
-        if dataclasses.is_dataclass(annotation) and isinstance(value, dict):
-            value = from_dict(annotation, value, section=f"{where}.{name}" if section else name)
-        kwargs[name] = _coerce(value, annotation)
-    try:
-        return cls(**kwargs)
-    except ConfigError:
-        raise
-    except TypeError as exc:
-        raise ConfigError(f"{where}: {exc}") from exc
-
-
-def to_dict(instance: Any) -> dict[str, Any]:
-    return {f.name: _plain(getattr(instance, f.name)) for f in dataclasses.fields(instance)}
-
-
-def _plain(value: Any) -> Any:
-    if dataclasses.is_dataclass(value):
-        return to_dict(value)
-    if isinstance(value, tuple):
-        return list(value)
-    return value
-
-
 __all__ = ["ConfigError", "ScenarioConfig", "TransportConfig", "ActorConfig", "InferenceConfig", "BufferConfig",
            "LearnerConfig", "RunConfig", "OptimaConfig", "from_dict", "to_dict", "load_config", "dump_config",
-           "parse_duration", "apply_overrides", "CRASH_MODES"]
+           "parse_duration", "apply_overrides", "parse_value", "CRASH_MODES"]

@@ -1,0 +1,137 @@
+"""Validation and loading machinery for the dataclass config model in optima/config.py.
+
+`from_dict` builds a dataclass from plain data (YAML, CLI overrides), rejecting unknown keys and wrong types
+with an error that names the key; `apply_overrides` merges `section.key=value` strings.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import types
+import typing
+from typing import Any, Literal, TypeVar
+
+T = TypeVar("T")
+
+
+class ConfigError(ValueError):
+    """A config value or key is wrong; the message names it."""
+
+
+def _type_ok(value: Any, annotation: Any) -> bool:
+    origin = typing.get_origin(annotation)
+    if annotation is float:
+        return isinstance(value, (int, float)) and not isinstance(value, bool)
+    if annotation is int:
+        return isinstance(value, int) and not isinstance(value, bool)
+    if annotation is bool:
+        return isinstance(value, bool)
+    if annotation is str:
+        return isinstance(value, str)
+    if origin is Literal:
+        return value in typing.get_args(annotation)
+    if origin is tuple:
+        args = typing.get_args(annotation)
+        if not isinstance(value, tuple):
+            return False
+        if len(args) == 2 and args[1] is Ellipsis:
+            return all(_type_ok(v, args[0]) for v in value)
+        return len(value) == len(args) and all(_type_ok(v, a) for v, a in zip(value, args))
+    if origin in (typing.Union, types.UnionType):
+        return any(_type_ok(value, a) for a in typing.get_args(annotation))
+    if annotation is type(None):
+        return value is None
+    if dataclasses.is_dataclass(annotation):
+        return isinstance(value, annotation)
+    return True
+
+
+def check_types(instance: Any) -> None:
+    hints = typing.get_type_hints(type(instance))
+    for f in dataclasses.fields(instance):
+        value = getattr(instance, f.name)
+        if not _type_ok(value, hints[f.name]):
+            raise ConfigError(f"{type(instance).__name__}.{f.name}: expected {hints[f.name]}, got {value!r}")
+
+
+def _coerce(value: Any, annotation: Any) -> Any:
+    """Turn YAML/JSON shapes into the annotated ones (lists to tuples, ints to floats)."""
+    origin = typing.get_origin(annotation)
+    if annotation is float and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    if origin is tuple and isinstance(value, list):
+        args = typing.get_args(annotation)
+        inner = [args[0]] * len(value) if len(args) == 2 and args[1] is Ellipsis else list(args)
+        if len(inner) != len(value):
+            return tuple(value)
+        return tuple(_coerce(v, a) for v, a in zip(value, inner))
+    if origin in (typing.Union, types.UnionType):
+        for arg in typing.get_args(annotation):
+            coerced = _coerce(value, arg)
+            if _type_ok(coerced, arg):
+                return coerced
+    return value
+
+
+def from_dict(cls: type[T], data: dict[str, Any] | None, section: str = "") -> T:
+    """Build dataclass `cls` from `data`, recursing into nested sections; unknown keys are errors."""
+    data = dict(data or {})
+    hints = typing.get_type_hints(cls)
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - names)
+    where = section or cls.__name__
+    if unknown:
+        raise ConfigError(f"unknown config key(s) {unknown} in '{where}' (known: {sorted(names)})")
+    kwargs = {}
+    for name, value in data.items():
+        annotation = hints[name]
+        if dataclasses.is_dataclass(annotation) and isinstance(value, dict):
+            value = from_dict(annotation, value, section=f"{where}.{name}" if section else name)
+        kwargs[name] = _coerce(value, annotation)
+    try:
+        return cls(**kwargs)
+    except ConfigError:
+        raise
+    except TypeError as exc:
+        raise ConfigError(f"{where}: {exc}") from exc
+
+
+def to_dict(instance: Any) -> dict[str, Any]:
+    return {f.name: _plain(getattr(instance, f.name)) for f in dataclasses.fields(instance)}
+
+
+def _plain(value: Any) -> Any:
+    if dataclasses.is_dataclass(value):
+        return to_dict(value)
+    if isinstance(value, tuple):
+        return list(value)
+    return value
+
+
+def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any]:
+    """`section.key=value` strings (YAML values) merged into nested plain data."""
+    out = {k: dict(v) if isinstance(v, dict) else v for k, v in data.items()}
+    for item in overrides:
+        key, sep, raw = item.partition("=")
+        parts = key.split(".")
+        if not sep or len(parts) != 2 or not all(parts):
+            raise ConfigError(f"override {item!r} must look like section.key=value")
+        section, name = parts
+        out.setdefault(section, {})
+        if not isinstance(out[section], dict):
+            raise ConfigError(f"override {item!r}: {section!r} is not a section")
+        out[section][name] = parse_value(raw)
+    return out
+
+
+def parse_value(raw: str) -> Any:
+    """A YAML scalar or list; also '1e-3', which YAML 1.1 leaves a string."""
+    import yaml
+
+    value = yaml.safe_load(raw)
+    if isinstance(value, str):
+        try:
+            return float(value)
+        except ValueError:
+            return value
+    return value
