@@ -31,8 +31,12 @@ def test_two_learners_share_batches_and_agree_on_versions(tmp_path):
         assert deployment.stop("learner", 1) == 0
         assert deployment.processes["learner", 0].popen.wait(timeout=60) == 0  # a SIGTERM to one rank ends both
         _, meta = load_model(latest_checkpoint(deployment.run_dir / "checkpoints"))
-        versions = {s.policy_version for s in ranks(monitor) if s.state == "stopping"}
-        assert len(versions) == 1 and meta["version"] in versions  # the ranks stepped in lockstep
+        final = [s for s in ranks(monitor) if s.state == "stopping"]
+        assert len(final) == 2 and len({s.policy_version for s in final}) == 1  # the ranks stepped in lockstep
+        assert meta["version"] == final[0].policy_version
+        a, b = (s.counters["weights_checksum"] for s in final)
+        assert abs(a - b) <= 1e-9 * abs(a)  # and hold the same weights
     finally:
         monitor.close()
         deployment.close()
+

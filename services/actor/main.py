@@ -171,9 +171,8 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
     recorder = SegmentRecorder()
     returns = np.zeros(res.active.shape)
     latencies: deque = deque(maxlen=2000)
+    backpressure.wait(ctx.stop)  # then again at every segment boundary
     while not ctx.stop.is_set():
-        if len(recorder) == 0:
-            backpressure.wait(ctx.stop)
         started = time.perf_counter()
         reply = request_actions(ctx, replicas, res, counters)
         if reply is None:

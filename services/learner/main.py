@@ -136,8 +136,11 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
         if not agree(arrays is not None, dist.ReduceOp.MIN):
             continue
         if cfg.anneal_lr:
+            remaining = torch.tensor([max(0.1, 1.0 - (time.monotonic() - started) / budget)])
+            if world > 1:
+                dist.broadcast(remaining, src=0)  # rank 0's clock, so the ranks stay identical
             for group in optimizer.param_groups:
-                group["lr"] = cfg.lr * max(0.1, 1.0 - (time.monotonic() - started) / budget)
+                group["lr"] = cfg.lr * float(remaining)
         stats = ppo_update(model, optimizer, batch_from_arrays(arrays, device), cfg, generator)
         stats["lr"] = optimizer.param_groups[0]["lr"]
         with lock:
@@ -146,6 +149,8 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
             counters["samples"] += len(arrays["log_prob"])
             counters["policy_version"] = float(version)
             counters["mean_version_gap"] = float(arrays["mean_version_gap"])
+            # ranks must stay identical; a cheap fingerprint lets monitors and tests check it
+            counters["weights_checksum"] = float(sum(p.detach().double().abs().sum() for p in model.parameters()))
         updates_total.inc()
         version_gauge.set(version)
         if rank == 0:
