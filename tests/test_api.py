@@ -117,3 +117,16 @@ def test_observation_features_are_named():
     layout = obs.ObservationLayout.of(ScenarioConfig())
     assert len(layout.names) == layout.size == 93
     assert layout.names[:3] == ("speed", "steering", "yaw_rate") and layout.names[-1] == "lidar_71"
+
+
+def test_neighbour_kernel_matches_numpy_reference(rng):
+    from optima.sim import kernels
+
+    cfg = ScenarioConfig()
+    e, n, k = 3, 40, 6
+    x, y = rng.uniform(-30, 30, (e, n)), rng.uniform(-30, 30, (e, n))
+    heading, speed = rng.uniform(-np.pi, np.pi, (e, n)), rng.uniform(-5, 15, (e, n))
+    index = rng.integers(-1, n, (e, n, k))
+    out = np.empty((e, n, k, 7), dtype=np.float32)
+    kernels.neighbour_features(index, x, y, heading, speed, cfg.neighbour_radius, cfg.max_speed, out)
+    np.testing.assert_allclose(out, obs.build_neighbours(cfg, index, x, y, heading, speed), atol=1e-5)

@@ -275,7 +275,9 @@ class IntersectionVecEnv:
         index = np.empty((self.num_envs, self.num_vehicles, cfg.neighbours), dtype=np.int64)
         kernels.nearest_neighbours(dist, cfg.neighbour_radius, index)
         index[~st.alive] = -1
-        neighbours = obs.build_neighbours(cfg, index, st.x, st.y, st.heading, st.speed)
+        neighbours = np.empty(index.shape + (len(obs.NEIGHBOUR_FEATURES),), dtype=np.float32)
+        kernels.neighbour_features(index, st.x, st.y, st.heading, st.speed, cfg.neighbour_radius, cfg.max_speed,
+                                   neighbours)
         global_state = obs.build_global_state(cfg, x=st.x, y=st.y, heading=st.heading, speed=st.speed,
                                               turn=routes.turn[st.route], s_route=s,
                                               route_length=routes.length[st.route], present=st.present)

@@ -225,6 +225,36 @@ def nearest_neighbours(distance, radius, out_index):
 
 
 @njit(cache=True)
+def neighbour_features(index, x, y, heading, speed, radius, max_speed, out):
+    """Relative states of the neighbours in index[E, N, k] (-1 = none) in each agent's frame, [E, N, k, 7].
+
+    Same layout as optima.sim.obs.build_neighbours (the numpy reference it is tested against).
+    """
+    num_envs, num_vehicles, k_max = index.shape
+    for e in range(num_envs):
+        for i in range(num_vehicles):
+            c, s = math.cos(heading[e, i]), math.sin(heading[e, i])
+            vx, vy = speed[e, i] * c, speed[e, i] * s
+            for k in range(k_max):
+                j = index[e, i, k]
+                row = out[e, i, k]
+                if j < 0:
+                    for f in range(row.shape[0]):
+                        row[f] = 0.0
+                    continue
+                dx, dy = x[e, j] - x[e, i], y[e, j] - y[e, i]
+                cj, sj = math.cos(heading[e, j]), math.sin(heading[e, j])
+                dvx, dvy = speed[e, j] * cj - vx, speed[e, j] * sj - vy
+                row[0] = (c * dx + s * dy) / radius
+                row[1] = (-s * dx + c * dy) / radius
+                row[2] = (c * dvx + s * dvy) / max_speed
+                row[3] = (-s * dvx + c * dvy) / max_speed
+                row[4] = cj * c + sj * s  # cos(h_j - h_i)
+                row[5] = sj * c - cj * s  # sin(h_j - h_i)
+                row[6] = 1.0
+
+
+@njit(cache=True)
 def off_road(x, y, heading, present, length, width, params, out):
     """True where any corner of a present vehicle lies outside the drivable area.
 
@@ -269,5 +299,7 @@ def warm_up() -> None:
     lidar(x, z, z, solid, solid, 5.0, 2.0, 8, 50.0, np.zeros((1, 2, 8)))
     dist = np.zeros((1, 2, 2))
     pairwise(x, z, z, solid, 5.0, 2.0, np.zeros((1, 2, 2), dtype=np.bool_), dist)
-    nearest_neighbours(dist, 20.0, np.zeros((1, 2, 1), dtype=np.int64))
+    index = np.zeros((1, 2, 1), dtype=np.int64)
+    nearest_neighbours(dist, 20.0, index)
+    neighbour_features(index, x, z, z, z, 20.0, 15.0, np.zeros((1, 2, 1, 7), dtype=np.float32))
     off_road(x, z, z, solid, 5.0, 2.0, geo.drivable_params, np.zeros((1, 2), dtype=np.bool_))

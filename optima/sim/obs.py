@@ -78,7 +78,10 @@ def build_observation(cfg: ScenarioConfig, layout: ObservationLayout, *, speed, 
 
 
 def build_neighbours(cfg: ScenarioConfig, index: np.ndarray, x, y, heading, speed) -> np.ndarray:
-    """Relative states of the neighbours index[E, N, k] (-1 = none) in each agent's frame: [E, N, k, 7]."""
+    """Relative states of the neighbours index[E, N, k] (-1 = none) in each agent's frame: [E, N, k, 7].
+
+    The numpy reference of kernels.neighbour_features, which the environment uses.
+    """
     valid = index >= 0
     safe = np.where(valid, index, 0)
     take = lambda a: np.take_along_axis(a[:, None, :], safe.reshape(a.shape[0], 1, -1), axis=2).reshape(safe.shape)
