@@ -65,7 +65,7 @@ def draw_frame(env: IntersectionVecEnv, env_index: int = 0, size: int = 640, lid
 
 
 def draw_scene(sc: Scene, size: int = 640) -> Image.Image:
-    extent = sc.box_half + min(sc.arm_length, 45.0)
+    extent = sc.box_half + sc.arm_length - 8.0  # far enough to show where vehicles arrive
     scale = size / (2 * extent)
     img = Image.new("RGB", (size, size), COLOURS["grass"])
     d = ImageDraw.Draw(img)
