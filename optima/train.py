@@ -37,8 +37,8 @@ def train(config: OptimaConfig, resume: bool = False, console: Console | None = 
     console = console or Console()
     config, run_dir = prepare(config, resume)
     budget = parse_duration(config.run.budget)
+    deployment = LocalDeployment(config, run_dir)  # writes run_dir/config.yaml before anything is printed
     console.print(f"[bold]OPTIMA[/bold] run [cyan]{config.run.name}[/cyan] -> {run_dir}  budget {config.run.budget}")
-    deployment = LocalDeployment(config, run_dir)
     monitor = Monitor(config)
     curves = CurveLog(run_dir / "curves.csv")
     start = time.monotonic()

@@ -65,3 +65,32 @@ def test_bench_pipeline_json(tmp_path):
     assert result["samples_per_s"] > 0 and 0 <= result["discarded_fraction"] <= 1
     bottleneck = min(result["sim_plus_inference_samples_per_s"], result["learner_alone_samples_per_s"])
     assert abs(result["ratio"] - result["samples_per_s"] / bottleneck) < 1e-9
+
+
+def test_ctrl_c_stops_cleanly_with_a_final_checkpoint(tmp_path):
+    import signal
+
+    from optima.launcher import Monitor
+    from optima.config import load_config
+
+    run = tmp_path / "interrupted"
+    args = ["train", "--budget", "10m", "--name", "interrupted", "--set", f"run.runs_dir={tmp_path}",
+            "--set", "run.eval_episodes=4", *TINY]
+    proc = subprocess.Popen([sys.executable, "-m", "optima.cli", *args], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+    try:
+        assert "OPTIMA run" in proc.stdout.readline()  # printed once the run folder and its config exist
+        monitor = Monitor(load_config(str(run / "config.yaml")))
+        try:
+            assert monitor.wait_for(lambda m: m.summary()["updates"] >= 2, 120)
+        finally:
+            monitor.close()
+        proc.send_signal(signal.SIGINT)
+        out, _ = proc.communicate(timeout=180)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, out[-3000:]
+    assert "interrupted" in out and (run / "checkpoints" / "latest").exists() and (run / "eval.json").exists()
+    episodes = json.loads((run / "eval.json").read_text())["episodes"]
+    assert len(episodes) == 4
