@@ -129,21 +129,24 @@ class Monitor:
         self._max = self.config.transport.max_message_bytes
         self._run = self.config.run.name
 
-    def _on_status(self, sample) -> None:
+    def _receive(self, cls, sample):
         try:
-            msg = decode(messages_pb2.ServiceStatus, sample.payload.to_bytes(), self._max, self._run)
+            return decode(cls, sample.payload.to_bytes(), self._max, self._run)
         except WireError:
             self.rejected += 1
+            return None
+
+    def _on_status(self, sample) -> None:
+        msg = self._receive(messages_pb2.ServiceStatus, sample)
+        if msg is None:
             return
         with self.changed:
             self.status[msg.header.instance] = msg
             self.changed.notify_all()
 
     def _on_episode(self, sample) -> None:
-        try:
-            msg = decode(messages_pb2.EpisodeMetrics, sample.payload.to_bytes(), self._max, self._run)
-        except WireError:
-            self.rejected += 1
+        msg = self._receive(messages_pb2.EpisodeMetrics, sample)
+        if msg is None:
             return
         with self.changed:
             self.episodes.append({**dict(msg.metrics), "episode_return": msg.episode_return,
