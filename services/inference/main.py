@@ -118,9 +118,10 @@ def answer(ctx: ServiceContext, slot: PolicySlot, queries: list, device: torch.d
             nbr = array(request.neighbours, "neighbours", np.float32, 4)
             glob = array(request.global_state, "global_state", np.float32, 2)
             spec = slot.model.spec
-            if obs.shape[2] != spec.observation_size or nbr.shape[:2] != obs.shape[:2] \
-                    or nbr.shape[2] * nbr.shape[3] != spec.neighbour_size or glob.shape != (obs.shape[0],
-                                                                                           spec.global_size):
+            fits = (obs.shape[2] == spec.observation_size and nbr.shape[:2] == obs.shape[:2]
+                    and nbr.shape[2] * nbr.shape[3] == spec.neighbour_size
+                    and glob.shape == (obs.shape[0], spec.global_size))
+            if not fits:
                 raise WireError("malformed", f"shapes {obs.shape}, {nbr.shape}, {glob.shape} do not fit the policy")
         except WireError as exc:
             ctx.rejections.record("ObservationBatch", exc)
