@@ -39,8 +39,12 @@ def sim_plus_inference(config: OptimaConfig, seconds: float) -> float:
 
 
 def learner_alone(config: OptimaConfig, updates: int = 3) -> float:
-    """Samples/s of PPO updates (the configured epochs x minibatches) on a synthetic batch of the batch size."""
+    """Samples/s of PPO updates (all configured epochs x minibatches) on a synthetic batch of the batch size.
+
+    KL early stopping is off here: on random data it would cut epochs that a real batch may need.
+    """
     torch.set_num_threads(1)
+    config = dataclasses.replace(config, learner=dataclasses.replace(config.learner, target_kl=0.0))
     spec = spec_for(config)
     model = ActorCritic(spec)
     optimizer = torch.optim.Adam(model.parameters(), lr=config.learner.lr)
