@@ -154,27 +154,26 @@ def gif_from_mcap(mcap_path: Path, gif_path: Path, every: int = 2, lidar_vehicle
 def record_episode(env: IntersectionVecEnv, policy, steps: int, seed: int = 0, png: Path | None = None,
                    gif: Path | None = None, lidar_vehicle: int | None = None, frame_every: int = 2,
                    png_step: int | None = None, progress=None) -> dict[str, float]:
-    """Run one episode of env 0 with `policy(env, result) -> actions`, write a GIF and/or a PNG."""
+    """Run one episode of env 0 with `policy(env, result) -> actions`, write a GIF and/or a PNG.
+
+    The PNG shows step `png_step`, by default the middle of the episode as it actually ran.
+    """
     result = env.reset(seed=seed)
-    frames, metrics, crashed = [draw_frame(env, lidar_vehicle=lidar_vehicle)], {}, None
-    png_step = steps // 2 if png_step is None else png_step
+    frames, metrics = {0: draw_frame(env, lidar_vehicle=lidar_vehicle)}, {}
     for t in range(1, steps + 1):
         result = env.step(policy(env, result))
-        crashed = result.events["crash"][0] > 0
         if result.env_done[0]:
             metrics = result.episode_metrics[0]
             break
-        frame = None
         if t % frame_every == 0 or t == png_step:
-            frame = draw_frame(env, lidar_vehicle=lidar_vehicle, crashed=crashed)
-        if frame is not None and t % frame_every == 0:
-            frames.append(frame)
-        if png is not None and t == png_step:
-            frame.save(png)
+            frames[t] = draw_frame(env, lidar_vehicle=lidar_vehicle, crashed=result.events["crash"][0] > 0)
         if progress is not None:
             progress(t)
-    if png is not None and not Path(png).exists():
-        frames[-1].save(png)
+    if png is not None:
+        shown = [t for t in frames if t % frame_every == 0]
+        key = png_step if png_step in frames else shown[len(shown) // 2]
+        frames[key].save(png)
     if gif is not None:
-        gif_from_frames(frames, gif, fps=env.config.policy_frequency / frame_every)
+        gif_from_frames([frames[t] for t in sorted(frames) if t % frame_every == 0], gif,
+                        fps=env.config.policy_frequency / frame_every)
     return metrics
