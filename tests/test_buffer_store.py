@@ -37,7 +37,7 @@ def test_stale_sequences_are_discarded_and_batches_stay_fresh():
     store.learner_version = 6
     batch = store.take_batch()
     assert store.counters["sequences_discarded"] == 3
-    assert float(batch["mean_version_gap"]) == 1.0 <= 2.0
+    assert float(batch["mean_version_gap"]) == 1.0 <= 2.0 and int(batch["learner_version"]) == 6
     assert store.discarded_fraction == pytest.approx(0.5)
     c = store.counters
     assert c["sequences_received"] == c["sequences_served"] + c["sequences_discarded"] + c["sequences_queued"]

@@ -95,11 +95,11 @@ class BufferStore:
             self.counters["agent_steps_received"] += int(m.sum())
         self.counters["sequences_queued"] = len(self.queue)
 
-    def evict_stale(self) -> None:
+    def evict_stale(self, learner_version: int) -> None:
         """Drop queued sequences older than max_version_gap (oldest first, they are at the front)."""
         kept = deque()
         for seq in self.queue:
-            gap = version_gap(self.learner_version, seq.versions, np.ones(seq.versions.shape, bool))
+            gap = version_gap(learner_version, seq.versions, np.ones(seq.versions.shape, bool))
             if gap > self.config.buffer.max_version_gap:
                 self.counters["sequences_discarded"] += 1
                 self.counters["agent_steps_discarded"] += seq.steps
@@ -109,13 +109,19 @@ class BufferStore:
         self.counters["sequences_queued"] = len(self.queue)
 
     def take_batch(self) -> dict[str, np.ndarray] | None:
-        """A learner's share of fresh sequences, flattened; None while not enough are queued."""
-        self.evict_stale()
+        """A learner's share of fresh sequences, flattened; None while not enough are queued.
+
+        The learner version is read once: announcements arrive on another thread, and the freshness check and
+        the reported gap must both be against the same version.
+        """
+        learner_version = self.learner_version
+        self.evict_stale(learner_version)
         if len(self.queue) < self.share:
             return None
         chosen = [self.queue.popleft() for _ in range(self.share)]
         out = {k: np.concatenate([s.arrays[k] for s in chosen]) for k in chosen[0].arrays}
-        gaps = self.learner_version - out["policy_version"]
+        out["learner_version"] = np.array(learner_version)
+        gaps = learner_version - out["policy_version"]
         for g in gaps:
             bucket = max(b for b in GAP_BUCKETS if b <= max(int(g), 0))
             self.gap_histogram[bucket] += 1

@@ -57,13 +57,13 @@ def restore_normalizer(config: OptimaConfig, store: BufferStore):
     return path
 
 
-def batch_message(ctx: ServiceContext, store: BufferStore, arrays: dict) -> messages_pb2.TrainingBatch:
+def batch_message(ctx: ServiceContext, arrays: dict) -> messages_pb2.TrainingBatch:
     return messages_pb2.TrainingBatch(
         header=ctx.sender.header(), observation=tensor(arrays["observation"]), neighbours=tensor(arrays["neighbours"]),
         global_state=tensor(arrays["global_state"]), action=tensor(arrays["action"]),
         log_prob=tensor(arrays["log_prob"]), value=tensor(arrays["value"]), advantage=tensor(arrays["advantage"]),
         return_=tensor(arrays["returns"]), policy_version=tensor(arrays["policy_version"]),
-        learner_version=store.learner_version, mean_version_gap=float(arrays["mean_version_gap"]))
+        learner_version=int(arrays["learner_version"]), mean_version_gap=float(arrays["mean_version_gap"]))
 
 
 def main(config: OptimaConfig, ctx: ServiceContext) -> None:
@@ -128,7 +128,7 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
             if arrays is None:
                 break
             _, query = waiting.pop(0)
-            query.reply(query.key_expr, encode(batch_message(ctx, store, arrays), ctx.max_bytes))
+            query.reply(query.key_expr, encode(batch_message(ctx, arrays), ctx.max_bytes))
             query.drop()
         if store.accepting != was_accepting:
             was_accepting = store.accepting
