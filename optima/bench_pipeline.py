@@ -15,7 +15,7 @@ from rich.table import Table
 
 from optima.config import OptimaConfig
 from optima.launcher import LocalDeployment, Monitor, free_port
-from optima.rl.model import ActorCritic
+from optima.rl.model import ActorCritic, act_on_arrays
 from optima.rl.ppo import Batch, ppo_update
 from optima.sim.core import IntersectionVecEnv
 from optima.weights import spec_for
@@ -27,14 +27,11 @@ def sim_plus_inference(config: OptimaConfig, seconds: float) -> float:
     env = IntersectionVecEnv(config.scenario, num_envs=config.actor.num_envs)
     model = ActorCritic(spec_for(config)).eval()
     res = env.reset(seed=0)
-    e, n = res.active.shape
     steps, start = 0, time.perf_counter()
     while time.perf_counter() - start < seconds:
-        action, _, _ = model.act(torch.as_tensor(res.observation.reshape(e * n, -1)),
-                                 torch.as_tensor(res.neighbours.reshape(e * n, *res.neighbours.shape[2:])),
-                                 torch.as_tensor(np.repeat(res.global_state, n, axis=0)))
+        action, _, _ = act_on_arrays(model, res.observation, res.neighbours, res.global_state)
         steps += int(res.active.sum())
-        res = env.step(np.clip(action.numpy().reshape(e, n, 2), -1, 1))
+        res = env.step(np.clip(action, -1, 1))
     return steps / (time.perf_counter() - start)
 
 

@@ -109,7 +109,7 @@ def cmd_eval(args) -> int:
 
     path = resolve_checkpoint(args.checkpoint)
     model, meta = load_model(path)
-    config = load_config(None, []) if "config" not in meta else _config_from_text(meta["config"], args.set)
+    config = load_config(None, args.set, text=meta.get("config"))
     recorder = None
     if args.record:
         from optima.recording import McapRecorder
@@ -127,17 +127,6 @@ def cmd_eval(args) -> int:
     else:
         Console().print(table(summary, f"{path} (version {meta['version']}), {args.episodes} episodes"))
     return 0
-
-
-def _config_from_text(text: str, overrides: list[str]):
-    import tempfile
-
-    from optima.config import load_config
-
-    with tempfile.NamedTemporaryFile("w", suffix=".yaml") as f:
-        f.write(text)
-        f.flush()
-        return load_config(f.name, overrides)
 
 
 def cmd_bench(args) -> int:

@@ -356,14 +356,15 @@ def parse_duration(text: str) -> float:
     return value
 
 
-def load_config(path: str | None = None, overrides: list[str] | tuple[str, ...] = ()) -> OptimaConfig:
-    """The embedded default (configs/local.yaml in the package) or `path`, plus overrides."""
+def load_config(path: str | None = None, overrides: list[str] | tuple[str, ...] = (),
+                text: str | None = None) -> OptimaConfig:
+    """YAML `text`, else the file at `path`, else the embedded default (configs/local.yaml), plus overrides."""
     import yaml
     from importlib import resources
 
-    if path is None:
+    if text is None and path is None:
         text = resources.files("optima").joinpath("configs/local.yaml").read_text()
-    else:
+    elif text is None:
         with open(path) as f:
             text = f.read()
     data = yaml.safe_load(text) or {}

@@ -7,25 +7,19 @@ import math
 from pathlib import Path
 
 import numpy as np
-import torch
 from rich.console import Console
 from rich.progress import Progress
 from rich.table import Table
 
 from optima.config import ScenarioConfig
-from optima.rl.model import ActorCritic
+from optima.rl.model import ActorCritic, act_on_arrays
 from optima.sim.core import IntersectionVecEnv, StepResult
 from optima.sim.metrics import ALL_METRICS, PAPER_METRICS
 
 
 def policy_actions(model: ActorCritic, res: StepResult, deterministic: bool = True) -> np.ndarray:
-    e, n = res.active.shape
-    with torch.no_grad():
-        obs = torch.as_tensor(res.observation.reshape(e * n, -1))
-        nbr = torch.as_tensor(res.neighbours.reshape(e * n, *res.neighbours.shape[2:]))
-        glob = torch.as_tensor(np.repeat(res.global_state, n, axis=0))
-        action, _, _ = model.act(obs, nbr, glob, deterministic=deterministic)
-    return np.clip(action.numpy().reshape(e, n, -1), -1.0, 1.0)
+    action, _, _ = act_on_arrays(model, res.observation, res.neighbours, res.global_state, deterministic)
+    return np.clip(action, -1.0, 1.0)
 
 
 def evaluate(model: ActorCritic, scenario: ScenarioConfig, episodes: int, num_envs: int = 10, seed: int = 1000,

@@ -11,7 +11,7 @@ from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
 from optima.config import OptimaConfig, parse_duration
-from optima.evaluate import evaluate, summarize, write_reports
+from optima.evaluate import evaluate, policy_actions, summarize, write_reports
 from optima.launcher import CurveLog, LocalDeployment, Monitor, free_port, plot_curves
 from optima.rl.checkpoint import latest_checkpoint, load_model
 from optima.sim.core import IntersectionVecEnv
@@ -87,8 +87,6 @@ def finish(config: OptimaConfig, run_dir: Path, console: Console, episodes: int)
     title = f"{config.run.name} @ version {meta['version']}, {episodes} evaluation episodes"
     write_reports(summarize(results), results, run_dir, title, console)
     env = IntersectionVecEnv(config.scenario, num_envs=1)
-    from optima.evaluate import policy_actions
-
     record_episode(env, lambda e, r: policy_actions(model, r), steps=config.scenario.horizon,
                    seed=config.run.seed + 7, png=run_dir / "eval_step.png", gif=run_dir / "eval.gif",
                    frame_every=4)

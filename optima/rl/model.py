@@ -81,6 +81,17 @@ class ActorCritic(nn.Module):
         return action, dist.log_prob(action).sum(-1), self.value(observation, neighbours, global_state)
 
 
+def act_on_arrays(model: ActorCritic, observation: np.ndarray, neighbours: np.ndarray, global_state: np.ndarray,
+                  deterministic: bool = False):
+    """Act for E environments x N agents given as arrays ([E, N, O], [E, N, K, F], [E, G]); each agent's critic
+    input gets its environment's global state. Returns numpy (action [E, N, 2], log_prob [E, N], value [E, N])."""
+    e, n = observation.shape[:2]
+    action, log_prob, value = model.act(torch.as_tensor(observation.reshape(e * n, -1)),
+                                        torch.as_tensor(neighbours.reshape(e * n, *neighbours.shape[2:])),
+                                        torch.as_tensor(np.repeat(global_state, n, axis=0)), deterministic)
+    return action.numpy().reshape(e, n, -1), log_prob.numpy().reshape(e, n), value.numpy().reshape(e, n)
+
+
 def weights_to_bytes(model: nn.Module) -> bytes:
     return save_safetensors({k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()})
 

@@ -12,7 +12,7 @@ import numpy as np
 import torch
 
 from optima.config import OptimaConfig
-from optima.rl.model import ActorCritic
+from optima.rl.model import ActorCritic, act_on_arrays
 from optima.rl.ppo import batch_from_arrays, ppo_update
 from optima.rl.store import BufferStore, Segment
 from optima.sim.core import IntersectionVecEnv
@@ -27,12 +27,7 @@ class SyncProgress:
 
 
 def _act(model: ActorCritic, res):
-    e, n = res.active.shape
-    obs = torch.as_tensor(res.observation.reshape(e * n, -1))
-    nbr = torch.as_tensor(res.neighbours.reshape(e * n, *res.neighbours.shape[2:]))
-    glob = torch.as_tensor(np.repeat(res.global_state, n, axis=0))
-    action, log_prob, value = model.act(obs, nbr, glob)
-    return (action.numpy().reshape(e, n, -1), log_prob.numpy().reshape(e, n), value.numpy().reshape(e, n))
+    return act_on_arrays(model, res.observation, res.neighbours, res.global_state)
 
 
 def train_sync(config: OptimaConfig, max_samples: int, on_update=None) -> ActorCritic:

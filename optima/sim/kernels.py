@@ -280,26 +280,3 @@ def off_road(x, y, heading, present, length, width, params, out):
                 if not (on_arm or in_box):
                     out[e, i] = True
                     break
-
-
-def warm_up() -> None:
-    """Compile (or load from cache) every kernel on tiny inputs."""
-    from optima.config import ScenarioConfig
-    from optima.sim.geometry import build_intersection
-
-    geo = build_intersection(ScenarioConfig(num_vehicles=2))
-    x = np.zeros((1, 2))
-    x[0, 1] = 10.0
-    z = np.zeros((1, 2))
-    solid = np.ones((1, 2), dtype=np.bool_)
-    route_coordinates(x[0], z[0], np.zeros(2, dtype=np.int64), geo.routes.segments, np.zeros(2), np.zeros(2),
-                      np.zeros(2), np.zeros(2, dtype=np.int64))
-    route_points(np.zeros(2, dtype=np.int64), np.zeros((2, 1)), geo.routes.segments, geo.routes.length,
-                 np.zeros((2, 1)), np.zeros((2, 1)))
-    lidar(x, z, z, solid, solid, 5.0, 2.0, 8, 50.0, np.zeros((1, 2, 8)))
-    dist = np.zeros((1, 2, 2))
-    pairwise(x, z, z, solid, 5.0, 2.0, np.zeros((1, 2, 2), dtype=np.bool_), dist)
-    index = np.zeros((1, 2, 1), dtype=np.int64)
-    nearest_neighbours(dist, 20.0, index)
-    neighbour_features(index, x, z, z, z, 20.0, 15.0, np.zeros((1, 2, 1, 7), dtype=np.float32))
-    off_road(x, z, z, solid, 5.0, 2.0, geo.drivable_params, np.zeros((1, 2), dtype=np.bool_))
