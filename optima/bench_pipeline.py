@@ -15,48 +15,63 @@ from rich.table import Table
 
 from optima.config import OptimaConfig
 from optima.launcher import LocalDeployment, Monitor, free_port
-from optima.rl.model import ActorCritic, act_on_arrays
-from optima.rl.ppo import Batch, ppo_update
+from optima.algos import batch_schema, make_learner, make_policy
+from optima.algos.common import batch_from_arrays
+from optima.algos.schema import Dims
+from optima.rl.nets import act_on_arrays
 from optima.sim.core import IntersectionVecEnv
-from optima.weights import spec_for
 
 
 def sim_plus_inference(config: OptimaConfig, seconds: float) -> float:
     """Agent-steps/s of the actor's environments with the policy's forward pass, one process, one thread."""
     torch.set_num_threads(1)
     env = IntersectionVecEnv(config.scenario, num_envs=config.actor.num_envs)
-    model = ActorCritic(spec_for(config)).eval()
+    policy = make_policy(config).eval()
     res = env.reset(seed=0)
     steps, start = 0, time.perf_counter()
     while time.perf_counter() - start < seconds:
-        action, _, _ = act_on_arrays(model, res.observation, res.neighbours, res.global_state)
+        out = act_on_arrays(policy, res.observation, res.neighbours, res.global_state, res.active)
         steps += int(res.active.sum())
-        res = env.step(np.clip(action, -1, 1))
+        res = env.step(np.clip(out["action"], -1, 1))
     return steps / (time.perf_counter() - start)
 
 
-def learner_alone(config: OptimaConfig, updates: int = 3) -> float:
-    """Samples/s of PPO updates (all configured epochs x minibatches) on a synthetic batch of the batch size.
+def synthetic_batch(config: OptimaConfig, rows: int, seed: int = 0) -> tuple[dict, dict]:
+    """Random arrays of the algorithm's batch schema: `rows` agent-steps, every vehicle of an environment-step
+    together (as the buffer serves them), so there are rows / num_vehicles environment rows."""
+    rng = np.random.default_rng(seed)
+    dims = Dims.of(config.scenario)
+    env_rows = max(1, -(-rows // dims.N))
+    agent, env = {}, {}
+    for f in batch_schema(config):
+        count = rows if f.per == "agent" else env_rows
+        shape = (count, *dims.resolve(f.shape))
+        if f.name.endswith("env_row"):
+            a = np.minimum(np.arange(rows) // dims.N + (1 if f.name.startswith("next_") else 0), env_rows - 1)
+        elif f.dtype == "bool":
+            a = rng.random(shape) < 0.01
+        elif f.dtype == "int64":
+            a = np.zeros(shape, np.int64)
+        else:
+            a = rng.normal(size=shape).astype(f.dtype)
+        (agent if f.per == "agent" else env)[f.name] = a
+    if "action" in agent and config.algo.name != "ppo":
+        agent["action"] = np.tanh(agent["action"])
+    return agent, env
 
-    KL early stopping is off here: on random data it would cut epochs that a real batch may need.
-    """
+
+def learner_alone(config: OptimaConfig, updates: int = 3) -> float:
+    """Samples/s of the algorithm's update (PPO: all configured epochs x minibatches) on a synthetic batch of
+    one learner's share. KL early stopping is off here: on random data it would cut epochs a real batch needs."""
     torch.set_num_threads(1)
-    config = dataclasses.replace(config, learner=dataclasses.replace(config.learner, target_kl=0.0))
-    spec = spec_for(config)
-    model = ActorCritic(spec)
-    optimizer = torch.optim.Adam(model.parameters(), lr=config.learner.lr)
+    config = dataclasses.replace(config, ppo=dataclasses.replace(config.ppo, target_kl=0.0))
+    learner = make_learner(config, torch.device("cpu"))
     m = config.batch_agent_steps // config.learner.instances
-    g = torch.Generator().manual_seed(0)
-    k, f = config.scenario.neighbours, spec.neighbour_size // config.scenario.neighbours
-    batch = Batch(observation=torch.randn(m, spec.observation_size, generator=g),
-                  neighbours=torch.randn(m, k, f, generator=g), global_state=torch.randn(m, spec.global_size, generator=g),
-                  action=torch.randn(m, 2, generator=g), log_prob=torch.randn(m, generator=g) - 2,
-                  value=torch.randn(m, generator=g), advantage=torch.randn(m, generator=g),
-                  returns=torch.randn(m, generator=g))
-    ppo_update(model, optimizer, batch, config.learner, g)  # warm-up
+    batch = batch_from_arrays(*synthetic_batch(config, m), torch.device("cpu"))
+    learner.update(batch)  # warm-up
     start = time.perf_counter()
     for _ in range(updates):
-        ppo_update(model, optimizer, batch, config.learner, g)
+        learner.update(batch)
     return updates * m * config.learner.instances / (time.perf_counter() - start)
 
 
@@ -80,7 +95,10 @@ def end_to_end(config: OptimaConfig, seconds: float, console: Console) -> dict[s
         received = monitor.total("buffer", "agent_steps_received") - discarded0[1]
         discarded = monitor.total("buffer", "agent_steps_discarded") - discarded0[0]
         actors = monitor.of("actor")
-        return {"samples_per_s": (last["samples"] - first["samples"]) / elapsed,
+        served = monitor.total("buffer", "agent_steps_served")
+        return {"batch_bytes_per_agent_step": monitor.total("buffer", "batch_bytes") / served if served else 0.0,
+                "segment_bytes_per_agent_step": monitor.total("actor", "segment_bytes") /
+                max(monitor.total("actor", "agent_steps"), 1.0),"samples_per_s": (last["samples"] - first["samples"]) / elapsed,
                 "generated_per_s": (last["generated"] - first["generated"]) / elapsed,
                 "updates_per_min": 60 * (last["updates"] - first["updates"]) / elapsed,
                 "discarded_fraction": discarded / received if received else 0.0,
@@ -102,13 +120,14 @@ def bench_pipeline(config: OptimaConfig, seconds: float = 60.0, console: Console
               "ratio_to_learner_alone": e2e["samples_per_s"] / parts["learner_alone_samples_per_s"],
               "config": {"actors": config.actor.instances, "envs_per_actor": config.actor.num_envs,
                          "inference": config.inference.replicas, "learners": config.learner.instances,
-                         "batch_agent_steps": config.batch_agent_steps, "epochs": config.learner.epochs,
-                         "minibatches": config.learner.minibatches, "seconds": seconds}}
+                         "batch_agent_steps": config.batch_agent_steps, "algo": config.algo.name,
+                         "policy": config.algo.policy, "seconds": seconds}}
     table = Table(title="training pipeline, one box (local processes)")
     table.add_column("measure")
     table.add_column("value", justify="right")
     for key in ("samples_per_s", "generated_per_s", "sim_plus_inference_samples_per_s", "learner_alone_samples_per_s",
-                "ratio", "updates_per_min", "discarded_fraction", "rpc_p50_ms", "rpc_p99_ms"):
+                "ratio", "updates_per_min", "discarded_fraction", "rpc_p50_ms", "rpc_p99_ms",
+                "batch_bytes_per_agent_step", "segment_bytes_per_agent_step"):
         table.add_row(key, f"{result[key]:,.3f}" if abs(result[key]) < 10 else f"{result[key]:,.0f}")
     console.print(table)
     return result

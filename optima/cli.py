@@ -71,6 +71,9 @@ def _config(args):
         overrides.append(f"run.budget={args.budget}")
     if getattr(args, "name", None):
         overrides.append(f"run.name={args.name}")
+    for key in ("algo", "policy"):
+        if getattr(args, key, None):
+            overrides.append(f"algo.{'name' if key == 'algo' else 'policy'}={getattr(args, key)}")
     try:
         return load_config(getattr(args, "config", None), overrides)
     except ConfigError as exc:
@@ -103,13 +106,12 @@ def cmd_train(args) -> int:
 def cmd_eval(args) -> int:
     from rich.console import Console
 
-    from optima.config import load_config
+    from optima.algos import load_policy
     from optima.evaluate import evaluate, summarize, table
-    from optima.rl.checkpoint import load_model, resolve_checkpoint
+    from optima.rl.checkpoint import resolve_checkpoint
 
     path = resolve_checkpoint(args.checkpoint)
-    model, meta = load_model(path)
-    config = load_config(None, args.set, text=meta.get("config"))
+    model, meta, config = load_policy(path, overrides=tuple(args.set))
     recorder = None
     if args.record:
         from optima.recording import McapRecorder
@@ -168,6 +170,8 @@ def build_parser() -> argparse.ArgumentParser:
     config_args(train)
     train.add_argument("--budget", default=None, help="wall-clock budget, e.g. 2m (run.budget)")
     train.add_argument("--name", default=None, help="run name (run.name)")
+    train.add_argument("--algo", choices=("ppo", "sac", "ddpg"), default=None, help="algorithm (algo.name)")
+    train.add_argument("--policy", choices=("ctde", "ctce"), default=None, help="policy kind (algo.policy)")
     train.add_argument("--resume", action="store_true", help="continue the named run from its last checkpoint")
     train.set_defaults(func=cmd_train)
     serve = sub.add_parser("serve", help="run one service in the foreground")
@@ -188,6 +192,8 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("target", choices=("sim", "pipeline"))
     config_args(bench)
     bench.add_argument("--json", action="store_true")
+    bench.add_argument("--algo", choices=("ppo", "sac", "ddpg"), default=None, help="algorithm (algo.name)")
+    bench.add_argument("--policy", choices=("ctde", "ctce"), default=None, help="policy kind (algo.policy)")
     bench.add_argument("--seconds", type=float, default=None, help="timed seconds per run (sim: 5, pipeline: 60)")
     bench.add_argument("--reference-seconds", type=float, default=10.0, help="timed seconds for highway-env")
     bench.add_argument("--out", type=Path, default=None, help="also write the JSON here")

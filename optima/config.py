@@ -11,6 +11,9 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
+from optima.algos.ddpg.config import DDPGConfig
+from optima.algos.ppo.config import PPOConfig
+from optima.algos.sac.config import SACConfig
 from optima.configtools import ConfigError, check_types, apply_overrides, from_dict, parse_value, to_dict
 
 CRASH_MODES = ("continue", "stop", "remove")
@@ -237,49 +240,56 @@ class BufferConfig:
     capacity_batches: float = 2.0
     """queue capacity in batches; actors are held back (backpressure) while it is full"""
     normalization: Literal["off", "reward", "advantage", "reward_and_advantage"] = "advantage"
-    """off; reward: divide rewards by the running std of discounted returns (per agent stream); advantage:
-    subtract the running mean and divide by the running std of advantages; reward_and_advantage: both"""
+    """on-policy: off; reward: divide rewards by the running std of discounted returns (per agent stream);
+    advantage: subtract the running mean and divide by the running std of advantages; reward_and_advantage"""
+    replay_capacity: int = 1_000_000
+    """off-policy replay: agent-steps kept; the oldest segments are evicted beyond it"""
+    replay_min: int = 20_000
+    """off-policy replay: agent-steps collected before the first batch is served"""
+    state_every_s: float = 30.0
+    """the buffer saves its own state (normalizer statistics, counters) this often, and on stop"""
 
     def __post_init__(self) -> None:
         check_types(self)
         if self.max_version_gap < 0 or self.batch_sequences < 1 or self.capacity_batches < 1:
             raise ConfigError("buffer: max_version_gap >= 0, batch_sequences >= 1, capacity_batches >= 1")
+        if self.replay_capacity < 1 or not 0 <= self.replay_min <= self.replay_capacity:
+            raise ConfigError("buffer: replay_capacity >= 1 and 0 <= replay_min <= replay_capacity")
+        if not self.state_every_s > 0:
+            raise ConfigError("buffer.state_every_s must be > 0")
+
+
+ALGORITHMS = ("ppo", "sac", "ddpg")
+POLICIES = ("ctde", "ctce")
+
+
+@dataclass(frozen=True)
+class AlgoConfig:
+    """Which algorithm trains which kind of policy; each algorithm's own settings are in its section."""
+
+    name: Literal["ppo", "sac", "ddpg"] = "ppo"
+    """ppo (on-policy queue, GAE in the buffer), sac or ddpg (replay buffer); see optima/algos/<name>/"""
+    policy: Literal["ctde", "ctce"] = "ctde"
+    """ctde: each vehicle's actor sees its own observation, the critic also the global state; ctce: the
+    actor's per-vehicle hidden vectors are pooled (mean and max) over the vehicles of an environment and given
+    back to every vehicle, in training and at execution"""
+    hidden: tuple[int, ...] = (256, 256)
+    """hidden layer sizes of actor and critic (tanh)"""
+
+    def __post_init__(self) -> None:
+        check_types(self)
+        if not self.hidden or min(self.hidden) < 1:
+            raise ConfigError("algo.hidden needs at least one layer, every size >= 1")
+        if self.policy == "ctce" and len(self.hidden) < 2:
+            raise ConfigError("algo.hidden: a ctce policy needs two layers or more (encoder, then head)")
 
 
 @dataclass(frozen=True)
 class LearnerConfig:
-    """PPO with parameter sharing and a centralized critic (CTDE)."""
+    """Learner processes: placement, checkpoints, gradient sync (the algorithm's settings are elsewhere)."""
 
     instances: int = 1
-    """learner processes; they average gradients with torch.distributed, rank 0 publishes weights"""
-    lr: float = 2.5e-4
-    """Adam learning rate"""
-    epochs: int = 8
-    """passes over each batch"""
-    minibatches: int = 4
-    """minibatches per epoch"""
-    clip: float = 0.2
-    """PPO ratio clip"""
-    value_clip: float = 10.0
-    """value-function clip around the behaviour value"""
-    vf_coef: float = 0.1
-    """value-loss coefficient"""
-    ent_coef: float = 2e-3
-    """entropy bonus coefficient"""
-    max_grad_norm: float = 0.5
-    """gradient-norm clip"""
-    target_kl: float = 0.02
-    """stop a batch's epochs early once an epoch's mean approximate KL exceeds this (0 disables)"""
-    anneal_lr: bool = True
-    """decay the learning rate linearly to 10% over the run's wall-clock budget"""
-    gamma: float = 0.99
-    """discount"""
-    gae_lambda: float = 0.95
-    """GAE lambda"""
-    hidden: tuple[int, ...] = (256, 256)
-    """hidden layer sizes of actor and critic (tanh)"""
-    log_std_init: float = -0.5
-    """initial log standard deviation of the Gaussian policy"""
+    """learner processes; they sum gradients with torch.distributed, rank 0 publishes weights"""
     checkpoint_every: int = 20
     """updates between checkpoints (and one at shutdown)"""
     device: str = "auto"
@@ -291,10 +301,10 @@ class LearnerConfig:
 
     def __post_init__(self) -> None:
         check_types(self)
-        if self.instances < 1 or self.epochs < 1 or self.minibatches < 1 or not self.hidden:
-            raise ConfigError("learner: instances, epochs, minibatches >= 1 and at least one hidden layer")
-        if not (0 < self.gamma <= 1 and 0 <= self.gae_lambda <= 1):
-            raise ConfigError("learner: gamma in (0, 1], gae_lambda in [0, 1]")
+        if self.instances < 1 or self.checkpoint_every < 1 or self.threads < 1:
+            raise ConfigError("learner: instances, checkpoint_every and threads must be >= 1")
+        if not 0 < self.dist_port < 65536:
+            raise ConfigError(f"learner.dist_port must be a TCP port, got {self.dist_port}")
 
 
 @dataclass(frozen=True)
@@ -333,14 +343,26 @@ class OptimaConfig:
     inference: InferenceConfig = field(default_factory=InferenceConfig)
     buffer: BufferConfig = field(default_factory=BufferConfig)
     learner: LearnerConfig = field(default_factory=LearnerConfig)
+    algo: AlgoConfig = field(default_factory=AlgoConfig)
+    ppo: PPOConfig = field(default_factory=PPOConfig)
+    sac: SACConfig = field(default_factory=SACConfig)
+    ddpg: DDPGConfig = field(default_factory=DDPGConfig)
     run: RunConfig = field(default_factory=RunConfig)
 
     def __post_init__(self) -> None:
         check_types(self)
 
     @property
+    def algorithm(self):
+        """The selected algorithm's own section (PPOConfig, SACConfig or DDPGConfig)."""
+        return getattr(self, self.algo.name)
+
+    @property
     def batch_agent_steps(self) -> int:
-        return self.buffer.batch_sequences * self.actor.segment_horizon
+        """Agent-steps of one training batch over all learners (on-policy: sequences x horizon)."""
+        if self.algo.name == "ppo":
+            return self.buffer.batch_sequences * self.actor.segment_horizon
+        return self.algorithm.batch_size * self.algorithm.updates_per_batch * self.learner.instances
 
 
 def parse_duration(text: str) -> float:
@@ -380,5 +402,5 @@ def dump_config(config: OptimaConfig) -> str:
 
 
 __all__ = ["ConfigError", "ScenarioConfig", "TransportConfig", "ActorConfig", "InferenceConfig", "BufferConfig",
-           "LearnerConfig", "RunConfig", "OptimaConfig", "from_dict", "to_dict", "load_config", "dump_config",
-           "parse_duration", "apply_overrides", "parse_value", "CRASH_MODES"]
+           "LearnerConfig", "AlgoConfig", "PPOConfig", "SACConfig", "DDPGConfig", "RunConfig", "OptimaConfig", "from_dict", "to_dict", "load_config", "dump_config",
+           "parse_duration", "apply_overrides", "parse_value", "CRASH_MODES", "ALGORITHMS", "POLICIES"]

@@ -7,6 +7,7 @@ with an error that names the key; `apply_overrides` merges `section.key=value` s
 from __future__ import annotations
 
 import dataclasses
+import math
 import types
 import typing
 from typing import Any, Literal, TypeVar
@@ -20,8 +21,8 @@ class ConfigError(ValueError):
 
 def _type_ok(value: Any, annotation: Any) -> bool:
     origin = typing.get_origin(annotation)
-    if annotation is float:
-        return isinstance(value, (int, float)) and not isinstance(value, bool)
+    if annotation is float:  # finite: NaN and inf would flow silently into observations and rewards
+        return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
     if annotation is int:
         return isinstance(value, int) and not isinstance(value, bool)
     if annotation is bool:
@@ -50,6 +51,8 @@ def check_types(instance: Any) -> None:
     hints = typing.get_type_hints(type(instance))
     for f in dataclasses.fields(instance):
         value = getattr(instance, f.name)
+        if isinstance(value, float) and not math.isfinite(value):
+            raise ConfigError(f"{type(instance).__name__}.{f.name} must be finite, got {value!r}")
         if not _type_ok(value, hints[f.name]):
             raise ConfigError(f"{type(instance).__name__}.{f.name}: expected {hints[f.name]}, got {value!r}")
 

@@ -12,17 +12,18 @@ from rich.progress import Progress
 from rich.table import Table
 
 from optima.config import ScenarioConfig
-from optima.rl.model import ActorCritic, act_on_arrays
+from optima.rl.nets import act_on_arrays
 from optima.sim.core import IntersectionVecEnv, StepResult
 from optima.sim.metrics import ALL_METRICS, PAPER_METRICS
 
 
-def policy_actions(model: ActorCritic, res: StepResult, deterministic: bool = True) -> np.ndarray:
-    action, _, _ = act_on_arrays(model, res.observation, res.neighbours, res.global_state, deterministic)
-    return np.clip(action, -1.0, 1.0)
+def policy_actions(policy, res: StepResult, deterministic: bool = True) -> np.ndarray:
+    """Any algorithm's policy (deterministic by default, as evaluation always is) on a StepResult."""
+    out = act_on_arrays(policy, res.observation, res.neighbours, res.global_state, res.active, deterministic)
+    return np.clip(out["action"], -1.0, 1.0)
 
 
-def evaluate(model: ActorCritic, scenario: ScenarioConfig, episodes: int, num_envs: int = 10, seed: int = 1000,
+def evaluate(model, scenario: ScenarioConfig, episodes: int, num_envs: int = 10, seed: int = 1000,
              recorder=None, progress: bool = True) -> list[dict[str, float]]:
     """Run until `episodes` episodes have finished; returns their metrics in order of completion."""
     model.eval()

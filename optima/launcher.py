@@ -124,8 +124,8 @@ class Monitor:
     def __post_init__(self) -> None:
         keys = KeySpace(self.config.run.name)
         self.session = open_session(self.config.transport)
-        self._subs = [self.session.declare_subscriber(f"{keys.root}/status/**", self._on_status),
-                      self.session.declare_subscriber(keys.episode_metrics, self._on_episode)]
+        self._subs = [self.session.declare_subscriber(keys.key("status"), self._on_status),
+                      self.session.declare_subscriber(keys.key("episode"), self._on_episode)]
         self._max = self.config.transport.max_message_bytes
         self._run = self.config.run.name
 

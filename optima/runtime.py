@@ -17,7 +17,7 @@ import zenoh
 
 from optima.config import OptimaConfig
 from optima.wire.codec import Rejections, Sender, WireError, decode, encode, messages_pb2
-from optima.wire.keys import KeySpace
+from optima.wire.keys import KeySpace, publisher
 from optima.wire.session import open_session
 
 SERVICE_ORDER = ("inference", "buffer", "learner", "actor")  # Prometheus port offsets follow this order
@@ -43,7 +43,8 @@ class ServiceContext:
         self.rejected = prom.Counter("optima_rejected_messages", "received messages dropped", ["kind", "reason"],
                                      registry=self.registry)
         self.rejections = Rejections(self.service, on_reject=lambda k, r: self.rejected.labels(k, r).inc())
-        self._status_pub = self.session.declare_publisher(self.keys.status(self.service, self.sender.instance))
+        self._status_pub = publisher(self.session, self.keys, "status", service=self.service,
+                                     instance=self.sender.instance)
 
     @property
     def max_bytes(self) -> int:
@@ -57,11 +58,11 @@ class ServiceContext:
             self.rejections.record(cls.__name__, exc)
             return None
 
-    def publish_status(self, state: str, counters: dict[str, float], accepting: bool = False,
-                       policy_version: int = 0) -> None:
+    def publish_status(self, state: str, counters: dict[str, float], policy_version: int = 0) -> None:
+        """Telemetry for people and monitors (no service acts on another's status)."""
         counters = {**counters, "rejected_messages": float(self.rejections.total)}
         message = messages_pb2.ServiceStatus(header=self.sender.header(), state=state, counters=counters,
-                                             accepting=accepting, policy_version=policy_version)
+                                             policy_version=policy_version)
         self._status_pub.put(encode(message, self.max_bytes))
 
     def every(self, seconds: float, action: Callable[[], None]) -> threading.Thread:

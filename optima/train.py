@@ -13,7 +13,8 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, Ti
 from optima.config import OptimaConfig, parse_duration
 from optima.evaluate import evaluate, policy_actions, summarize, write_reports
 from optima.launcher import CurveLog, LocalDeployment, Monitor, free_port, plot_curves
-from optima.rl.checkpoint import latest_checkpoint, load_model
+from optima.algos import load_policy
+from optima.rl.checkpoint import latest_checkpoint
 from optima.sim.core import IntersectionVecEnv
 from optima.sim.render import record_episode
 
@@ -38,7 +39,8 @@ def train(config: OptimaConfig, resume: bool = False, console: Console | None = 
     config, run_dir = prepare(config, resume)
     budget = parse_duration(config.run.budget)
     deployment = LocalDeployment(config, run_dir)  # writes run_dir/config.yaml before anything is printed
-    console.print(f"[bold]OPTIMA[/bold] run [cyan]{config.run.name}[/cyan] -> {run_dir}  budget {config.run.budget}")
+    console.print(f"[bold]OPTIMA[/bold] run [cyan]{config.run.name}[/cyan] ({config.algo.name}-{config.algo.policy})"
+                  f" -> {run_dir}  budget {config.run.budget}")
     monitor = Monitor(config)
     curves = CurveLog(run_dir / "curves.csv")
     start = time.monotonic()
@@ -82,7 +84,7 @@ def finish(config: OptimaConfig, run_dir: Path, console: Console, episodes: int)
     if checkpoint is None:
         console.print("[red]no checkpoint was written; see the learner log[/red]")
         return
-    model, meta = load_model(checkpoint)
+    model, meta, _ = load_policy(checkpoint)
     results = evaluate(model, config.scenario, episodes, num_envs=config.run.eval_envs, seed=config.run.seed + 1000)
     title = f"{config.run.name} @ version {meta['version']}, {episodes} evaluation episodes"
     write_reports(summarize(results), results, run_dir, title, console)

@@ -4,18 +4,18 @@ import json
 import subprocess
 import sys
 
+import pytest
 import torch
 from PIL import Image
 
+from optima.algos import make_learner
 from optima.config import dump_config, from_dict, OptimaConfig
 from optima.rl.checkpoint import save_checkpoint
-from optima.rl.model import ActorCritic
 from optima.sim.metrics import PAPER_METRICS
-from optima.weights import spec_for
 
 TINY = ["--set", "scenario.num_vehicles=8", "--set", "scenario.horizon=60", "--set", "actor.num_envs=2",
-        "--set", "actor.segment_horizon=16", "--set", "buffer.batch_sequences=16", "--set", "learner.epochs=1",
-        "--set", "learner.hidden=[32, 32]", "--set", "run.metrics_port_base=0", "--set", "run.eval_envs=2"]
+        "--set", "actor.segment_horizon=16", "--set", "buffer.batch_sequences=16", "--set", "ppo.epochs=1",
+        "--set", "algo.hidden=[32, 32]", "--set", "run.metrics_port_base=0", "--set", "run.eval_envs=2"]
 
 
 def optima(*args, timeout=600):
@@ -37,10 +37,11 @@ def test_train_writes_every_output(tmp_path):
     assert "success" in proc.stdout and "episode_steps" in proc.stdout  # the evaluation table is printed
 
 
-def test_eval_record_and_render_mcap(tmp_path):
-    config = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 4, "horizon": 40}})
-    model = ActorCritic(spec_for(config))
-    save_checkpoint(tmp_path / "checkpoints", model, torch.optim.Adam(model.parameters()), 3,
+@pytest.mark.parametrize("algo", ["ppo", "sac", "ddpg"])
+def test_eval_record_and_render_mcap(tmp_path, algo):
+    config = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 4, "horizon": 40}, "algo": {"name": algo}})
+    learner = make_learner(config, torch.device("cpu"))
+    save_checkpoint(tmp_path / "checkpoints", learner.modules, learner.optimizers, 3,
                     {"config": dump_config(config)})
     mcap = tmp_path / "episodes.mcap"
     proc = optima("eval", "--checkpoint", str(tmp_path), "--episodes", "3", "--json", "--record", str(mcap))
@@ -60,7 +61,8 @@ def test_bench_pipeline_json(tmp_path):
     assert proc.returncode == 0, proc.stderr[-3000:]
     result = json.loads(proc.stdout.strip().splitlines()[-1])
     for key in ("samples_per_s", "sim_plus_inference_samples_per_s", "learner_alone_samples_per_s",
-                "discarded_fraction", "ratio", "updates_per_min", "rpc_p50_ms", "rpc_p99_ms"):
+                "discarded_fraction", "ratio", "updates_per_min", "rpc_p50_ms", "rpc_p99_ms",
+                "batch_bytes_per_agent_step"):
         assert key in result, key
     assert result["samples_per_s"] > 0 and 0 <= result["discarded_fraction"] <= 1
     bottleneck = min(result["sim_plus_inference_samples_per_s"], result["learner_alone_samples_per_s"])

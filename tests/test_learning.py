@@ -13,7 +13,7 @@ def test_ppo_reaches_90_percent_arrivals_on_four_vehicles():
         "scenario": {"num_vehicles": 4, "horizon": 300},
         "actor": {"num_envs": 8, "segment_horizon": 128},
         "buffer": {"batch_sequences": 64, "normalization": "advantage"},
-        "learner": {"epochs": 4, "minibatches": 4, "lr": 3e-4, "vf_coef": 0.5},
+        "ppo": {"epochs": 4, "minibatches": 4, "lr": 3e-4, "vf_coef": 0.5},
         "run": {"seed": 0}})
     model = train_sync(config, max_samples=200_000)
     summary = summarize(evaluate(model, config.scenario, episodes=20, num_envs=10, progress=False))

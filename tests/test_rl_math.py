@@ -10,13 +10,16 @@ import pytest
 import torch
 from safetensors.numpy import load_file
 
-from optima.config import LearnerConfig
-from optima.rl.checkpoint import load_model, load_optimizer, save_checkpoint
+from optima.algos.ppo.config import PPOConfig
+from optima.algos.ppo.learner import ppo_loss
+from optima.algos.ppo.policy import PPOPolicy
+from optima.algos.ppo.store import is_stale, version_gap
+from optima.rl.checkpoint import read_meta, restore, save_checkpoint
 from optima.rl.gae import gae, gae_reference
-from optima.rl.model import ActorCritic, PolicySpec, load_weights, weights_to_bytes
+from optima.rl.nets import PolicySpec, rows_from_arrays
 from optima.rl.normalize import RewardScaler, RunningMeanStd
-from optima.rl.ppo import ppo_loss
-from optima.rl.staleness import is_fresh, version_gap
+from optima.weights import load_weights, weights_to_bytes
+from optima.wire.codec import WireError
 
 HERE = Path(__file__).resolve().parent
 
@@ -48,7 +51,7 @@ def test_gae_by_hand():
 
 
 def test_ppo_loss_by_hand():
-    cfg = LearnerConfig(clip=0.2, value_clip=0.5, vf_coef=0.5, ent_coef=0.01)
+    cfg = PPOConfig(clip=0.2, value_clip=0.5, vf_coef=0.5, ent_coef=0.01)
     new_lp, old_lp = torch.tensor([0.0, np.log(2.0)]), torch.tensor([0.0, 0.0])
     adv = torch.tensor([1.0, 1.0])
     new_v, old_v, ret = torch.tensor([1.0, 3.0]), torch.tensor([0.0, 0.0]), torch.tensor([2.0, 3.0])
@@ -84,52 +87,56 @@ def test_reward_scaler_divides_by_std_of_discounted_returns():
 
 
 def test_staleness_rule_on_scripted_versions():
-    mask = np.ones(4, bool)
-    assert version_gap(10, np.array([2, 2, 3, 3]), mask) == 7.5
-    assert is_fresh(10, np.array([2, 2, 3, 3]), mask, 8.0)
-    assert not is_fresh(11, np.array([2, 2, 3, 3]), mask, 8.0)
-    assert version_gap(10, np.array([0, 9, 9, 9]), np.array([False, True, True, True])) == 1.0
+    assert version_gap(10, np.array([2, 2, 3, 3])) == 7.5
+    assert not is_stale(10, np.array([2, 2, 3, 3]), 8.0)
+    assert is_stale(11, np.array([2, 2, 3, 3]), 8.0)
 
 
-def tiny_spec():
-    return PolicySpec(observation_size=5, neighbour_size=4, global_size=6, hidden=(8,))
+def tiny_spec(**kw):
+    return PolicySpec(**{"observation_size": 5, "neighbour_size": 4, "global_size": 6, "hidden": (8,), **kw})
 
 
 def test_weights_round_trip_and_mismatch_errors():
-    a, b = ActorCritic(tiny_spec()), ActorCritic(tiny_spec())
+    a, b = PPOPolicy(tiny_spec()), PPOPolicy(tiny_spec())
     load_weights(b, weights_to_bytes(a))
     for pa, pb in zip(a.parameters(), b.parameters()):
         assert torch.equal(pa, pb)
-    other = ActorCritic(PolicySpec(observation_size=6, neighbour_size=4, global_size=6, hidden=(8,)))
-    with pytest.raises(ValueError, match="shape"):
+    other = PPOPolicy(tiny_spec(observation_size=6))
+    with pytest.raises(WireError, match="the model expects"):
         load_weights(other, weights_to_bytes(a))
+    with pytest.raises(WireError, match="not safetensors"):
+        load_weights(other, b"not safetensors")
 
 
 def test_checkpoint_round_trip_restores_model_optimizer_and_version(tmp_path):
-    model = ActorCritic(tiny_spec())
+    model = PPOPolicy(tiny_spec())
     opt = torch.optim.Adam(model.parameters(), lr=1e-3)
-    model.value(torch.ones(1, 5), torch.ones(1, 2, 2), torch.ones(1, 6)).sum().backward()
+    rows = rows_from_arrays(np.ones((1, 1, 5)), np.ones((1, 1, 2, 2)), np.ones((1, 6)), np.ones((1, 1), bool))
+    model.critic(rows).sum().backward()
     opt.step()
-    path = save_checkpoint(tmp_path, model, opt, 7, {"normalizer": {"mean": 1.0}})
+    path = save_checkpoint(tmp_path, {"policy": model}, {"policy": opt}, 7, {"note": "x"})
     assert not any(p.suffix in (".pt", ".pkl") for p in path.iterdir())
-    loaded, meta = load_model(tmp_path)
-    assert meta["version"] == 7 and meta["normalizer"]["mean"] == 1.0
+    loaded = PPOPolicy(tiny_spec())
     opt2 = torch.optim.Adam(loaded.parameters(), lr=1e-3)
-    load_optimizer(tmp_path, opt2)
+    meta = restore(tmp_path, {"policy": loaded}, {"policy": opt2})
+    assert meta["version"] == 7 and read_meta(tmp_path)["note"] == "x"
+    for pa, pb in zip(model.parameters(), loaded.parameters()):
+        assert torch.equal(pa, pb)
     s1, s2 = opt.state_dict()["state"], opt2.state_dict()["state"]
     assert s1.keys() == s2.keys()
     for k in s1:
         assert torch.equal(s1[k]["exp_avg"], s2[k]["exp_avg"]) and float(s1[k]["step"]) == float(s2[k]["step"])
 
 
-def test_two_learners_average_to_one_learner_gradient(tmp_path):
+@pytest.mark.parametrize("algo,policy", [("ppo", "ctde"), ("ppo", "ctce"), ("sac", "ctde"), ("ddpg", "ctde")])
+def test_two_learners_sum_to_one_learner_gradient(tmp_path, algo, policy):
     """Two gloo processes on the two halves of a batch produce the one-process full-batch gradient."""
     script = HERE / "helpers" / "grad_rank.py"
     port = str(__import__("optima.launcher", fromlist=["free_port"]).free_port())
-    procs = [subprocess.Popen([sys.executable, str(script), str(rank), "2", port, str(tmp_path)])
+    procs = [subprocess.Popen([sys.executable, str(script), str(rank), "2", port, str(tmp_path), algo, policy])
              for rank in range(2)]
     assert all(p.wait(timeout=120) == 0 for p in procs)
-    single = subprocess.run([sys.executable, str(script), "0", "1", port, str(tmp_path)], timeout=120)
+    single = subprocess.run([sys.executable, str(script), "0", "1", port, str(tmp_path), algo, policy], timeout=120)
     assert single.returncode == 0
     g_single = load_file(tmp_path / "grad-world1-rank0.safetensors")
     for rank in range(2):
@@ -137,5 +144,5 @@ def test_two_learners_average_to_one_learner_gradient(tmp_path):
         for name in g_single:
             np.testing.assert_allclose(g[name], g_single[name], rtol=1e-5, atol=1e-7, err_msg=name)
     parts = json.loads((tmp_path / "parts-world2-rank0.json").read_text())
-    assert parts["policy_loss"] == pytest.approx(json.loads((tmp_path / "parts-world1-rank0.json").read_text())
-                                                 ["policy_loss"], rel=1e-5)
+    assert g_single and parts["policy_loss"] == pytest.approx(
+        json.loads((tmp_path / "parts-world1-rank0.json").read_text())["policy_loss"], rel=1e-5)

@@ -13,7 +13,10 @@ import zenoh
 
 from optima.config import OptimaConfig, from_dict
 from optima.launcher import LocalDeployment, Monitor, free_port
-from optima.rl.checkpoint import latest_checkpoint, load_model
+import json
+
+from optima.rl.checkpoint import latest_checkpoint, read_meta
+from services.buffer.main import state_path
 from optima.wire.codec import SCHEMA_VERSION, Sender, messages_pb2, tensor
 from optima.wire.keys import KeySpace
 from optima.wire.session import open_session
@@ -29,8 +32,8 @@ def tiny_config(tmp_path) -> OptimaConfig:
         "actor": {"instances": 1, "num_envs": 2, "segment_horizon": 16},
         "inference": {"replicas": 2, "max_batch": 4},
         "buffer": {"batch_sequences": 16, "capacity_batches": 2.0, "max_version_gap": 4.0},
-        "learner": {"instances": 1, "epochs": 1, "minibatches": 2, "hidden": [32, 32], "checkpoint_every": 5,
-                    "dist_port": free_port()},
+        "learner": {"instances": 1, "checkpoint_every": 5, "dist_port": free_port()},
+        "algo": {"hidden": [32, 32]}, "ppo": {"epochs": 1, "minibatches": 2},
         "run": {"name": "itest", "runs_dir": str(tmp_path), "metrics_port_base": free_port()},
     })
 
@@ -72,16 +75,16 @@ def test_malformed_messages_are_counted_and_survived(system):
     try:
         before = monitor.total("buffer", "rejected_messages")
         updates = learner_updates(monitor)
-        pub = session.declare_publisher(keys.segments, congestion_control=zenoh.CongestionControl.BLOCK)
+        pub = session.declare_publisher(keys.key("segments"), congestion_control=zenoh.CongestionControl.BLOCK)
         pub.put(b"\x08\x96\x01 not a segment")  # does not parse
         old = messages_pb2.TrajectorySegment(header=Sender("actor", config.run.name).header())
         old.header.schema_version = SCHEMA_VERSION + 1
         pub.put(old.SerializeToString())  # another schema version
         pub.put(b"\x00" * (config.transport.max_message_bytes + 1))  # too large
-        bad_shapes = messages_pb2.TrajectorySegment(header=Sender("actor", config.run.name).header(),
-                                                    reward=tensor(np.zeros((4, 8), np.float32)),
-                                                    observation=tensor(np.zeros((3, 8, 93), np.float32)))
-        pub.put(bad_shapes.SerializeToString())  # arrays disagree
+        bad_shapes = messages_pb2.TrajectorySegment(header=Sender("actor", config.run.name).header(), algo="ppo")
+        bad_shapes.agent["reward"].CopyFrom(tensor(np.zeros((4, 8), np.float32)))
+        bad_shapes.agent["observation"].CopyFrom(tensor(np.zeros((3, 8, 93), np.float32)))
+        pub.put(bad_shapes.SerializeToString())  # fields missing, shapes off the schema
         replies = list(session.get(keys.infer(0), payload=b"garbage", timeout=5.0))
         assert replies and replies[0].err is not None
         assert monitor.wait_for(lambda m: m.total("buffer", "rejected_messages") >= before + 4, WAIT)
@@ -134,12 +137,22 @@ def test_actor_fails_over_when_an_inference_replica_dies(system):
 def test_learner_resumes_its_version_counter(system):
     config, deployment, monitor = system
     assert deployment.stop("learner", 0) == 0
-    _, meta = load_model(latest_checkpoint(deployment.run_dir / "checkpoints"))
+    meta = read_meta(latest_checkpoint(deployment.run_dir / "checkpoints"))
     version = meta["version"]
-    assert version >= 3
-    assert meta["normalizer"]["advantage_count"] > 1  # the buffer's running statistics are checkpointed
+    assert version >= 3 and meta["algo"] == "ppo"
     deployment.spawn("learner", 0, resume=True)
     assert monitor.wait_for(lambda m: max((s.policy_version for s in m.of("learner")), default=0) >= version + 2,
                             WAIT)
     newest = [s for s in monitor.of("learner") if s.state == "serving"]
     assert newest and min(s.policy_version for s in newest) >= version
+
+
+def test_buffer_owns_and_restores_its_statistics(system):
+    config, deployment, monitor = system
+    assert deployment.stop("buffer", 0) == 0  # a clean stop saves the state on the buffer's side
+    saved = json.loads(state_path(config).read_text())
+    assert saved["store"]["advantage"]["count"] > 1
+    updates = learner_updates(monitor)
+    deployment.spawn("buffer", 0)
+    assert monitor.wait_for(lambda m: any(b.counters.get("state_restored") == 1.0 for b in m.of("buffer")), WAIT)
+    assert monitor.wait_for(lambda m: learner_updates(m) >= updates + 2, WAIT)  # and training goes on

@@ -4,7 +4,7 @@ from pathlib import Path
 
 from optima.config import OptimaConfig, from_dict
 from optima.launcher import LocalDeployment, Monitor, free_port
-from optima.rl.checkpoint import latest_checkpoint, load_model
+from optima.rl.checkpoint import latest_checkpoint, read_meta
 
 
 def test_two_learners_share_batches_and_agree_on_versions(tmp_path):
@@ -13,7 +13,8 @@ def test_two_learners_share_batches_and_agree_on_versions(tmp_path):
         "transport": {"router": f"tcp/127.0.0.1:{free_port()}", "query_timeout_s": 5.0, "status_interval_s": 0.2},
         "actor": {"instances": 1, "num_envs": 2, "segment_horizon": 16},
         "buffer": {"batch_sequences": 16},
-        "learner": {"instances": 2, "epochs": 1, "minibatches": 2, "hidden": [32, 32], "dist_port": free_port()},
+        "learner": {"instances": 2, "dist_port": free_port()},
+        "algo": {"hidden": [32, 32]}, "ppo": {"epochs": 1, "minibatches": 2},
         "run": {"name": "two", "runs_dir": str(tmp_path), "metrics_port_base": 0},
     })
     deployment = LocalDeployment(config, Path(config.run.runs_dir) / config.run.name)
@@ -30,7 +31,7 @@ def test_two_learners_share_batches_and_agree_on_versions(tmp_path):
             assert s.counters["samples"] <= s.counters["updates"] * 8 * 16
         assert deployment.stop("learner", 1) == 0
         assert deployment.processes["learner", 0].popen.wait(timeout=60) == 0  # a SIGTERM to one rank ends both
-        _, meta = load_model(latest_checkpoint(deployment.run_dir / "checkpoints"))
+        meta = read_meta(latest_checkpoint(deployment.run_dir / "checkpoints"))
         final = [s for s in ranks(monitor) if s.state == "stopping"]
         assert len(final) == 2 and len({s.policy_version for s in final}) == 1  # the ranks stepped in lockstep
         assert meta["version"] == final[0].policy_version

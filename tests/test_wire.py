@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from optima.wire.codec import SCHEMA_VERSION, Sender, WireError, array, decode, encode, messages_pb2, tensor
-from optima.wire.keys import KeySpace
+from optima.wire.keys import TOPOLOGY, KeySpace, topology_markdown
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -81,9 +81,29 @@ def test_encode_refuses_oversized_messages():
 def test_key_space():
     keys = KeySpace("run-1")
     assert keys.infer(2) == "optima/run-1/infer/2"
+    assert keys.key("infer") == "optima/run-1/infer/*"  # a part left out is a wildcard
     assert keys.index_of(keys.alive("inference", 3, "inference-3-99")) == 3
     assert keys.status("buffer", "b-1").startswith(keys.root + "/status/buffer/")
+    assert keys.key("status", service="buffer") == "optima/run-1/status/buffer/*"
     with pytest.raises(ValueError, match="run id"):
         KeySpace("bad/run")
     with pytest.raises(ValueError, match="unknown service"):
         keys.status("trainer", "x")
+
+
+def test_docs_show_the_topology_table_as_declared():
+    """docs/training.md carries the table generated from optima/wire/keys.py, so the two cannot drift."""
+    assert topology_markdown() in (ROOT / "docs" / "training.md").read_text()
+
+
+def test_no_service_spells_a_key_expression():
+    """Services name routes of the table (`keys.key("segments")`); no string of theirs is a key expression."""
+    import ast
+
+    chunks = {"/" + route.pattern.split("/")[0] for route in TOPOLOGY}
+    for path in sorted((ROOT / "services").rglob("*.py")) + [ROOT / "optima" / "launcher.py"]:
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Constant) and isinstance(node.value, str) and "\n" not in node.value:
+                text = node.value
+                assert not text.startswith("optima/") and not any(c in text for c in chunks), \
+                    f"{path} spells a key expression: {text!r}"

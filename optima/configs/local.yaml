@@ -1,6 +1,6 @@
 # The embedded default: all services as local processes on one 2-core machine (Zenoh on loopback).
 # Every key is validated against optima/config.py; unknown keys are errors. Override with
-# `--set section.key=value`, e.g. `optima train --set learner.lr=3e-4`.
+# `--set section.key=value`, e.g. `optima train --set ppo.lr=3e-4`.
 scenario:
   num_vehicles: 40
 transport:
@@ -20,6 +20,10 @@ buffer:
   normalization: advantage
 learner:
   instances: 1
+algo:
+  name: ppo          # ppo | sac | ddpg  (optima train --algo)
+  policy: ctde       # ctde | ctce       (optima train --policy)
+ppo:
   epochs: 4
   minibatches: 4
   lr: 3.0e-4

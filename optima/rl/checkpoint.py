@@ -1,7 +1,9 @@
-"""Checkpoints without pickle: tensors (model and Adam state) in safetensors, the rest in JSON.
+"""Checkpoints without pickle: every module's and optimizer's tensors in safetensors, the rest in JSON.
 
-A checkpoint is a folder `update-<version>/` with `model.safetensors`, `optimizer.safetensors` and
-`meta.json`, written to a temporary folder and renamed into place (atomic); `latest` names the newest.
+A checkpoint is a folder `update-<version>/` with `model.safetensors` (tensors named `<module>.<param>`),
+`optimizer.safetensors` (`<optimizer>.<index>.<state>`) and `meta.json` (version, algorithm, policy spec,
+the resolved config, optimizer scalars), written to a temporary folder and renamed into place (atomic);
+`latest` names the newest. Any algorithm's checkpoint holds a module named `policy`: what inference serves.
 """
 
 from __future__ import annotations
@@ -9,27 +11,34 @@ from __future__ import annotations
 import json
 import os
 import shutil
-from dataclasses import asdict
 from pathlib import Path
 
 import torch
 from safetensors.torch import load_file, save_file
+from torch import nn
 
-from optima.rl.model import ActorCritic, PolicySpec
+
+class CheckpointError(ValueError):
+    """A checkpoint that cannot be used; the message says which and why."""
 
 
-def save_checkpoint(directory: Path, model: ActorCritic, optimizer: torch.optim.Optimizer, version: int,
-                    extra: dict) -> Path:
+def save_checkpoint(directory: Path, modules: dict[str, nn.Module], optimizers: dict[str, torch.optim.Optimizer],
+                    version: int, extra: dict) -> Path:
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     final = directory / f"update-{version:07d}"
     tmp = directory / f".tmp-{version:07d}-{os.getpid()}"
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir()
-    save_file({k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}, tmp / "model.safetensors")
-    tensors, scalars = _flatten_optimizer(optimizer)
+    save_file({f"{name}.{k}": v.detach().cpu().contiguous() for name, m in modules.items()
+               for k, v in m.state_dict().items()}, tmp / "model.safetensors")
+    tensors, scalars = {}, {}
+    for name, optimizer in optimizers.items():
+        t, s = _flatten_optimizer(optimizer)
+        tensors.update({f"{name}.{k}": v for k, v in t.items()})
+        scalars[name] = s
     save_file(tensors, tmp / "optimizer.safetensors")
-    meta = {"version": version, "spec": asdict(model.spec), "optimizer": scalars, **extra}
+    meta = {"version": version, "modules": sorted(modules), "optimizers": scalars, **extra}
     (tmp / "meta.json").write_text(json.dumps(meta, indent=2))
     if final.exists():
         shutil.rmtree(final)
@@ -57,31 +66,52 @@ def resolve_checkpoint(path: Path) -> Path:
         found = latest_checkpoint(candidate)
         if found is not None:
             return found
-    raise FileNotFoundError(f"no checkpoint at {path}")
+    raise CheckpointError(f"no checkpoint at {path} (expected a run, checkpoints or update-N folder)")
 
 
-def load_model(path: Path, device: torch.device | str = "cpu") -> tuple[ActorCritic, dict]:
+def read_meta(path: Path) -> dict:
     path = resolve_checkpoint(path)
-    meta = json.loads((path / "meta.json").read_text())
-    spec = meta["spec"]
-    model = ActorCritic(PolicySpec(**{**spec, "hidden": tuple(spec["hidden"])})).to(device)
-    model.load_state_dict(load_file(path / "model.safetensors", device=str(device)))
-    return model, meta
+    try:
+        return json.loads((path / "meta.json").read_text())
+    except (OSError, ValueError) as exc:
+        raise CheckpointError(f"{path}/meta.json is unreadable ({exc})") from None
 
 
-def load_optimizer(path: Path, optimizer: torch.optim.Optimizer, device: torch.device | str = "cpu") -> None:
+def module_state(path: Path, name: str, device: torch.device | str = "cpu") -> dict[str, torch.Tensor]:
+    """The saved state dict of module `name`."""
     path = resolve_checkpoint(path)
-    meta = json.loads((path / "meta.json").read_text())
+    prefix = f"{name}."
+    try:
+        tensors = load_file(path / "model.safetensors", device=str(device))
+    except Exception as exc:  # safetensors raises its own error types for damaged files
+        raise CheckpointError(f"{path}/model.safetensors is unreadable ({exc})") from None
+    state = {k[len(prefix):]: v for k, v in tensors.items() if k.startswith(prefix)}
+    if not state:
+        raise CheckpointError(f"{path} holds no module {name!r}")
+    return state
+
+
+def restore(path: Path, modules: dict[str, nn.Module], optimizers: dict[str, torch.optim.Optimizer],
+            device: torch.device | str = "cpu") -> dict:
+    """Load every module and optimizer saved in `path` into the given ones; returns the meta."""
+    path = resolve_checkpoint(path)
+    meta = read_meta(path)
+    for name, module in modules.items():
+        module.load_state_dict(module_state(path, name, device))
     tensors = load_file(path / "optimizer.safetensors", device=str(device))
-    scalars = meta["optimizer"]
-    state = {}
-    for key, value in tensors.items():
-        index, name = key.split(".", 1)
-        state.setdefault(int(index), {})[name] = value
-    for index, values in scalars["state"].items():
-        for name, v in values.items():
-            state.setdefault(int(index), {})[name] = torch.tensor(v) if name == "step" else v
-    optimizer.load_state_dict({"state": state, "param_groups": scalars["param_groups"]})
+    for name, optimizer in optimizers.items():
+        prefix = f"{name}."
+        state: dict = {}
+        for key, value in tensors.items():
+            if key.startswith(prefix):
+                index, field = key[len(prefix):].split(".", 1)
+                state.setdefault(int(index), {})[field] = value
+        scalars = meta["optimizers"][name]
+        for index, values in scalars["state"].items():
+            for field, v in values.items():
+                state.setdefault(int(index), {})[field] = torch.tensor(v) if field == "step" else v
+        optimizer.load_state_dict({"state": state, "param_groups": scalars["param_groups"]})
+    return meta
 
 
 def _flatten_optimizer(optimizer: torch.optim.Optimizer) -> tuple[dict[str, torch.Tensor], dict]:

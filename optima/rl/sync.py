@@ -1,22 +1,24 @@
-"""A synchronous, single-process PPO loop over the same pieces the services use.
+"""A synchronous, single-process training loop over the same pieces the services use, for any algorithm.
 
-Environment -> policy -> Segment -> BufferStore (GAE, normalization, freshness) -> ppo_update, with no
-transport in between. Deterministic for a seed; used for laptops, debugging and the learning test.
+Environment -> policy -> SegmentRecorder -> the algorithm's store (GAE/normalization/freshness, or replay)
+-> learner update, with the same record schema and batch assembly as the services and no transport in
+between. Deterministic for a seed; used for laptops, debugging and the learning test.
 """
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 
 import numpy as np
 import torch
 
+from optima.algos import make_learner, make_store, record_schema
+from optima.algos.common import batch_from_arrays
+from optima.algos.schema import SegmentRecorder
 from optima.config import OptimaConfig
-from optima.rl.model import ActorCritic, act_on_arrays
-from optima.rl.ppo import batch_from_arrays, ppo_update
-from optima.rl.store import BufferStore, Segment
+from optima.rl.nets import act_on_arrays
 from optima.sim.core import IntersectionVecEnv
-from optima.weights import spec_for
 
 
 @dataclass
@@ -26,49 +28,51 @@ class SyncProgress:
     success_rate: float  # over the episodes finished since the last report
 
 
-def _act(model: ActorCritic, res):
-    return act_on_arrays(model, res.observation, res.neighbours, res.global_state)
+def _step_values(res, outputs, version, after=None) -> dict:
+    values = {"observation": res.observation, "neighbours": res.neighbours, "mask": res.active,
+              "global_state": res.global_state, "policy_version": np.full(len(res.active), version, np.int64),
+              **outputs}
+    if after is not None:
+        values.update(reward=after.reward, done=after.terminated | after.truncated, terminated=after.terminated,
+                      truncated=after.truncated)
+    return values
 
 
-def train_sync(config: OptimaConfig, max_samples: int, on_update=None) -> ActorCritic:
-    """Train until `max_samples` agent-steps were consumed or `on_update(progress)` returns True."""
+def train_sync(config: OptimaConfig, max_samples: int, on_update=None):
+    """Train until `max_samples` agent-steps were consumed or `on_update(progress)` returns True; returns the
+    inference-side policy."""
     torch.manual_seed(config.run.seed)
-    generator = torch.Generator().manual_seed(config.run.seed)
     env = IntersectionVecEnv(config.scenario, num_envs=config.actor.num_envs)
-    model = ActorCritic(spec_for(config))
-    optimizer = torch.optim.Adam(model.parameters(), lr=config.learner.lr, eps=1e-5)
-    store = BufferStore(config)
+    learner = make_learner(config, torch.device("cpu"), seed=config.run.seed)
+    acting = copy.deepcopy(learner.policy)  # what inference would hold; a copy keeps the RNG stream as it was
+    store, schema = make_store(config), record_schema(config)
     res = env.reset(seed=config.run.seed)
-    horizon, samples, version = config.actor.segment_horizon, 0, 0
+    samples, version = 0, 0
     finished: list[float] = []
     while samples < max_samples:
-        steps = {k: [] for k in ("observation", "neighbours", "global_state", "action", "log_prob", "value",
-                                 "reward", "done", "mask")}
-        for _ in range(horizon):
-            action, log_prob, value = _act(model, res)
-            after = env.step(np.clip(action, -1.0, 1.0))
-            for k, v in (("observation", res.observation), ("neighbours", res.neighbours),
-                         ("global_state", res.global_state), ("action", action), ("log_prob", log_prob),
-                         ("value", value), ("reward", after.reward), ("done", after.terminated | after.truncated),
-                         ("mask", res.active)):
-                steps[k].append(v)
+        acting.load_state_dict(learner.policy.state_dict())
+        recorder = SegmentRecorder(schema)
+        for _ in range(config.actor.segment_horizon):
+            outputs = act_on_arrays(acting, res.observation, res.neighbours, res.global_state, res.active)
+            after = env.step(np.clip(outputs["action"], -1.0, 1.0))
+            recorder.record(_step_values(res, outputs, version, after))
             finished += [m["success_rate"] for m in after.episode_metrics.values()]
             res = after
-        _, _, bootstrap = _act(model, res)
-        stacked = {k: np.stack(v) for k, v in steps.items()}
-        for e in range(env.num_envs):
-            store.add(Segment(source=("sync", e), version=np.full(horizon, version, np.int64),
-                              bootstrap_value=bootstrap[e].astype(np.float32),
-                              **{k: v[:, e].astype(np.float32) if v.dtype != bool else v[:, e]
-                                 for k, v in stacked.items()}))
+        tail = _step_values(res, act_on_arrays(acting, res.observation, res.neighbours, res.global_state,
+                                               res.active), version)
+        for e, steps, tail_e in recorder.segments(tail):
+            store.add(("sync", e), {f.name: steps[f.name] for f in schema.of("agent")},
+                      {f.name: steps[f.name] for f in schema.of("env")}, tail_e)
         store.learner_version = version
-        while (arrays := store.take_batch()) is not None:
-            ppo_update(model, optimizer, batch_from_arrays(arrays, torch.device("cpu")), config.learner, generator)
-            samples += len(arrays["log_prob"])
+        while (taken := store.take_batch()) is not None:
+            agent, env_rows, _ = taken
+            learner.update(batch_from_arrays(agent, env_rows, torch.device("cpu")))
+            samples += len(agent["env_row"])
             version += 1
             store.learner_version = version
         if on_update is not None and finished:
             if on_update(SyncProgress(samples, version, float(np.mean(finished)))):
                 break
             finished = []
-    return model
+    acting.load_state_dict(learner.policy.state_dict())
+    return acting.eval()

@@ -25,15 +25,25 @@ _sym_db = _symbol_database.Default()
 from optima.v1 import common_pb2 as optima_dot_v1_dot_common__pb2
 
 
-DESCRIPTOR = _descriptor_pool.Default().AddSerializedFile(b'\n\x18optima/v1/messages.proto\x12\toptima.v1\x1a\x16optima/v1/common.proto\"\xd0\x01\n\x10ObservationBatch\x12!\n\x06header\x18\x01 \x01(\x0b\x32\x11.optima.v1.Header\x12&\n\x0bobservation\x18\x02 \x01(\x0b\x32\x11.optima.v1.Tensor\x12%\n\nneighbours\x18\x03 \x01(\x0b\x32\x11.optima.v1.Tensor\x12\'\n\x0cglobal_state\x18\x04 \x01(\x0b\x32\x11.optima.v1.Tensor\x12!\n\x06\x61\x63tive\x18\x05 \x01(\x0b\x32\x11.optima.v1.Tensor\"\xcc\x01\n\x0b\x41\x63tionReply\x12!\n\x06header\x18\x01 \x01(\x0b\x32\x11.optima.v1.Header\x12\x18\n\x10request_sequence\x18\x02 \x01(\x04\x12\x16\n\x0epolicy_version\x18\x03 \x01(\x04\x12!\n\x06\x61\x63tion\x18\x04 \x01(\x0b\x32\x11.optima.v1.Tensor\x12#\n\x08log_prob\x18\x05 \x01(\x0b\x32\x11.optima.v1.Tensor\x12 \n\x05value\x18\x06 \x01(\x0b\x32\x11.optima.v1.Tensor\"\x9f\x05\n\x11TrajectorySegment\x12!\n\x06header\x18\x01 \x01(\x0b\x32\x11.optima.v1.Header\x12\x11\n\tenv_index\x18\x02 \x01(\r\x12&\n\x0bobservation\x18\x03 \x01(\x0b\x32\x11.optima.v1.Tensor\x12%\n\nneighbours\x18\x04 \x01(\x0b\x32\x11.optima.v1.Tensor\x12\'\n\x0cglobal_state\x18\x05 \x01(\x0b\x32\x11.optima.v1.Tensor\x12*\n\x0fneighbour_index\x18\x06 \x01(\x0b\x32\x11.optima.v1.Tensor\x12!\n\x06\x61\x63tion\x18\x07 \x01(\x0b\x32\x11.optima.v1.Tensor\x12#\n\x08log_prob\x18\x08 \x01(\x0b\x32\x11.optima.v1.Tensor\x12 \n\x05value\x18\t \x01(\x0b\x32\x11.optima.v1.Tensor\x12!\n\x06reward\x18\n \x01(\x0b\x32\x11.optima.v1.Tensor\x12\x43\n\x0creward_terms\x18\x0b \x03(\x0b\x32-.optima.v1.TrajectorySegment.RewardTermsEntry\x12\x1f\n\x04\x64one\x18\x0c \x01(\x0b\x32\x11.optima.v1.Tensor\x12\x1f\n\x04mask\x18\r \x01(\x0b\x32\x11.optima.v1.Tensor\x12)\n\x0epolicy_version\x18\x0e \x01(\x0b\x32\x11.optima.v1.Tensor\x12*\n\x0f\x62ootstrap_value\x18\x0f \x01(\x0b\x32\x11.optima.v1.Tensor\x1a\x45\n\x10RewardTermsEntry\x12\x0b\n\x03key\x18\x01 \x01(\t\x12 \n\x05value\x18\x02 \x01(\x0b\x32\x11.optima.v1.Tensor:\x02\x38\x01\"\xbc\x03\n\rTrainingBatch\x12!\n\x06header\x18\x01 \x01(\x0b\x32\x11.optima.v1.Header\x12&\n\x0bobservation\x18\x02 \x01(\x0b\x32\x11.optima.v1.Tensor\x12%\n\nneighbours\x18\x03 \x01(\x0b\x32\x11.optima.v1.Tensor\x12\'\n\x0cglobal_state\x18\x04 \x01(\x0b\x32\x11.optima.v1.Tensor\x12!\n\x06\x61\x63tion\x18\x05 \x01(\x0b\x32\x11.optima.v1.Tensor\x12#\n\x08log_prob\x18\x06 \x01(\x0b\x32\x11.optima.v1.Tensor\x12 \n\x05value\x18\x07 \x01(\x0b\x32\x11.optima.v1.Tensor\x12$\n\tadvantage\x18\x08 \x01(\x0b\x32\x11.optima.v1.Tensor\x12\"\n\x07return_\x18\t \x01(\x0b\x32\x11.optima.v1.Tensor\x12)\n\x0epolicy_version\x18\n \x01(\x0b\x32\x11.optima.v1.Tensor\x12\x17\n\x0flearner_version\x18\x0b \x01(\x04\x12\x18\n\x10mean_version_gap\x18\x0c \x01(\x01\"m\n\x13WeightsAnnouncement\x12!\n\x06header\x18\x01 \x01(\x0b\x32\x11.optima.v1.Header\x12\x0f\n\x07version\x18\x02 \x01(\x04\x12\x12\n\nsize_bytes\x18\x03 \x01(\x04\x12\x0e\n\x06sha256\x18\x04 \x01(\t\"f\n\x0bWeightsBlob\x12!\n\x06header\x18\x01 \x01(\x0b\x32\x11.optima.v1.Header\x12\x0f\n\x07version\x18\x02 \x01(\x04\x12\x13\n\x0bsafetensors\x18\x03 \x01(\x0c\x12\x0e\n\x06sha256\x18\x04 \x01(\t\"\xcc\x01\n\x0e\x45pisodeMetrics\x12!\n\x06header\x18\x01 \x01(\x0b\x32\x11.optima.v1.Header\x12\x16\n\x0epolicy_version\x18\x02 \x01(\x04\x12\x37\n\x07metrics\x18\x03 \x03(\x0b\x32&.optima.v1.EpisodeMetrics.MetricsEntry\x12\x16\n\x0e\x65pisode_return\x18\x04 \x01(\x01\x1a.\n\x0cMetricsEntry\x12\x0b\n\x03key\x18\x01 \x01(\t\x12\r\n\x05value\x18\x02 \x01(\x01:\x02\x38\x01\"\xd7\x01\n\rServiceStatus\x12!\n\x06header\x18\x01 \x01(\x0b\x32\x11.optima.v1.Header\x12\r\n\x05state\x18\x02 \x01(\t\x12\x38\n\x08\x63ounters\x18\x03 \x03(\x0b\x32&.optima.v1.ServiceStatus.CountersEntry\x12\x11\n\taccepting\x18\x04 \x01(\x08\x12\x16\n\x0epolicy_version\x18\x05 \x01(\x04\x1a/\n\rCountersEntry\x12\x0b\n\x03key\x18\x01 \x01(\t\x12\r\n\x05value\x18\x02 \x01(\x01:\x02\x38\x01\x62\x06proto3')
+DESCRIPTOR = _descriptor_pool.Default().AddSerializedFile(b'\n\x18optima/v1/messages.proto\x12\toptima.v1\x1a\x16optima/v1/common.proto\"\xd0\x01\n\x10ObservationBatch\x12!\n\x06header\x18\x01 \x01(\x0b\x32\x11.optima.v1.Header\x12&\n\x0bobservation\x18\x02 \x01(\x0b\x32\x11.optima.v1.Tensor\x12%\n\nneighbours\x18\x03 \x01(\x0b\x32\x11.optima.v1.Tensor\x12\'\n\x0cglobal_state\x18\x04 \x01(\x0b\x32\x11.optima.v1.Tensor\x12!\n\x06\x61\x63tive\x18\x05 \x01(\x0b\x32\x11.optima.v1.Tensor\"\xc1\x01\n\x0b\x41\x63tionReply\x12!\n\x06header\x18\x01 \x01(\x0b\x32\x11.optima.v1.Header\x12\x16\n\x0epolicy_version\x18\x02 \x01(\x04\x12\x34\n\x07outputs\x18\x03 \x03(\x0b\x32#.optima.v1.ActionReply.OutputsEntry\x1a\x41\n\x0cOutputsEntry\x12\x0b\n\x03key\x18\x01 \x01(\t\x12 \n\x05value\x18\x02 \x01(\x0b\x32\x11.optima.v1.Tensor:\x02\x38\x01\"\xb9\x03\n\x11TrajectorySegment\x12!\n\x06header\x18\x01 \x01(\x0b\x32\x11.optima.v1.Header\x12\x11\n\tenv_index\x18\x02 \x01(\r\x12\x0c\n\x04\x61lgo\x18\x03 \x01(\t\x12\x36\n\x05\x61gent\x18\x04 \x03(\x0b\x32\'.optima.v1.TrajectorySegment.AgentEntry\x12\x32\n\x03\x65nv\x18\x05 \x03(\x0b\x32%.optima.v1.TrajectorySegment.EnvEntry\x12\x34\n\x04tail\x18\x06 \x03(\x0b\x32&.optima.v1.TrajectorySegment.TailEntry\x1a?\n\nAgentEntry\x12\x0b\n\x03key\x18\x01 \x01(\t\x12 \n\x05value\x18\x02 \x01(\x0b\x32\x11.optima.v1.Tensor:\x02\x38\x01\x1a=\n\x08\x45nvEntry\x12\x0b\n\x03key\x18\x01 \x01(\t\x12 \n\x05value\x18\x02 \x01(\x0b\x32\x11.optima.v1.Tensor:\x02\x38\x01\x1a>\n\tTailEntry\x12\x0b\n\x03key\x18\x01 \x01(\t\x12 \n\x05value\x18\x02 \x01(\x0b\x32\x11.optima.v1.Tensor:\x02\x38\x01\"\xd7\x02\n\rTrainingBatch\x12!\n\x06header\x18\x01 \x01(\x0b\x32\x11.optima.v1.Header\x12\x0c\n\x04\x61lgo\x18\x02 \x01(\t\x12\x32\n\x05\x61gent\x18\x03 \x03(\x0b\x32#.optima.v1.TrainingBatch.AgentEntry\x12.\n\x03\x65nv\x18\x04 \x03(\x0b\x32!.optima.v1.TrainingBatch.EnvEntry\x12\x17\n\x0flearner_version\x18\x05 \x01(\x04\x12\x18\n\x10mean_version_gap\x18\x06 \x01(\x01\x1a?\n\nAgentEntry\x12\x0b\n\x03key\x18\x01 \x01(\t\x12 \n\x05value\x18\x02 \x01(\x0b\x32\x11.optima.v1.Tensor:\x02\x38\x01\x1a=\n\x08\x45nvEntry\x12\x0b\n\x03key\x18\x01 \x01(\t\x12 \n\x05value\x18\x02 \x01(\x0b\x32\x11.optima.v1.Tensor:\x02\x38\x01\"I\n\x13WeightsAnnouncement\x12!\n\x06header\x18\x01 \x01(\x0b\x32\x11.optima.v1.Header\x12\x0f\n\x07version\x18\x02 \x01(\x04\"t\n\x0bWeightsBlob\x12!\n\x06header\x18\x01 \x01(\x0b\x32\x11.optima.v1.Header\x12\x0f\n\x07version\x18\x02 \x01(\x04\x12\x13\n\x0bsafetensors\x18\x03 \x01(\x0c\x12\x0e\n\x06sha256\x18\x04 \x01(\t\x12\x0c\n\x04\x61lgo\x18\x05 \x01(\t\"B\n\nBufferFlow\x12!\n\x06header\x18\x01 \x01(\x0b\x32\x11.optima.v1.Header\x12\x11\n\taccepting\x18\x02 \x01(\x08\"\xcc\x01\n\x0e\x45pisodeMetrics\x12!\n\x06header\x18\x01 \x01(\x0b\x32\x11.optima.v1.Header\x12\x16\n\x0epolicy_version\x18\x02 \x01(\x04\x12\x37\n\x07metrics\x18\x03 \x03(\x0b\x32&.optima.v1.EpisodeMetrics.MetricsEntry\x12\x16\n\x0e\x65pisode_return\x18\x04 \x01(\x01\x1a.\n\x0cMetricsEntry\x12\x0b\n\x03key\x18\x01 \x01(\t\x12\r\n\x05value\x18\x02 \x01(\x01:\x02\x38\x01\"\xc4\x01\n\rServiceStatus\x12!\n\x06header\x18\x01 \x01(\x0b\x32\x11.optima.v1.Header\x12\r\n\x05state\x18\x02 \x01(\t\x12\x38\n\x08\x63ounters\x18\x03 \x03(\x0b\x32&.optima.v1.ServiceStatus.CountersEntry\x12\x16\n\x0epolicy_version\x18\x04 \x01(\x04\x1a/\n\rCountersEntry\x12\x0b\n\x03key\x18\x01 \x01(\t\x12\r\n\x05value\x18\x02 \x01(\x01:\x02\x38\x01\x62\x06proto3')
 
 _globals = globals()
 _builder.BuildMessageAndEnumDescriptors(DESCRIPTOR, _globals)
 _builder.BuildTopDescriptorsAndMessages(DESCRIPTOR, 'optima.v1.messages_pb2', _globals)
 if not _descriptor._USE_C_DESCRIPTORS:
   DESCRIPTOR._loaded_options = None
-  _globals['_TRAJECTORYSEGMENT_REWARDTERMSENTRY']._loaded_options = None
-  _globals['_TRAJECTORYSEGMENT_REWARDTERMSENTRY']._serialized_options = b'8\001'
+  _globals['_ACTIONREPLY_OUTPUTSENTRY']._loaded_options = None
+  _globals['_ACTIONREPLY_OUTPUTSENTRY']._serialized_options = b'8\001'
+  _globals['_TRAJECTORYSEGMENT_AGENTENTRY']._loaded_options = None
+  _globals['_TRAJECTORYSEGMENT_AGENTENTRY']._serialized_options = b'8\001'
+  _globals['_TRAJECTORYSEGMENT_ENVENTRY']._loaded_options = None
+  _globals['_TRAJECTORYSEGMENT_ENVENTRY']._serialized_options = b'8\001'
+  _globals['_TRAJECTORYSEGMENT_TAILENTRY']._loaded_options = None
+  _globals['_TRAJECTORYSEGMENT_TAILENTRY']._serialized_options = b'8\001'
+  _globals['_TRAININGBATCH_AGENTENTRY']._loaded_options = None
+  _globals['_TRAININGBATCH_AGENTENTRY']._serialized_options = b'8\001'
+  _globals['_TRAININGBATCH_ENVENTRY']._loaded_options = None
+  _globals['_TRAININGBATCH_ENVENTRY']._serialized_options = b'8\001'
   _globals['_EPISODEMETRICS_METRICSENTRY']._loaded_options = None
   _globals['_EPISODEMETRICS_METRICSENTRY']._serialized_options = b'8\001'
   _globals['_SERVICESTATUS_COUNTERSENTRY']._loaded_options = None
@@ -41,23 +51,35 @@ if not _descriptor._USE_C_DESCRIPTORS:
   _globals['_OBSERVATIONBATCH']._serialized_start=64
   _globals['_OBSERVATIONBATCH']._serialized_end=272
   _globals['_ACTIONREPLY']._serialized_start=275
-  _globals['_ACTIONREPLY']._serialized_end=479
-  _globals['_TRAJECTORYSEGMENT']._serialized_start=482
-  _globals['_TRAJECTORYSEGMENT']._serialized_end=1153
-  _globals['_TRAJECTORYSEGMENT_REWARDTERMSENTRY']._serialized_start=1084
-  _globals['_TRAJECTORYSEGMENT_REWARDTERMSENTRY']._serialized_end=1153
-  _globals['_TRAININGBATCH']._serialized_start=1156
-  _globals['_TRAININGBATCH']._serialized_end=1600
-  _globals['_WEIGHTSANNOUNCEMENT']._serialized_start=1602
-  _globals['_WEIGHTSANNOUNCEMENT']._serialized_end=1711
-  _globals['_WEIGHTSBLOB']._serialized_start=1713
-  _globals['_WEIGHTSBLOB']._serialized_end=1815
-  _globals['_EPISODEMETRICS']._serialized_start=1818
-  _globals['_EPISODEMETRICS']._serialized_end=2022
-  _globals['_EPISODEMETRICS_METRICSENTRY']._serialized_start=1976
-  _globals['_EPISODEMETRICS_METRICSENTRY']._serialized_end=2022
-  _globals['_SERVICESTATUS']._serialized_start=2025
-  _globals['_SERVICESTATUS']._serialized_end=2240
-  _globals['_SERVICESTATUS_COUNTERSENTRY']._serialized_start=2193
-  _globals['_SERVICESTATUS_COUNTERSENTRY']._serialized_end=2240
+  _globals['_ACTIONREPLY']._serialized_end=468
+  _globals['_ACTIONREPLY_OUTPUTSENTRY']._serialized_start=403
+  _globals['_ACTIONREPLY_OUTPUTSENTRY']._serialized_end=468
+  _globals['_TRAJECTORYSEGMENT']._serialized_start=471
+  _globals['_TRAJECTORYSEGMENT']._serialized_end=912
+  _globals['_TRAJECTORYSEGMENT_AGENTENTRY']._serialized_start=722
+  _globals['_TRAJECTORYSEGMENT_AGENTENTRY']._serialized_end=785
+  _globals['_TRAJECTORYSEGMENT_ENVENTRY']._serialized_start=787
+  _globals['_TRAJECTORYSEGMENT_ENVENTRY']._serialized_end=848
+  _globals['_TRAJECTORYSEGMENT_TAILENTRY']._serialized_start=850
+  _globals['_TRAJECTORYSEGMENT_TAILENTRY']._serialized_end=912
+  _globals['_TRAININGBATCH']._serialized_start=915
+  _globals['_TRAININGBATCH']._serialized_end=1258
+  _globals['_TRAININGBATCH_AGENTENTRY']._serialized_start=722
+  _globals['_TRAININGBATCH_AGENTENTRY']._serialized_end=785
+  _globals['_TRAININGBATCH_ENVENTRY']._serialized_start=787
+  _globals['_TRAININGBATCH_ENVENTRY']._serialized_end=848
+  _globals['_WEIGHTSANNOUNCEMENT']._serialized_start=1260
+  _globals['_WEIGHTSANNOUNCEMENT']._serialized_end=1333
+  _globals['_WEIGHTSBLOB']._serialized_start=1335
+  _globals['_WEIGHTSBLOB']._serialized_end=1451
+  _globals['_BUFFERFLOW']._serialized_start=1453
+  _globals['_BUFFERFLOW']._serialized_end=1519
+  _globals['_EPISODEMETRICS']._serialized_start=1522
+  _globals['_EPISODEMETRICS']._serialized_end=1726
+  _globals['_EPISODEMETRICS_METRICSENTRY']._serialized_start=1680
+  _globals['_EPISODEMETRICS_METRICSENTRY']._serialized_end=1726
+  _globals['_SERVICESTATUS']._serialized_start=1729
+  _globals['_SERVICESTATUS']._serialized_end=1925
+  _globals['_SERVICESTATUS_COUNTERSENTRY']._serialized_start=1878
+  _globals['_SERVICESTATUS_COUNTERSENTRY']._serialized_end=1925
 # @@protoc_insertion_point(module_scope)

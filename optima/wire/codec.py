@@ -14,7 +14,7 @@ from google.protobuf.message import DecodeError, Message
 
 from optima.v1 import common_pb2, messages_pb2
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2  # 2: named-tensor records (algorithm schemas), BufferFlow
 M = TypeVar("M", bound=Message)
 log = logging.getLogger("optima.wire")
 
@@ -50,7 +50,10 @@ def array(t: common_pb2.Tensor, name: str = "tensor", dtype=None, ndim: int | No
     shape = tuple(t.shape)
     if ndim is not None and len(shape) != ndim:
         raise WireError("malformed", f"{name}: expected {ndim} dimensions, got shape {shape}")
-    if any(s < 0 for s in shape) or int(np.prod(shape, dtype=np.int64)) * dt.itemsize != len(t.data):
+    count = 1
+    for s in shape:  # Python integers: a forged shape cannot overflow into a passing byte count
+        count *= s
+    if any(s < 0 for s in shape) or count * dt.itemsize != len(t.data):
         raise WireError("malformed", f"{name}: {len(t.data)} bytes do not fit shape {shape} of {dt}")
     return np.frombuffer(t.data, dtype=dt).reshape(shape)
 

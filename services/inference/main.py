@@ -1,12 +1,16 @@
 """Inference: dynamic batching of observation requests from many actors, forward pass on its device.
 
 Requests are queued by a Zenoh callback; the loop takes the first, waits up to max_wait_ms for up to
-max_batch, answers all with one forward pass and the policy version used. New weights are decoded on the
-subscriber's thread and swapped in between batches, so a swap never pauses more than one batch.
+max_batch, answers all with one forward pass and the policy version used. A request is always answered
+whole: its E environments become E environment rows of the pass, so a CTCE pool never mixes or splits
+environments (`batch_rows`). The policy is the algorithm's inference side (PPO: actor and critic, since GAE
+needs behaviour values; SAC, DDPG: the actor only). New weights are checked (digest, names, shapes,
+finiteness) on the subscriber's thread and swapped in between batches.
 """
 
 from __future__ import annotations
 
+import copy
 import logging
 import queue
 import threading
@@ -16,36 +20,42 @@ import numpy as np
 import prometheus_client as prom
 import torch
 
+from optima.algos import make_policy
+from optima.algos.schema import Dims, Field, check_array, encode_fields
 from optima.config import OptimaConfig
-from optima.rl.model import ActorCritic, load_weights, resolve_device
+from optima.rl.nets import Rows, resolve_device
 from optima.runtime import ServiceContext
-from optima.wire.codec import WireError, array, decode, encode, messages_pb2, tensor
-from optima.weights import spec_for
+from optima.weights import check_digest, load_weights
+from optima.wire.codec import WireError, array, decode, encode, messages_pb2
 
 log = logging.getLogger("optima.inference")
 
 
 class PolicySlot:
-    """The model in use plus the newest weights waiting to be swapped in."""
+    """The policy in use plus the newest checked weights waiting to be swapped in."""
 
-    def __init__(self, model: ActorCritic):
-        self.model, self.version = model, -1
-        self._pending: tuple[int, bytes] | None = None
+    def __init__(self, policy: torch.nn.Module):
+        self.policy, self.version = policy, -1
+        self._pending: tuple[int, dict] | None = None
         self._lock = threading.Lock()
         self.ready = threading.Event()
+        self._scratch = copy.deepcopy(policy)
 
     def offer(self, version: int, blob: bytes) -> None:
+        """Check the weights now (raises WireError); they replace the policy's at the next swap."""
         with self._lock:
             newest = self._pending[0] if self._pending else self.version
-            if version > newest:
-                self._pending = (version, blob)
+            if version <= newest:
+                return
+            load_weights(self._scratch, blob)
+            self._pending = (version, {k: v.clone() for k, v in self._scratch.state_dict().items()})
 
     def swap(self) -> bool:
         with self._lock:
             pending, self._pending = self._pending, None
         if pending is None:
             return False
-        load_weights(self.model, pending[1])
+        self.policy.load_state_dict(pending[1])
         self.version = pending[0]
         self.ready.set()
         return True
@@ -56,7 +66,8 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
     device = resolve_device(cfg.device)
     if device.type == "cpu":
         torch.set_num_threads(cfg.threads)
-    slot = PolicySlot(ActorCritic(spec_for(config)).to(device).eval())
+    slot = PolicySlot(make_policy(config).to(device).eval())
+    dims = Dims.of(config.scenario)
     requests_total = prom.Counter("optima_inference_requests", "requests answered", registry=ctx.registry)
     batch_hist = prom.Histogram("optima_inference_batch_requests", "requests per forward pass",
                                 buckets=(1, 2, 4, 8, 16, 32, 64), registry=ctx.registry)
@@ -64,10 +75,16 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
 
     def on_weights(sample) -> None:
         blob = ctx.receive(messages_pb2.WeightsBlob, sample)
-        if blob is not None:
-            slot.offer(blob.version, blob.safetensors)
+        if blob is None:
+            return
+        try:
+            if blob.algo != config.algo.name:
+                raise WireError("wrong_algo", f"weights of {blob.algo!r}, this run serves {config.algo.name!r}")
+            slot.offer(blob.version, check_digest(blob))
+        except WireError as exc:
+            ctx.rejections.record("WeightsBlob", exc)
 
-    weights_sub = ctx.session.declare_subscriber(ctx.keys.weights, on_weights)
+    weights_sub = ctx.session.declare_subscriber(ctx.keys.key("weights"), on_weights)
     pending: queue.Queue = queue.Queue()
     queryable = ctx.session.declare_queryable(ctx.keys.infer(ctx.index), pending.put)
     counters = {"requests": 0.0, "batches": 0.0, "swaps": 0.0}
@@ -76,7 +93,7 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
                                          policy_version=max(slot.version, 0)))
     log.info("device %s, waiting for weights", device)
     while not ctx.stop.is_set() and not slot.ready.is_set():
-        for reply in ctx.session.get(ctx.keys.weights_latest, timeout=config.transport.query_timeout_s):
+        for reply in ctx.session.get(ctx.keys.key("weights_latest"), timeout=config.transport.query_timeout_s):
             if reply.ok is not None:
                 on_weights(reply.ok)
         slot.swap()
@@ -97,7 +114,7 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
         if slot.swap():
             counters["swaps"] += 1
             version_gauge.set(slot.version)
-        answer(ctx, slot, batch, device)
+        answer(ctx, slot, batch, dims, device)
         counters["requests"] += len(batch)
         counters["batches"] += 1
         requests_total.inc(len(batch))
@@ -106,48 +123,57 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
     weights_sub.undeclare()
 
 
-def answer(ctx: ServiceContext, slot: PolicySlot, queries: list, device: torch.device) -> None:
+def parse_request(payload: bytes | None, dims: Dims, max_bytes: int, run: str) -> dict[str, np.ndarray]:
+    """The arrays of one ObservationBatch, checked against the scenario's sizes (raises WireError)."""
+    if payload is None:
+        raise WireError("malformed", "request without payload")
+    request = decode(messages_pb2.ObservationBatch, payload, max_bytes, run)
+    fields = (Field("observation", "float32", ("O",)), Field("neighbours", "float32", ("K", "F")),
+              Field("active", "bool"), Field("global_state", "float32", ("G",), per="env"))
+    obs = array(request.observation, "observation")
+    envs = obs.shape[0] if obs.ndim == 3 else -1
+    if envs < 1:
+        raise WireError("schema", f"request.observation: expected [E, {dims.N}, {dims.O}], got {obs.shape}")
+    return {f.name: check_array(f, array(getattr(request, f.name), f.name), (envs, *f.step_shape(dims)), "request")
+            for f in fields}
+
+
+def batch_rows(requests: list[dict[str, np.ndarray]], device) -> tuple[Rows, list[tuple[int, int]]]:
+    """One forward pass's rows from whole requests: request i's environments are rows of their own, so no
+    environment is split or merged with another; returns the rows and each request's (envs, agents)."""
+    obs = np.concatenate([r["observation"].reshape(-1, r["observation"].shape[-1]) for r in requests])
+    nbr = np.concatenate([r["neighbours"].reshape(-1, *r["neighbours"].shape[2:]) for r in requests])
+    active = np.concatenate([r["active"].reshape(-1) for r in requests])
+    glob = np.concatenate([r["global_state"] for r in requests])
+    sizes = [r["active"].shape for r in requests]
+    env_row = np.concatenate([np.repeat(np.arange(e), n) + sum(s[0] for s in sizes[:i])
+                              for i, (e, n) in enumerate(sizes)])
+    t = lambda a: torch.as_tensor(a, device=device)
+    return Rows(t(obs), t(nbr), t(env_row), t(active), t(glob)), sizes
+
+
+def answer(ctx: ServiceContext, slot: PolicySlot, queries: list, dims: Dims, device: torch.device) -> None:
     """Decode every request (dropping bad ones with an error reply), one forward pass, one reply each."""
     good, parsed = [], []
     for query in queries:
         try:
-            if query.payload is None:
-                raise WireError("malformed", "request without payload")
-            request = decode(messages_pb2.ObservationBatch, query.payload.to_bytes(), ctx.max_bytes, ctx.keys.run)
-            obs = array(request.observation, "observation", np.float32, 3)
-            nbr = array(request.neighbours, "neighbours", np.float32, 4)
-            glob = array(request.global_state, "global_state", np.float32, 2)
-            spec = slot.model.spec
-            fits = (obs.shape[2] == spec.observation_size and nbr.shape[:2] == obs.shape[:2]
-                    and nbr.shape[2] * nbr.shape[3] == spec.neighbour_size
-                    and glob.shape == (obs.shape[0], spec.global_size))
-            if not fits:
-                raise WireError("malformed", f"shapes {obs.shape}, {nbr.shape}, {glob.shape} do not fit the policy")
+            parsed.append(parse_request(query.payload.to_bytes() if query.payload is not None else None, dims,
+                                        ctx.max_bytes, ctx.keys.run))
+            good.append(query)
         except WireError as exc:
             ctx.rejections.record("ObservationBatch", exc)
             query.reply_err(str(exc).encode())
             query.drop()
-            continue
-        good.append((query, request, obs.shape[:2]))
-        parsed.append((obs, nbr, glob))
     if not good:
         return
-    obs = np.concatenate([p[0].reshape(-1, p[0].shape[-1]) for p in parsed])
-    nbr = np.concatenate([p[1].reshape(-1, *p[1].shape[2:]) for p in parsed])
-    glob = np.concatenate([np.repeat(p[2], p[0].shape[1], axis=0) for p in parsed])
-    with torch.no_grad():
-        action, log_prob, value = slot.model.act(torch.as_tensor(obs, device=device),
-                                                 torch.as_tensor(nbr, device=device),
-                                                 torch.as_tensor(glob, device=device))
-    action, log_prob, value = (t.cpu().numpy().astype(np.float32) for t in (action, log_prob, value))
+    rows, sizes = batch_rows(parsed, device)
+    outputs = {k: v.float().cpu().numpy() for k, v in slot.policy.act(rows).items()}
     start = 0
-    for query, request, (envs, agents) in good:
+    for query, (envs, agents) in zip(good, sizes):
         stop = start + envs * agents
-        reply = messages_pb2.ActionReply(
-            header=ctx.sender.header(), request_sequence=request.header.sequence, policy_version=slot.version,
-            action=tensor(action[start:stop].reshape(envs, agents, -1)),
-            log_prob=tensor(log_prob[start:stop].reshape(envs, agents)),
-            value=tensor(value[start:stop].reshape(envs, agents)))
+        reply = messages_pb2.ActionReply(header=ctx.sender.header(), policy_version=slot.version)
+        encode_fields(reply.outputs, {k: v[start:stop].reshape(envs, agents, *v.shape[1:])
+                                      for k, v in outputs.items()})
         query.reply(query.key_expr, encode(reply, ctx.max_bytes))
         query.drop()
         start = stop

@@ -1,31 +1,48 @@
-"""One learner rank computing PPO gradients on its share of a fixed batch (for test_rl_math)."""
+"""One learner rank computing an algorithm's gradients on its share of a fixed batch (for test_rl_math).
+
+The batch holds 8 environment rows of 8 vehicles; rank r of w takes every w-th environment row (so a CTCE
+pool is never split) and the same per-row noise the full batch would use.
+"""
 
 import json
 import sys
 from pathlib import Path
 
+import numpy as np
 import torch
 import torch.distributed as dist
 from safetensors.torch import save_file
 
-from optima.config import LearnerConfig
-from optima.rl.model import ActorCritic, PolicySpec
-from optima.rl.ppo import Batch, compute_gradients
+from optima.algos import make_learner
+from optima.algos.common import batch_from_arrays
+from optima.bench_pipeline import synthetic_batch
+from optima.config import OptimaConfig, from_dict
 
-rank, world, port, out = int(sys.argv[1]), int(sys.argv[2]), sys.argv[3], Path(sys.argv[4])
+rank, world, port, out, algo, policy = (int(sys.argv[1]), int(sys.argv[2]), sys.argv[3], Path(sys.argv[4]),
+                                        sys.argv[5], sys.argv[6])
 if world > 1:
     dist.init_process_group("gloo", init_method=f"tcp://127.0.0.1:{port}", rank=rank, world_size=world)
+config = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 8}, "algo": {"name": algo, "policy": policy,
+                                                                             "hidden": [16, 16]}})
 torch.manual_seed(0)
-model = ActorCritic(PolicySpec(observation_size=5, neighbour_size=4, global_size=6, hidden=(16,)))
-g = torch.Generator().manual_seed(1)
-m = 64
-full = Batch(observation=torch.randn(m, 5, generator=g), neighbours=torch.randn(m, 2, 2, generator=g),
-             global_state=torch.randn(m, 6, generator=g), action=torch.randn(m, 2, generator=g),
-             log_prob=torch.randn(m, generator=g) - 2, value=torch.randn(m, generator=g),
-             advantage=torch.randn(m, generator=g), returns=torch.randn(m, generator=g))
-share = full.take(torch.arange(rank, m, world))  # interleaved halves of unequal content
-parts = compute_gradients(model, share, LearnerConfig())
-save_file({n: p.grad.contiguous() for n, p in model.named_parameters()}, out / f"grad-world{world}-rank{rank}.safetensors")
+learner = make_learner(config, torch.device("cpu"))
+agent, env = synthetic_batch(config, 64, seed=1)
+g = torch.Generator().manual_seed(2)
+noise_a, noise_b = torch.randn(64, 2, generator=g), torch.randn(64, 2, generator=g)
+full = batch_from_arrays(agent, env, "cpu")
+share = torch.nonzero(full.agent["env_row"] % world == rank).squeeze(1)
+batch = full.take(share)
+if algo == "ppo":
+    parts = learner.compute_gradients(batch)
+elif algo == "sac":
+    parts = learner.compute_gradients(batch, noise_a[share], noise_b[share])
+else:
+    parts = learner.compute_gradients(batch, noise_a[share])
+parts["policy_loss"] = parts.get("policy_loss", 0.0)
+grads = {f"{m}.{n}": p.grad.contiguous() for m, module in learner.modules.items()
+         for n, p in module.named_parameters() if p.grad is not None}
+assert grads, "no gradients"
+save_file(grads, out / f"grad-world{world}-rank{rank}.safetensors")
 (out / f"parts-world{world}-rank{rank}.json").write_text(json.dumps(parts))
 if world > 1:
     dist.destroy_process_group()

@@ -1,0 +1,23 @@
+"""PPO's record: the behaviour policy's log-probability and value travel with every step (GAE and the
+importance ratio need them), the value once more after the segment's last step (the bootstrap)."""
+
+from optima.algos.schema import Field, RecordSchema
+
+RECORD = RecordSchema((
+    Field("observation", "float32", ("O",)),
+    Field("neighbours", "float32", ("K", "F")),
+    Field("action", "float32", ("A",)),
+    Field("log_prob", "float32"),
+    Field("value", "float32", tail=True),
+    Field("reward", "float32"),
+    Field("done", "bool"),
+    Field("mask", "bool"),
+    Field("global_state", "float32", ("G",), per="env"),
+    Field("policy_version", "int64", per="env"),
+))
+
+# consumed by the buffer (GAE, selection of active steps), not sent to the learner
+CONSUMED = ("reward", "done", "mask")
+DERIVED = (Field("advantage", "float32"), Field("returns", "float32"))
+# the policy's outputs the actor records besides the action
+POLICY_OUTPUTS = ("log_prob", "value")

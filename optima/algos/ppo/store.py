@@ -1,0 +1,185 @@
+"""The buffer's on-policy queue for PPO: segments in, fresh training batches out.
+
+GAE and normalization are computed here, centrally, over every actor's data (the buffer has the behaviour
+values). The unit of freshness is the agent-sequence (one vehicle over one segment; a whole segment for CTCE,
+whose pool needs every vehicle of an environment-step): a unit whose mean policy-version gap to the learner
+exceeds `buffer.max_version_gap` is discarded. The global state is stored once per environment-step and a
+batch carries only the environment rows its agent-steps use. Every sequence received is, at any time,
+exactly one of queued, served or discarded; the counters add up.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from optima.algos.ppo.record import CONSUMED, RECORD
+from optima.rl.gae import gae
+from optima.rl.normalize import RewardScaler, RunningMeanStd
+
+GAP_BUCKETS = (0, 1, 2, 4, 8, 16, 32, 64)
+
+
+def version_gap(learner_version: int, step_versions: np.ndarray) -> float:
+    """Mean gap between the learner's version and the versions that produced the given steps."""
+    return float(learner_version - step_versions.mean()) if step_versions.size else 0.0
+
+
+def is_stale(learner_version: int, step_versions: np.ndarray, max_gap: float) -> bool:
+    """The freshness rule the queue applies (tested as it runs)."""
+    return version_gap(learner_version, step_versions) > max_gap
+
+
+@dataclass
+class Unit:
+    """Queued data: some vehicle columns of one stored segment."""
+
+    segment: dict  # {"agent": {name: [H, N, ...]}, "env": {name: [H, ...]}}
+    columns: np.ndarray  # vehicle slots of this unit
+    versions: np.ndarray  # policy version of each active agent-step
+    sequences: int
+    steps: int
+
+
+@dataclass
+class OnPolicyStore:
+    config: object  # OptimaConfig
+    queue: deque = field(default_factory=deque)
+    learner_version: int = 0
+    counters: dict = field(default_factory=lambda: {k: 0.0 for k in (
+        "segments_received", "sequences_received", "sequences_served", "sequences_discarded", "sequences_queued",
+        "agent_steps_received", "agent_steps_served", "agent_steps_discarded", "batches_served", "env_rows_served")})
+    gap_histogram: dict = field(default_factory=lambda: {b: 0 for b in GAP_BUCKETS})
+
+    def __post_init__(self) -> None:
+        self.advantage_stats = RunningMeanStd()
+        self.reward_scaler = RewardScaler(self.config.ppo.gamma)
+        self.grouped = self.config.algo.policy == "ctce"
+
+    @property
+    def share(self) -> int:
+        """Agent-sequences per learner request: each learner gets a distinct share of the batch."""
+        return max(1, self.config.buffer.batch_sequences // self.config.learner.instances)
+
+    @property
+    def capacity(self) -> int:
+        return int(self.config.buffer.capacity_batches * self.config.buffer.batch_sequences)
+
+    @property
+    def queued_sequences(self) -> int:
+        return int(self.counters["sequences_queued"])
+
+    @property
+    def accepting(self) -> bool:
+        return self.queued_sequences < self.capacity
+
+    def add(self, source: tuple, agent: dict, env: dict, tail: dict) -> None:
+        cfg, ppo = self.config.buffer, self.config.ppo
+        mask, reward, done = agent["mask"], agent["reward"], agent["done"]
+        if cfg.normalization in ("reward", "reward_and_advantage"):
+            reward = self.reward_scaler.scale(source, reward, done, mask)
+        advantage, returns = gae(reward, agent["value"], done, mask, tail["value"], ppo.gamma, ppo.gae_lambda)
+        if cfg.normalization in ("advantage", "reward_and_advantage"):
+            self.advantage_stats.update(advantage[mask])
+            advantage = ((advantage - self.advantage_stats.mean) / self.advantage_stats.std).astype(np.float32)
+        segment = {"agent": {**agent, "advantage": advantage, "returns": returns}, "env": env}
+        self.counters["segments_received"] += 1
+        active = np.flatnonzero(mask.any(axis=0))
+        groups = [active] if self.grouped and active.size else [np.array([n]) for n in active]
+        version = env["policy_version"]
+        for columns in groups:
+            m = mask[:, columns]
+            versions = np.broadcast_to(version[:, None], m.shape)[m]
+            unit = Unit(segment, columns, versions, sequences=len(columns), steps=int(m.sum()))
+            self.queue.append(unit)
+            self.counters["sequences_received"] += unit.sequences
+            self.counters["agent_steps_received"] += unit.steps
+            self.counters["sequences_queued"] += unit.sequences
+
+    def evict_stale(self, learner_version: int) -> None:
+        """Drop queued units older than max_version_gap."""
+        kept = deque()
+        for unit in self.queue:
+            if is_stale(learner_version, unit.versions, self.config.buffer.max_version_gap):
+                self.counters["sequences_discarded"] += unit.sequences
+                self.counters["agent_steps_discarded"] += unit.steps
+                self.counters["sequences_queued"] -= unit.sequences
+            else:
+                kept.append(unit)
+        self.queue = kept
+
+    def take_batch(self) -> tuple[dict, dict, dict] | None:
+        """(agent rows, env rows, info) of one learner's share of fresh data; None while too little is queued.
+
+        The learner version is read once: announcements arrive on another thread, and the freshness check and
+        the reported gap must both be against the same version.
+        """
+        learner_version = self.learner_version
+        self.evict_stale(learner_version)
+        if self.queued_sequences < self.share:
+            return None
+        chosen, sequences = [], 0
+        while sequences < self.share:
+            unit = self.queue.popleft()
+            chosen.append(unit)
+            sequences += unit.sequences
+        agent, env = assemble(chosen)
+        gaps = learner_version - env["policy_version"][agent["env_row"]]
+        for g in gaps:
+            self.gap_histogram[max(b for b in GAP_BUCKETS if b <= max(int(g), 0))] += 1
+        self.counters["sequences_served"] += sequences
+        self.counters["sequences_queued"] -= sequences
+        self.counters["agent_steps_served"] += len(gaps)
+        self.counters["env_rows_served"] += len(env["policy_version"])
+        self.counters["batches_served"] += 1
+        return agent, env, {"learner_version": learner_version, "mean_version_gap": float(gaps.mean())}
+
+    def state(self) -> dict:
+        """What a restarted buffer continues from (saved by the buffer itself)."""
+        return {"advantage": self.advantage_stats.state(), "return": self.reward_scaler.stats.state()}
+
+    def load_state(self, state: dict) -> None:
+        self.advantage_stats.load(state["advantage"])
+        self.reward_scaler.stats.load(state["return"])
+
+    @property
+    def discarded_fraction(self) -> float:
+        total = self.counters["agent_steps_received"]
+        return self.counters["agent_steps_discarded"] / total if total else 0.0
+
+
+def assemble(units: list[Unit]) -> tuple[dict, dict]:
+    """Flatten the active agent-steps of the units (each sequence in time order) and the environment rows
+    they use; `env_row` points each agent-step at its row."""
+    agent_parts: dict[str, list] = {}
+    env_parts: dict[str, list] = {}
+    env_rows, offsets = [], {}
+    for unit in units:
+        seg = unit.segment
+        key = id(seg)
+        if key not in offsets:
+            offsets[key] = sum(len(p) for p in env_parts.get("policy_version", []))
+            for name, a in seg["env"].items():
+                env_parts.setdefault(name, []).append(a)
+        mask = seg["agent"]["mask"][:, unit.columns]
+        col, t = np.nonzero(mask.T)
+        slots = unit.columns[col]
+        for name, a in seg["agent"].items():
+            if name not in CONSUMED:
+                agent_parts.setdefault(name, []).append(a[t, slots])
+        env_rows.append(offsets[key] + t)
+    env_row = np.concatenate(env_rows)
+    env = {k: np.concatenate(v) for k, v in env_parts.items()}
+    used, compact = np.unique(env_row, return_inverse=True)
+    agent = {k: np.concatenate(v) for k, v in agent_parts.items()}
+    agent["env_row"] = compact.astype(np.int64)
+    return agent, {k: v[used] for k, v in env.items()}
+
+
+def make_store(config) -> OnPolicyStore:
+    return OnPolicyStore(config)
+
+
+__all__ = ["OnPolicyStore", "make_store", "version_gap", "is_stale", "assemble", "RECORD"]

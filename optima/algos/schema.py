@@ -1,0 +1,190 @@
+"""The record schema: what an algorithm's actor records per step, declared once.
+
+A `Field` names one array, its dtype, its per-step shape (symbols resolved by `Dims` from the config) and
+whether it is per agent ([.., N, *shape]) or per environment ([.., *shape]: the global state, the policy
+version). Actor recording, segment encoding and decoding, buffer storage and learner batching are all
+derived from an algorithm's `RecordSchema`, so adding a field is one edit. Fields marked `tail` are also
+recorded once after the last step of a segment (the bootstrap value for PPO, the next observation for
+off-policy algorithms). Numpy only: the actor and buffer use it without torch.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from optima.wire.codec import WireError, array, tensor
+
+Per = Literal["agent", "env"]
+
+
+@dataclass(frozen=True)
+class Dims:
+    """Sizes the schema's symbolic dimensions stand for."""
+
+    N: int  # vehicles per environment
+    O: int  # observation size
+    K: int  # neighbours per agent
+    F: int  # features per neighbour
+    G: int  # global-state size
+    A: int = 2  # action size
+
+    @classmethod
+    def of(cls, scenario) -> "Dims":
+        from optima.sim import obs as sim_obs
+
+        return cls(N=scenario.num_vehicles, O=sim_obs.ObservationLayout.of(scenario).size, K=scenario.neighbours,
+                   F=len(sim_obs.NEIGHBOUR_FEATURES), G=scenario.num_vehicles * len(sim_obs.GLOBAL_FEATURES))
+
+    def resolve(self, shape: tuple) -> tuple[int, ...]:
+        return tuple(getattr(self, s) if isinstance(s, str) else int(s) for s in shape)
+
+
+@dataclass(frozen=True)
+class Field:
+    name: str
+    dtype: str  # numpy dtype name
+    shape: tuple = ()  # per step (and per agent when per == "agent"); str entries are Dims symbols
+    per: Per = "agent"
+    tail: bool = False  # also recorded once after the segment's last step
+    finite: bool = True  # floats must be finite (NaN/inf is a rejection)
+
+    def step_shape(self, dims: Dims) -> tuple[int, ...]:
+        own = dims.resolve(self.shape)
+        return (dims.N, *own) if self.per == "agent" else own
+
+
+@dataclass(frozen=True)
+class RecordSchema:
+    fields: tuple[Field, ...]
+
+    def __post_init__(self) -> None:
+        names = [f.name for f in self.fields]
+        if len(set(names)) != len(names):
+            raise ValueError(f"record schema repeats a field: {names}")
+
+    def __iter__(self):
+        return iter(self.fields)
+
+    def of(self, per: Per) -> tuple[Field, ...]:
+        return tuple(f for f in self.fields if f.per == per)
+
+    @property
+    def tail_fields(self) -> tuple[Field, ...]:
+        return tuple(f for f in self.fields if f.tail)
+
+    def names(self, per: Per | None = None) -> tuple[str, ...]:
+        return tuple(f.name for f in self.fields if per is None or f.per == per)
+
+    def extend(self, *fields: Field) -> "RecordSchema":
+        return RecordSchema(self.fields + tuple(fields))
+
+
+def check_array(field: Field, a: np.ndarray, expected_shape: tuple[int, ...], where: str) -> np.ndarray:
+    """Dtype, exact shape and finiteness of one received array (raises WireError naming the field)."""
+    if a.dtype != np.dtype(field.dtype):
+        raise WireError("schema", f"{where}.{field.name}: expected {field.dtype}, got {a.dtype}")
+    if a.shape != expected_shape:
+        raise WireError("schema", f"{where}.{field.name}: expected shape {expected_shape}, got {a.shape}")
+    if field.finite and a.dtype.kind == "f" and not np.isfinite(a).all():
+        raise WireError("non_finite", f"{where}.{field.name} has NaN or inf values")
+    return a
+
+
+def decode_fields(tensors, fields: tuple[Field, ...], shape_of, where: str) -> dict[str, np.ndarray]:
+    """A protobuf map of named tensors against the declared fields: every field present, nothing else,
+    each with its dtype and the shape `shape_of(field)`."""
+    names = {f.name for f in fields}
+    unexpected = sorted(set(tensors.keys()) - names)
+    if unexpected:
+        raise WireError("schema", f"{where}: unexpected fields {unexpected}")
+    missing = sorted(names - set(tensors.keys()))
+    if missing:
+        raise WireError("schema", f"{where}: missing fields {missing}")
+    return {f.name: check_array(f, array(tensors[f.name], f.name), shape_of(f), where) for f in fields}
+
+
+def encode_fields(target, arrays: dict[str, np.ndarray]) -> None:
+    """Fill a protobuf map<string, Tensor> from named arrays."""
+    for name, a in arrays.items():
+        target[name].CopyFrom(tensor(a))
+
+
+class SegmentRecorder:
+    """Per-step arrays of E environments for one segment, as the schema declares; cut per environment.
+
+    `record(step)` takes a dict with at least every schema field's name (the actor's step values);
+    `close(tail)` takes the values after the last step for the tail fields.
+    """
+
+    def __init__(self, schema: RecordSchema):
+        self.schema = schema
+        self.steps: dict[str, list[np.ndarray]] = {f.name: [] for f in schema}
+        self.tail: dict[str, np.ndarray] = {}
+
+    def __len__(self) -> int:
+        return len(next(iter(self.steps.values())))
+
+    def record(self, values: dict[str, np.ndarray]) -> None:
+        for f in self.schema:
+            self.steps[f.name].append(np.asarray(values[f.name], dtype=f.dtype))
+
+    def segments(self, tail_values: dict[str, np.ndarray]):
+        """Yield (env index, steps {name: [H, ...]}, tail {name: [...]}) for each environment."""
+        stacked = {k: np.stack(v) for k, v in self.steps.items()}  # [H, E, ...]
+        tail = {f.name: np.asarray(tail_values[f.name], dtype=f.dtype) for f in self.schema.tail_fields}
+        envs = next(iter(stacked.values())).shape[1]
+        for e in range(envs):
+            yield e, {k: np.ascontiguousarray(v[:, e]) for k, v in stacked.items()}, \
+                {k: np.ascontiguousarray(v[e]) for k, v in tail.items()}
+
+
+def segment_message(messages_pb2, header, algo: str, env_index: int, steps: dict, tail: dict,
+                    schema: RecordSchema):
+    """One TrajectorySegment from an environment's recorded steps."""
+    msg = messages_pb2.TrajectorySegment(header=header, env_index=env_index, algo=algo)
+    encode_fields(msg.agent, {f.name: steps[f.name] for f in schema.of("agent")})
+    encode_fields(msg.env, {f.name: steps[f.name] for f in schema.of("env")})
+    encode_fields(msg.tail, tail)
+    return msg
+
+
+def parse_segment(msg, schema: RecordSchema, dims: Dims, horizon: int, algo: str):
+    """(agent, env, tail) arrays of a decoded TrajectorySegment, every field checked against the schema."""
+    if msg.algo != algo:
+        raise WireError("wrong_algo", f"segment of algorithm {msg.algo!r}, this run trains {algo!r}")
+    agent = decode_fields(msg.agent, schema.of("agent"), lambda f: (horizon, *f.step_shape(dims)), "segment.agent")
+    env = decode_fields(msg.env, schema.of("env"), lambda f: (horizon, *f.step_shape(dims)), "segment.env")
+    tail = decode_fields(msg.tail, schema.tail_fields, lambda f: f.step_shape(dims), "segment.tail")
+    if "policy_version" in env and (env["policy_version"] < 0).any():
+        raise WireError("schema", "segment.env.policy_version has negative versions")
+    return agent, env, tail
+
+
+def batch_message(messages_pb2, header, algo: str, agent: dict, env: dict, info: dict):
+    msg = messages_pb2.TrainingBatch(header=header, algo=algo, learner_version=int(info["learner_version"]),
+                                     mean_version_gap=float(info["mean_version_gap"]))
+    encode_fields(msg.agent, agent)
+    encode_fields(msg.env, env)
+    return msg
+
+
+def parse_batch(msg, schema: RecordSchema, dims: Dims, algo: str) -> tuple[dict, dict]:
+    """(agent rows, env rows) of a decoded TrainingBatch; row indices must point at rows that exist."""
+    if msg.algo != algo:
+        raise WireError("wrong_algo", f"batch of algorithm {msg.algo!r}, this learner trains {algo!r}")
+    if "env_row" not in msg.agent or "global_state" not in msg.env:
+        raise WireError("schema", "batch without env_row or global_state")
+    rows_m = tuple(msg.agent["env_row"].shape)[:1]
+    rows_r = tuple(msg.env["global_state"].shape)[:1]
+    if len(rows_m) != 1 or len(rows_r) != 1:
+        raise WireError("schema", "batch row counts missing")
+    m, r = rows_m[0], rows_r[0]
+    agent = decode_fields(msg.agent, schema.of("agent"), lambda f: (m, *dims.resolve(f.shape)), "batch.agent")
+    env = decode_fields(msg.env, schema.of("env"), lambda f: (r, *dims.resolve(f.shape)), "batch.env")
+    for name in ("env_row", "next_env_row"):
+        if name in agent and agent[name].size and not (0 <= agent[name].min() and agent[name].max() < r):
+            raise WireError("schema", f"batch.agent.{name} points outside the {r} environment rows")
+    return agent, env

@@ -1,0 +1,172 @@
+"""Networks shared by every algorithm: the actor body (CTDE or CTCE) and centralized critics.
+
+All of them take `Rows`: M agent rows, each pointing (`env_row`) at one of R environment rows that hold the
+global state. The same structure serves inference (M = E x N of a request batch) and training (M sampled
+agent-steps), so the CTCE pool is computed the same way at execution and in the update.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch import nn
+
+
+@dataclass(frozen=True)
+class PolicySpec:
+    """Input sizes and architecture; stored with every checkpoint."""
+
+    observation_size: int
+    neighbour_size: int  # k * features, flattened
+    global_size: int
+    hidden: tuple[int, ...] = (256, 256)
+    policy: str = "ctde"  # ctde | ctce
+    action_size: int = 2
+
+    @property
+    def actor_input(self) -> int:
+        return self.observation_size + self.neighbour_size
+
+    @property
+    def critic_input(self) -> int:
+        return self.actor_input + self.global_size
+
+
+@dataclass
+class Rows:
+    observation: torch.Tensor  # [M, O]
+    neighbours: torch.Tensor  # [M, K, F]
+    env_row: torch.Tensor  # [M] int64 into global_state
+    active: torch.Tensor  # [M] bool: rows that take part in the CTCE pool
+    global_state: torch.Tensor  # [R, G]
+
+    def __len__(self) -> int:
+        return int(self.observation.shape[0])
+
+    @property
+    def actor_input(self) -> torch.Tensor:
+        return torch.cat([self.observation, self.neighbours.flatten(1)], dim=-1)
+
+    @property
+    def critic_input(self) -> torch.Tensor:
+        return torch.cat([self.actor_input, self.global_state[self.env_row]], dim=-1)
+
+    def take(self, index: torch.Tensor) -> "Rows":
+        return Rows(self.observation[index], self.neighbours[index], self.env_row[index], self.active[index],
+                    self.global_state)
+
+
+def rows_from_arrays(observation: np.ndarray, neighbours: np.ndarray, global_state: np.ndarray,
+                     active: np.ndarray, device: torch.device | str = "cpu") -> Rows:
+    """E environments x N agents as arrays ([E, N, O], [E, N, K, F], [E, G], [E, N]) -> M = E x N rows."""
+    e, n = observation.shape[:2]
+    t = lambda a, dtype: torch.as_tensor(np.ascontiguousarray(a), device=device).to(dtype)
+    return Rows(observation=t(observation.reshape(e * n, -1), torch.float32),
+                neighbours=t(neighbours.reshape(e * n, *neighbours.shape[2:]), torch.float32),
+                env_row=torch.arange(e, device=device).repeat_interleave(n),
+                active=t(active.reshape(e * n), torch.bool), global_state=t(global_state, torch.float32))
+
+
+def mlp(inputs: int, hidden: tuple[int, ...], outputs: int | None, last_gain: float = 1.0) -> nn.Sequential:
+    """tanh MLP with orthogonal initialization (CleanRL); no output layer when outputs is None."""
+    layers: list[nn.Module] = []
+    size = inputs
+    for h in hidden:
+        linear = nn.Linear(size, h)
+        nn.init.orthogonal_(linear.weight, math.sqrt(2))
+        nn.init.zeros_(linear.bias)
+        layers += [linear, nn.Tanh()]
+        size = h
+    if outputs is not None:
+        head = nn.Linear(size, outputs)
+        nn.init.orthogonal_(head.weight, last_gain)
+        nn.init.zeros_(head.bias)
+        layers.append(head)
+    return nn.Sequential(*layers)
+
+
+def pool(h: torch.Tensor, env_row: torch.Tensor, active: torch.Tensor, rows: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """Mean and max of `h` over the active rows of each environment row, given back to every row.
+
+    Inactive rows go to a spare group, so they neither change the pool nor get a gradient through it.
+    """
+    group = torch.where(active, env_row, torch.full_like(env_row, rows))
+    count = torch.zeros(rows + 1, device=h.device, dtype=h.dtype).index_add_(0, group, torch.ones_like(group,
+                                                                                                      dtype=h.dtype))
+    total = torch.zeros(rows + 1, h.shape[1], device=h.device, dtype=h.dtype).index_add(0, group, h)
+    mean = total / count.clamp(min=1.0)[:, None]
+    top = torch.full((rows + 1, h.shape[1]), -torch.inf, device=h.device, dtype=h.dtype)
+    top = top.scatter_reduce(0, group[:, None].expand_as(h), h, reduce="amax", include_self=True)
+    top = torch.where(count[:, None] > 0, top, torch.zeros_like(top))
+    return mean[env_row], top[env_row]
+
+
+class ActorBody(nn.Module):
+    """Actor features -> `outputs` per row.
+
+    ctde: an MLP of the row's own observation and neighbours. ctce: the first hidden layer encodes each vehicle;
+    its mean and max over the active vehicles of the same environment are concatenated to every vehicle's code
+    and the remaining layers map that to the outputs. Mean and max: permutation-invariant, cheap, and max keeps
+    the one nearby vehicle a mean over 40 would wash out (attention would cost O(N^2) per environment).
+    """
+
+    def __init__(self, spec: PolicySpec, outputs: int, last_gain: float = 0.01):
+        super().__init__()
+        self.spec = spec
+        if spec.policy == "ctce":
+            first = spec.hidden[0]
+            self.encoder = mlp(spec.actor_input, spec.hidden[:1], None)
+            self.head = mlp(3 * first, spec.hidden[1:], outputs, last_gain)
+        else:
+            self.head = mlp(spec.actor_input, spec.hidden, outputs, last_gain)
+
+    def forward(self, rows: Rows) -> torch.Tensor:
+        if self.spec.policy != "ctce":
+            return self.head(rows.actor_input)
+        h = self.encoder(rows.actor_input)
+        mean, top = pool(h, rows.env_row, rows.active, int(rows.global_state.shape[0]))
+        return self.head(torch.cat([h, mean, top], dim=-1))
+
+
+class Critic(nn.Module):
+    """Centralized critic: the row's observation, neighbours and its environment's global state (and an
+    action for Q functions) -> one value per row."""
+
+    def __init__(self, spec: PolicySpec, with_action: bool = False):
+        super().__init__()
+        self.with_action = with_action
+        self.net = mlp(spec.critic_input + (spec.action_size if with_action else 0), spec.hidden, 1, 1.0)
+
+    def forward(self, rows: Rows, action: torch.Tensor | None = None) -> torch.Tensor:
+        x = rows.critic_input
+        if self.with_action:
+            x = torch.cat([x, action], dim=-1)
+        return self.net(x).squeeze(-1)
+
+
+@torch.no_grad()
+def polyak(target: nn.Module, online: nn.Module, tau: float) -> None:
+    """target <- tau * online + (1 - tau) * target, parameter by parameter."""
+    for t, o in zip(target.parameters(), online.parameters()):
+        t.mul_(1.0 - tau).add_(o, alpha=tau)
+
+
+def resolve_device(name: str) -> torch.device:
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    device = torch.device(name)
+    if device.type == "cuda" and not torch.cuda.is_available():
+        raise ValueError(f"device {name!r} requested but CUDA is not available")
+    return device
+
+
+def act_on_arrays(policy: nn.Module, observation: np.ndarray, neighbours: np.ndarray, global_state: np.ndarray,
+                  active: np.ndarray, deterministic: bool = False) -> dict[str, np.ndarray]:
+    """Any algorithm's policy on E environments x N agents given as arrays; outputs as [E, N, ...] numpy."""
+    e, n = observation.shape[:2]
+    device = next(policy.parameters()).device
+    out = policy.act(rows_from_arrays(observation, neighbours, global_state, active, device), deterministic)
+    return {k: v.float().cpu().numpy().reshape(e, n, *v.shape[1:]) for k, v in out.items()}

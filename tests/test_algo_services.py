@@ -1,0 +1,65 @@
+"""Every algorithm x policy trains over the real services (processes, Zenoh on loopback) on a small scenario:
+updates happen, losses stay finite and a quantity that must move does (PPO: the explained variance of the
+behaviour values rises as the critic fits the returns; SAC: the temperature falls towards its entropy target; DDPG: the critic comes to rate the
+actor's action above the noisy one taken, Q(s, mu(s)) - Q(s, a) > 0, as the actor climbs the critic)."""
+
+import math
+from pathlib import Path
+
+import pytest
+
+from optima.config import OptimaConfig, from_dict
+from optima.launcher import LocalDeployment, Monitor, free_port
+from optima.rl.checkpoint import latest_checkpoint, read_meta
+
+DIRECTION = {"ppo": ("loss_explained_variance", +1), "sac": ("loss_alpha", -1), "ddpg": ("loss_policy_advantage", +1)}
+UPDATES = 16
+
+
+def config(tmp_path, algo: str, policy: str) -> OptimaConfig:
+    off_policy = {"batch_size": 128, "updates_per_batch": 2, "replay_ratio": 2.0}
+    return from_dict(OptimaConfig, {
+        "scenario": {"num_vehicles": 8, "horizon": 120},
+        "transport": {"router": f"tcp/127.0.0.1:{free_port()}", "query_timeout_s": 5.0, "status_interval_s": 0.2},
+        "actor": {"instances": 1, "num_envs": 2, "segment_horizon": 16},
+        "inference": {"replicas": 2 if policy == "ctce" else 1, "max_batch": 4},
+        "buffer": {"batch_sequences": 16, "replay_min": 512},
+        "learner": {"instances": 1, "dist_port": free_port(), "checkpoint_every": 5},
+        "algo": {"name": algo, "policy": policy, "hidden": [32, 32]},
+        "ppo": {"epochs": 4, "minibatches": 2, "lr": 1e-3, "vf_coef": 1.0}, "sac": off_policy, "ddpg": off_policy,
+        "run": {"name": f"{algo}-{policy}", "runs_dir": str(tmp_path), "metrics_port_base": 0},
+    })
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac", "ddpg"])
+@pytest.mark.parametrize("policy", ["ctde", "ctce"])
+def test_algorithm_trains_over_the_services(tmp_path, algo, policy):
+    cfg = config(tmp_path, algo, policy)
+    deployment = LocalDeployment(cfg, Path(cfg.run.runs_dir) / cfg.run.name)
+    monitor = Monitor(cfg)
+    key, sign = DIRECTION[algo]
+    seen: dict[float, float] = {}
+
+    def record(m: Monitor) -> bool:
+        for s in m.of("learner"):
+            if key in s.counters:
+                seen.setdefault(s.counters["updates"], s.counters[key])
+        return len(seen) >= 1 and max(seen) >= UPDATES
+
+    try:
+        deployment.start_all()
+        assert monitor.wait_for(record, 240), (deployment.failed(), seen)
+        learner = monitor.of("learner")[0].counters
+        losses = {k: v for k, v in learner.items() if k.startswith("loss_")}
+        assert losses and all(math.isfinite(v) for v in losses.values()), losses
+        values = [seen[u] for u in sorted(seen)]
+        first, last = sum(values[:3]) / 3, sum(values[-3:]) / 3
+        assert sign * (last - first) > 0, (key, values)
+        actors = monitor.of("actor")
+        assert actors and max(a.counters["policy_version"] for a in actors) >= 2  # actors act with new versions
+        assert monitor.total("buffer", "rejected_messages") == 0
+    finally:
+        monitor.close()
+        deployment.close()
+    meta = read_meta(latest_checkpoint(deployment.run_dir / "checkpoints"))
+    assert meta["algo"] == algo and meta["policy"] == policy

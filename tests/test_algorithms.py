@@ -1,0 +1,268 @@
+"""SAC, DDPG, the replay store, CTCE pooling and the record schema, on tensors and arrays alone."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from optima.algos import batch_schema, make_learner, make_store, record_schema
+from optima.algos.ddpg.learner import actor_loss as dpg_loss
+from optima.algos.ddpg.learner import critic_target as ddpg_target
+from optima.algos.ddpg.learner import smoothed_target_action
+from optima.algos.sac.learner import actor_loss, critic_loss, critic_target, temperature_loss
+from optima.algos.schema import (Dims, Field, RecordSchema, SegmentRecorder, batch_message, parse_batch,
+                                 parse_segment, segment_message)
+from optima.config import OptimaConfig, from_dict
+from optima.rl.nets import ActorBody, PolicySpec, Rows, polyak
+from optima.sim.core import IntersectionVecEnv
+from optima.wire.codec import Sender, WireError, messages_pb2
+from services.actor.main import step_values
+from services.inference.main import batch_rows
+
+
+def test_sac_critic_target_by_hand():
+    target = critic_target(torch.tensor([1.0, 0.0]), torch.tensor([False, True]), torch.tensor([2.0, 5.0]),
+                           torch.tensor([3.0, 1.0]), torch.tensor([-1.0, 0.5]), alpha=0.2, gamma=0.9)
+    # 1 + 0.9 * (min(2, 3) - 0.2 * -1) = 2.98; a done step is its reward alone
+    assert target.tolist() == pytest.approx([2.98, 0.0])
+    assert float(critic_loss(torch.tensor([1.0, 2.0]), torch.tensor([0.0, 1.0]), torch.tensor([2.0, 0.0]), 2.0)) \
+        == pytest.approx((1 + 4 + 4 + 1) / 2)
+    assert float(actor_loss(torch.tensor([-1.0, -3.0]), torch.tensor([1.0, 2.0]), torch.tensor([0.0, 4.0]), 0.2,
+                            2.0)) == pytest.approx(((-0.2 - 0.0) + (-0.6 - 2.0)) / 2)
+
+
+def test_sac_temperature_loss_by_hand_and_its_direction():
+    log_alpha = torch.tensor(math.log(0.2), requires_grad=True)
+    loss = temperature_loss(log_alpha, torch.tensor([-1.0, -3.0]), target_entropy=-2.0, normalizer=2.0)
+    assert float(loss.detach()) == pytest.approx(-0.2 * ((-1 - 2) + (-3 - 2)) / 2)
+    loss.backward()
+    # entropy (1 and 3) above the target (-2): the gradient is positive, so descent lowers alpha
+    assert float(log_alpha.grad) == pytest.approx(0.8)
+
+
+def test_ddpg_target_noise_and_deterministic_policy_gradient():
+    smoothed = smoothed_target_action(torch.tensor([0.9, -0.2]), torch.tensor([3.0, -1.0]), std=0.2, clip=0.5)
+    assert smoothed.tolist() == pytest.approx([1.0, -0.4])  # noise clipped to 0.5, action to [-1, 1]
+    assert smoothed_target_action(torch.tensor([0.3]), torch.tensor([2.0]), std=0.0, clip=0.5).item() == \
+        pytest.approx(0.3)  # std 0 is plain DDPG
+    assert ddpg_target(torch.tensor([1.0, 1.0]), torch.tensor([False, True]), torch.tensor([2.0, 2.0]), 0.5
+                       ).tolist() == [2.0, 1.0]
+    # linear actor a = W s and critic Q = c . a: dL/dW = -(1/n) sum_i c s_i^T
+    w = torch.zeros(2, 3, requires_grad=True)
+    s = torch.tensor([[1.0, 2.0, 3.0], [0.0, -1.0, 1.0]])
+    c = torch.tensor([0.5, -2.0])
+    dpg_loss((s @ w.T) @ c, normalizer=2.0).backward()
+    expected = -(torch.outer(c, s[0]) + torch.outer(c, s[1])) / 2
+    torch.testing.assert_close(w.grad, expected)
+
+
+def test_polyak_update():
+    target, online = torch.nn.Linear(2, 2), torch.nn.Linear(2, 2)
+    before = [p.detach().clone() for p in target.parameters()]
+    polyak(target, online, 0.1)
+    for t, b, o in zip(target.parameters(), before, online.parameters()):
+        torch.testing.assert_close(t, 0.9 * b + 0.1 * o)
+
+
+def replay_config(**buffer):
+    return from_dict(OptimaConfig, {"scenario": {"num_vehicles": 4}, "algo": {"name": "sac"},
+                                    "buffer": {"replay_capacity": 100, "replay_min": 0, **buffer},
+                                    "sac": {"batch_size": 8, "updates_per_batch": 1, "replay_ratio": 1000.0}})
+
+
+def replay_segment(active_steps: int, version: int, horizon=10, agents=4):
+    mask = np.zeros((horizon, agents), bool)
+    mask.flat[:active_steps] = True
+    z = lambda *shape: np.zeros(shape, np.float32)
+    agent = {"observation": z(horizon, agents, 3), "neighbours": z(horizon, agents, 1, 1), "action": z(horizon, agents, 2),
+             "reward": z(horizon, agents), "done": np.zeros((horizon, agents), bool), "mask": mask}
+    env = {"global_state": z(horizon, 2), "policy_version": np.full(horizon, version, np.int64)}
+    tail = {"observation": z(agents, 3), "neighbours": z(agents, 1, 1), "global_state": z(2)}
+    return agent, env, tail
+
+
+def test_replay_samples_agent_steps_uniformly():
+    store = make_store(replay_config())
+    sizes = (5, 17, 30, 8)  # uneven segments: a per-segment-uniform sampler would fail this
+    for v, size in enumerate(sizes):
+        store.add(("a", v), *replay_segment(size, v))
+    draws = 60_000
+    seg, t, n = store.sample_index(draws)
+    slots = seg * 1000 + t * 10 + n
+    _, counts = np.unique(slots, return_counts=True)
+    assert len(counts) == sum(sizes)  # every stored agent-step can be drawn, nothing else
+    expected = draws / sum(sizes)
+    chi2 = float(((counts - expected) ** 2 / expected).sum())
+    dof = sum(sizes) - 1
+    assert chi2 < dof + 5 * math.sqrt(2 * dof), chi2
+
+
+def test_replay_evicts_the_oldest_segments_beyond_capacity():
+    store = make_store(replay_config())
+    for v in range(3):
+        store.add(("a", 0), *replay_segment(40, v))
+    assert store.stored == 80 <= 100 and store.counters["agent_steps_evicted"] == 40
+    assert [int(s.env["policy_version"][0]) for s in store.segments] == [1, 2]
+    agent, env, info = store.take_batch()
+    assert set(env["policy_version"].tolist()) <= {1, 2} and info["mean_version_gap"] <= 0
+
+
+def test_replay_rate_limiter_keeps_the_replay_ratio():
+    config = replay_config(replay_min=20)
+    config = from_dict(OptimaConfig, {**{"scenario": {"num_vehicles": 4}, "algo": {"name": "sac"}},
+                                      "buffer": {"replay_capacity": 1000, "replay_min": 20},
+                                      "sac": {"batch_size": 10, "updates_per_batch": 1, "replay_ratio": 1.0}})
+    store = make_store(config)
+    store.add(("a", 0), *replay_segment(15, 0))
+    assert store.take_batch() is None  # below replay_min
+    store.add(("a", 0), *replay_segment(15, 0))
+    assert store.take_batch() is not None  # 30 collected, 10 past the minimum: one batch of 10
+    assert store.take_batch() is None  # the learner is ahead of the ratio until more data comes
+    store.add(("a", 0), *replay_segment(10, 0))
+    assert store.take_batch() is not None
+
+
+def ctce_spec():
+    return PolicySpec(observation_size=3, neighbour_size=2, global_size=4, hidden=(8, 8), policy="ctce")
+
+
+def rows(obs, active, envs=2):
+    m = obs.shape[0]
+    return Rows(torch.as_tensor(obs), torch.zeros(m, 1, 2), torch.arange(envs).repeat_interleave(m // envs),
+                torch.as_tensor(active), torch.zeros(envs, 4))
+
+
+def test_ctce_is_permutation_equivariant_within_an_environment():
+    torch.manual_seed(0)
+    body = ActorBody(ctce_spec(), 2, last_gain=1.0)
+    obs = torch.randn(10, 3)
+    active = torch.ones(10, dtype=torch.bool)
+    out = body(rows(obs, active))
+    perm = torch.tensor([3, 0, 4, 1, 2, 5, 6, 7, 8, 9])  # vehicles of environment 0 reordered
+    torch.testing.assert_close(body(rows(obs[perm], active)), out[perm])
+
+
+def test_ctce_pool_ignores_inactive_vehicles_and_sees_active_ones():
+    torch.manual_seed(0)
+    body = ActorBody(ctce_spec(), 2, last_gain=1.0)
+    obs = torch.randn(10, 3)
+    active = torch.ones(10, dtype=torch.bool)
+    active[4] = False
+    out = body(rows(obs, active))
+    changed = obs.clone()
+    changed[4] += 5.0  # an inactive vehicle of environment 0
+    new = body(rows(changed, active))
+    torch.testing.assert_close(new[:4], out[:4])
+    changed = obs.clone()
+    changed[1] += 5.0  # an active one: its neighbours in environment 0 see it through the pool, env 1 does not
+    new = body(rows(changed, active))
+    assert not torch.allclose(new[0], out[0]) and torch.allclose(new[5:], out[5:])
+
+
+def test_inference_batching_never_splits_or_mixes_environments():
+    config = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 6}, "algo": {"policy": "ctce", "hidden": [16, 16]}})
+    from optima.algos import make_policy
+
+    torch.manual_seed(0)
+    policy = make_policy(config).eval()
+    requests = []
+    for e, seed in ((2, 1), (3, 2), (1, 3)):  # three actors' requests of different sizes
+        res = IntersectionVecEnv(config.scenario, num_envs=e).reset(seed=seed)
+        requests.append({"observation": res.observation, "neighbours": res.neighbours, "active": res.active,
+                         "global_state": res.global_state})
+    together, sizes = batch_rows(requests, "cpu")
+    assert sizes == [(2, 6), (3, 6), (1, 6)]
+    env_row = together.env_row.view(-1, 6)
+    assert (env_row == env_row[:, :1]).all() and len(set(env_row[:, 0].tolist())) == 6  # one row per env
+    joint = policy.act(together, deterministic=True)["action"]
+    start = 0
+    for request, (e, n) in zip(requests, sizes):
+        alone = policy.act(batch_rows([request], "cpu")[0], deterministic=True)["action"]
+        torch.testing.assert_close(joint[start:start + e * n], alone)  # its neighbours in the batch do not matter
+        start += e * n
+
+
+def record_round_trip(config, schema):
+    """Actor recording -> segment message -> buffer decode and store -> batch message -> learner decode."""
+    import optima.algos.ppo.record as ppo_record
+
+    env = IntersectionVecEnv(config.scenario, num_envs=2)
+    res = env.reset(seed=0)
+    recorder = SegmentRecorder(schema)
+    horizon = config.actor.segment_horizon
+    zeros = np.zeros(res.active.shape, np.float32)
+    for _ in range(horizon):
+        reply = {"outputs": {"log_prob": zeros, "value": zeros}, "version": 0}
+        action = np.zeros((*res.active.shape, 2), np.float32)
+        after = env.step(action)
+        recorder.record(step_values(res, reply, action, after))
+        res = after
+    tail = step_values(res, {"outputs": {"log_prob": zeros, "value": zeros}, "version": 0}, action, None)
+    store = make_store(config)
+    dims = Dims.of(config.scenario)
+    sender = Sender("actor", "r")
+    for e, steps, tail_e in recorder.segments(tail):
+        payload = segment_message(messages_pb2, sender.header(), "ppo", e, steps, tail_e, schema).SerializeToString()
+        msg = messages_pb2.TrajectorySegment.FromString(payload)
+        store.add(("a", e), *parse_segment(msg, schema, dims, horizon, "ppo"))
+    taken = store.take_batch()
+    wire = batch_message(messages_pb2, sender.header(), "ppo", *taken).SerializeToString()
+    return parse_batch(messages_pb2.TrainingBatch.FromString(wire), batch_schema(config, schema), dims, "ppo")
+
+
+def small_config():
+    return from_dict(OptimaConfig, {"scenario": {"num_vehicles": 4, "horizon": 50},
+                                    "actor": {"segment_horizon": 8}, "buffer": {"batch_sequences": 4}})
+
+
+def test_a_field_added_to_the_record_reaches_the_learner(monkeypatch):
+    import optima.algos.ppo.record as ppo_record
+
+    config = small_config()
+    extended = ppo_record.RECORD.extend(Field("truncated", "bool"))
+    monkeypatch.setattr(ppo_record, "RECORD", extended)  # the one edit
+    assert record_schema(config) is extended
+    agent, env = record_round_trip(config, extended)
+    assert agent["truncated"].dtype == np.bool_ and agent["truncated"].shape == agent["log_prob"].shape
+    assert env["global_state"].shape[0] < len(agent["env_row"])  # environment rows travel once
+
+
+def test_segments_that_do_not_match_the_schema_are_rejected():
+    config = small_config()
+    schema, dims = record_schema(config), Dims.of(config.scenario)
+    agent, env, tail = (np.zeros(1),) * 3
+    sender = Sender("actor", "r")
+    h, n = config.actor.segment_horizon, config.scenario.num_vehicles
+    good = {f.name: np.zeros((h, *f.step_shape(dims)), f.dtype) for f in schema}
+    tail = {f.name: np.zeros(f.step_shape(dims), f.dtype) for f in schema.tail_fields}
+
+    def reason(steps=good, algo="ppo", tail=tail):
+        msg = segment_message(messages_pb2, sender.header(), algo, 0, steps, tail,
+                              RecordSchema(tuple(f for f in schema if f.name in steps)))
+        with pytest.raises(WireError) as err:
+            parse_segment(msg, schema, dims, h, "ppo")
+        return err.value.reason, str(err.value)
+
+    assert reason(algo="sac")[0] == "wrong_algo"
+    assert "missing fields ['log_prob']" in reason({k: v for k, v in good.items() if k != "log_prob"})[1]
+    assert reason({**good, "reward": np.zeros((h, n + 1), np.float32)})[0] == "schema"
+    assert reason({**good, "reward": np.zeros((h, n), np.float64)})[0] == "schema"
+    assert reason({**good, "reward": np.full((h, n), np.nan, np.float32)})[0] == "non_finite"
+    assert reason({**good, "policy_version": np.full(h, -1, np.int64)})[0] == "schema"
+    assert reason(tail={})[0] == "schema"
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac", "ddpg"])
+def test_each_algorithm_updates_on_its_batch_schema(algo):
+    from optima.algos.common import batch_from_arrays
+    from optima.bench_pipeline import synthetic_batch
+
+    config = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 4}, "algo": {"name": algo, "hidden": [16, 16]},
+                                      "sac": {"batch_size": 16, "updates_per_batch": 2},
+                                      "ddpg": {"batch_size": 16, "updates_per_batch": 2}})
+    learner = make_learner(config, "cpu")
+    before = [p.detach().clone() for p in learner.policy.parameters()]
+    stats = learner.update(batch_from_arrays(*synthetic_batch(config, 32), "cpu"))
+    assert stats and all(math.isfinite(v) for v in stats.values())
+    assert any(not torch.equal(a, b) for a, b in zip(before, learner.policy.parameters()))
