@@ -44,13 +44,26 @@ def cmd_render(args) -> int:
     from optima.sim.render import record_episode
     from optima.sim.scripted import random_policy, route_follower
 
-    try:
-        config = from_dict(ScenarioConfig, parse_overrides(args.set), section="scenario")
-    except ConfigError as exc:
-        raise SystemExit(f"error: {exc}")
+    if args.checkpoint:  # a trained policy of any algorithm, on the scenario it was trained on
+        from optima.algos import load_policy
+        from optima.evaluate import policy_actions
+        from optima.rl.checkpoint import CheckpointError
+
+        try:
+            model, _, run_config = load_policy(args.checkpoint, overrides=tuple(
+                f"scenario.{s.removeprefix('scenario.')}" for s in args.set))
+        except (CheckpointError, ConfigError) as exc:
+            raise SystemExit(f"error: {exc}")
+        config = run_config.scenario
+        policy = lambda e, r: policy_actions(model, r)
+    else:
+        try:
+            config = from_dict(ScenarioConfig, parse_overrides(args.set), section="scenario")
+        except ConfigError as exc:
+            raise SystemExit(f"error: {exc}")
+        rng = np.random.default_rng(args.seed)
+        policy = (lambda e, r: random_policy(e, rng)) if args.policy == "random" else route_follower
     env = IntersectionVecEnv(config, num_envs=1)
-    rng = np.random.default_rng(args.seed)
-    policy = (lambda e, r: random_policy(e, rng)) if args.policy == "random" else route_follower
     with Progress() as progress:
         task = progress.add_task("rendering", total=args.steps)
         metrics = record_episode(env, policy, args.steps, seed=args.seed, png=args.png, gif=args.gif,
@@ -160,6 +173,8 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--lidar", type=int, default=None, metavar="VEHICLE", help="draw this vehicle's lidar")
     render.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="scenario override")
     render.add_argument("--mcap", type=Path, default=None, help="turn this `optima eval --record` file into --gif")
+    render.add_argument("--checkpoint", type=Path, default=None,
+                        help="draw this trained policy (checkpoint, checkpoints or run folder; any algorithm)")
     render.set_defaults(func=cmd_render)
 
     def config_args(p):

@@ -20,7 +20,6 @@ from optima.wire.codec import Rejections, Sender, WireError, decode, encode, mes
 from optima.wire.keys import KeySpace, publisher
 from optima.wire.session import open_session
 
-SERVICE_ORDER = ("inference", "buffer", "learner", "actor")  # Prometheus port offsets follow this order
 log = logging.getLogger("optima")
 
 

@@ -21,7 +21,8 @@ def config(tmp_path, algo: str, policy: str) -> OptimaConfig:
     return from_dict(OptimaConfig, {
         "scenario": {"num_vehicles": 8, "horizon": 120},
         "transport": {"router": f"tcp/127.0.0.1:{free_port()}", "query_timeout_s": 5.0, "status_interval_s": 0.2},
-        "actor": {"instances": 1, "num_envs": 2, "segment_horizon": 16},
+        # CTCE with two actors and two replicas: batching must keep every actor's environments whole
+        "actor": {"instances": 2 if policy == "ctce" else 1, "num_envs": 2, "segment_horizon": 16},
         "inference": {"replicas": 2 if policy == "ctce" else 1, "max_batch": 4},
         "buffer": {"batch_sequences": 16, "replay_min": 512},
         "learner": {"instances": 1, "dist_port": free_port(), "checkpoint_every": 5},

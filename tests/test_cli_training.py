@@ -54,6 +54,10 @@ def test_eval_record_and_render_mcap(tmp_path, algo):
     assert proc.returncode == 0, proc.stderr[-3000:]
     with Image.open(gif) as img:
         assert img.n_frames == 20  # 40 steps, every second frame
+    png = tmp_path / "policy.png"
+    proc = optima("render", "--checkpoint", str(tmp_path), "--png", str(png), "--steps", "10")
+    assert proc.returncode == 0 and png.exists(), proc.stderr[-3000:]
+    assert optima("render", "--checkpoint", str(tmp_path / "nowhere")).stderr.startswith("error: no checkpoint")
 
 
 def test_bench_pipeline_json(tmp_path):

@@ -75,9 +75,6 @@ class RecordSchema:
     def tail_fields(self) -> tuple[Field, ...]:
         return tuple(f for f in self.fields if f.tail)
 
-    def names(self, per: Per | None = None) -> tuple[str, ...]:
-        return tuple(f.name for f in self.fields if per is None or f.per == per)
-
     def extend(self, *fields: Field) -> "RecordSchema":
         return RecordSchema(self.fields + tuple(fields))
 

@@ -54,10 +54,6 @@ class Rows:
     def critic_input(self) -> torch.Tensor:
         return torch.cat([self.actor_input, self.global_state[self.env_row]], dim=-1)
 
-    def take(self, index: torch.Tensor) -> "Rows":
-        return Rows(self.observation[index], self.neighbours[index], self.env_row[index], self.active[index],
-                    self.global_state)
-
 
 def rows_from_arrays(observation: np.ndarray, neighbours: np.ndarray, global_state: np.ndarray,
                      active: np.ndarray, device: torch.device | str = "cpu") -> Rows:

@@ -87,10 +87,6 @@ class KeySpace:
         return self.key("alive", service=service, index=index, instance=instance)
 
     @staticmethod
-    def instance_of(key: str) -> str:
-        return str(key).rsplit("/", 1)[-1]
-
-    @staticmethod
     def index_of(alive_key: str) -> int:
         """The replica/rank/actor index in a liveliness key."""
         return int(str(alive_key).rsplit("/", 2)[-2])

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from optima.algos.ppo.record import CONSUMED, RECORD
+from optima.algos.ppo.record import CONSUMED
 from optima.rl.gae import gae
 from optima.rl.normalize import RewardScaler, RunningMeanStd
 
@@ -182,4 +182,4 @@ def make_store(config) -> OnPolicyStore:
     return OnPolicyStore(config)
 
 
-__all__ = ["OnPolicyStore", "make_store", "version_gap", "is_stale", "assemble", "RECORD"]
+__all__ = ["OnPolicyStore", "make_store", "version_gap", "is_stale", "assemble"]
