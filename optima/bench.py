@@ -51,13 +51,20 @@ def bench_sim(seconds: float = 5.0, reference_seconds: float = 10.0, env_counts:
     console = console or Console(stderr=True)
     config = ScenarioConfig()
     runs: list[SimRun] = []
-    plan = [("optima", e, seconds) for e in env_counts] + [("highway", 1, reference_seconds)]
+    plan = [("optima", e, seconds, config) for e in env_counts] + [("highway", 1, reference_seconds, config)]
+    # the cost of rigid contacts (the default) against vehicles that pass through each other, same run
+    passing = config.replace(crash_mode="continue")
+    plan.insert(len(env_counts), ("optima", max(env_counts), seconds, passing))
     with Progress(TextColumn("{task.description}"), BarColumn(), TimeElapsedColumn(), console=console,
                   transient=True) as progress:
-        for backend, envs, budget in plan:
-            task = progress.add_task(f"{backend} E={envs}", total=None)
-            runs.append(time_sim(backend, envs, budget, config, on_step=lambda: progress.advance(task)))
+        for backend, envs, budget, cfg in plan:
+            task = progress.add_task(f"{backend} E={envs} {cfg.crash_mode}", total=None)
+            run = time_sim(backend, envs, budget, cfg, on_step=lambda: progress.advance(task))
+            runs.append(run)
             progress.remove_task(task)
+    modes = {cfg.crash_mode: run for (_, _, _, cfg), run in zip(plan, runs) if run.backend == "optima"
+             and run.num_envs == max(env_counts)}
+    runs = [run for (_, _, _, cfg), run in zip(plan, runs) if cfg is config]
     ours = [r for r in runs if r.backend == "optima"]
     best = max(ours, key=lambda r: r.agent_steps_per_s)
     reference = runs[-1]
@@ -68,10 +75,15 @@ def bench_sim(seconds: float = 5.0, reference_seconds: float = 10.0, env_counts:
         table.add_row(r.backend, str(r.num_envs), str(r.steps), f"{r.agent_steps_per_s:,.0f}",
                       f"{r.agent_steps_per_s / reference.agent_steps_per_s:,.0f}x")
     console.print(table)
+    console.print(f"E={max(env_counts)}: rigid contacts {modes['rigid'].agent_steps_per_s:,.0f} agent-steps/s, "
+                  f"continue (pass through) {modes['continue'].agent_steps_per_s:,.0f}")
     return {
         "agents": config.num_vehicles,
         "optima": {"agent_steps_per_s": best.agent_steps_per_s, "num_envs": best.num_envs, "threads": 1,
                    "by_num_envs": {str(r.num_envs): r.agent_steps_per_s for r in ours}},
         "highway_env": {"agent_steps_per_s": reference.agent_steps_per_s, "num_envs": 1, "road": "Road"},
         "speedup": best.agent_steps_per_s / reference.agent_steps_per_s,
+        "crash_modes": {"num_envs": max(env_counts), "crash_mode": config.crash_mode,
+                        "agent_steps_per_s": {m: r.agent_steps_per_s for m, r in modes.items()},
+                        "rigid_over_continue": modes["rigid"].agent_steps_per_s / modes["continue"].agent_steps_per_s},
     }

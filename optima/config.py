@@ -16,7 +16,7 @@ from optima.algos.ppo.config import PPOConfig
 from optima.algos.sac.config import SACConfig
 from optima.configtools import ConfigError, check_types, apply_overrides, from_dict, parse_value, to_dict
 
-CRASH_MODES = ("continue", "stop", "remove")
+CRASH_MODES = ("rigid", "continue", "stop", "remove")
 
 
 @dataclass(frozen=True)
@@ -30,7 +30,11 @@ class ScenarioConfig:
     lanes_per_direction: int = 2
     """lanes per travel direction on every arm (left lane: left/straight, right lane: right/straight)"""
     corner_radius: float = 5.0
-    """radius of the kerb at each corner of the intersection box [m]"""
+    """radius of the kerb return at each corner of the intersection box [m]. At 5 m the right turn runs at
+    6.75 m and the kinematic bicycle's rear inner corner, which swings about 1.5 m inside its centre's path at
+    the slip angle a tight turn needs, clips the kerb; 7 m (right turn at 8.75 m, above a passenger-car design
+    vehicle's 7.3 m minimum turning radius) is drivable and becomes the default with the retuned training
+    (docs/simulator.md)"""
     approach_length: float = 70.0
     """length of each approach (entry) lane up to the intersection box [m]"""
     exit_length: float = 60.0
@@ -65,9 +69,17 @@ class ScenarioConfig:
     """kinematic integration sub-steps per policy step"""
     horizon: int = 1000
     """policy steps before the episode is truncated"""
-    crash_mode: Literal["continue", "stop", "remove"] = "continue"
-    """continue: crashed vehicles keep driving, each step in contact is a crash event for both;
-    stop: crashed vehicles halt and stay as obstacles, their agent is done; remove: they leave the scene"""
+    crash_mode: Literal["rigid", "continue", "stop", "remove"] = "continue"
+    """rigid: vehicles are rigid bodies that block and push each other (overlaps separated, an inelastic impulse
+    exchanged along the contact normal, every physics sub-step) and keep driving after a crash, as in the
+    paper's MetaDrive setting; continue: they pass through each other; stop: crashed vehicles halt and stay as
+    obstacles, their agent is done; remove: they leave the scene"""
+    contact_restitution: float = 0.0
+    """rigid contacts: coefficient of restitution along the contact normal (0: perfectly inelastic)"""
+    contact_friction: float = 0.3
+    """rigid contacts: Coulomb coefficient bounding the tangential impulse by this x the normal one"""
+    contact_iterations: int = 8
+    """rigid contacts: separation passes per sub-step (chains of pushed vehicles need several)"""
     out_of_road_terminal: bool = False
     """whether leaving the road ends the vehicle's episode (it then leaves the scene)"""
     lidar_beams: int = 72
@@ -87,7 +99,7 @@ class ScenarioConfig:
     reward_arrival: float = 10.0
     """reward once on arrival"""
     penalty_crash: float = 10.0
-    """penalty per crash event (per other vehicle in contact per step)"""
+    """penalty per other vehicle in contact per step (with right_of_way: weighted by fault per pair)"""
     penalty_out_of_road: float = 10.0
     """penalty per out-of-road step"""
     safe_distance: bool = False
@@ -127,11 +139,13 @@ class ScenarioConfig:
             if not getattr(self, name) > 0:
                 raise ConfigError(f"scenario.{name} must be > 0, got {getattr(self, name)}")
         for name in ("num_vehicles", "lanes_per_direction", "vehicles_per_lane", "physics_substeps",
-                     "horizon", "lidar_beams"):
+                     "horizon", "lidar_beams", "contact_iterations"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"scenario.{name} must be >= 1, got {getattr(self, name)}")
         if self.lanes_per_direction != 2:
             raise ConfigError("scenario.lanes_per_direction: only 2 lanes per direction are modelled")
+        if not 0.0 <= self.contact_restitution <= 1.0 or self.contact_friction < 0:
+            raise ConfigError("scenario: contact_restitution must be in [0, 1] and contact_friction >= 0")
         if self.min_speed > 0:
             raise ConfigError(f"scenario.min_speed must be <= 0, got {self.min_speed}")
         capacity = self.num_entry_lanes * self.vehicles_per_lane

@@ -14,7 +14,7 @@ from rich.table import Table
 from optima.config import ScenarioConfig
 from optima.rl.nets import act_on_arrays
 from optima.sim.core import IntersectionVecEnv, StepResult
-from optima.sim.metrics import ALL_METRICS, PAPER_METRICS
+from optima.sim.metrics import ALL_METRICS, TABLE_METRICS, UNITS
 
 
 def policy_actions(policy, res: StepResult, deterministic: bool = True) -> np.ndarray:
@@ -58,17 +58,17 @@ def summarize(results: list[dict[str, float]]) -> dict[str, dict[str, float]]:
 
 def table(summary: dict[str, dict[str, float]], title: str) -> Table:
     t = Table(title=title)
-    for col in ("metric", "mean", "std"):
-        t.add_column(col, justify="right" if col != "metric" else "left")
-    for key in PAPER_METRICS + ("success_rate",):
-        t.add_row(key, f"{summary[key]['mean']:.3f}", f"{summary[key]['std']:.3f}")
+    for col in ("metric", "unit", "mean", "std"):
+        t.add_column(col, justify="right" if col in ("mean", "std") else "left")
+    for key in TABLE_METRICS:
+        t.add_row(key, UNITS[key], f"{summary[key]['mean']:.3f}", f"{summary[key]['std']:.3f}")
     return t
 
 
 def markdown(summary: dict[str, dict[str, float]], title: str) -> str:
-    lines = [f"# {title}", "", "| metric | mean | std |", "|---|---|---|"]
-    for key in PAPER_METRICS + ("success_rate",):
-        lines.append(f"| {key} | {summary[key]['mean']:.3f} | {summary[key]['std']:.3f} |")
+    lines = [f"# {title}", "", "| metric | unit | mean | std |", "|---|---|---|---|"]
+    for key in TABLE_METRICS:
+        lines.append(f"| {key} | {UNITS[key]} | {summary[key]['mean']:.3f} | {summary[key]['std']:.3f} |")
     return "\n".join(lines) + "\n"
 
 

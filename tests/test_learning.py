@@ -1,4 +1,7 @@
-"""PPO learns the small scenario: 4 vehicles, one per approach, >= 90% arrivals within 200K samples."""
+"""PPO learns the small scenario: 4 vehicles, one per approach, >= 90% arrivals within 200K samples.
+
+The scenario is pinned here (pass-through contacts, 5 m kerbs): this tests the learner, and a change of the
+scenario's defaults must not decide whether it passes."""
 
 import torch
 
@@ -10,7 +13,7 @@ from optima.rl.sync import train_sync
 def test_ppo_reaches_90_percent_arrivals_on_four_vehicles():
     torch.set_num_threads(1)  # determinism of the fixed-seed run
     config = from_dict(OptimaConfig, {
-        "scenario": {"num_vehicles": 4, "horizon": 300},
+        "scenario": {"num_vehicles": 4, "horizon": 300, "crash_mode": "continue", "corner_radius": 5.0},
         "actor": {"num_envs": 8, "segment_horizon": 128},
         "buffer": {"batch_sequences": 64, "normalization": "advantage"},
         "ppo": {"epochs": 4, "minibatches": 4, "lr": 3e-4, "vf_coef": 0.5},

@@ -43,9 +43,11 @@ def test_kinematics_match_vehicle_step_over_200_random_steps(geo, rng, halted):
         assert np.abs(state.speed).max() < 1e-3  # the crashed override brakes to a stand-still
 
 
-def test_fast_backend_matches_highway_reference_backend():
-    """Same seed and actions: identical states, rewards (lidar-free terms), events and metrics."""
-    kwargs = dict(num_vehicles=12, horizon=40)
+@pytest.mark.parametrize("crash_mode", ["continue", "rigid"])
+def test_fast_backend_matches_highway_reference_backend(crash_mode):
+    """Same seed and actions: identical states, rewards (lidar-free terms), events and metrics; rigid contacts
+    are the shared scenario logic between the backends' sub-steps."""
+    kwargs = dict(num_vehicles=12, horizon=40, crash_mode=crash_mode)
     fast, ref = IntersectionVecEnv(num_envs=1, **kwargs), IntersectionVecEnv(num_envs=1, backend="highway", **kwargs)
     fast.reset(seed=7)
     ref.reset(seed=7)
@@ -61,6 +63,7 @@ def test_fast_backend_matches_highway_reference_backend():
         np.testing.assert_array_equal(rf.events["crash"], rr.events["crash"])
         crashes += rf.events["crash"].sum()
     assert rf.env_done[0] and rr.env_done[0]
-    for key in ("success", "crash_vehicle", "out_of_road", "velocity_mean", "pair_distance"):
+    for key in ("success", "crash_vehicle", "crash_pairs", "crashed_vehicles", "out_of_road", "velocity_mean",
+                "pair_distance"):
         assert rf.episode_metrics[0][key] == pytest.approx(rr.episode_metrics[0][key], abs=1e-6, nan_ok=True)
     assert crashes > 0  # the comparison covered collisions

@@ -53,7 +53,7 @@ def test_arrival_once_then_leaves_the_scene(geo):
     assert metrics["success"] == 1 and metrics["arrive_steps"] == 1 and metrics["success_rate"] == 0.5
 
 
-@pytest.mark.parametrize("mode", ["continue", "stop", "remove"])
+@pytest.mark.parametrize("mode", ["rigid", "continue", "stop", "remove"])
 def test_crash_modes(geo, mode):
     env = scene(geo, n=3, crash_mode=mode)
     r = route_id(env.geo, 0, 1, "straight")
@@ -62,7 +62,13 @@ def test_crash_modes(geo, mode):
     res = env.step(still(env))
     assert res.events["crash"][0].tolist() == [1, 1, 0]
     assert res.reward_terms["crash"][0].tolist() == [-10.0, -10.0, 0.0]
-    if mode == "continue":
+    if mode == "rigid":
+        assert res.active[0].tolist() == [True, True, True]  # crashed vehicles remain agents
+        gap = env.state.x[0, 1] - env.state.x[0, 0]
+        assert gap >= env.config.vehicle_width  # pushed apart sideways
+        res = env.step(still(env))
+        assert res.events["crash"][0].tolist() == [0, 0, 0]  # separated, so no longer in contact
+    elif mode == "continue":
         assert res.active[0].tolist() == [True, True, True]
         res = env.step(np.tile([0.0, 1.0], (1, 3, 1)))
         assert res.events["crash"][0].tolist() == [1, 1, 0]  # every step in contact is a crash event

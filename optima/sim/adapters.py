@@ -55,9 +55,15 @@ class IntersectionParallelEnv(ParallelEnv):
         unknown = set(actions) - set(self.agents)
         if unknown:
             raise ValueError(f"actions for agents that are not live: {sorted(unknown)}")
+        missing = [a for a in self.agents if a not in actions]
+        if missing:
+            raise ValueError(f"no action for live agent(s) {missing}: every live agent acts each step")
         batch = np.zeros((1, self.core.num_vehicles, 2))
         for agent, action in actions.items():
-            batch[0, self._index[agent]] = np.asarray(action, dtype=np.float64).reshape(2)
+            a = np.asarray(action, dtype=np.float64)
+            if a.shape != (2,):
+                raise ValueError(f"action of {agent} must have shape (2,) [steering, throttle], got {a.shape}")
+            batch[0, self._index[agent]] = a
         res = self.core.step(batch)
         self._last = res
         done_env = bool(res.env_done[0])

@@ -21,6 +21,7 @@ from optima.sim.rules import RULES, PairState, assign_fault
 
 REWARD_TERMS = ("progress", "speed", "arrival", "crash", "out_of_road", "safe_distance", "svo")
 EXIT_SEGMENT = 2
+CONTACT_SKIN = 1e-3  # metres left between separated vehicles, so a resolved contact does not read as touching
 
 
 @dataclass
@@ -80,6 +81,7 @@ class IntersectionVecEnv:
     # api -------------------------------------------------------------------------------------------
     def reset(self, seed: int | None = None) -> StepResult:
         self._rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(self.num_envs)]
+        self.metrics.clear()  # an interrupted episode's sums must not leak into the next one
         for e in range(self.num_envs):
             self._reset_env(e)
         self._started = True
@@ -97,17 +99,28 @@ class IntersectionVecEnv:
         st.last_action[acted] = action[acted]
         st.steering = np.where(acted, action[..., 0] * cfg.max_steering, st.steering)
         st.acceleration = np.where(acted, action[..., 1] * cfg.max_acceleration, 0.0)
-        self.physics.integrate(st, acted | (st.halted & st.present))
+        touched = np.zeros((self.num_envs, self.num_vehicles, self.num_vehicles), dtype=bool)
+
+        def rigid_contacts(state) -> None:
+            kernels.resolve_contacts(state.x, state.y, state.heading, state.speed, state.present,
+                                     cfg.vehicle_length, cfg.vehicle_width, cfg.contact_restitution,
+                                     cfg.contact_friction, cfg.contact_iterations, CONTACT_SKIN, touched)
+
+        self.physics.integrate(st, acted | (st.halted & st.present),
+                               after_substep=rigid_contacts if cfg.crash_mode == "rigid" else None)
         geo = self.physics.measure(st)
         self.steps += 1
 
         in_zone = (np.abs(st.x) <= self.geo.box_half) & (np.abs(st.y) <= self.geo.box_half) & st.present
         bounds = self.geo.routes.lateral_bounds[st.route]
-        arrived = (acted & (geo.segment == EXIT_SEGMENT)
-                   & (geo.s_route >= self.geo.routes.length[st.route] - cfg.arrival_zone)
+        length = self.geo.routes.length[st.route]
+        # on the exit carriageway, within the arrival zone: not past the lane's end, not off the road
+        arrived = (acted & (geo.segment == EXIT_SEGMENT) & ~geo.off_road
+                   & (geo.s_route >= length - cfg.arrival_zone) & (geo.s_route <= length)
                    & (geo.lateral <= bounds[..., 0]) & (geo.lateral >= bounds[..., 1]))
         off_road = geo.off_road & acted
-        crash_events, crash_penalty, rule_counts = self._crashes(geo, acted)
+        contact = geo.contact | touched
+        crash_events, crash_pairs, crash_penalty, rule_counts = self._crashes(contact, geo, acted)
 
         crashed = acted & (crash_events > 0) & ~arrived
         if cfg.crash_mode == "stop":
@@ -136,7 +149,7 @@ class IntersectionVecEnv:
         self.metrics.record_step(
             acted=acted, speed=st.speed, acceleration=st.acceleration, in_zone=in_zone, present=st.present | leaving,
             front=lidar_norm[..., self._front].min(axis=-1), limited=(lidar_norm >= 1.0).mean(axis=-1),
-            crash_events=crash_events, off_road=off_road, arrived_now=arrived, steps_now=self.steps,
+            in_contact=crash_events > 0, crash_pairs=crash_pairs, off_road=off_road, arrived_now=arrived, steps_now=self.steps,
             distance=geo.distance, rule_counts=rule_counts)
         result.events = {"arrived": arrived, "crash": crash_events, "out_of_road": off_road}
         if env_done.any():
@@ -169,7 +182,7 @@ class IntersectionVecEnv:
         inside = (np.abs(st.x[env]) <= self.geo.box_half) & (np.abs(st.y[env]) <= self.geo.box_half)
         st.zone_entry[env] = np.where(inside & present, 0.0, np.inf)
         self.steps[env] = 0
-        self.metrics.sums[env] = 0.0
+        self.metrics.clear(env)
         self.physics.spawn(st, env)
         zb = np.zeros((self.num_envs, n), dtype=bool)
         return self._observe(self.physics.measure(st), st.alive, terminated=zb, truncated=zb,
@@ -203,15 +216,20 @@ class IntersectionVecEnv:
         self.steps[e] = 0
         self.physics.spawn(st, e)
 
-    def _crashes(self, geo: Geometry, acted: np.ndarray):
-        """Crash events per agent, crash penalty per agent (right-of-way weighted) and rule counts per env."""
+    def _crashes(self, contact: np.ndarray, geo: Geometry, acted: np.ndarray):
+        """Others in contact per agent, contacting pairs per env, crash penalty per agent and rule counts.
+
+        The penalty is per other vehicle in contact per step; with right_of_way it is assigned per pair: 2x to
+        the at-fault vehicle, 0 to the other, 1x each when undetermined.
+        """
         cfg, st = self.config, self.state
-        events = geo.contact.sum(axis=-1)
+        events = contact.sum(axis=-1)
         penalty = events * cfg.penalty_crash
         rule_counts = np.zeros((self.num_envs, len(RULES)))
-        e, i, j = np.nonzero(np.triu(geo.contact, 1))
+        e, i, j = np.nonzero(np.triu(contact, 1))
         keep = acted[e, i] | acted[e, j]
         e, i, j = e[keep], i[keep], j[keep]
+        pair_count = np.bincount(e, minlength=self.num_envs)
         if e.size:
             turn, arm = self.geo.routes.turn[st.route], self.geo.routes.entry_arm[st.route]
             pairs = PairState(
@@ -227,7 +245,7 @@ class IntersectionVecEnv:
                 weight_j = np.where(fault == -1, 1.0, np.where(fault == 1, 2.0, 0.0))
                 np.add.at(penalty, (e, i), weight_i * cfg.penalty_crash)
                 np.add.at(penalty, (e, j), weight_j * cfg.penalty_crash)
-        return np.where(acted, events, 0), np.where(acted, penalty, 0.0), rule_counts
+        return np.where(acted, events, 0), pair_count, np.where(acted, penalty, 0.0), rule_counts
 
     def _rewards(self, geo: Geometry, previous_s, acted, arrived, off_road, crash_penalty, lidar) -> dict[str, np.ndarray]:
         cfg, st = self.config, self.state

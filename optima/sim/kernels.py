@@ -280,3 +280,86 @@ def off_road(x, y, heading, present, length, width, params, out):
                 if not (on_arm or in_box):
                     out[e, i] = True
                     break
+
+
+@njit(cache=True, inline="always")
+def _penetration(ax, ay, ah, bx, by, bh, half_length, half_width):
+    """Depth and unit normal (pointing from a to b) of the minimum translation vector of two equal oriented
+    boxes (separating-axis test); depth < 0 when they are apart (touching is depth 0)."""
+    dx, dy = bx - ax, by - ay
+    ca, sa, cb, sb = math.cos(ah), math.sin(ah), math.cos(bh), math.sin(bh)
+    best, nx, ny = math.inf, 0.0, 0.0
+    for axis in range(4):
+        if axis == 0:
+            ux, uy = ca, sa
+        elif axis == 1:
+            ux, uy = -sa, ca
+        elif axis == 2:
+            ux, uy = cb, sb
+        else:
+            ux, uy = -sb, cb
+        ra = half_length * abs(ux * ca + uy * sa) + half_width * abs(-ux * sa + uy * ca)
+        rb = half_length * abs(ux * cb + uy * sb) + half_width * abs(-ux * sb + uy * cb)
+        d = dx * ux + dy * uy
+        overlap = ra + rb - abs(d)
+        if overlap < 0.0:
+            return -1.0, 0.0, 0.0
+        if overlap < best:
+            sign = 1.0 if d >= 0.0 else -1.0
+            best, nx, ny = overlap, sign * ux, sign * uy
+    return best, nx, ny
+
+
+@njit(cache=True)
+def resolve_contacts(x, y, heading, speed, solid, length, width, restitution, friction, iterations, skin,
+                     touched):
+    """Rigid contacts between solid vehicles, in place: every overlapping pair is separated along the minimum
+    translation vector (half each, plus `skin`), and an approaching pair exchanges an impulse along the contact
+    normal (restitution) and a Coulomb-limited one along the tangent (friction), equal masses; each vehicle
+    keeps the part of its new velocity along its heading (the bicycle model's longitudinal speed). Passes
+    repeat until no pair overlaps or `iterations` is reached, so a push cannot leave a vehicle inside a third.
+    `touched[e, i, j]` is set for every pair found overlapping."""
+    num_envs, num_vehicles = x.shape
+    half_length, half_width = 0.5 * length, 0.5 * width
+    reach2 = length * length + width * width
+    for e in range(num_envs):
+        for _ in range(iterations):
+            moved = False
+            for i in range(num_vehicles):
+                if not solid[e, i]:
+                    continue
+                for j in range(i + 1, num_vehicles):
+                    if not solid[e, j]:
+                        continue
+                    dx, dy = x[e, j] - x[e, i], y[e, j] - y[e, i]
+                    if dx * dx + dy * dy > reach2:
+                        continue
+                    depth, nx, ny = _penetration(x[e, i], y[e, i], heading[e, i], x[e, j], y[e, j],
+                                                 heading[e, j], half_length, half_width)
+                    if depth < 0.0:
+                        continue
+                    touched[e, i, j] = True
+                    touched[e, j, i] = True
+                    moved = True
+                    push = 0.5 * (depth + skin)
+                    x[e, i] -= nx * push
+                    y[e, i] -= ny * push
+                    x[e, j] += nx * push
+                    y[e, j] += ny * push
+                    ci, si = math.cos(heading[e, i]), math.sin(heading[e, i])
+                    cj, sj = math.cos(heading[e, j]), math.sin(heading[e, j])
+                    vix, viy = speed[e, i] * ci, speed[e, i] * si
+                    vjx, vjy = speed[e, j] * cj, speed[e, j] * sj
+                    vn = (vjx - vix) * nx + (vjy - viy) * ny
+                    if vn >= 0.0:
+                        continue  # already separating
+                    jn = -(1.0 + restitution) * vn * 0.5
+                    tx, ty = -ny, nx
+                    jt = -0.5 * ((vjx - vix) * tx + (vjy - viy) * ty)
+                    limit = friction * jn
+                    jt = min(max(jt, -limit), limit)
+                    px, py = jn * nx + jt * tx, jn * ny + jt * ty
+                    speed[e, i] = (vix - px) * ci + (viy - py) * si
+                    speed[e, j] = (vjx + px) * cj + (vjy + py) * sj
+            if not moved:
+                break

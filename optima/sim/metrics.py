@@ -5,7 +5,10 @@ agent acted; "in the conflict zone" means the vehicle's centre is inside the int
 
 - success: vehicles that arrived (count); success_rate: success / vehicles
 - out_of_road: out-of-road events, i.e. agent-steps ending with a corner off the road (count)
-- crash_vehicle: crash events, i.e. (agent, other vehicle, step) contacts (count)
+- crash_vehicle: vehicle-steps in contact, one per agent per step however many others it touches, summed over
+  the episode (the paper's unit, as its authors' code counts MetaDrive's per-step crash flag)
+- crash_pairs: contacting pairs per step (at least one of them acting), summed over the episode
+- crashed_vehicles: distinct vehicles with at least one contact in the episode
 - velocity_mean[_in_conflict_zone]: mean speed over agent-steps [m/s]
 - acceleration[_in_conflict_zone]: mean |applied acceleration| over agent-steps [m/s^2]
 - arrive_steps: mean policy steps from reset to arrival over arrived vehicles (NaN if none)
@@ -31,10 +34,19 @@ PAPER_METRICS = (
     "max_conflict_zone_num", "conflict_zone_when_crash", "front_end_distance", "limited_lidar",
     "limited_lidar_in_conflict_zone", "front_end_distance_in_conflict_zone", "pair_distance",
 )
-EXTRA_METRICS = ("success_rate",) + tuple(f"right_of_way_{r}" for r in RULES)
+EXTRA_METRICS = ("success_rate", "crash_pairs", "crashed_vehicles") + tuple(f"right_of_way_{r}" for r in RULES)
 ALL_METRICS = PAPER_METRICS + EXTRA_METRICS
+TABLE_METRICS = PAPER_METRICS + ("success_rate", "crash_pairs", "crashed_vehicles")
+UNITS = {"success": "vehicles", "out_of_road": "agent-steps", "crash_vehicle": "vehicle-steps in contact",
+         "velocity_mean": "m/s", "velocity_mean_in_conflict_zone": "m/s", "acceleration": "m/s²",
+         "acceleration_in_conflict_zone": "m/s²", "arrive_steps": "steps", "episode_steps": "steps",
+         "mean_conflict_zone_num": "vehicles", "max_conflict_zone_num": "vehicles",
+         "conflict_zone_when_crash": "vehicles", "front_end_distance": "lidar / range", "limited_lidar": "fraction",
+         "limited_lidar_in_conflict_zone": "fraction", "front_end_distance_in_conflict_zone": "lidar / range",
+         "pair_distance": "m", "success_rate": "fraction", "crash_pairs": "pair-steps in contact",
+         "crashed_vehicles": "vehicles"}
 
-_SUMS = ("success", "out_of_road", "crash_vehicle", "agent_steps", "speed", "acceleration", "front", "limited",
+_SUMS = ("success", "out_of_road", "crash_vehicle", "crash_pairs", "agent_steps", "speed", "acceleration", "front", "limited",
          "zone_agent_steps", "zone_speed", "zone_acceleration", "zone_front", "zone_limited", "arrive_steps",
          "steps", "zone_count", "zone_max", "crash_steps", "zone_count_at_crash", "pair_distance",
          "pair_steps") + tuple(f"rule_{r}" for r in RULES)
@@ -47,18 +59,32 @@ class EpisodeMetrics:
     def __init__(self, num_envs: int, num_vehicles: int):
         self.num_vehicles = num_vehicles
         self.sums = np.zeros((num_envs, len(_SUMS)))
+        self.crashed = np.zeros((num_envs, num_vehicles), dtype=bool)
+
+    def clear(self, env: int | None = None) -> None:
+        """Start the sums of one environment (or all) afresh."""
+        if env is None:
+            self.sums[:] = 0.0
+            self.crashed[:] = False
+        else:
+            self.sums[env] = 0.0
+            self.crashed[env] = False
 
     def _add(self, name: str, value) -> None:
         self.sums[:, _INDEX[name]] += value
 
-    def record_step(self, *, acted, speed, acceleration, in_zone, present, front, limited, crash_events,
-                    off_road, arrived_now, steps_now, distance, rule_counts) -> None:
-        """All per-vehicle arrays [E, N] after the step; `acted` masks agent-steps; front/limited normalized."""
+    def record_step(self, *, acted, speed, acceleration, in_zone, present, front, limited, in_contact,
+                    crash_pairs, off_road, arrived_now, steps_now, distance, rule_counts) -> None:
+        """Per-vehicle arrays [E, N] after the step (`acted` masks agent-steps; front/limited normalized);
+        in_contact: the vehicle touched another during the step; crash_pairs [E]: contacting pairs."""
         zone = acted & in_zone
         self._add("success", (arrived_now & acted).sum(1))
         self._add("out_of_road", (off_road & acted).sum(1))
-        events = np.where(acted, crash_events, 0).sum(1)
+        touched = in_contact & acted
+        events = touched.sum(1)
         self._add("crash_vehicle", events)
+        self._add("crash_pairs", crash_pairs)
+        self.crashed |= touched
         self._add("agent_steps", acted.sum(1))
         self._add("speed", np.where(acted, speed, 0).sum(1))
         self._add("acceleration", np.where(acted, np.abs(acceleration), 0).sum(1))
@@ -88,7 +114,8 @@ class EpisodeMetrics:
 
     def finish(self, env: int) -> dict[str, float]:
         s = dict(zip(_SUMS, self.sums[env]))
-        self.sums[env] = 0.0
+        crashed_vehicles = int(self.crashed[env].sum())
+        self.clear(env)
 
         def ratio(num: float, den: float) -> float:
             return float(num / den) if den > 0 else float("nan")
@@ -111,6 +138,7 @@ class EpisodeMetrics:
             "front_end_distance_in_conflict_zone": ratio(s["zone_front"], s["zone_agent_steps"]),
             "pair_distance": ratio(s["pair_distance"], s["pair_steps"]),
             "success_rate": s["success"] / self.num_vehicles,
+            "crash_pairs": s["crash_pairs"], "crashed_vehicles": crashed_vehicles,
         }
         out.update({f"right_of_way_{r}": ratio(s[f"rule_{r}"], rule_total) for r in RULES})
         return {k: float(v) for k, v in out.items()}

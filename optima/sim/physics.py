@@ -91,10 +91,13 @@ class FastPhysics:
     def spawn(self, state: VehicleState, env: int) -> None:
         """Nothing to build: the arrays are the state."""
 
-    def integrate(self, state: VehicleState, moving: np.ndarray) -> None:
+    def integrate(self, state: VehicleState, moving: np.ndarray, after_substep=None) -> None:
+        """The sub-steps of one policy step; `after_substep(state)` runs after each (rigid contacts)."""
         cfg = self.cfg
         for _ in range(cfg.physics_substeps):
             kinematic_step(state, moving, cfg.dt, cfg.vehicle_length, cfg.max_speed, cfg.min_speed)
+            if after_substep is not None:
+                after_substep(state)
 
     def project(self, state: VehicleState, x: np.ndarray, y: np.ndarray):
         shape = x.shape

@@ -49,21 +49,31 @@ class HighwayPhysics:
                                                state.speed[env, i]) for i in range(self.cfg.num_vehicles)]
         road.vehicles = list(self.vehicles[env])
 
-    def integrate(self, state: VehicleState, moving: np.ndarray) -> None:
+    def integrate(self, state: VehicleState, moving: np.ndarray, after_substep=None) -> None:
+        """highway-env's `Vehicle.step` per sub-step; the shared `after_substep(state)` (rigid contacts) runs on
+        the arrays in between, and what it changed goes back into the vehicles."""
+        movers = [[i for i in range(len(vs)) if moving[e, i]] for e, vs in enumerate(self.vehicles)]
         for e, vehicles in enumerate(self.vehicles):
-            movers = [i for i in range(len(vehicles)) if moving[e, i]]
-            for i in movers:
+            for i in movers[e]:
                 v = vehicles[i]
                 v.crashed = bool(state.halted[e, i])
                 v.act({"steering": float(state.steering[e, i]), "acceleration": float(state.acceleration[e, i])})
-            for _ in range(self.cfg.physics_substeps):
-                for i in movers:
+        for _ in range(self.cfg.physics_substeps):
+            for e, vehicles in enumerate(self.vehicles):
+                for i in movers[e]:
                     vehicles[i].step(self.cfg.dt)
-            for i in movers:
-                v = vehicles[i]
-                state.x[e, i], state.y[e, i] = v.position
-                state.heading[e, i], state.speed[e, i] = v.heading, v.speed
-                state.steering[e, i], state.acceleration[e, i] = v.action["steering"], v.action["acceleration"]
+                for i in movers[e]:
+                    v = vehicles[i]
+                    state.x[e, i], state.y[e, i] = v.position
+                    state.heading[e, i], state.speed[e, i] = v.heading, v.speed
+                    state.steering[e, i], state.acceleration[e, i] = v.action["steering"], v.action["acceleration"]
+            if after_substep is not None:
+                after_substep(state)
+                for e, vehicles in enumerate(self.vehicles):
+                    for i, v in enumerate(vehicles):
+                        if state.present[e, i]:
+                            v.position = np.array([state.x[e, i], state.y[e, i]])
+                            v.heading, v.speed = float(state.heading[e, i]), float(state.speed[e, i])
 
     def project(self, state: VehicleState, x: np.ndarray, y: np.ndarray):
         s_out, lat_out, head_out = np.zeros(x.shape), np.zeros(x.shape), np.zeros(x.shape)
