@@ -52,9 +52,9 @@ def bench_sim(seconds: float = 5.0, reference_seconds: float = 10.0, env_counts:
     config = ScenarioConfig()
     runs: list[SimRun] = []
     plan = [("optima", e, seconds, config) for e in env_counts] + [("highway", 1, reference_seconds, config)]
-    # the cost of rigid contacts (the default) against vehicles that pass through each other, same run
-    passing = config.replace(crash_mode="continue")
-    plan.insert(len(env_counts), ("optima", max(env_counts), seconds, passing))
+    # rigid contacts against vehicles that pass through each other, in the same run
+    other = config.replace(crash_mode="rigid" if config.crash_mode != "rigid" else "continue")
+    plan.insert(len(env_counts), ("optima", max(env_counts), seconds, other))
     with Progress(TextColumn("{task.description}"), BarColumn(), TimeElapsedColumn(), console=console,
                   transient=True) as progress:
         for backend, envs, budget, cfg in plan:
