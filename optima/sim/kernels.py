@@ -156,10 +156,12 @@ def lidar(x, y, heading, solid, observe, length, width, beams, max_range, out):
 
 
 @njit(cache=True, inline="always")
-def boxes_overlap(ax, ay, ah, bx, by, bh, half_length, half_width):
-    """Separating-axis test of two equal oriented boxes; touching counts as overlap (as in highway-env)."""
+def _penetration(ax, ay, ah, bx, by, bh, half_length, half_width):
+    """Depth and unit normal (pointing from a to b) of the minimum translation vector of two equal oriented
+    boxes (separating-axis test); depth < 0 when they are apart (touching is depth 0)."""
     dx, dy = bx - ax, by - ay
     ca, sa, cb, sb = math.cos(ah), math.sin(ah), math.cos(bh), math.sin(bh)
+    best, nx, ny = math.inf, 0.0, 0.0
     for axis in range(4):
         if axis == 0:
             ux, uy = ca, sa
@@ -171,9 +173,20 @@ def boxes_overlap(ax, ay, ah, bx, by, bh, half_length, half_width):
             ux, uy = -sb, cb
         ra = half_length * abs(ux * ca + uy * sa) + half_width * abs(-ux * sa + uy * ca)
         rb = half_length * abs(ux * cb + uy * sb) + half_width * abs(-ux * sb + uy * cb)
-        if abs(dx * ux + dy * uy) > ra + rb:
-            return False
-    return True
+        d = dx * ux + dy * uy
+        overlap = ra + rb - abs(d)
+        if overlap < 0.0:
+            return -1.0, 0.0, 0.0
+        if overlap < best:
+            sign = 1.0 if d >= 0.0 else -1.0
+            best, nx, ny = overlap, sign * ux, sign * uy
+    return best, nx, ny
+
+
+@njit(cache=True, inline="always")
+def boxes_overlap(ax, ay, ah, bx, by, bh, half_length, half_width):
+    """Separating-axis test of two equal oriented boxes; touching counts as overlap (as in highway-env)."""
+    return _penetration(ax, ay, ah, bx, by, bh, half_length, half_width)[0] >= 0.0
 
 
 @njit(cache=True)
@@ -280,34 +293,6 @@ def off_road(x, y, heading, present, length, width, params, out):
                 if not (on_arm or in_box):
                     out[e, i] = True
                     break
-
-
-@njit(cache=True, inline="always")
-def _penetration(ax, ay, ah, bx, by, bh, half_length, half_width):
-    """Depth and unit normal (pointing from a to b) of the minimum translation vector of two equal oriented
-    boxes (separating-axis test); depth < 0 when they are apart (touching is depth 0)."""
-    dx, dy = bx - ax, by - ay
-    ca, sa, cb, sb = math.cos(ah), math.sin(ah), math.cos(bh), math.sin(bh)
-    best, nx, ny = math.inf, 0.0, 0.0
-    for axis in range(4):
-        if axis == 0:
-            ux, uy = ca, sa
-        elif axis == 1:
-            ux, uy = -sa, ca
-        elif axis == 2:
-            ux, uy = cb, sb
-        else:
-            ux, uy = -sb, cb
-        ra = half_length * abs(ux * ca + uy * sa) + half_width * abs(-ux * sa + uy * ca)
-        rb = half_length * abs(ux * cb + uy * sb) + half_width * abs(-ux * sb + uy * cb)
-        d = dx * ux + dy * uy
-        overlap = ra + rb - abs(d)
-        if overlap < 0.0:
-            return -1.0, 0.0, 0.0
-        if overlap < best:
-            sign = 1.0 if d >= 0.0 else -1.0
-            best, nx, ny = overlap, sign * ux, sign * uy
-    return best, nx, ny
 
 
 @njit(cache=True)
