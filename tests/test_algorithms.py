@@ -12,12 +12,11 @@ from optima.algos.ddpg.learner import critic_target as ddpg_target
 from optima.algos.ddpg.learner import smoothed_target_action
 from optima.algos.sac.learner import actor_loss, critic_loss, critic_target, temperature_loss
 from optima.algos.schema import (Dims, Field, RecordSchema, SegmentRecorder, batch_message, parse_batch,
-                                 parse_segment, segment_message)
+                                 parse_segment, segment_message, step_values)
 from optima.config import OptimaConfig, from_dict
 from optima.rl.nets import ActorBody, PolicySpec, Rows, polyak
 from optima.sim.core import IntersectionVecEnv
 from optima.wire.codec import Sender, WireError, messages_pb2
-from services.actor.main import step_values
 from services.inference.main import batch_rows
 
 
@@ -193,12 +192,11 @@ def record_round_trip(config, schema):
     horizon = config.actor.segment_horizon
     zeros = np.zeros(res.active.shape, np.float32)
     for _ in range(horizon):
-        reply = {"outputs": {"log_prob": zeros, "value": zeros}, "version": 0}
-        action = np.zeros((*res.active.shape, 2), np.float32)
-        after = env.step(action)
-        recorder.record(step_values(res, reply, action, after))
+        outputs = {"action": np.zeros((*res.active.shape, 2), np.float32), "log_prob": zeros, "value": zeros}
+        after = env.step(outputs["action"])
+        recorder.record(step_values(res, outputs, 0, after))
         res = after
-    tail = step_values(res, {"outputs": {"log_prob": zeros, "value": zeros}, "version": 0}, action, None)
+    tail = step_values(res, {"log_prob": zeros, "value": zeros}, 0)
     store = make_store(config)
     dims = Dims.of(config.scenario)
     sender = Sender("actor", "r")

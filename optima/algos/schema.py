@@ -109,6 +109,18 @@ def encode_fields(target, arrays: dict[str, np.ndarray]) -> None:
         target[name].CopyFrom(tensor(a))
 
 
+def step_values(before, outputs: dict, version: int, after=None) -> dict:
+    """Everything a record may name for one step: the StepResult acted on, the policy's outputs (the action
+    among them) and version, and the StepResult after the step (none for a segment's tail)."""
+    values = {"observation": before.observation, "neighbours": before.neighbours, "mask": before.active,
+              "global_state": before.global_state,
+              "policy_version": np.full(before.active.shape[0], version, np.int64), **outputs}
+    if after is not None:
+        values.update(reward=after.reward, done=after.terminated | after.truncated, terminated=after.terminated,
+                      truncated=after.truncated)
+    return values
+
+
 class SegmentRecorder:
     """Per-step arrays of E environments for one segment, as the schema declares; cut per environment.
 

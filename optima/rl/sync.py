@@ -15,7 +15,7 @@ import torch
 
 from optima.algos import make_learner, make_store, record_schema
 from optima.algos.common import batch_from_arrays
-from optima.algos.schema import SegmentRecorder
+from optima.algos.schema import SegmentRecorder, step_values
 from optima.config import OptimaConfig
 from optima.rl.nets import act_on_arrays
 from optima.sim.core import IntersectionVecEnv
@@ -26,16 +26,6 @@ class SyncProgress:
     samples: int
     updates: int
     success_rate: float  # over the episodes finished since the last report
-
-
-def _step_values(res, outputs, version, after=None) -> dict:
-    values = {"observation": res.observation, "neighbours": res.neighbours, "mask": res.active,
-              "global_state": res.global_state, "policy_version": np.full(len(res.active), version, np.int64),
-              **outputs}
-    if after is not None:
-        values.update(reward=after.reward, done=after.terminated | after.truncated, terminated=after.terminated,
-                      truncated=after.truncated)
-    return values
 
 
 def train_sync(config: OptimaConfig, max_samples: int, on_update=None):
@@ -55,11 +45,11 @@ def train_sync(config: OptimaConfig, max_samples: int, on_update=None):
         for _ in range(config.actor.segment_horizon):
             outputs = act_on_arrays(acting, res.observation, res.neighbours, res.global_state, res.active)
             after = env.step(np.clip(outputs["action"], -1.0, 1.0))
-            recorder.record(_step_values(res, outputs, version, after))
+            recorder.record(step_values(res, outputs, version, after))
             finished += [m["success_rate"] for m in after.episode_metrics.values()]
             res = after
-        tail = _step_values(res, act_on_arrays(acting, res.observation, res.neighbours, res.global_state,
-                                               res.active), version)
+        tail = step_values(res, act_on_arrays(acting, res.observation, res.neighbours, res.global_state,
+                                              res.active), version)
         for e, steps, tail_e in recorder.segments(tail):
             store.add(("sync", e), {f.name: steps[f.name] for f in schema.of("agent")},
                       {f.name: steps[f.name] for f in schema.of("env")}, tail_e)

@@ -19,7 +19,7 @@ import prometheus_client as prom
 import zenoh
 
 from optima.algos import policy_outputs, record_schema
-from optima.algos.schema import Field, SegmentRecorder, decode_fields, segment_message
+from optima.algos.schema import Field, SegmentRecorder, decode_fields, segment_message, step_values
 from optima.config import OptimaConfig
 from optima.runtime import ServiceContext
 from optima.sim.core import IntersectionVecEnv, StepResult
@@ -77,18 +77,6 @@ class Backpressure:
         with self.cond:
             while not self.accepting and not stop.is_set():
                 self.cond.wait(timeout=0.5)
-
-
-def step_values(before: StepResult, reply: dict, action: np.ndarray, after: StepResult | None) -> dict:
-    """Everything an algorithm's record may name for one step (or, with after=None, for a segment's tail)."""
-    values = {"observation": before.observation, "neighbours": before.neighbours, "mask": before.active,
-              "global_state": before.global_state,
-              "policy_version": np.full(before.active.shape[0], reply["version"], np.int64),
-              "action": action, **reply["outputs"]}
-    if after is not None:
-        values.update(reward=after.reward, done=after.terminated | after.truncated, terminated=after.terminated,
-                      truncated=after.truncated)
-    return values
 
 
 def request_actions(ctx: ServiceContext, replicas: Replicas, res: StepResult, outputs: tuple[str, ...],
@@ -152,7 +140,7 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
                                                               np.percentile(latencies, [50, 99]))
         action = reply["outputs"]["action"]
         if len(recorder) == cfg.segment_horizon:
-            tail = step_values(res, reply, action, None)
+            tail = step_values(res, reply["outputs"], reply["version"])
             for e, steps, tail_e in recorder.segments(tail):
                 payload = encode(segment_message(messages_pb2, ctx.sender.header(), config.algo.name, e, steps,
                                                  tail_e, schema), ctx.max_bytes)
@@ -163,7 +151,7 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
             recorder = SegmentRecorder(schema)
             backpressure.wait(ctx.stop)
         after = env.step(np.clip(action, -1.0, 1.0))
-        recorder.record(step_values(res, reply, action, after))
+        recorder.record(step_values(res, reply["outputs"], reply["version"], after))
         acted = int(res.active.sum())
         counters["env_steps"] += cfg.num_envs
         counters["agent_steps"] += acted
