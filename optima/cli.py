@@ -123,6 +123,10 @@ def cmd_eval(args) -> int:
     from optima.evaluate import evaluate, summarize, table
     from optima.rl.checkpoint import resolve_checkpoint
 
+    if args.episodes < 1 or (args.envs is not None and args.envs < 1):
+        raise SystemExit("error: --episodes and --envs must be >= 1")
+    if args.record and not args.record.parent.is_dir():
+        raise SystemExit(f"error: --record {args.record}: folder {args.record.parent} does not exist")
     path = resolve_checkpoint(args.checkpoint)
     model, meta, config = load_policy(path, overrides=tuple(args.set))
     recorder = None
@@ -131,7 +135,7 @@ def cmd_eval(args) -> int:
 
         recorder = McapRecorder(args.record)
     try:
-        results = evaluate(model, config.scenario, args.episodes, num_envs=min(args.episodes, config.run.eval_envs),
+        results = evaluate(model, config.scenario, args.episodes, num_envs=args.envs or args.episodes,
                            seed=args.seed, recorder=recorder, progress=not args.json)
     finally:
         if recorder is not None:
@@ -199,6 +203,8 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--checkpoint", type=Path, required=True, help="checkpoint, checkpoints or run folder")
     evaluate.add_argument("--episodes", type=int, default=100)
     evaluate.add_argument("--seed", type=int, default=1000)
+    evaluate.add_argument("--envs", type=int, default=None,
+                          help="environments stepped together (default: all episodes at once)")
     evaluate.add_argument("--json", action="store_true")
     evaluate.add_argument("--record", type=Path, default=None, help="write the first episode to this MCAP file")
     evaluate.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE")
@@ -216,12 +222,27 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _user_errors() -> tuple[type[BaseException], ...]:
+    from optima.configtools import ConfigError
+    from optima.rl.checkpoint import CheckpointError
+
+    return ConfigError, CheckpointError, FileNotFoundError, NotADirectoryError, IsADirectoryError, PermissionError
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Every mistake a user can make ends in one line naming it (`error: ...`) and a non-zero exit."""
     argv = sys.argv[1:] if argv is None else argv
     if argv[:1] == ["bench"]:
         _single_thread()
     args = build_parser().parse_args(argv)
-    return args.func(args)
+    try:
+        return args.func(args)
+    except _user_errors() as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

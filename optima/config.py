@@ -8,6 +8,7 @@ names the key, so a typo never silently falls back to a default.
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -17,6 +18,7 @@ from optima.algos.sac.config import SACConfig
 from optima.configtools import ConfigError, check_types, apply_overrides, from_dict, parse_value, to_dict
 
 CRASH_MODES = ("rigid", "continue", "stop", "remove")
+_RUN_NAME = re.compile(r"^[A-Za-z0-9_-]+$")
 
 
 @dataclass(frozen=True)
@@ -335,16 +337,22 @@ class RunConfig:
     """seed of model initialization and evaluation"""
     eval_episodes: int = 100
     """episodes of the final evaluation"""
-    eval_envs: int = 10
-    """environments stepped together during evaluation"""
+    eval_envs: int = 100
+    """environments stepped together during evaluation (one forward pass per step for all of them)"""
     metrics_port_base: int = 9400
     """Prometheus port of the first service; each service instance takes the next one; 0 disables"""
 
     def __post_init__(self) -> None:
         check_types(self)
         parse_duration(self.budget)
+        if not _RUN_NAME.match(self.name):
+            raise ConfigError(f"run.name {self.name!r} must be letters, digits, '-' or '_' (it names a folder under "
+                              "run.runs_dir and a Zenoh key chunk)")
         if self.eval_episodes < 1 or self.eval_envs < 1:
             raise ConfigError("run: eval_episodes and eval_envs must be >= 1")
+        if not (self.metrics_port_base == 0 or 1024 <= self.metrics_port_base <= 65000):
+            raise ConfigError(f"run.metrics_port_base must be 0 (off) or a port in 1024-65000, "
+                              f"got {self.metrics_port_base}")
 
 
 @dataclass(frozen=True)
@@ -401,9 +409,17 @@ def load_config(path: str | None = None, overrides: list[str] | tuple[str, ...] 
     if text is None and path is None:
         text = resources.files("optima").joinpath("configs/local.yaml").read_text()
     elif text is None:
-        with open(path) as f:
-            text = f.read()
-    data = yaml.safe_load(text) or {}
+        try:
+            with open(path) as f:
+                text = f.read()
+        except OSError as exc:
+            raise ConfigError(f"config file {path}: {exc.strerror}") from None
+    try:
+        data = yaml.safe_load(text) or {}
+    except yaml.YAMLError as exc:
+        where = getattr(exc, "problem_mark", None)
+        line = f" line {where.line + 1}" if where is not None else ""
+        raise ConfigError(f"config {path or 'text'} is not valid YAML{line}: {getattr(exc, 'problem', exc)}") from None
     if not isinstance(data, dict):
         raise ConfigError(f"config {path or 'local.yaml'} must be a mapping of sections")
     return from_dict(OptimaConfig, apply_overrides(data, list(overrides)))

@@ -54,7 +54,10 @@ def check_types(instance: Any) -> None:
         if isinstance(value, float) and not math.isfinite(value):
             raise ConfigError(f"{type(instance).__name__}.{f.name} must be finite, got {value!r}")
         if not _type_ok(value, hints[f.name]):
-            raise ConfigError(f"{type(instance).__name__}.{f.name}: expected {hints[f.name]}, got {value!r}")
+            expected = hints[f.name]
+            if typing.get_origin(expected) is Literal:
+                expected = " | ".join(map(str, typing.get_args(expected)))
+            raise ConfigError(f"{type(instance).__name__}.{f.name}: expected {expected}, got {value!r}")
 
 
 def _coerce(value: Any, annotation: Any) -> Any:
@@ -93,7 +96,9 @@ def from_dict(cls: type[T], data: dict[str, Any] | None, section: str = "") -> T
         kwargs[name] = _coerce(value, annotation)
     try:
         return cls(**kwargs)
-    except ConfigError:
+    except ConfigError as exc:
+        if section and str(exc).startswith(f"{cls.__name__}."):  # name the key as the user writes it
+            raise ConfigError(f"{section}.{str(exc)[len(cls.__name__) + 1:]}") from None
         raise
     except TypeError as exc:
         raise ConfigError(f"{where}: {exc}") from exc

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 from rich.console import Console
-from rich.progress import Progress
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
 
 from optima.config import ScenarioConfig
@@ -25,13 +25,21 @@ def policy_actions(policy, res: StepResult, deterministic: bool = True) -> np.nd
 
 def evaluate(model, scenario: ScenarioConfig, episodes: int, num_envs: int = 10, seed: int = 1000,
              recorder=None, progress: bool = True) -> list[dict[str, float]]:
-    """Run until `episodes` episodes have finished; returns their metrics in order of completion."""
+    """Run until `episodes` episodes have finished; returns their metrics in order of completion.
+
+    `num_envs` environments step together with one forward pass per step for all of them (the default
+    evaluates every episode at once). The display counts finished episodes and steps: episodes end near the
+    horizon or all at once, so the estimate is the time to the horizon, an upper bound.
+    """
     model.eval()
     env = IntersectionVecEnv(scenario, num_envs=min(num_envs, episodes))
     res = env.reset(seed=seed)
     results: list[dict[str, float]] = []
-    with Progress(disable=not progress, transient=True) as bar:
-        task = bar.add_task("evaluating", total=episodes)
+    rounds = -(-episodes // env.num_envs)
+    columns = (TextColumn("[bold]eval"), BarColumn(bar_width=None), TextColumn("{task.fields[done]}"),
+               TimeElapsedColumn(), TextColumn("at most"), TimeRemainingColumn(compact=True))
+    with Progress(*columns, disable=not progress, expand=True) as bar:
+        task = bar.add_task("eval", total=rounds * scenario.horizon, done=f"0/{episodes} episodes")
         while len(results) < episodes:
             actions = policy_actions(model, res)
             if recorder is not None:
@@ -42,7 +50,9 @@ def evaluate(model, scenario: ScenarioConfig, episodes: int, num_envs: int = 10,
             for _, metrics in sorted(res.episode_metrics.items()):
                 if len(results) < episodes:
                     results.append(metrics)
-                    bar.update(task, completed=len(results))
+            finished_rounds = len(results) // env.num_envs
+            bar.update(task, completed=max(finished_rounds * scenario.horizon,
+                                           bar.tasks[0].completed + 1), done=f"{len(results)}/{episodes} episodes")
     return results
 
 

@@ -35,6 +35,28 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+def _port_free(port: int) -> bool:
+    with socket.socket() as s:
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError:
+            return False
+    return True
+
+
+def free_metrics_base(config: OptimaConfig) -> int:
+    """The configured metrics port range if all its ports are free, else the next free range above it (so two
+    runs on one host do not collide); 0 stays 0 (metrics off)."""
+    base = config.run.metrics_port_base
+    if base == 0:
+        return 0
+    count = config.inference.replicas + 1 + config.learner.instances + config.actor.instances
+    for start in range(base, 65000 - count, count):
+        if all(_port_free(p) for p in range(start, start + count)):
+            return start
+    raise RuntimeError(f"no {count} free metrics ports above {base}; set run.metrics_port_base=0 to disable")
+
+
 @dataclass
 class ServiceProcess:
     service: str
@@ -148,6 +170,11 @@ class Monitor:
         msg = self._receive(messages_pb2.EpisodeMetrics, sample)
         if msg is None:
             return
+        needed = ("success_rate", "crash_vehicle")
+        if not all(k in msg.metrics and np.isfinite(msg.metrics[k]) for k in needed) \
+                or not np.isfinite(msg.episode_return):
+            self.rejected += 1  # a message without the metrics the display needs is dropped, not a crash
+            return
         with self.changed:
             self.episodes.append({**dict(msg.metrics), "episode_return": msg.episode_return,
                                   "policy_version": msg.policy_version})
@@ -185,9 +212,21 @@ class Monitor:
             "version_gap": max((s.counters.get("mean_version_gap", 0.0) for s in learners), default=0.0),
             "discarded": max((s.counters.get("discarded_fraction", 0.0) for s in buffers), default=0.0),
             "success_rate": float(np.mean([e["success_rate"] for e in window])) if window else float("nan"),
+            "crash_vehicle": float(np.mean([e["crash_vehicle"] for e in window])) if window else float("nan"),
             "episode_return": float(np.mean([e["episode_return"] for e in window])) if window else float("nan"),
             "episodes": float(self.episode_count),
+            **self._losses(learners),
         }
+
+    @staticmethod
+    def _losses(learners) -> dict[str, float]:
+        """The newest learner's loss parts under algorithm-neutral names (NaN where the algorithm has none)."""
+        newest = max(learners, key=lambda s: s.counters.get("updates", 0.0), default=None)
+        c = newest.counters if newest is not None else {}
+        nan = float("nan")
+        return {"policy_loss": c.get("loss_policy_loss", nan),
+                "critic_loss": c.get("loss_value_loss", c.get("loss_critic_loss", nan)),
+                "entropy": c.get("loss_entropy", nan)}
 
     def close(self) -> None:
         for sub in self._subs:
@@ -199,7 +238,7 @@ class CurveLog:
     """curves.csv: one row per progress tick, the source of the learning-curve plot."""
 
     COLUMNS = ("seconds", "samples", "generated", "updates", "version", "version_gap", "discarded", "success_rate",
-               "episode_return", "episodes")
+               "crash_vehicle", "episode_return", "episodes", "policy_loss", "critic_loss", "entropy")
 
     def __init__(self, path: Path):
         self.path = path
@@ -211,26 +250,54 @@ class CurveLog:
             csv.writer(f).writerow([f"{seconds:.1f}"] + [summary[c] for c in self.COLUMNS[1:]])
 
 
-def plot_curves(csv_path: Path, png_path: Path) -> None:
+def smooth(values: np.ndarray, weight: float = 0.9) -> np.ndarray:
+    """TensorBoard-style exponential moving average, skipping NaN points."""
+    out, last = np.full(len(values), np.nan), np.nan
+    for i, v in enumerate(values):
+        if np.isfinite(v):
+            last = v if not np.isfinite(last) else weight * last + (1 - weight) * v
+        out[i] = last
+    return out
+
+
+PANELS = (("success_rate", "success rate (last 50 episodes)"),
+          ("crash_vehicle", "crash vehicle-steps per episode"),
+          ("episode_return", "episode return per vehicle"),
+          ("policy_loss", "policy loss"), ("critic_loss", "value / critic loss"), ("entropy", "policy entropy"))
+
+
+def plot_curves(csv_path: Path, png_path: Path, title: str = "") -> None:
+    """learning_curves.png: each panel smoothed, the raw points faint, samples consumed on the x-axis."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import EngFormatter
 
     with open(csv_path) as f:
         rows = list(csv.DictReader(f))
     if not rows:
         return
-    col = lambda name: np.array([float(r[name]) for r in rows])
+    col = lambda name: np.array([float(r.get(name) or "nan") for r in rows])
     samples = col("samples")
-    fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
-    for ax, name, label in zip(axes, ("success_rate", "episode_return", "discarded"),
-                               ("success rate (last 50 episodes)", "mean episode return per vehicle",
-                                "discarded fraction")):
-        ax.plot(samples, col(name))
-        ax.set_xlabel("training samples (agent-steps)")
-        ax.set_title(label)
+    fig, axes = plt.subplots(2, 3, figsize=(13, 6.5))
+    for ax, (name, label) in zip(axes.ravel(), PANELS):
+        values = col(name)
+        if not np.isfinite(values).any():  # e.g. DDPG has no entropy
+            ax.text(0.5, 0.5, "not reported", transform=ax.transAxes, ha="center", color="gray")
+            values = np.zeros_like(samples)
+            ax.set_yticks([])
+        ax.plot(samples, values, color="tab:blue", alpha=0.25, linewidth=0.8)
+        ax.plot(samples, smooth(values), color="tab:blue", linewidth=1.8)
+        ax.set_title(label, fontsize=10)
+        ax.xaxis.set_major_formatter(EngFormatter())
+        ax.xaxis.set_major_locator(plt.MaxNLocator(5))
+        ax.tick_params(labelsize=8)
         ax.grid(alpha=0.3)
+    for ax in axes[1]:
+        ax.set_xlabel("training samples consumed (agent-steps)", fontsize=9)
+    if title:
+        fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(png_path, dpi=100)
     plt.close(fig)

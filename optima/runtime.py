@@ -108,12 +108,21 @@ def run_service(service: str, main: Callable[[OptimaConfig, ServiceContext], Non
     keys = KeySpace(config.run.name)
     sender = Sender(service, config.run.name, instance=f"{service}-{index}-{os.getpid()}-{int(time.time())}")
     setup_logging(service, sender.instance)
-    session = open_session(config.transport)
+    try:
+        session = open_session(config.transport)
+    except zenoh.ZError as exc:
+        raise SystemExit(f"error: {service}: cannot reach the Zenoh router at {config.transport.router} ({exc}); "
+                         "start it first (optima serve router --config ...) or set transport.router") from None
     ctx = ServiceContext(config=config, session=session, service=service, index=index, sender=sender, keys=keys,
                          resume=resume)
     port = metrics_port(config, service, index)
     if port:
-        prom.start_http_server(port, addr="127.0.0.1", registry=ctx.registry)
+        try:
+            prom.start_http_server(port, addr="127.0.0.1", registry=ctx.registry)
+        except OSError as exc:
+            session.close()
+            raise SystemExit(f"error: {service} {index}: metrics port {port} is not free ({exc.strerror}); "
+                             "set run.metrics_port_base to a free range, or 0 to disable") from None
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: ctx.stop.set())
     token = session.liveliness().declare_token(keys.alive(service, index, sender.instance))

@@ -3,16 +3,19 @@
 from __future__ import annotations
 
 import dataclasses
+import signal
 import time
 from datetime import datetime
 from pathlib import Path
 
-from rich.console import Console
+from rich.console import Console, Group
+from rich.live import Live
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+from rich.text import Text
 
 from optima.config import OptimaConfig, parse_duration
 from optima.evaluate import evaluate, policy_actions, summarize, write_reports
-from optima.launcher import CurveLog, LocalDeployment, Monitor, free_port, plot_curves
+from optima.launcher import CurveLog, LocalDeployment, Monitor, free_metrics_base, free_port, plot_curves
 from optima.algos import load_policy
 from optima.rl.checkpoint import latest_checkpoint
 from optima.sim.core import IntersectionVecEnv
@@ -31,6 +34,7 @@ def prepare(config: OptimaConfig, resume: bool) -> tuple[OptimaConfig, Path]:
     learner = dataclasses.replace(config.learner, dist_port=free_port())
     config = dataclasses.replace(config, run=dataclasses.replace(run, name=name), transport=transport,
                                  learner=learner)
+    config = dataclasses.replace(config, run=dataclasses.replace(config.run, metrics_port_base=free_metrics_base(config)))
     return config, Path(run.runs_dir) / name
 
 
@@ -40,29 +44,36 @@ def train(config: OptimaConfig, resume: bool = False, console: Console | None = 
     budget = parse_duration(config.run.budget)
     deployment = LocalDeployment(config, run_dir)  # writes run_dir/config.yaml before anything is printed
     console.print(f"[bold]OPTIMA[/bold] run [cyan]{config.run.name}[/cyan] ({config.algo.name}-{config.algo.policy})"
-                  f" -> {run_dir}  budget {config.run.budget}")
+                  f" -> {run_dir}")
+    console.print(f"  {config.run.budget} of training, then a {config.run.eval_episodes}-episode evaluation"
+                  + (f"; metrics on 127.0.0.1:{config.run.metrics_port_base}+" if config.run.metrics_port_base else ""))
     monitor = Monitor(config)
     curves = CurveLog(run_dir / "curves.csv")
+    from torch.utils.tensorboard import SummaryWriter
+
+    board = SummaryWriter(str(run_dir / "tensorboard"), filename_suffix=".launcher")
     start = time.monotonic()
     interrupted = False
+    s, rate = monitor.summary(), 0.0
     try:
         deployment.start_all(resume=resume)
-        columns = (TextColumn("[bold]train"), BarColumn(), TimeElapsedColumn(), TimeRemainingColumn(),
-                   TextColumn("{task.fields[info]}"))
-        with Progress(*columns, console=console) as progress:
-            task = progress.add_task("train", total=budget, info="starting services")
+        progress = Progress(TextColumn("[bold]train"), BarColumn(bar_width=None), TimeElapsedColumn(),
+                            TextColumn("of {task.fields[budget]}, left"), TimeRemainingColumn(compact=True),
+                            console=console, expand=True)
+        task = progress.add_task("train", total=budget, budget=config.run.budget)
+        stats = Text("starting services")
+        with Live(Group(progress, stats), console=console, refresh_per_second=4):
             last_samples, last_time = 0.0, start
             while (elapsed := time.monotonic() - start) < budget:
-                time.sleep(min(2.0, budget - elapsed))  # the progress bar's refresh tick
+                time.sleep(min(2.0, budget - elapsed))  # the display's refresh tick
                 s = monitor.summary()
                 now = time.monotonic()
                 rate = (s["samples"] - last_samples) / max(now - last_time, 1e-9)
                 last_samples, last_time = s["samples"], now
                 curves.append(now - start, s)
-                progress.update(task, completed=now - start, info=(
-                    f"samples {s['samples']:,.0f} ({rate:,.0f}/s)  updates {s['updates']:.0f}  "
-                    f"gap {s['version_gap']:.1f}  discarded {100 * s['discarded']:.1f}%  "
-                    f"success {100 * s['success_rate']:.1f}%"))
+                log_progress(board, s, rate)
+                progress.update(task, completed=now - start)
+                stats.plain = stats_line(s, rate)
                 failed = deployment.failed()
                 if failed:
                     names = ", ".join(f"{p.service}-{p.index} (see {p.log_path})" for p in failed)
@@ -71,12 +82,43 @@ def train(config: OptimaConfig, resume: bool = False, console: Console | None = 
         interrupted = True
         console.print("[yellow]interrupted: stopping services, writing the final checkpoint[/yellow]")
     finally:
-        monitor.close()
-        deployment.close()
-    plot_curves(run_dir / "curves.csv", run_dir / "learning_curves.png")
+        # a second Ctrl-C while the services stop must not cut the shutdown short (nor print a traceback)
+        previous = signal.signal(signal.SIGINT, lambda *_: console.print("[yellow]stopping, please wait[/yellow]"))
+        try:
+            board.close()
+            monitor.close()
+            deployment.close()
+        finally:
+            signal.signal(signal.SIGINT, previous)
+    elapsed = time.monotonic() - start
+    console.print(f"trained {elapsed / 60:.1f} min: {s['samples']:,.0f} samples "
+                  f"({s['samples'] / max(elapsed, 1e-9):,.0f}/s), {s['updates']:.0f} updates, "
+                  f"success {100 * s['success_rate']:.0f}% and {s['crash_vehicle']:.1f} crash vehicle-steps "
+                  f"per episode (last {len(monitor.episodes)} episodes)")
+    plot_curves(run_dir / "curves.csv", run_dir / "learning_curves.png",
+                f"{config.run.name}: {config.algo.name}-{config.algo.policy}, {config.scenario.num_vehicles} vehicles")
     finish(config, run_dir, console, episodes=config.run.eval_episodes if not interrupted else
            min(config.run.eval_episodes, 10))
     return run_dir
+
+
+def log_progress(board, s: dict, rate: float) -> None:
+    """Episode metrics and throughput in TensorBoard against samples consumed, so it alone shows learning."""
+    step = int(s["samples"])
+    for key, tag in (("success_rate", "episode/success_rate"), ("crash_vehicle", "episode/crash_vehicle"),
+                     ("episode_return", "episode/return"), ("discarded", "buffer/discarded_fraction"),
+                     ("version_gap", "buffer/version_gap")):
+        if s[key] == s[key]:  # NaN until the first episode ends
+            board.add_scalar(tag, s[key], step)
+    board.add_scalar("throughput/samples_per_s", rate, step)
+
+
+def stats_line(s: dict, rate: float) -> str:
+    """The training display's second line; fits 80 columns."""
+    success = "-" if s["success_rate"] != s["success_rate"] else f"{100 * s['success_rate']:.0f}%"
+    crash = "-" if s["crash_vehicle"] != s["crash_vehicle"] else f"{s['crash_vehicle']:.1f}"
+    return (f"{rate:,.0f} samples/s  {s['updates']:.0f} upd  success {success}  crash/ep {crash}  "
+            f"gap {s['version_gap']:.1f}  disc {100 * s['discarded']:.0f}%")
 
 
 def finish(config: OptimaConfig, run_dir: Path, console: Console, episodes: int) -> None:

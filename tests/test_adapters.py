@@ -2,6 +2,7 @@
 
 import gymnasium
 import numpy as np
+import pytest
 from pettingzoo.test import parallel_api_test
 
 import optima.sim as sim
@@ -44,3 +45,18 @@ def test_gymnasium_vector_env_slots_pad_and_autoreset():
     assert t == 39 and (trunc | term).any()
     assert ended_once.max() <= 1
     env.close()
+
+
+def test_gymnasium_make_gives_one_env_for_all_vehicles():
+    from gymnasium.utils.env_checker import check_env
+
+    env = gymnasium.make(sim.GYMNASIUM_ID, num_vehicles=4, horizon=30)
+    check_env(env.unwrapped, skip_render_check=True)
+    observation, info = env.reset(seed=0)
+    assert observation.shape == (4, 93) and info["active"].all()
+    for _ in range(30):
+        observation, reward, terminated, truncated, info = env.step(np.zeros((4, 2), np.float32))
+        assert reward == pytest.approx(float(info["rewards"].sum()), abs=1e-4)
+    assert truncated and not terminated and info["episode_metrics"]["episode_steps"] == 30
+    with pytest.raises(ValueError, match=r"\(4, 2\)"):
+        env.step(np.zeros(2))

@@ -49,6 +49,15 @@ def test_eval_record_and_render_mcap(tmp_path, algo):
     result = json.loads(proc.stdout.strip().splitlines()[-1])
     assert result["version"] == 3 and set(PAPER_METRICS) <= set(result["summary"])
     assert result["summary"]["episode_steps"]["mean"] == 40
+    from mcap.reader import make_reader
+
+    with open(mcap, "rb") as f:  # Foxglove's own schemas beside ours, one message per step on each topic
+        summary = make_reader(f).get_summary()
+    schemas = {s.name for s in summary.schemas.values()}
+    assert {"foxglove.SceneUpdate", "foxglove.FrameTransform", "optima.v1.SceneFrame"} <= schemas
+    counts = {summary.channels[c].topic: n for c, n in summary.statistics.channel_message_counts.items()}
+    assert counts == {"/scene": 40, "/tf": 40, "/optima/scene": 40}
+    assert summary.statistics.message_start_time > 1_600_000_000 * 10**9  # real timestamps, not 1970
     gif = tmp_path / "episodes.gif"
     proc = optima("render", "--mcap", str(mcap), "--gif", str(gif), "--lidar", "0")
     assert proc.returncode == 0, proc.stderr[-3000:]

@@ -24,6 +24,8 @@ def vector_env(num_envs: int = 1, **overrides):
 
 GYMNASIUM_ID = "optima/Intersection40-v0"
 if GYMNASIUM_ID not in gymnasium.registry:  # by name: the adapters load only when the env is made
-    gymnasium.register(id=GYMNASIUM_ID, vector_entry_point="optima.sim.adapters:VehicleSlotVectorEnv")
+    # make(): one environment, one agent for all vehicles; make_vec(): one sub-environment per vehicle slot
+    gymnasium.register(id=GYMNASIUM_ID, entry_point="optima.sim.adapters:IntersectionEnv",
+                       vector_entry_point="optima.sim.adapters:VehicleSlotVectorEnv")
 
 __all__ = ["IntersectionVecEnv", "StepResult", "REWARD_TERMS", "GYMNASIUM_ID", "parallel_env", "vector_env"]

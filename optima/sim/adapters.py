@@ -1,9 +1,10 @@
-"""Ecosystem adapters over the batched core: PettingZoo ParallelEnv and Gymnasium VectorEnv."""
+"""Ecosystem adapters over the batched core: PettingZoo ParallelEnv, a Gymnasium Env and a Gymnasium VectorEnv."""
 
 from __future__ import annotations
 
 import functools
 
+import gymnasium
 import numpy as np
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
@@ -150,3 +151,46 @@ class VehicleSlotVectorEnv(VectorEnv):
     def close_extras(self, **kwargs) -> None:
         pass
 
+
+
+class IntersectionEnv(gymnasium.Env):
+    """One `intersection-40` environment as one Gymnasium agent controlling every vehicle (the CTCE view):
+    observation [N, O], action [N, 2] (rows of vehicles that are done are ignored), reward the sum of the
+    vehicles' rewards; per-vehicle rewards, the active mask and, at the end, the episode metrics in `info`.
+    What `gymnasium.make("optima/Intersection40-v0")` returns; `make_vec` gives the per-vehicle-slot vector env.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+
+    def __init__(self, render_mode: str | None = None, config: ScenarioConfig | None = None, **overrides):
+        self.core = IntersectionVecEnv(config, num_envs=1, **overrides)
+        n = self.core.num_vehicles
+        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(n, self.core.observation_size), dtype=np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(n, 2), dtype=np.float32)
+        self.render_mode = render_mode
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        if seed is None:
+            seed = int(self.np_random.integers(2**31))
+        res = self.core.reset(seed=seed)
+        return res.observation[0], {"active": res.active[0].copy()}
+
+    def step(self, action):
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != self.action_space.shape:
+            raise ValueError(f"action must have shape {self.action_space.shape} (vehicles, [steering, throttle]), "
+                             f"got {a.shape}")
+        res = self.core.step(a[None])
+        done = bool(res.env_done[0])
+        observation = (res.final_observation if done else res.observation)[0]
+        info = {"rewards": res.reward[0].copy(), "active": res.active[0].copy()}
+        if done:
+            info["episode_metrics"] = res.episode_metrics[0]
+        horizon = bool(res.truncated[0].any())
+        return observation, float(res.reward[0].sum()), done and not horizon, done and horizon, info
+
+    def render(self):
+        from optima.sim.render import draw_frame
+
+        return np.asarray(draw_frame(self.core, env_index=0).convert("RGB"))

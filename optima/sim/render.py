@@ -113,12 +113,34 @@ def draw_scene(sc: Scene, size: int = 640) -> Image.Image:
         d.polygon(_to_px(corners, scale, size), fill=colour, outline=(20, 20, 20))
         nose = np.array([[hl, 0.0], [hl - 1.2, 0.0]]) @ rot + [sc.x[i], sc.y[i]]
         d.line(_to_px(nose, scale, size), fill=(255, 255, 255), width=2)
-    counts = (f"driving {int((sc.present & ~sc.halted & ~sc.crashed).sum())}  crashed "
-              f"{int((sc.present & (sc.halted | sc.crashed)).sum())}  in zone {int((sc.present & in_zone).sum())}  "
-              f"arrived {int(sc.arrived.sum())}")
+        if sc.crashed[i]:  # a contact this step: ringed, so it shows on any background
+            d.polygon(_to_px(corners * 1.0, scale, size), outline=(255, 230, 60))
+    # vehicles beyond the drawn extent (reversing out, or off the road far away): a marker at the edge
+    outside = sc.present & ((np.abs(sc.x) > extent) | (np.abs(sc.y) > extent))
+    for i in np.flatnonzero(outside):
+        px, py = _to_px(np.clip([[sc.x[i], sc.y[i]]], -extent, extent), scale, size)[0]
+        px, py = min(max(px, 4), size - 5), min(max(py, 22), size - 22)
+        d.polygon([(px - 4, py), (px, py - 4), (px + 4, py), (px, py + 4)], fill=COLOURS["crashed"])
+    counts = (f"arrived {int(sc.arrived.sum())}  in contact {int((sc.present & sc.crashed).sum())}  "
+              f"halted {int((sc.present & sc.halted).sum())}  in zone {int((sc.present & in_zone).sum())}  "
+              f"off canvas {int(outside.sum())}")
     d.rectangle([0, 0, size, 18], fill=(0, 0, 0))
     d.text((6, 3), f"{sc.title}   {counts}", fill=(255, 255, 255))
+    _legend(d, size)
     return img
+
+
+LEGEND = (("driving", "driving"), ("in_zone", "in conflict zone"), ("crashed", "in contact this step"),
+          ("halted", "halted (stop mode)"), ("arrived", "arrived (outline)"), ("lidar", "lidar"))
+
+
+def _legend(d: ImageDraw.ImageDraw, size: int) -> None:
+    d.rectangle([0, size - 18, size, size], fill=(0, 0, 0))
+    x = 6
+    for key, label in LEGEND:
+        d.rectangle([x, size - 13, x + 9, size - 4], fill=COLOURS[key])
+        d.text((x + 13, size - 15), label, fill=(255, 255, 255))
+        x += 13 + int(d.textlength(label)) + 14
 
 
 def gif_from_frames(frames: list[Image.Image], path: Path, fps: float) -> None:

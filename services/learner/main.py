@@ -139,9 +139,11 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
         version_gauge.set(version)
         if rank == 0:
             publish_weights()
+            consumed = int(counters["samples"]) * world  # the x-axis is samples consumed (the RL convention)
             for key, value in stats.items():
-                writer.add_scalar(f"{config.algo.name}/{key}", value, version)
-            writer.add_scalar("buffer/mean_version_gap", gap, version)
+                writer.add_scalar(f"{config.algo.name}/{key}", value, consumed)
+            writer.add_scalar("buffer/mean_version_gap", gap, consumed)
+            writer.add_scalar("learner/policy_version", version, consumed)
             if version % cfg.checkpoint_every == 0:
                 checkpoint()
     if rank == 0:
