@@ -185,8 +185,9 @@ class ScenarioConfig:
 class TransportConfig:
     """Zenoh session options shared by every service (one place, as in the zenoh-python examples)."""
 
-    router: str = "tcp/127.0.0.1:7447"
-    """endpoint of the Zenoh router every service connects to (the launcher runs it locally)"""
+    router: str = "tcp/127.0.0.1:0"
+    """endpoint of the Zenoh router every service connects to (the launcher runs it locally); port 0 asks
+    `optima train` to pick a free port (written into the run's config.yaml); any other port is used as given"""
     mode: Literal["client", "peer"] = "client"
     """Zenoh mode of the services"""
     max_message_bytes: int = 64 * 1024 * 1024
@@ -312,15 +313,16 @@ class LearnerConfig:
     """auto (CUDA when present, else CPU), cpu, cuda"""
     threads: int = 1
     """torch intra-op threads on CPU"""
-    dist_port: int = 29511
-    """TCP port of the torch.distributed rendezvous on the first learner's host"""
+    dist_port: int = 0
+    """TCP port of the torch.distributed rendezvous on the first learner's host; 0: `optima train` picks a free
+    one (written into the run's config.yaml)"""
 
     def __post_init__(self) -> None:
         check_types(self)
         if self.instances < 1 or self.checkpoint_every < 1 or self.threads < 1:
             raise ConfigError("learner: instances, checkpoint_every and threads must be >= 1")
-        if not 0 < self.dist_port < 65536:
-            raise ConfigError(f"learner.dist_port must be a TCP port, got {self.dist_port}")
+        if not 0 <= self.dist_port < 65536:
+            raise ConfigError(f"learner.dist_port must be a TCP port (0: pick a free one), got {self.dist_port}")
 
 
 @dataclass(frozen=True)
@@ -339,8 +341,10 @@ class RunConfig:
     """episodes of the final evaluation"""
     eval_envs: int = 100
     """environments stepped together during evaluation (one forward pass per step for all of them)"""
-    metrics_port_base: int = 9400
-    """Prometheus port of the first service; each service instance takes the next one; 0 disables"""
+    metrics_port_base: int = -1
+    """Prometheus port of the first service, each instance the next one (fixed ports, for compose and
+    Kubernetes); -1: every service binds a free port and reports it (the local default, so runs never collide);
+    0: no metrics"""
 
     def __post_init__(self) -> None:
         check_types(self)
@@ -350,8 +354,8 @@ class RunConfig:
                               "run.runs_dir and a Zenoh key chunk)")
         if self.eval_episodes < 1 or self.eval_envs < 1:
             raise ConfigError("run: eval_episodes and eval_envs must be >= 1")
-        if not (self.metrics_port_base == 0 or 1024 <= self.metrics_port_base <= 65000):
-            raise ConfigError(f"run.metrics_port_base must be 0 (off) or a port in 1024-65000, "
+        if not (self.metrics_port_base in (-1, 0) or 1024 <= self.metrics_port_base <= 65000):
+            raise ConfigError(f"run.metrics_port_base must be -1 (free ports), 0 (off) or a port in 1024-65000, "
                               f"got {self.metrics_port_base}")
 
 

@@ -20,7 +20,9 @@ from pathlib import Path
 
 import numpy as np
 
-from optima.config import OptimaConfig, dump_config
+import zenoh
+
+from optima.config import ConfigError, OptimaConfig, dump_config
 from optima.wire.codec import WireError, decode, messages_pb2
 from optima.wire.keys import KeySpace
 from optima.wire.session import open_router, open_session
@@ -34,27 +36,6 @@ def free_port() -> int:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
 
-
-def _port_free(port: int) -> bool:
-    with socket.socket() as s:
-        try:
-            s.bind(("127.0.0.1", port))
-        except OSError:
-            return False
-    return True
-
-
-def free_metrics_base(config: OptimaConfig) -> int:
-    """The configured metrics port range if all its ports are free, else the next free range above it (so two
-    runs on one host do not collide); 0 stays 0 (metrics off)."""
-    base = config.run.metrics_port_base
-    if base == 0:
-        return 0
-    count = config.inference.replicas + 1 + config.learner.instances + config.actor.instances
-    for start in range(base, 65000 - count, count):
-        if all(_port_free(p) for p in range(start, start + count)):
-            return start
-    raise RuntimeError(f"no {count} free metrics ports above {base}; set run.metrics_port_base=0 to disable")
 
 
 @dataclass
@@ -78,7 +59,11 @@ class LocalDeployment:
         (self.run_dir / "logs").mkdir(exist_ok=True)
         self.config_path = self.run_dir / "config.yaml"
         self.config_path.write_text(dump_config(config))
-        self.router = open_router(config.transport)
+        try:
+            self.router = open_router(config.transport)
+        except zenoh.ZError as exc:
+            raise ConfigError(f"transport.router {config.transport.router}: cannot listen there ({exc}); choose a "
+                              "free port, or port 0 to let optima train pick one") from None
         self.processes: dict[tuple[str, int], ServiceProcess] = {}
         self._starts: dict[tuple[str, int], int] = {}
 

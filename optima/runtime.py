@@ -60,6 +60,8 @@ class ServiceContext:
     def publish_status(self, state: str, counters: dict[str, float], policy_version: int = 0) -> None:
         """Telemetry for people and monitors (no service acts on another's status)."""
         counters = {**counters, "rejected_messages": float(self.rejections.total)}
+        if "metrics_port" in self.extra:
+            counters["metrics_port"] = self.extra["metrics_port"]
         message = messages_pb2.ServiceStatus(header=self.sender.header(), state=state, counters=counters,
                                              policy_version=policy_version)
         self._status_pub.put(encode(message, self.max_bytes))
@@ -80,9 +82,12 @@ def setup_logging(service: str, instance: str) -> None:
                         format=f"%(asctime)s {service}/{instance} %(levelname)s %(message)s")
 
 
-def metrics_port(config: OptimaConfig, service: str, index: int) -> int:
+def metrics_port(config: OptimaConfig, service: str, index: int) -> int | None:
+    """The configured port of a service's metrics endpoint; 0: any free port; None: no endpoint."""
     base = config.run.metrics_port_base
     if base == 0:
+        return None
+    if base == -1:
         return 0
     offsets = {"inference": 0, "buffer": config.inference.replicas, "learner": config.inference.replicas + 1,
                "actor": config.inference.replicas + 1 + config.learner.instances}
@@ -93,6 +98,9 @@ def run_router(config: OptimaConfig) -> None:
     """A Zenoh router on transport.router, for deployments where the launcher does not hold one."""
     from optima.wire.session import open_router
 
+    if config.transport.router.endswith(":0"):
+        raise SystemExit(f"error: transport.router {config.transport.router}: give the router a real port "
+                         "(the run's config.yaml has the one optima train picked)")
     stop = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stop.set())
@@ -108,6 +116,9 @@ def run_service(service: str, main: Callable[[OptimaConfig, ServiceContext], Non
     keys = KeySpace(config.run.name)
     sender = Sender(service, config.run.name, instance=f"{service}-{index}-{os.getpid()}-{int(time.time())}")
     setup_logging(service, sender.instance)
+    if config.transport.router.endswith(":0"):
+        raise SystemExit(f"error: transport.router {config.transport.router}: port 0 is resolved by `optima train`; "
+                         "pass the run's config.yaml (runs/<name>/config.yaml) or a real endpoint")
     try:
         session = open_session(config.transport)
     except zenoh.ZError as exc:
@@ -116,9 +127,11 @@ def run_service(service: str, main: Callable[[OptimaConfig, ServiceContext], Non
     ctx = ServiceContext(config=config, session=session, service=service, index=index, sender=sender, keys=keys,
                          resume=resume)
     port = metrics_port(config, service, index)
-    if port:
+    if port is not None:
         try:
-            prom.start_http_server(port, addr="127.0.0.1", registry=ctx.registry)
+            server, _ = prom.start_http_server(port, addr="127.0.0.1", registry=ctx.registry)
+            port = server.server_port
+            ctx.extra["metrics_port"] = float(port)
         except OSError as exc:
             session.close()
             raise SystemExit(f"error: {service} {index}: metrics port {port} is not free ({exc.strerror}); "

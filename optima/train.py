@@ -15,7 +15,7 @@ from rich.text import Text
 
 from optima.config import OptimaConfig, parse_duration
 from optima.evaluate import evaluate, policy_actions, summarize, write_reports
-from optima.launcher import CurveLog, LocalDeployment, Monitor, free_metrics_base, free_port, plot_curves
+from optima.launcher import CurveLog, LocalDeployment, Monitor, free_port, plot_curves
 from optima.algos import load_policy
 from optima.rl.checkpoint import latest_checkpoint
 from optima.sim.core import IntersectionVecEnv
@@ -23,18 +23,20 @@ from optima.sim.render import record_episode
 
 
 def prepare(config: OptimaConfig, resume: bool) -> tuple[OptimaConfig, Path]:
-    """A fresh run folder (a timestamp suffix when the name is taken), a free local router port."""
+    """A fresh run folder (a timestamp suffix when the name is taken); free ports where the config asks for them
+    (router and rendezvous port 0, a taken metrics range); a configured port is used as given."""
     run = config.run
     name = run.name
     if not resume and (Path(run.runs_dir) / name).exists():
         name = f"{name}-{datetime.now():%Y%m%d-%H%M%S}"
     transport = config.transport
-    if transport.router.startswith("tcp/127.0.0.1:"):
-        transport = dataclasses.replace(transport, router=f"tcp/127.0.0.1:{free_port()}")
-    learner = dataclasses.replace(config.learner, dist_port=free_port())
+    host, _, port = transport.router.rpartition(":")
+    if port == "0":
+        transport = dataclasses.replace(transport, router=f"{host}:{free_port()}")
+    learner = config.learner if config.learner.dist_port else dataclasses.replace(config.learner,
+                                                                                 dist_port=free_port())
     config = dataclasses.replace(config, run=dataclasses.replace(run, name=name), transport=transport,
                                  learner=learner)
-    config = dataclasses.replace(config, run=dataclasses.replace(config.run, metrics_port_base=free_metrics_base(config)))
     return config, Path(run.runs_dir) / name
 
 
@@ -45,8 +47,7 @@ def train(config: OptimaConfig, resume: bool = False, console: Console | None = 
     deployment = LocalDeployment(config, run_dir)  # writes run_dir/config.yaml before anything is printed
     console.print(f"[bold]OPTIMA[/bold] run [cyan]{config.run.name}[/cyan] ({config.algo.name}-{config.algo.policy})"
                   f" -> {run_dir}")
-    console.print(f"  {config.run.budget} of training, then a {config.run.eval_episodes}-episode evaluation"
-                  + (f"; metrics on 127.0.0.1:{config.run.metrics_port_base}+" if config.run.metrics_port_base else ""))
+    console.print(f"  {config.run.budget} of training, then a {config.run.eval_episodes}-episode evaluation")
     monitor = Monitor(config)
     curves = CurveLog(run_dir / "curves.csv")
     from torch.utils.tensorboard import SummaryWriter
@@ -62,6 +63,8 @@ def train(config: OptimaConfig, resume: bool = False, console: Console | None = 
                             console=console, expand=True)
         task = progress.add_task("train", total=budget, budget=config.run.budget)
         stats = Text("starting services")
+        if config.run.metrics_port_base and monitor.wait_for(lambda m: metrics_ports(m, deployment), 120):
+            console.print(f"  metrics (Prometheus) on 127.0.0.1: {metrics_ports(monitor, deployment)}")
         with Live(Group(progress, stats), console=console, refresh_per_second=4):
             last_samples, last_time = 0.0, start
             while (elapsed := time.monotonic() - start) < budget:
@@ -100,6 +103,15 @@ def train(config: OptimaConfig, resume: bool = False, console: Console | None = 
     finish(config, run_dir, console, episodes=config.run.eval_episodes if not interrupted else
            min(config.run.eval_episodes, 10))
     return run_dir
+
+
+def metrics_ports(monitor: Monitor, deployment: LocalDeployment) -> str:
+    """'inference-0 :41231, buffer-0 :41232, ...' once every service reported its port, else ''."""
+    ports = {f"{s.header.service}-{s.header.instance.split('-')[1]}": int(s.counters["metrics_port"])
+             for service in deployment.counts() for s in monitor.of(service) if "metrics_port" in s.counters}
+    if len(ports) < sum(deployment.counts().values()):
+        return ""
+    return ", ".join(f"{name} :{port}" for name, port in sorted(ports.items()))
 
 
 def log_progress(board, s: dict, rate: float) -> None:

@@ -1,5 +1,6 @@
 """Every mistake a user can make on the command line ends in one line naming it and a non-zero exit."""
 
+import socket
 import subprocess
 import sys
 
@@ -21,7 +22,14 @@ def run(tmp_path_factory):
     return folder
 
 
+BUSY = socket.socket()
+BUSY.bind(("127.0.0.1", 0))
+BUSY.listen()  # a port something else holds
+
 CASES = {
+    "train: the configured router port is taken": (["train", "--set", f"transport.router=tcp/127.0.0.1:"
+                                                    f"{BUSY.getsockname()[1]}"], "cannot listen there"),
+    "serve: router port 0 outside optima train": (["serve", "actor"], "port 0"),
     "eval: no checkpoint there": (["eval", "--checkpoint", "{run}/nowhere"], "no checkpoint at"),
     "eval: unknown --set key": (["eval", "--checkpoint", "{run}", "--set", "scenario.no_such=1"], "no_such"),
     "eval: --record into a missing folder": (["eval", "--checkpoint", "{run}", "--record", "{run}/no/x.mcap"],

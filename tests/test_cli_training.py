@@ -1,6 +1,7 @@
 """`optima train`, `eval --record`, `render --mcap` and `bench pipeline` as a user runs them."""
 
 import json
+import re
 import subprocess
 import sys
 
@@ -109,3 +110,20 @@ def test_ctrl_c_stops_cleanly_with_a_final_checkpoint(tmp_path):
     assert "interrupted" in out and (run / "checkpoints" / "latest").exists() and (run / "eval.json").exists()
     episodes = json.loads((run / "eval.json").read_text())["episodes"]
     assert len(episodes) == 4
+
+
+def test_two_runs_at_once_pick_their_own_ports(tmp_path):
+    """Two `optima train` on one host, neither choosing ports: both finish (router, rendezvous and metrics
+    ports are picked free per run and written to each run's config.yaml)."""
+    from optima.config import load_config
+
+    args = ["train", "--budget", "20s", "--set", f"run.runs_dir={tmp_path}", "--set", "run.eval_episodes=2",
+            *TINY[:-4], "--set", "run.eval_envs=2"]  # TINY without metrics_port_base=0: metrics stay on
+    procs = [subprocess.Popen([sys.executable, "-m", "optima.cli", *args, "--name", f"twin{k}"],
+                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True) for k in range(2)]
+    outs = [p.communicate(timeout=600)[0] for p in procs]
+    assert all(p.returncode == 0 for p in procs), [o[-2000:] for o in outs]
+    configs = [load_config(str(tmp_path / f"twin{k}" / "config.yaml")) for k in range(2)]
+    assert configs[0].transport.router != configs[1].transport.router
+    ports = [re.search(r"metrics \(Prometheus\) on 127.0.0.1: (.*)", o).group(1) for o in outs]
+    assert ports[0] != ports[1]  # every service of both runs serves metrics, on ports of its own

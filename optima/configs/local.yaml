@@ -4,7 +4,7 @@
 scenario:
   num_vehicles: 40
 transport:
-  router: tcp/127.0.0.1:7447
+  router: tcp/127.0.0.1:0    # port 0: optima train picks a free one and writes it to the run's config.yaml
 actor:
   instances: 1
   num_envs: 8
