@@ -102,12 +102,20 @@ def test_ctrl_c_stops_cleanly_with_a_final_checkpoint(tmp_path):
         finally:
             monitor.close()
         proc.send_signal(signal.SIGINT)
-        out, _ = proc.communicate(timeout=180)
+        seen = []
+        for line in proc.stdout:  # a second Ctrl-C while it stops must not cut the shutdown short
+            seen.append(line)
+            if "interrupted" in line:
+                proc.send_signal(signal.SIGINT)
+                break
+        rest, _ = proc.communicate(timeout=180)
+        out = "".join(seen) + rest
     finally:
         if proc.poll() is None:
             proc.kill()
     assert proc.returncode == 0, out[-3000:]
     assert "interrupted" in out and (run / "checkpoints" / "latest").exists() and (run / "eval.json").exists()
+    assert "Traceback" not in out and "trained" in out  # and the summary line is in the scroll-back
     episodes = json.loads((run / "eval.json").read_text())["episodes"]
     assert len(episodes) == 4
 

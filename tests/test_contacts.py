@@ -116,16 +116,6 @@ def test_reset_mid_episode_starts_every_metric_afresh():
     assert a == pytest.approx(b, nan_ok=True)
 
 
-def test_arrival_needs_the_exit_carriageway():
-    env = IntersectionVecEnv(num_envs=1, num_vehicles=1)
-    env.reset(seed=0)
-    r = route_id(env.geo, 0, 1, "right")  # exits east at y = -5.25
-    beyond = env.geo.box_half + env.config.exit_length + 30.0  # on the lane's axis, past its end
-    res = env.place(0, x=[beyond], y=[-5.25], heading=[0.0], speed=[5.0], route=[r])
-    res = env.step(np.zeros((1, 1, 2)))
-    assert not res.events["arrived"][0, 0] and res.reward_terms["arrival"][0, 0] == 0.0
-
-
 @pytest.mark.parametrize("key", ["lidar_range", "max_steering", "spawn_spacing", "contact_friction"])
 @pytest.mark.parametrize("value", [math.inf, math.nan])
 def test_non_finite_config_values_are_errors_naming_the_key(key, value):

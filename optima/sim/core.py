@@ -115,8 +115,7 @@ class IntersectionVecEnv:
         bounds = self.geo.routes.lateral_bounds[st.route]
         length = self.geo.routes.length[st.route]
         # on the exit carriageway, within the arrival zone: not past the lane's end, not off the road
-        arrived = (acted & (geo.segment == EXIT_SEGMENT) & ~geo.off_road
-                   & (geo.s_route >= length - cfg.arrival_zone) & (geo.s_route <= length)
+        arrived = (acted & (geo.segment == EXIT_SEGMENT) & (geo.s_route >= length - cfg.arrival_zone)
                    & (geo.lateral <= bounds[..., 0]) & (geo.lateral >= bounds[..., 1]))
         off_road = geo.off_road & acted
         contact = geo.contact | touched

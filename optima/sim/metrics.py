@@ -37,13 +37,13 @@ PAPER_METRICS = (
 EXTRA_METRICS = ("success_rate", "crash_pairs", "crashed_vehicles") + tuple(f"right_of_way_{r}" for r in RULES)
 ALL_METRICS = PAPER_METRICS + EXTRA_METRICS
 TABLE_METRICS = PAPER_METRICS + ("success_rate", "crash_pairs", "crashed_vehicles")
-UNITS = {"success": "vehicles", "out_of_road": "agent-steps", "crash_vehicle": "vehicle-steps in contact",
+UNITS = {"success": "vehicles", "out_of_road": "agent-steps", "crash_vehicle": "vehicle-steps",
          "velocity_mean": "m/s", "velocity_mean_in_conflict_zone": "m/s", "acceleration": "m/s²",
          "acceleration_in_conflict_zone": "m/s²", "arrive_steps": "steps", "episode_steps": "steps",
          "mean_conflict_zone_num": "vehicles", "max_conflict_zone_num": "vehicles",
-         "conflict_zone_when_crash": "vehicles", "front_end_distance": "lidar / range", "limited_lidar": "fraction",
-         "limited_lidar_in_conflict_zone": "fraction", "front_end_distance_in_conflict_zone": "lidar / range",
-         "pair_distance": "m", "success_rate": "fraction", "crash_pairs": "pair-steps in contact",
+         "conflict_zone_when_crash": "vehicles", "front_end_distance": "lidar/range", "limited_lidar": "fraction",
+         "limited_lidar_in_conflict_zone": "fraction", "front_end_distance_in_conflict_zone": "lidar/range",
+         "pair_distance": "m", "success_rate": "fraction", "crash_pairs": "pair-steps",
          "crashed_vehicles": "vehicles"}
 
 _SUMS = ("success", "out_of_road", "crash_vehicle", "crash_pairs", "agent_steps", "speed", "acceleration", "front", "limited",
