@@ -45,4 +45,5 @@ assert grads, "no gradients"
 save_file(grads, out / f"grad-world{world}-rank{rank}.safetensors")
 (out / f"parts-world{world}-rank{rank}.json").write_text(json.dumps(parts))
 if world > 1:
+    dist.barrier()  # both ranks done before either tears the group down (gloo aborts on a lopsided exit)
     dist.destroy_process_group()
