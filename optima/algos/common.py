@@ -97,9 +97,8 @@ def minibatches(batch: TensorBatch, count: int, generator: torch.Generator, grou
 
 
 def clip_and_step(optimizer: torch.optim.Optimizer, parameters, max_norm: float) -> float:
-    parameters = list(parameters)
-    norm = torch.nn.utils.clip_grad_norm_(parameters, max_norm) if max_norm > 0 else \
-        torch.linalg.vector_norm(torch.stack([p.grad.norm() for p in parameters if p.grad is not None]))
+    """Clip the gradient norm to max_norm (> 0, as PPO's config requires), step; returns the norm before."""
+    norm = torch.nn.utils.clip_grad_norm_(list(parameters), max_norm)
     optimizer.step()
     return float(norm)
 
