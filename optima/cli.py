@@ -105,14 +105,22 @@ def cmd_serve(args) -> int:
         run_router(config)
         return 0
     main = importlib.import_module(f"services.{args.service}.main").main
+    if args.parent is not None:
+        from optima.runtime import exit_with_parent
+
+        exit_with_parent(args.parent)
     run_service(args.service, main, config, index=args.instance, resume=args.resume)
     return 0
 
 
 def cmd_train(args) -> int:
+    from optima.launcher import ServiceFailed
     from optima.train import train
 
-    train(_config(args), resume=args.resume)
+    try:
+        train(_config(args), resume=args.resume)
+    except ServiceFailed:
+        return 1  # the one line naming the service and its log is already printed, the evaluation written
     return 0
 
 
@@ -198,6 +206,8 @@ def build_parser() -> argparse.ArgumentParser:
     config_args(serve)
     serve.add_argument("--instance", type=int, default=0, help="replica / rank / actor index")
     serve.add_argument("--resume", action="store_true", help="learner: continue from the run's last checkpoint")
+    serve.add_argument("--parent", type=int, default=None, metavar="PID",
+                       help="exit (as on SIGTERM) when process PID, the launcher that started this one, dies")
     serve.set_defaults(func=cmd_serve)
     evaluate = sub.add_parser("eval", help="the paper's metrics of a checkpoint")
     evaluate.add_argument("--checkpoint", type=Path, required=True, help="checkpoint, checkpoints or run folder")

@@ -198,11 +198,16 @@ class TransportConfig:
     """timeout of one request (inference, batch, latest weights)"""
     status_interval_s: float = 0.5
     """how often each service publishes its ServiceStatus"""
+    router_wait_s: float = 60.0
+    """how long a service waits (with backoff, never a busy loop) for a router that is gone before it exits"""
 
     def __post_init__(self) -> None:
         check_types(self)
         if self.max_message_bytes < 1024:
             raise ConfigError("transport.max_message_bytes must be >= 1024")
+        for key in ("query_timeout_s", "status_interval_s", "router_wait_s"):
+            if getattr(self, key) <= 0:
+                raise ConfigError(f"transport.{key} must be > 0, got {getattr(self, key)}")
 
 
 @dataclass(frozen=True)
@@ -309,6 +314,9 @@ class LearnerConfig:
     """learner processes; they sum gradients with torch.distributed, rank 0 publishes weights"""
     checkpoint_every: int = 20
     """updates between checkpoints (and one at shutdown)"""
+    checkpoint_every_s: float = 60.0
+    """seconds between checkpoints as well: a learner fault loses at most this much work, or checkpoint_every
+    updates, whichever comes first"""
     device: str = "auto"
     """auto (CUDA when present, else CPU), cpu, cuda"""
     threads: int = 1
@@ -321,6 +329,8 @@ class LearnerConfig:
         check_types(self)
         if self.instances < 1 or self.checkpoint_every < 1 or self.threads < 1:
             raise ConfigError("learner: instances, checkpoint_every and threads must be >= 1")
+        if self.checkpoint_every_s <= 0:
+            raise ConfigError(f"learner.checkpoint_every_s must be > 0, got {self.checkpoint_every_s}")
         if not 0 <= self.dist_port < 65536:
             raise ConfigError(f"learner.dist_port must be a TCP port (0: pick a free one), got {self.dist_port}")
 
@@ -345,10 +355,16 @@ class RunConfig:
     """Prometheus port of the first service, each instance the next one (fixed ports, for compose and
     Kubernetes); -1: every service binds a free port and reports it (the local default, so runs never collide);
     0: no metrics"""
+    max_restarts: int = 3
+    """restarts of one service instance (by the local launcher) before the run ends; 0: the first exit ends it"""
+    restart_backoff_s: float = 1.0
+    """wait before restarting a service that exited; doubled for each further restart of it, at most 30 s"""
 
     def __post_init__(self) -> None:
         check_types(self)
         parse_duration(self.budget)
+        if self.max_restarts < 0 or self.restart_backoff_s < 0:
+            raise ConfigError("run: max_restarts and restart_backoff_s must be >= 0")
         if not _RUN_NAME.match(self.name):
             raise ConfigError(f"run.name {self.name!r} must be letters, digits, '-' or '_' (it names a folder under "
                               "run.runs_dir and a Zenoh key chunk)")

@@ -82,9 +82,13 @@ def markdown(summary: dict[str, dict[str, float]], title: str) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_reports(summary: dict, results: list[dict], out_dir: Path, title: str, console: Console | None = None) -> None:
+def write_reports(summary: dict, results: list[dict], out_dir: Path, title: str, console: Console | None = None,
+                  run: dict | None = None) -> None:
+    """eval.json (the summary, every episode and, from `optima train`, the run's own summary: samples,
+    restarts, what faults lost), eval.md and the table on the console."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "eval.json").write_text(json.dumps({"summary": summary, "episodes": results}, indent=2))
+    report = {"summary": summary, "episodes": results, **({"run": run} if run is not None else {})}
+    (out_dir / "eval.json").write_text(json.dumps(report, indent=2))
     (out_dir / "eval.md").write_text(markdown(summary, title))
     if console is not None:
         console.print(table(summary, title))

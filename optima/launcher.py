@@ -1,7 +1,8 @@
 """The embedded default deployment: every service a local process, a Zenoh router in this process.
 
-`LocalDeployment` starts, stops and restarts service processes; `Monitor` follows their status and episode
-metrics over Zenoh (the same messages a compose or Kubernetes deployment would show).
+`LocalDeployment` starts, stops and supervises service processes (a service that exits is restarted with
+backoff, as compose and Kubernetes would; each is told to exit when this process dies); `Monitor` follows
+their status and episode metrics over Zenoh (the same messages a compose or Kubernetes deployment would show).
 """
 
 from __future__ import annotations
@@ -46,8 +47,16 @@ class ServiceProcess:
     log_path: Path
 
     @property
+    def name(self) -> str:
+        return f"{self.service}-{self.index}"
+
+    @property
     def running(self) -> bool:
         return self.popen.poll() is None
+
+
+class ServiceFailed(RuntimeError):
+    """A service kept failing after its restarts; the message names it and its log."""
 
 
 class LocalDeployment:
@@ -65,7 +74,11 @@ class LocalDeployment:
             raise ConfigError(f"transport.router {config.transport.router}: cannot listen there ({exc}); choose a "
                               "free port, or port 0 to let optima train pick one") from None
         self.processes: dict[tuple[str, int], ServiceProcess] = {}
-        self._starts: dict[tuple[str, int], int] = {}
+        self.restarts: dict[str, int] = {}
+        """restarts after a failure, by instance name ('learner-0')"""
+        self.exited = threading.Event()
+        """set when any service process exits (the supervisor waits on it)"""
+        self._due: dict[tuple[str, int], float] = {}
 
     def counts(self) -> dict[str, int]:
         c = self.config
@@ -73,19 +86,53 @@ class LocalDeployment:
                 "actor": c.actor.instances}
 
     def spawn(self, service: str, index: int = 0, resume: bool = False) -> ServiceProcess:
-        key = (service, index)
-        self._starts[key] = self._starts.get(key, 0) + 1
+        """Start one service process; it exits by itself when this process dies (`--parent`). Call it from
+        the thread that will outlive the deployment (the kernel's parent-death signal follows that thread)."""
         log_path = self.run_dir / "logs" / f"{service}-{index}.log"
         cmd = [sys.executable, "-m", "optima.cli", "serve", service, "--config", str(self.config_path),
-               "--instance", str(index)] + (["--resume"] if resume else [])
+               "--instance", str(index), "--parent", str(os.getpid())] + (["--resume"] if resume else [])
         env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "PYTHONUNBUFFERED": "1"}
-        log_file = open(log_path, "a")
-        popen = subprocess.Popen(cmd, stdout=log_file, stderr=subprocess.STDOUT, env=env,
-                                 start_new_session=True)
-        log_file.close()
+        with open(log_path, "a") as log_file:
+            popen = subprocess.Popen(cmd, stdout=log_file, stderr=subprocess.STDOUT, env=env,
+                                     start_new_session=True)
         proc = ServiceProcess(service, index, popen, log_path)
-        self.processes[key] = proc
+        self.processes[(service, index)] = proc
+        threading.Thread(target=lambda: (popen.wait(), self.exited.set()), daemon=True,
+                         name=f"wait-{proc.name}").start()
         return proc
+
+    def supervise(self, say=print) -> None:
+        """Restart every service that exited, after a backoff that doubles per restart of it; a learner rank
+        that exits takes its group down and up with it (ranks cannot continue without each other). Raises
+        ServiceFailed when an instance exits more than run.max_restarts times."""
+        self.exited.clear()
+        run, now = self.config.run, time.monotonic()
+        for key, proc in list(self.processes.items()):
+            if proc.running or key in self._due:
+                continue
+            count = self.restarts.get(proc.name, 0)
+            if count >= run.max_restarts:
+                raise ServiceFailed(f"{proc.name} exited {count + 1} times (last exit code {proc.popen.returncode}"
+                                    f", run.max_restarts={run.max_restarts}); see {proc.log_path}")
+            self.restarts[proc.name] = count + 1
+            delay = min(30.0, run.restart_backoff_s * 2 ** count)
+            group = [key]
+            if proc.service == "learner" and self.config.learner.instances > 1:
+                group = [k for k in self.processes if k[0] == "learner"]
+                for other in group:
+                    self.stop(*other, timeout=5.0)
+            for member in group:
+                self._due[member] = now + delay
+            say(f"{proc.name} exited ({proc.popen.returncode}); restart {count + 1}/{run.max_restarts} in "
+                f"{delay:.1f} s (log: {proc.log_path.relative_to(self.run_dir)})")
+        for key, due in list(self._due.items()):
+            if due <= now:
+                del self._due[key]
+                self.spawn(*key, resume=key[0] == "learner")
+
+    def next_restart_in(self) -> float | None:
+        """Seconds until the next scheduled restart, None when none is scheduled."""
+        return max(0.0, min(self._due.values()) - time.monotonic()) if self._due else None
 
     def start_all(self, resume: bool = False) -> None:
         for service in START_ORDER:
@@ -104,10 +151,15 @@ class LocalDeployment:
             return proc.popen.wait()
 
     def stop_all(self, timeout: float = 60.0) -> None:
-        for service in STOP_ORDER:
-            for (name, index) in list(self.processes):
-                if name == service:
-                    self.stop(name, index, timeout=timeout)
+        """SIGTERM to every service at once (the buffer then releases a learner's pending request at once),
+        then wait for each; what has not exited after `timeout` is killed."""
+        self._due.clear()
+        ordered = [p for service in STOP_ORDER for p in self.processes.values() if p.service == service]
+        for proc in ordered:
+            if proc.running:
+                proc.popen.send_signal(signal.SIGTERM)
+        for proc in ordered:
+            self.stop(proc.service, proc.index, timeout=timeout)
 
     def failed(self) -> list[ServiceProcess]:
         return [p for p in self.processes.values() if not p.running and p.popen.returncode not in (0, -15)]
@@ -189,6 +241,7 @@ class Monitor:
         learners = self.of("learner")
         buffers = self.of("buffer")
         window = list(self.episodes)
+        newest = lambda states, counter: max((s.counters.get(counter, 0.0) for s in states), default=0.0)
         return {
             "samples": self.total("learner", "samples"),
             "generated": self.total("actor", "agent_steps"),
@@ -200,6 +253,10 @@ class Monitor:
             "crash_vehicle": float(np.mean([e["crash_vehicle"] for e in window])) if window else float("nan"),
             "episode_return": float(np.mean([e["episode_return"] for e in window])) if window else float("nan"),
             "episodes": float(self.episode_count),
+            # cumulative over restarts: each learner and buffer reports the total its run folder holds
+            "updates_lost": newest(learners, "updates_lost"),
+            "sequences_lost": newest(buffers, "sequences_lost"),
+            "agent_steps_lost": newest(buffers, "agent_steps_lost"),
             **self._losses(learners),
         }
 

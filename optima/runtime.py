@@ -1,8 +1,10 @@
 """What every service process shares: logging, its Zenoh session, liveliness token, Prometheus metrics,
-status publishing and a stop event set by SIGTERM/SIGINT. A service is `main(config, ctx) -> None`."""
+status publishing, a stop event set by SIGTERM/SIGINT, and a router watch: a service whose router stays
+unreachable for `transport.router_wait_s` stops by itself and says why. A service is `main(config, ctx) -> None`."""
 
 from __future__ import annotations
 
+import faulthandler
 import logging
 import os
 import signal
@@ -37,6 +39,8 @@ class ServiceContext:
     registry: prom.CollectorRegistry = field(default_factory=prom.CollectorRegistry)
     resume: bool = False
     extra: dict = field(default_factory=dict)
+    failure: str = ""
+    """why the service stopped by itself (empty when it was asked to stop)"""
 
     def __post_init__(self) -> None:
         self.rejected = prom.Counter("optima_rejected_messages", "received messages dropped", ["kind", "reason"],
@@ -77,6 +81,80 @@ class ServiceContext:
         return thread
 
 
+class Backoff:
+    """Waits on the stop event that double from `first` to `most` seconds: retries that fail at once (a Zenoh
+    get with no route returns immediately) never become a busy loop."""
+
+    def __init__(self, stop: threading.Event, first: float = 0.01, most: float = 1.0):
+        self.stop, self.first, self.most, self.delay = stop, first, most, first
+
+    def wait(self) -> None:
+        self.stop.wait(self.delay)
+        self.delay = min(2 * self.delay, self.most)
+
+    def reset(self) -> None:
+        self.delay = self.first
+
+
+def watch_router(ctx: ServiceContext, interval: float = 1.0) -> threading.Thread:
+    """Stop the service when no router has been connected for transport.router_wait_s (Zenoh reconnects by
+    itself when the router comes back within that time)."""
+    limit = ctx.config.transport.router_wait_s
+
+    def loop():
+        lost_at = None
+        while not ctx.stop.wait(interval):
+            if any(True for _ in ctx.session.info.routers_zid()):
+                if lost_at is not None:
+                    log.info("router reachable again after %.1f s", time.monotonic() - lost_at)
+                lost_at = None
+                continue
+            if lost_at is None:
+                lost_at = time.monotonic()
+                log.warning("router %s unreachable; waiting up to %.0f s", ctx.config.transport.router, limit)
+            elif time.monotonic() - lost_at >= limit:
+                ctx.failure = (f"{ctx.service} {ctx.index}: router {ctx.config.transport.router} unreachable for "
+                               f"{limit:.0f} s (transport.router_wait_s); exiting")
+                log.error(ctx.failure)
+                ctx.stop.set()
+
+    thread = threading.Thread(target=loop, daemon=True, name=f"{ctx.service}-router-watch")
+    thread.start()
+    return thread
+
+
+def stop_on_signals(stop: threading.Event) -> None:
+    """SIGTERM and SIGINT set `stop`, from a thread: a Python handler runs between two bytecodes of the main
+    thread, possibly inside `stop.set()`'s own lock (a second SIGTERM while the first is handled), and would
+    deadlock there. The C-level handler writes the signal's number to a pipe; the thread reads it."""
+    read_end, write_end = os.pipe()
+    os.set_blocking(write_end, False)
+    signal.set_wakeup_fd(write_end)
+    wanted = {signal.SIGTERM, signal.SIGINT}
+    for sig in wanted:
+        signal.signal(sig, lambda *_: None)
+
+    def wait() -> None:
+        while True:
+            if any(number in wanted for number in os.read(read_end, 64)):
+                stop.set()
+
+    threading.Thread(target=wait, daemon=True, name="signals").start()
+
+
+def exit_with_parent(parent: int) -> None:
+    """Have the kernel send SIGTERM to this process when its parent dies (Linux PR_SET_PDEATHSIG), so no
+    service outlives a launcher killed with -9; exits at once if that parent is already gone."""
+    import ctypes
+
+    pr_set_pdeathsig = 1
+    libc = ctypes.CDLL(None, use_errno=True)
+    if libc.prctl(pr_set_pdeathsig, signal.SIGTERM, 0, 0, 0) != 0:
+        raise SystemExit(f"error: prctl(PR_SET_PDEATHSIG) failed (errno {ctypes.get_errno()})")
+    if os.getppid() != parent:  # it died before the request above took effect
+        raise SystemExit(f"error: the launcher (pid {parent}) is gone; not starting")
+
+
 def setup_logging(service: str, instance: str) -> None:
     logging.basicConfig(level=os.environ.get("OPTIMA_LOG_LEVEL", "INFO"), stream=sys.stderr,
                         format=f"%(asctime)s {service}/{instance} %(levelname)s %(message)s")
@@ -102,8 +180,7 @@ def run_router(config: OptimaConfig) -> None:
         raise SystemExit(f"error: transport.router {config.transport.router}: give the router a real port "
                          "(the run's config.yaml has the one optima train picked)")
     stop = threading.Event()
-    for sig in (signal.SIGTERM, signal.SIGINT):
-        signal.signal(sig, lambda *_: stop.set())
+    stop_on_signals(stop)
     setup_logging("router", str(os.getpid()))
     router = open_router(config.transport)
     log.info("router listening on %s", config.transport.router)
@@ -136,13 +213,16 @@ def run_service(service: str, main: Callable[[OptimaConfig, ServiceContext], Non
             session.close()
             raise SystemExit(f"error: {service} {index}: metrics port {port} is not free ({exc.strerror}); "
                              "set run.metrics_port_base to a free range, or 0 to disable") from None
-    for sig in (signal.SIGTERM, signal.SIGINT):
-        signal.signal(sig, lambda *_: ctx.stop.set())
+    stop_on_signals(ctx.stop)
+    faulthandler.register(signal.SIGUSR1, all_threads=True)  # `kill -USR1 <pid>`: every thread's stack to the log
     token = session.liveliness().declare_token(keys.alive(service, index, sender.instance))
     log.info("started (metrics port %s)", port or "off")
+    watch_router(ctx)
     try:
         main(config, ctx)
     finally:
         log.info("stopping")
         token.undeclare()
         session.close()
+    if ctx.failure:
+        raise SystemExit(f"error: {ctx.failure}")

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import signal
 import time
+from contextlib import contextmanager
 from datetime import datetime
 from pathlib import Path
 
@@ -15,7 +16,7 @@ from rich.text import Text
 
 from optima.config import OptimaConfig, parse_duration
 from optima.evaluate import evaluate, policy_actions, summarize, write_reports
-from optima.launcher import CurveLog, LocalDeployment, Monitor, free_port, plot_curves
+from optima.launcher import CurveLog, LocalDeployment, Monitor, ServiceFailed, free_port, plot_curves
 from optima.algos import load_policy
 from optima.rl.checkpoint import latest_checkpoint
 from optima.sim.core import IntersectionVecEnv
@@ -54,21 +55,26 @@ def train(config: OptimaConfig, resume: bool = False, console: Console | None = 
 
     board = SummaryWriter(str(run_dir / "tensorboard"), filename_suffix=".launcher")
     start = time.monotonic()
-    interrupted = False
+    interrupted, failure = False, ""
     s, rate = monitor.summary(), 0.0
+    previous_term = signal.signal(signal.SIGTERM, stop_like_ctrl_c)
     try:
         deployment.start_all(resume=resume)
         progress = Progress(TextColumn("[bold]train"), BarColumn(bar_width=None), TimeElapsedColumn(),
                             TextColumn("of {task.fields[budget]}, left"), TimeRemainingColumn(compact=True),
                             console=console, expand=True)
         task = progress.add_task("train", total=budget, budget=config.run.budget)
-        stats = Text("starting services")
+        stats, faults = Text("starting services"), Text("")
+        say = lambda line: console.print(f"[yellow]{line}[/yellow]")
         if config.run.metrics_port_base and monitor.wait_for(lambda m: metrics_ports(m, deployment), 120):
             console.print(f"  metrics (Prometheus) on 127.0.0.1: {metrics_ports(monitor, deployment)}")
-        with Live(Group(progress, stats), console=console, refresh_per_second=4):
+        with live_display(console, Group(progress, stats, faults)):
             last_samples, last_time = 0.0, start
             while (elapsed := time.monotonic() - start) < budget:
-                time.sleep(min(2.0, budget - elapsed))  # the display's refresh tick
+                # the display's refresh tick, cut short when a service exits or a restart is due
+                due = deployment.next_restart_in()
+                deployment.exited.wait(min(2.0, budget - elapsed, due if due is not None else 2.0))
+                deployment.supervise(say)
                 s = monitor.summary()
                 now = time.monotonic()
                 rate = (s["samples"] - last_samples) / max(now - last_time, 1e-9)
@@ -77,22 +83,27 @@ def train(config: OptimaConfig, resume: bool = False, console: Console | None = 
                 log_progress(board, s, rate)
                 progress.update(task, completed=now - start)
                 stats.plain = stats_line(s, rate)
-                failed = deployment.failed()
-                if failed:
-                    names = ", ".join(f"{p.service}-{p.index} (see {p.log_path})" for p in failed)
-                    raise RuntimeError(f"service process exited: {names}")
+                faults.plain = fault_line(deployment.restarts, s)
     except KeyboardInterrupt:
         interrupted = True
         console.print("[yellow]interrupted: stopping services, writing the final checkpoint[/yellow]")
+    except ServiceFailed as exc:
+        failure = str(exc)
+        console.print(f"[red]error: {failure}[/red]")
     finally:
-        # a second Ctrl-C while the services stop must not cut the shutdown short (nor print a traceback)
-        previous = signal.signal(signal.SIGINT, lambda *_: console.print("[yellow]stopping, please wait[/yellow]"))
+        # a second Ctrl-C (or SIGTERM) while the services stop must not cut the shutdown short
+        wait = lambda *_: console.print("[yellow]stopping, please wait[/yellow]")
+        previous = signal.signal(signal.SIGINT, wait)
+        signal.signal(signal.SIGTERM, wait)
         try:
             board.close()
+            deployment.stop_all()
+            s = monitor.summary()  # with the services' final reports
             monitor.close()
             deployment.close()
         finally:
             signal.signal(signal.SIGINT, previous)
+            signal.signal(signal.SIGTERM, previous_term)
     elapsed = time.monotonic() - start
     console.print(f"trained {elapsed / 60:.1f} min: {s['samples']:,.0f} samples "
                   f"({s['samples'] / max(elapsed, 1e-9):,.0f}/s), {s['updates']:.0f} updates, "
@@ -100,9 +111,40 @@ def train(config: OptimaConfig, resume: bool = False, console: Console | None = 
                   f"per episode (last {len(monitor.episodes)} episodes)")
     plot_curves(run_dir / "curves.csv", run_dir / "learning_curves.png",
                 f"{config.run.name}: {config.algo.name}-{config.algo.policy}, {config.scenario.num_vehicles} vehicles")
-    finish(config, run_dir, console, episodes=config.run.eval_episodes if not interrupted else
+    run_summary = {"seconds": round(elapsed, 1), "samples": s["samples"], "updates": s["updates"],
+                   "policy_version": s["version"], "interrupted": interrupted, "failure": failure,
+                   "restarts": dict(deployment.restarts), "updates_lost": s["updates_lost"],
+                   "sequences_lost": s["sequences_lost"], "agent_steps_lost": s["agent_steps_lost"]}
+    finish(config, run_dir, console, run_summary, episodes=config.run.eval_episodes if not interrupted else
            min(config.run.eval_episodes, 10))
+    if failure:
+        raise ServiceFailed(failure)
     return run_dir
+
+
+@contextmanager
+def live_display(console: Console, renderable):
+    """rich's Live, whose last line is closed when the output is piped (rich leaves it open)."""
+    try:
+        with Live(renderable, console=console, refresh_per_second=4):
+            yield
+    finally:
+        if not console.is_terminal:
+            console.line()
+
+
+def stop_like_ctrl_c(signum, frame) -> None:
+    """SIGTERM (docker, systemd, timeout) ends a run exactly as Ctrl-C does: clean stop, checkpoint, evaluation."""
+    raise KeyboardInterrupt
+
+
+def fault_line(restarts: dict[str, int], s: dict) -> str:
+    """The third display line once a service was restarted: how many restarts, and what the faults cost
+    (eval.json's run summary names each instance)."""
+    if not restarts:
+        return ""
+    return (f"restarts {sum(restarts.values())} ({len(restarts)} services)  lost {s['updates_lost']:.0f} "
+            f"updates, {s['sequences_lost']:.0f} sequences")
 
 
 def metrics_ports(monitor: Monitor, deployment: LocalDeployment) -> str:
@@ -133,7 +175,7 @@ def stats_line(s: dict, rate: float) -> str:
             f"gap {s['version_gap']:.1f}  disc {100 * s['discarded']:.0f}%")
 
 
-def finish(config: OptimaConfig, run_dir: Path, console: Console, episodes: int) -> None:
+def finish(config: OptimaConfig, run_dir: Path, console: Console, run_summary: dict, episodes: int) -> None:
     checkpoint = latest_checkpoint(run_dir / "checkpoints")
     if checkpoint is None:
         console.print("[red]no checkpoint was written; see the learner log[/red]")
@@ -141,7 +183,7 @@ def finish(config: OptimaConfig, run_dir: Path, console: Console, episodes: int)
     model, meta, _ = load_policy(checkpoint)
     results = evaluate(model, config.scenario, episodes, num_envs=config.run.eval_envs, seed=config.run.seed + 1000)
     title = f"{config.run.name} @ version {meta['version']}, {episodes} evaluation episodes"
-    write_reports(summarize(results), results, run_dir, title, console)
+    write_reports(summarize(results), results, run_dir, title, console, run=run_summary)
     env = IntersectionVecEnv(config.scenario, num_envs=1)
     record_episode(env, lambda e, r: policy_actions(model, r), steps=config.scenario.horizon,
                    seed=config.run.seed + 7, png=run_dir / "eval_step.png", gif=run_dir / "eval.gif",

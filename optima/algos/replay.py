@@ -42,6 +42,7 @@ class Stored:
     t: np.ndarray  # active agent-steps (or, grouped, active environment-steps)
     n: np.ndarray
     steps: int  # active agent-steps
+    sequences: int  # vehicle columns with at least one active step
 
 
 @dataclass
@@ -88,7 +89,7 @@ class ReplayStore:
             n = np.zeros_like(t)
         else:
             t, n = np.nonzero(mask)
-        seg = Stored(a, e, t, n, int(mask.sum()))
+        seg = Stored(a, e, t, n, int(mask.sum()), int(mask.any(axis=0).sum()))
         capacity = self.config.buffer.replay_capacity
         while self.segments and self.stored + seg.steps > capacity:
             old = self.segments.popleft()
@@ -152,6 +153,10 @@ class ReplayStore:
         self.counters["env_rows_served"] += len(used)
         self.counters["batches_served"] += 1
         return agent, env, {"learner_version": learner_version, "mean_version_gap": float(gaps.mean())}
+
+    def held(self) -> tuple[int, int]:
+        """(sequences, agent-steps) in memory now: what a buffer fault would lose."""
+        return sum(s.sequences for s in self.segments), self.stored
 
     def state(self) -> dict:
         return {}

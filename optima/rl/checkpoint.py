@@ -4,6 +4,9 @@ A checkpoint is a folder `update-<version>/` with `model.safetensors` (tensors n
 `optimizer.safetensors` (`<optimizer>.<index>.<state>`) and `meta.json` (version, algorithm, policy spec,
 the resolved config, optimizer scalars), written to a temporary folder and renamed into place (atomic);
 `latest` names the newest. Any algorithm's checkpoint holds a module named `policy`: what inference serves.
+`published.json` beside them notes the newest version the learner published: after a learner fault, the
+updates between the newest checkpoint and it are the work lost, and the resumed learner numbers its policies
+past it, so no version number ever names two different policies.
 """
 
 from __future__ import annotations
@@ -16,6 +19,9 @@ from pathlib import Path
 import torch
 from safetensors.torch import load_file, save_file
 from torch import nn
+
+
+PUBLISHED = "published.json"
 
 
 class CheckpointError(ValueError):
@@ -47,6 +53,25 @@ def save_checkpoint(directory: Path, modules: dict[str, nn.Module], optimizers: 
     latest_tmp.write_text(final.name)
     os.replace(latest_tmp, directory / "latest")
     return final
+
+
+def record_published(directory: Path, version: int, updates_lost: int) -> None:
+    """Note the newest policy version published and the updates lost to restarts so far (atomic; written before
+    each publish, so a restarted learner knows which versions exist beyond its newest checkpoint)."""
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    tmp = directory / f".published.tmp-{os.getpid()}"
+    tmp.write_text(json.dumps({"version": int(version), "updates_lost": int(updates_lost)}))
+    os.replace(tmp, directory / PUBLISHED)
+
+
+def read_published(directory: Path) -> dict[str, int]:
+    """What `record_published` last wrote; zeros when nothing was published (or the note is unreadable)."""
+    try:
+        saved = json.loads((Path(directory) / PUBLISHED).read_text())
+        return {"version": int(saved["version"]), "updates_lost": int(saved["updates_lost"])}
+    except (OSError, ValueError, KeyError, TypeError):
+        return {"version": 0, "updates_lost": 0}
 
 
 def latest_checkpoint(directory: Path) -> Path | None:

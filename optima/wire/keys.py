@@ -47,7 +47,8 @@ TOPOLOGY: tuple[Route, ...] = (
     Route("status", "status/{service}/{instance}", "pub/sub", "ServiceStatus", "every service",
           "launcher monitor", reliable=False, note="telemetry only"),
     Route("alive", "alive/{service}/{index}/{instance}", "liveliness", "token", "every service",
-          "actor (inference replicas), launcher"),
+          "actor (inference replicas, buffer)",
+          note="an actor sends segments only while a buffer is alive"),
 )
 ROUTES = {r.name: r for r in TOPOLOGY}
 

@@ -2,7 +2,8 @@
 
 Dumb and restartable (SEED RL): it holds no policy. It spreads requests over the live inference replicas
 (liveliness) and fails over when one disappears; it waits while the buffer reports it is full
-(backpressure) instead of producing data only to have it discarded.
+(backpressure) instead of producing data only to have it discarded, and while no buffer is alive (its
+liveliness token is gone), so segments are never sent into a restart.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ import zenoh
 from optima.algos import policy_outputs, record_schema
 from optima.algos.schema import Field, SegmentRecorder, decode_fields, segment_message, step_values
 from optima.config import OptimaConfig
-from optima.runtime import ServiceContext
+from optima.runtime import Backoff, ServiceContext
 from optima.sim.core import IntersectionVecEnv, StepResult
 from optima.wire.codec import WireError, decode, encode, messages_pb2, tensor
 from optima.wire.keys import publisher
@@ -73,6 +74,12 @@ class Backpressure:
             self.accepting = flow.accepting
             self.cond.notify_all()
 
+    def on_buffer_token(self, sample) -> None:
+        """A buffer that is gone accepts nothing: hold segments until its successor reports its flow."""
+        if sample.kind == zenoh.SampleKind.DELETE:
+            with self.cond:
+                self.accepting = False
+
     def wait(self, stop: threading.Event) -> None:
         with self.cond:
             while not self.accepting and not stop.is_set():
@@ -88,9 +95,13 @@ def request_actions(ctx: ServiceContext, replicas: Replicas, res: StepResult, ou
     payload = encode(message, ctx.max_bytes)
     expected = {"action": (*res.active.shape, 2), **{name: res.active.shape for name in outputs}}
     fields = tuple(Field(name, "float32") for name in expected)
+    retry, failed_rounds = Backoff(ctx.stop), 0
     while not ctx.stop.is_set():
         if not replicas.wait_any(ctx.stop):
             continue
+        if failed_rounds:
+            retry.wait()  # every replica failed the last round (a restart, or no router): back off, then retry
+        failed_rounds += 1
         for replica in replicas.order(ctx.keys.index_of):
             for reply in ctx.session.get(ctx.keys.infer(replica), payload=payload,
                                          timeout=ctx.config.transport.query_timeout_s):
@@ -118,6 +129,8 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
     live_sub = ctx.session.liveliness().declare_subscriber(ctx.keys.key("alive", service="inference"),
                                                            replicas.on_token, history=True)
     flow_sub = ctx.session.declare_subscriber(ctx.keys.key("flow"), lambda s: backpressure.on_flow(ctx, s))
+    buffer_sub = ctx.session.liveliness().declare_subscriber(ctx.keys.key("alive", service="buffer"),
+                                                             backpressure.on_buffer_token)
     segments_pub = publisher(ctx.session, ctx.keys, "segments")
     metrics_pub = publisher(ctx.session, ctx.keys, "episode")
     counters = {"env_steps": 0.0, "agent_steps": 0.0, "segments_published": 0.0, "sequences_published": 0.0,
@@ -166,5 +179,5 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
             returns[e] = 0.0
         res = after
     ctx.publish_status("stopping", dict(counters))
-    for sub in (live_sub, flow_sub):
+    for sub in (live_sub, flow_sub, buffer_sub):
         sub.undeclare()

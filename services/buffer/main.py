@@ -4,7 +4,8 @@ central normalization; SAC/DDPG: the replay store), serves each learner its shar
 Segments arrive on a queue and are processed on this loop; learner requests wait (deferred replies) until
 the store can serve them. The buffer publishes a flow flag: actors hold back while it is not accepting. It owns
 its state: the store's statistics are saved under `<runs_dir>/<run>/buffer/` by the buffer itself and
-restored when it restarts (no learner folder is read).
+restored when it restarts (no learner folder is read). What it holds in memory is lost when it is killed;
+`Ledger` keeps that amount where a kill cannot erase it, so the next buffer counts it as lost.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import queue
 import time
 from pathlib import Path
 
+import numpy as np
 import prometheus_client as prom
 
 from optima.algos import make_store, record_schema
@@ -52,6 +54,36 @@ def load_state(path: Path, store) -> bool:
     return True
 
 
+class Ledger:
+    """Data held now and data lost by earlier buffers of this run, in a memory-mapped file: every store lands
+    in the kernel's page cache at once, so the numbers outlive a kill -9 of this process (not a host crash)."""
+
+    FIELDS = ("held_sequences", "held_agent_steps", "sequences_lost", "agent_steps_lost")
+
+    def __init__(self, path: Path):
+        path.parent.mkdir(parents=True, exist_ok=True)
+        if not path.exists() or path.stat().st_size != 8 * len(self.FIELDS):
+            path.write_bytes(bytes(8 * len(self.FIELDS)))
+        self.values = np.memmap(path, dtype="<f8", mode="r+", shape=(len(self.FIELDS),))
+        if not np.isfinite(self.values).all() or (self.values < 0).any():
+            self.values[:] = 0.0
+        self.recovered = (int(self.values[0]), int(self.values[1]))
+        self.values[2:] += self.values[:2]  # what the previous buffer held when it died is gone: count it
+        self.values[:2] = 0.0
+
+    def hold(self, sequences: int, agent_steps: int) -> None:
+        self.values[0], self.values[1] = sequences, agent_steps
+
+    @property
+    def lost(self) -> dict[str, float]:
+        return {"sequences_lost": float(self.values[2]), "agent_steps_lost": float(self.values[3])}
+
+    def close(self) -> None:
+        """A clean stop drops the queue on purpose (the run is ending): nothing held is counted as lost."""
+        self.values[:2] = 0.0
+        self.values.flush()
+
+
 def main(config: OptimaConfig, ctx: ServiceContext) -> None:
     store = make_store(config)
     schema, dims = record_schema(config), Dims.of(config.scenario)
@@ -60,6 +92,10 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
     counters = {"batch_bytes": 0.0, "state_restored": float(load_state(path, store))}
     if counters["state_restored"]:
         log.info("statistics restored from %s", path)
+    ledger = Ledger(path.with_name("held.f64"))
+    if any(ledger.recovered):
+        log.warning("the previous buffer held %d sequences (%d agent-steps) when it stopped: counted as lost",
+                    *ledger.recovered)
     # one queue for both inputs, in arrival order; its depth is bounded by the flow flag
     work: queue.Queue = queue.Queue()
     segments = ctx.session.declare_subscriber(ctx.keys.key("segments"), lambda s: work.put(("segment", s.payload)))
@@ -80,7 +116,7 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
             gauges[name].set(value)
         flow_pub.put(encode(messages_pb2.BufferFlow(header=ctx.sender.header(), accepting=store.accepting),
                             ctx.max_bytes))
-        ctx.publish_status("serving", {**store.counters, **counters, "discarded_fraction": store.discarded_fraction,
+        ctx.publish_status("serving", {**store.counters, **counters, **ledger.lost, "discarded_fraction": store.discarded_fraction,
                                        "learner_version": float(store.learner_version),
                                        "accepting": float(store.accepting)},
                            policy_version=store.learner_version)
@@ -118,6 +154,7 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
             counters["batch_bytes"] += len(payload)
             query.reply(query.key_expr, payload)
             query.drop()
+        ledger.hold(*store.held())
         if store.accepting != was_accepting:
             was_accepting = store.accepting
             publish()
@@ -125,6 +162,10 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
         query.reply_err(b"buffer stopping")
         query.drop()
     save_state(path, store)
+    held, _ = store.held()
+    if held:
+        log.info("stopping with %d sequences queued (the run is ending; not kept)", held)
+    ledger.close()
     for declared in (segments, batches, announcements):
         declared.undeclare()
 

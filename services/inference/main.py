@@ -24,7 +24,7 @@ from optima.algos import make_policy
 from optima.algos.schema import Dims, Field, check_array, encode_fields
 from optima.config import OptimaConfig
 from optima.rl.nets import Rows, resolve_device
-from optima.runtime import ServiceContext
+from optima.runtime import Backoff, ServiceContext
 from optima.weights import check_digest, load_weights
 from optima.wire.codec import WireError, array, decode, encode, messages_pb2
 
@@ -92,11 +92,13 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
               lambda: ctx.publish_status("serving" if slot.ready.is_set() else "starting", dict(counters),
                                          policy_version=max(slot.version, 0)))
     log.info("device %s, waiting for weights", device)
+    retry = Backoff(ctx.stop, most=2.0)
     while not ctx.stop.is_set() and not slot.ready.is_set():
         for reply in ctx.session.get(ctx.keys.key("weights_latest"), timeout=config.transport.query_timeout_s):
             if reply.ok is not None:
                 on_weights(reply.ok)
-        slot.swap()
+        if not slot.swap():
+            retry.wait()  # no learner yet (or no router): ask again, never in a busy loop
     log.info("serving policy version %d on %s", slot.version, ctx.keys.infer(ctx.index))
     while not ctx.stop.is_set():
         try:

@@ -22,9 +22,9 @@ from optima.algos import batch_schema, make_learner, spec_for
 from optima.algos.common import batch_from_arrays, broadcast_parameters
 from optima.algos.schema import Dims, parse_batch
 from optima.config import OptimaConfig, dump_config, parse_duration
-from optima.rl.checkpoint import latest_checkpoint, restore, save_checkpoint
+from optima.rl.checkpoint import latest_checkpoint, read_published, record_published, restore, save_checkpoint
 from optima.rl.nets import resolve_device
-from optima.runtime import ServiceContext
+from optima.runtime import Backoff, ServiceContext
 from optima.weights import weights_messages
 from optima.wire.codec import WireError, decode, encode, messages_pb2
 from optima.wire.keys import publisher
@@ -50,6 +50,27 @@ def fetch_batch(ctx: ServiceContext, rank: int, schema, dims: Dims) -> tuple[dic
     return None
 
 
+def resume(learner, checkpoints: Path, device) -> dict[str, int]:
+    """Where to continue: the newest checkpoint's state (loaded into `learner`), numbered past every version
+    published before; the updates published after that checkpoint are lost, and counted."""
+    published = read_published(checkpoints)
+    version = updates = 0
+    found = latest_checkpoint(checkpoints)
+    if found is not None:
+        meta = restore(found, learner.modules, learner.optimizers, device)
+        version = int(meta["version"])
+        updates = int(meta.get("updates", version))
+    lost, renumbered = published["updates_lost"], published["version"] > version
+    if renumbered:
+        lost += published["version"] - version
+        log.warning("resumed from %s (version %d): %d updates published after it were lost; continuing at "
+                    "version %d", found, version, published["version"] - version, published["version"] + 1)
+        version = published["version"] + 1
+    elif found is not None:
+        log.info("resumed from %s at version %d", found, version)
+    return {"version": version, "updates": updates, "lost": lost, "renumbered": int(renumbered)}
+
+
 def agree(flag: bool, op=dist.ReduceOp.MAX) -> bool:
     if not (dist.is_available() and dist.is_initialized()):
         return flag
@@ -72,12 +93,12 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
     checkpoints = out_dir / "checkpoints"
     learner = make_learner(config, device, seed=config.run.seed + rank)
     schema, dims = batch_schema(config), Dims.of(config.scenario)
-    version = 0
-    resume_from = latest_checkpoint(checkpoints) if ctx.resume else None
-    if resume_from is not None:
-        version = int(restore(resume_from, learner.modules, learner.optimizers, device)["version"])
-        log.info("resumed from %s at version %d", resume_from, version)
+    start = resume(learner, checkpoints, device) if ctx.resume else {}
     broadcast_parameters(learner.modules.values())
+    shared = torch.tensor([start.get(k, 0) for k in ("version", "updates", "lost", "renumbered")])
+    if world > 1:
+        dist.broadcast(shared, src=0)  # rank 0 holds the run's folder; the ranks agree on its numbering
+    version, updates, lost, renumbered = (int(v) for v in shared)
     latest = {"blob": b""}
     publishers = {}
     writer = None
@@ -94,17 +115,25 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
         writer = SummaryWriter(str(out_dir / "tensorboard"))
 
     def publish_weights() -> None:
+        record_published(checkpoints, version, lost)  # before the weights leave: a restart never reuses it
         blob, announcement = weights_messages(learner.policy, version, ctx.sender, config.algo.name)
         latest["blob"] = encode(blob, ctx.max_bytes)
         publishers["blob"].put(latest["blob"])
         publishers["announce"].put(encode(announcement, ctx.max_bytes))
 
-    counters = {"updates": 0.0, "samples": 0.0, "policy_version": float(version), "mean_version_gap": 0.0}
+    counters = {"updates": float(updates), "samples": 0.0, "policy_version": float(version),
+                "mean_version_gap": 0.0, "updates_lost": float(lost)}
+    saved = {"updates": updates, "at": time.monotonic()}
 
     def checkpoint():
+        saved.update(updates=int(counters["updates"]), at=time.monotonic())
         return save_checkpoint(checkpoints, learner.modules, learner.optimizers, version,
-                               {"algo": config.algo.name, "policy": config.algo.policy,
+                               {"algo": config.algo.name, "policy": config.algo.policy, "updates": saved["updates"],
                                 "spec": {**spec_for(config).__dict__}, "config": dump_config(config)})
+
+    def checkpoint_due() -> bool:
+        return (counters["updates"] - saved["updates"] >= cfg.checkpoint_every
+                or time.monotonic() - saved["at"] >= cfg.checkpoint_every_s)
 
     updates_total = prom.Counter("optima_learner_updates", "updates", registry=ctx.registry)
     version_gauge = prom.Gauge("optima_learner_policy_version", "latest policy version", registry=ctx.registry)
@@ -112,14 +141,19 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
     ctx.every(config.transport.status_interval_s,
               lambda: ctx.publish_status("serving", dict(counters), policy_version=version))
     if rank == 0:
+        if renumbered:
+            checkpoint()  # the resumed weights under their new version, so a second fault counts from here
         publish_weights()
     budget, started = parse_duration(config.run.budget), time.monotonic()
     log.info("%s-%s rank %d/%d on %s, version %d", config.algo.name, config.algo.policy, rank, world, device,
              version)
+    retry = Backoff(ctx.stop)
     while not agree(ctx.stop.is_set()):
         fetched = fetch_batch(ctx, rank, schema, dims)
         if not agree(fetched is not None, dist.ReduceOp.MIN):
+            retry.wait()  # a get with no route returns at once: never a busy loop while the buffer is away
             continue
+        retry.reset()
         agent, env, gap = fetched
         progress = torch.tensor([min(1.0, (time.monotonic() - started) / budget)])
         if world > 1:
@@ -144,7 +178,7 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
                 writer.add_scalar(f"{config.algo.name}/{key}", value, consumed)
             writer.add_scalar("buffer/mean_version_gap", gap, consumed)
             writer.add_scalar("learner/policy_version", version, consumed)
-            if version % cfg.checkpoint_every == 0:
+            if checkpoint_due():
                 checkpoint()
     if rank == 0:
         path = checkpoint()

@@ -144,6 +144,12 @@ class OnPolicyStore:
         self.advantage_stats.load(state["advantage"])
         self.reward_scaler.stats.load(state["return"])
 
+    def held(self) -> tuple[int, int]:
+        """(sequences, agent-steps) queued now: what a buffer fault would lose."""
+        c = self.counters
+        return int(c["sequences_queued"]), int(c["agent_steps_received"] - c["agent_steps_served"]
+                                               - c["agent_steps_discarded"])
+
     @property
     def discarded_fraction(self) -> float:
         total = self.counters["agent_steps_received"]

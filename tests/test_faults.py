@@ -1,0 +1,249 @@
+"""Faults on a live run, as an operator would cause them: kill -9 of each service under `optima train`,
+kill -9 and SIGTERM of the launcher, a standalone router killed and started again.
+
+Real processes, real Zenoh on loopback. The tests wait on what the services report (status over Zenoh, files
+they write), never on fixed sleeps; deadlines only bound the wait.
+"""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import zenoh
+
+from optima.config import load_config
+from optima.launcher import Monitor, free_port
+from optima.rl.checkpoint import latest_checkpoint, read_meta, read_published
+
+WAIT = 120.0
+TINY = {"scenario.num_vehicles": 8, "scenario.horizon": 60, "actor.num_envs": 2, "actor.segment_horizon": 16,
+        "buffer.batch_sequences": 16, "ppo.epochs": 1, "algo.hidden": "[32, 32]", "run.metrics_port_base": 0,
+        "run.eval_envs": 2, "run.eval_episodes": 2, "transport.status_interval_s": 0.2,
+        "transport.query_timeout_s": 5.0, "learner.checkpoint_every": 10, "run.restart_backoff_s": 0.5}
+
+
+def overrides(tmp_path: Path, name: str, **extra) -> list[str]:
+    values = {**TINY, "run.runs_dir": str(tmp_path), "run.name": name,
+              "transport.router": f"tcp/127.0.0.1:{free_port()}", **extra}
+    return [f"{k}={v}" for k, v in values.items()]
+
+
+def optima(args: list[str], sets: list[str], log: Path) -> subprocess.Popen:
+    cmd = [sys.executable, "-m", "optima.cli", *args]
+    for s in sets:
+        cmd += ["--set", s]
+    return subprocess.Popen(cmd, stdout=open(log, "w"), stderr=subprocess.STDOUT)
+
+
+def children(parent: int, service: str | None = None) -> list[int]:
+    """Pids of the service processes started by launcher `parent` (their command line names it)."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            argv = (entry / "cmdline").read_bytes().split(b"\0")
+        except OSError:
+            continue
+        args = [a.decode(errors="replace") for a in argv]
+        if "serve" in args and "--parent" in args and args[args.index("--parent") + 1] == str(parent) \
+                and (service is None or args[args.index("serve") + 1] == service):
+            found.append(int(entry.name))
+    return found
+
+
+def until(condition, timeout: float, what: str):
+    """Poll a condition of the outside world (processes, files) until it holds; fail naming it."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = condition()
+        if value:
+            return value
+        time.sleep(0.1)
+    pytest.fail(f"timed out after {timeout:.0f} s waiting for {what}")
+
+
+def serving(m: Monitor, service: str, exclude: set[str] = frozenset()) -> list:
+    return [s for s in m.of(service) if s.state == "serving" and s.header.instance not in exclude]
+
+
+def learner_version(m: Monitor) -> int:
+    return max((s.policy_version for s in m.of("learner")), default=0)
+
+
+def steady(monitor: Monitor, service: str, counter: str, seconds: float) -> float:
+    """The value of a counter once the service has reported it unchanged for `seconds`."""
+    seen = {"value": None, "since": 0.0}
+
+    def held(m: Monitor) -> bool:
+        value = next((s.counters.get(counter) for s in serving(m, service)), None)
+        if value != seen["value"]:
+            seen.update(value=value, since=time.monotonic())
+        return value is not None and time.monotonic() - seen["since"] >= seconds
+
+    assert monitor.wait_for(held, WAIT), f"{service} {counter} never settled"
+    return seen["value"]
+
+
+def test_each_service_killed_mid_run_is_restarted_and_what_was_lost_is_counted(tmp_path):
+    sets = overrides(tmp_path, "faults")
+    config = load_config(None, sets)
+    run = tmp_path / "faults"
+    launcher = optima(["train", "--budget", "80s"], sets, tmp_path / "train.log")
+    monitor = until(lambda: _monitor(config), WAIT, "the launcher's router")
+    try:
+        assert monitor.wait_for(lambda m: learner_version(m) >= 3 and serving(m, "actor"), WAIT)
+        old = {s.header.instance for s in monitor.of("actor") + monitor.of("inference")}
+
+        # actor, then inference: each comes back, and the learner keeps receiving data
+        for service in ("actor", "inference"):
+            (pid,) = children(launcher.pid, service)
+            os.kill(pid, signal.SIGKILL)
+            version = learner_version(monitor)
+            assert monitor.wait_for(lambda m: serving(m, service, old) and learner_version(m) >= version + 3, WAIT)
+
+        # buffer: pause the learner so the queue fills and holds still, note what it holds, kill the buffer
+        (learner,) = children(launcher.pid, "learner")
+        os.kill(learner, signal.SIGSTOP)
+        assert monitor.wait_for(lambda m: any(b.counters.get("accepting") == 0.0 for b in serving(m, "buffer")), WAIT)
+        queued = steady(monitor, "buffer", "sequences_queued", seconds=1.5)
+        assert queued > 0
+        old_buffers = {s.header.instance for s in monitor.of("buffer")}
+        (buffer,) = children(launcher.pid, "buffer")
+        os.kill(buffer, signal.SIGKILL)
+        os.kill(learner, signal.SIGCONT)
+        assert monitor.wait_for(lambda m: serving(m, "buffer", old_buffers), WAIT)
+        version = learner_version(monitor)
+        assert monitor.wait_for(lambda m: learner_version(m) >= version + 3, WAIT)
+
+        # learner: freeze it, read what it published beyond its newest checkpoint, kill it
+        os.kill(learner, signal.SIGSTOP)
+        published = read_published(run / "checkpoints")["version"]
+        newest = latest_checkpoint(run / "checkpoints")
+        checkpointed = read_meta(newest)["version"] if newest is not None else 0
+        os.kill(learner, signal.SIGKILL)
+        assert monitor.wait_for(lambda m: learner_version(m) > published + 3, WAIT)  # numbered past the lost ones
+        assert launcher.wait(timeout=300) == 0, (tmp_path / "train.log").read_text()[-3000:]
+    finally:
+        monitor.close()
+        if launcher.poll() is None:
+            launcher.kill()
+    report = json.loads((run / "eval.json").read_text())["run"]
+    assert report["restarts"] == {"actor-0": 1, "inference-0": 1, "buffer-0": 1, "learner-0": 1}
+    assert report["sequences_lost"] == queued
+    assert report["updates_lost"] == published - checkpointed
+    assert not report["failure"] and not report["interrupted"]
+    evaluated = subprocess.run([sys.executable, "-m", "optima.cli", "eval", "--checkpoint", str(run), "--episodes",
+                                "2", "--envs", "2", "--json"], capture_output=True, text=True, timeout=300)
+    assert evaluated.returncode == 0, evaluated.stderr[-2000:]
+    assert json.loads(evaluated.stdout.strip().splitlines()[-1])["version"] > published
+
+
+def test_a_service_that_keeps_failing_ends_the_run_in_one_line_and_still_evaluates(tmp_path):
+    sets = overrides(tmp_path, "failing", **{"run.max_restarts": 1})
+    config = load_config(None, sets)
+    launcher = optima(["train", "--budget", "300s"], sets, tmp_path / "train.log")
+    monitor = until(lambda: _monitor(config), WAIT, "the launcher's router")
+    try:
+        assert monitor.wait_for(lambda m: learner_version(m) >= 3 and serving(m, "actor"), WAIT)
+        for _ in range(2):
+            pid = until(lambda: children(launcher.pid, "actor"), WAIT, "a running actor")[0]
+            os.kill(pid, signal.SIGKILL)
+            until(lambda: pid not in children(launcher.pid, "actor"), WAIT, "the actor to be gone")
+        assert launcher.wait(timeout=300) == 1
+    finally:
+        monitor.close()
+        if launcher.poll() is None:
+            launcher.kill()
+    log = (tmp_path / "train.log").read_text()
+    assert "error: actor-0 exited 2 times" in log and "logs/actor-0.log" in log and "Traceback" not in log
+    report = json.loads((tmp_path / "failing" / "eval.json").read_text())["run"]
+    assert report["failure"].startswith("actor-0 exited 2 times")
+
+
+@pytest.mark.parametrize("how", [signal.SIGKILL, signal.SIGTERM])
+def test_no_service_outlives_its_launcher(tmp_path, how):
+    sets = overrides(tmp_path, "orphans")
+    config = load_config(None, sets)
+    launcher = optima(["train", "--budget", "300s"], sets, tmp_path / "train.log")
+    monitor = until(lambda: _monitor(config), WAIT, "the launcher's router")
+    try:
+        assert monitor.wait_for(lambda m: learner_version(m) >= 2 and serving(m, "actor"), WAIT)
+        assert len(children(launcher.pid)) == 4
+    finally:
+        monitor.close()
+    launcher.send_signal(how)
+    until(lambda: not children(launcher.pid), 10.0, "every service to exit")
+    if how == signal.SIGTERM:  # exactly like Ctrl-C: clean stop, final checkpoint, evaluation
+        assert launcher.wait(timeout=300) == 0
+        assert (tmp_path / "orphans" / "eval.json").exists()
+        assert "interrupted" in (tmp_path / "train.log").read_text()
+    launcher.wait(timeout=60)
+
+
+def test_services_ride_out_a_router_restart_and_leave_when_it_stays_away(tmp_path):
+    sets = overrides(tmp_path, "router", **{"learner.dist_port": free_port(), "transport.router_wait_s": 4.0})
+    config = load_config(None, sets)
+    run = tmp_path / "router"
+    run.mkdir()
+    cfg_file = run / "config.yaml"
+    from optima.config import dump_config
+
+    cfg_file.write_text(dump_config(config))
+    serve = lambda what: subprocess.Popen([sys.executable, "-m", "optima.cli", "serve", *what, "--config",
+                                           str(cfg_file)], stdout=open(run / f"{what[0]}.log", "a"),
+                                          stderr=subprocess.STDOUT)
+    router = serve(["router"])
+    services = {name: serve([name]) for name in ("inference", "buffer", "learner", "actor")}
+    monitor = None
+    try:
+        monitor = until(lambda: _monitor(config), WAIT, "the router")
+        assert monitor.wait_for(lambda m: learner_version(m) >= 3, WAIT)
+        monitor.close()
+        router.kill()
+        router.wait()
+        cpu_before = {n: _cpu_seconds(p.pid) for n, p in services.items()}
+        started = time.monotonic()
+        until(lambda: all("unreachable" in (run / f"{n}.log").read_text() for n in services), 30,
+              "every service to notice the router is gone")
+        cpu = {n: _cpu_seconds(p.pid) - cpu_before[n] for n, p in services.items()}
+        idle = time.monotonic() - started
+        assert all(c < 0.5 * idle + 0.3 for c in cpu.values()), (cpu, idle)  # waiting, not spinning
+        router = serve(["router"])
+        monitor = until(lambda: _monitor(config), WAIT, "the router again")
+        version = learner_version(monitor) if monitor.wait_for(lambda m: learner_version(m) > 0, WAIT) else 0
+        assert monitor.wait_for(lambda m: learner_version(m) >= version + 3, WAIT), "training did not resume"
+        monitor.close()
+        monitor = None
+        router.kill()
+        router.wait()
+        for name, proc in services.items():  # gone for longer than router_wait_s: each leaves, saying why
+            assert proc.wait(timeout=60) != 0, name
+            assert "unreachable for 4 s" in (run / f"{name}.log").read_text(), name
+    finally:
+        if monitor is not None:
+            monitor.close()
+        for proc in (router, *services.values()):
+            if proc.poll() is None:
+                proc.kill()
+
+
+def _monitor(config):
+    try:
+        monitor = Monitor(config)
+    except zenoh.ZError:  # no router there yet
+        return None
+    if any(True for _ in monitor.session.info.routers_zid()):
+        return monitor
+    monitor.close()
+    return None
+
+
+def _cpu_seconds(pid: int) -> float:
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
