@@ -19,6 +19,20 @@ from optima.configtools import ConfigError, check_types, apply_overrides, from_d
 
 CRASH_MODES = ("rigid", "continue", "stop", "remove")
 _RUN_NAME = re.compile(r"^[A-Za-z0-9_-]+$")
+_DEVICE = re.compile(r"^(auto|cpu|cuda(:\d+)?)$")
+_ENDPOINT = re.compile(r"^(tcp|tls|quic|udp)/(\[[0-9a-fA-F:]+\]|[A-Za-z0-9_.-]+):(\d{1,5})$")
+
+
+def check_device(section: str, device: str) -> None:
+    if not _DEVICE.match(device):
+        raise ConfigError(f"{section}.device must be auto, cpu, cuda or cuda:N, got {device!r}")
+
+
+def check_endpoint(key: str, endpoint: str) -> None:
+    """A Zenoh locator `proto/host:port` with a TCP/UDP port (0 only where a free one is picked)."""
+    match = _ENDPOINT.match(endpoint)
+    if not match or int(match.group(3)) > 65535:
+        raise ConfigError(f"{key} must be a Zenoh endpoint like tcp/127.0.0.1:7447 (port 0-65535), got {endpoint!r}")
 
 
 @dataclass(frozen=True)
@@ -205,6 +219,7 @@ class TransportConfig:
         check_types(self)
         if self.max_message_bytes < 1024:
             raise ConfigError("transport.max_message_bytes must be >= 1024")
+        check_endpoint("transport.router", self.router)
         for key in ("query_timeout_s", "status_interval_s", "router_wait_s"):
             if getattr(self, key) <= 0:
                 raise ConfigError(f"transport.{key} must be > 0, got {getattr(self, key)}")
@@ -247,8 +262,9 @@ class InferenceConfig:
 
     def __post_init__(self) -> None:
         check_types(self)
-        if self.replicas < 1 or self.max_batch < 1 or self.max_wait_ms < 0:
-            raise ConfigError("inference: replicas and max_batch must be >= 1, max_wait_ms >= 0")
+        if self.replicas < 1 or self.max_batch < 1 or self.max_wait_ms < 0 or self.threads < 1:
+            raise ConfigError("inference: replicas, max_batch and threads must be >= 1, max_wait_ms >= 0")
+        check_device("inference", self.device)
 
 
 @dataclass(frozen=True)
@@ -329,6 +345,7 @@ class LearnerConfig:
         check_types(self)
         if self.instances < 1 or self.checkpoint_every < 1 or self.threads < 1:
             raise ConfigError("learner: instances, checkpoint_every and threads must be >= 1")
+        check_device("learner", self.device)
         if self.checkpoint_every_s <= 0:
             raise ConfigError(f"learner.checkpoint_every_s must be > 0, got {self.checkpoint_every_s}")
         if not 0 <= self.dist_port < 65536:

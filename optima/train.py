@@ -14,7 +14,7 @@ from rich.live import Live
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.text import Text
 
-from optima.config import OptimaConfig, parse_duration
+from optima.config import ConfigError, OptimaConfig, load_config, parse_duration
 from optima.evaluate import evaluate, policy_actions, summarize, write_reports
 from optima.launcher import CurveLog, LocalDeployment, Monitor, ServiceFailed, free_port, plot_curves
 from optima.algos import load_policy
@@ -28,6 +28,8 @@ def prepare(config: OptimaConfig, resume: bool) -> tuple[OptimaConfig, Path]:
     (router and rendezvous port 0, a taken metrics range); a configured port is used as given."""
     run = config.run
     name = run.name
+    if resume:
+        config = resumed_config(config)
     if not resume and (Path(run.runs_dir) / name).exists():
         name = f"{name}-{datetime.now():%Y%m%d-%H%M%S}"
     transport = config.transport
@@ -39,6 +41,23 @@ def prepare(config: OptimaConfig, resume: bool) -> tuple[OptimaConfig, Path]:
     config = dataclasses.replace(config, run=dataclasses.replace(run, name=name), transport=transport,
                                  learner=learner)
     return config, Path(run.runs_dir) / name
+
+
+RUN_DEFINING = ("scenario", "algo", "ppo", "sac", "ddpg")
+"""Sections a resumed run takes from its own saved config: they define the model and the problem it learns."""
+
+
+def resumed_config(config: OptimaConfig) -> OptimaConfig:
+    """The run's saved config for RUN_DEFINING sections, the command line's for the rest (budget, ports...)."""
+    saved_path = Path(config.run.runs_dir) / config.run.name / "config.yaml"
+    if not saved_path.exists():
+        raise ConfigError(f"--resume: no run {config.run.name!r} in {config.run.runs_dir} ({saved_path} is missing)")
+    saved = load_config(str(saved_path))
+    ignored = [s for s in RUN_DEFINING if getattr(saved, s) != getattr(config, s)]
+    if ignored:
+        Console(stderr=True).print(f"[yellow]--resume keeps the run's own {', '.join(ignored)} settings "
+                                   f"({saved_path}); the command line's differ and are ignored[/yellow]")
+    return dataclasses.replace(config, **{s: getattr(saved, s) for s in RUN_DEFINING})
 
 
 def train(config: OptimaConfig, resume: bool = False, console: Console | None = None) -> Path:

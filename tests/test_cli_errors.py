@@ -1,5 +1,8 @@
 """Every mistake a user can make on the command line ends in one line naming it and a non-zero exit."""
 
+import hashlib
+import json
+import shutil
 import socket
 import subprocess
 import sys
@@ -20,6 +23,54 @@ def run(tmp_path_factory):
     save_checkpoint(folder / "checkpoints", learner.modules, learner.optimizers, 1, {"config": dump_config(config)})
     (folder / "bad.yaml").write_text("run: [unclosed\n")
     return folder
+
+
+def damage(folder, case: str) -> None:
+    """Spoil the checkpoint in `folder` the way `case` says (what disks, copies and people do to files)."""
+    ckpt = folder / "checkpoints" / "update-0000001"
+    model = ckpt / "model.safetensors"
+    meta = json.loads((ckpt / "meta.json").read_text())
+    data = bytearray(model.read_bytes())
+    if case == "flipped":
+        data[-64:] = bytes(b ^ 0xFF for b in data[-64:])  # 64 bytes inside the last tensor
+        model.write_bytes(bytes(data))
+    elif case == "truncated":
+        model.write_bytes(bytes(data[: len(data) // 2]))
+    elif case == "empty":
+        model.write_bytes(b"")
+    elif case in ("bad_header", "wrong_architecture", "no_digest"):
+        if case == "bad_header":
+            model.write_bytes(b"\xff" * 64)
+            meta["sha256"]["model.safetensors"] = hashlib.sha256(b"\xff" * 64).hexdigest()
+        elif case == "wrong_architecture":
+            assert "hidden:\n  - 8\n  - 8" in meta["config"]
+            meta["config"] = meta["config"].replace("hidden:\n  - 8\n  - 8", "hidden:\n  - 16\n  - 16")
+        else:
+            del meta["sha256"]
+        (ckpt / "meta.json").write_text(json.dumps(meta))
+    elif case == "meta_garbage":
+        (ckpt / "meta.json").write_text("{not json")
+    elif case == "dangling_latest":
+        (folder / "checkpoints" / "latest").write_text("update-0000099")
+
+
+DAMAGE = {"flipped": "sha256 does not match", "truncated": "sha256 does not match", "empty": "sha256 does not match",
+          "bad_header": "not safetensors", "wrong_architecture": "does not fit this model",
+          "no_digest": "no sha256", "meta_garbage": "meta.json is unreadable", "dangling_latest": "dangling"}
+
+
+@pytest.mark.parametrize("case", sorted(DAMAGE))
+def test_a_damaged_checkpoint_is_one_line(run, tmp_path, case):
+    copy = tmp_path / "run"
+    shutil.copytree(run / "checkpoints", copy / "checkpoints")
+    damage(copy, case)
+    for command in (["eval", "--checkpoint", str(copy), "--episodes", "1", "--envs", "1"],
+                    ["render", "--checkpoint", str(copy), "--steps", "2", "--png", str(tmp_path / "x.png")]):
+        proc = subprocess.run([sys.executable, "-m", "optima.cli", *command], capture_output=True, text=True,
+                              timeout=120)
+        lines = [line for line in proc.stderr.splitlines() if line.strip() and "Warning" not in line]
+        assert proc.returncode != 0 and "Traceback" not in proc.stderr, proc.stderr[-3000:]
+        assert len(lines) == 1 and lines[0].startswith("error:") and DAMAGE[case] in lines[0], proc.stderr
 
 
 BUSY = socket.socket()
@@ -45,6 +96,21 @@ CASES = {
     "render: unknown scenario key": (["render", "--set", "num_vehicle=3"], "num_vehicle"),
     "render: no checkpoint there": (["render", "--checkpoint", "{run}/nowhere"], "no checkpoint at"),
     "serve: missing config file": (["serve", "learner", "--config", "{run}/missing.yaml"], "missing.yaml"),
+    "train: checkpoint_every 0": (["train", "--set", "learner.checkpoint_every=0"], "checkpoint_every"),
+    "train: a device that does not exist": (["train", "--set", "learner.device=tpu"], "learner.device"),
+    "train: inference on a device that does not exist": (["train", "--set", "inference.device=tpu"],
+                                                         "inference.device"),
+    "train: a router port out of range": (["train", "--set", "transport.router=tcp/127.0.0.1:70000"],
+                                          "transport.router"),
+    "train: a router that is not an endpoint": (["train", "--set", "transport.router=localhost"], "transport.router"),
+    "train: query timeout 0": (["train", "--set", "transport.query_timeout_s=0"], "query_timeout_s"),
+    "train: negative learning rate": (["train", "--set", "ppo.lr=-0.001"], "ppo.lr"),
+    "train: negative clip": (["train", "--set", "ppo.clip=-0.2"], "ppo"),
+    "train: zero threads": (["train", "--set", "inference.threads=0"], "threads"),
+    "train: infinite value": (["train", "--set", "learner.checkpoint_every_s=inf"], "checkpoint_every_s"),
+    "train: resume a run that does not exist": (["train", "--resume", "--name", "never-ran", "--set",
+                                                 "run.runs_dir={run}"], "no run 'never-ran'"),
+    "eval: negative --envs": (["eval", "--checkpoint", "{run}", "--envs", "-1"], "--envs"),
     "serve: no router at the configured endpoint": (["serve", "buffer", "--set", "transport.router=tcp/127.0.0.1:9"],
                                                     "cannot reach the Zenoh router"),
 }

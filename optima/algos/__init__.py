@@ -87,12 +87,17 @@ __all__ = ["Dims", "Field", "RecordSchema", "record_schema", "batch_schema", "po
 
 def load_policy(path, device="cpu", overrides: tuple[str, ...] = ()):
     """(policy, meta, config) of a checkpoint of any algorithm; the config is the run's own, saved with it."""
-    from optima.config import load_config
-    from optima.rl.checkpoint import module_state, read_meta, resolve_checkpoint
+    from optima.config import ConfigError, load_config
+    from optima.rl.checkpoint import CheckpointError, load_module, module_state, read_meta, resolve_checkpoint
 
     path = resolve_checkpoint(path)
     meta = read_meta(path)
-    config = load_config(None, list(overrides), text=meta["config"])
+    if not isinstance(meta.get("config"), str):
+        raise CheckpointError(f"{path}/meta.json holds no run config (needed to rebuild the policy)")
+    try:
+        config = load_config(None, list(overrides), text=meta["config"])
+    except ConfigError as exc:
+        raise CheckpointError(f"{path}/meta.json: the saved config is invalid ({exc})") from None
     policy = make_policy(config).to(device)
-    policy.load_state_dict(module_state(path, "policy", device))
+    load_module(policy, module_state(path, "policy", device), f"{path} (policy)")
     return policy.eval(), meta, config

@@ -2,7 +2,7 @@
 
 A checkpoint is a folder `update-<version>/` with `model.safetensors` (tensors named `<module>.<param>`),
 `optimizer.safetensors` (`<optimizer>.<index>.<state>`) and `meta.json` (version, algorithm, policy spec,
-the resolved config, optimizer scalars), written to a temporary folder and renamed into place (atomic);
+the resolved config, optimizer scalars, the sha256 of both tensor files, checked on every load), written to a temporary folder and renamed into place (atomic);
 `latest` names the newest. Any algorithm's checkpoint holds a module named `policy`: what inference serves.
 `published.json` beside them notes the newest version the learner published: after a learner fault, the
 updates between the newest checkpoint and it are the work lost, and the resumed learner numbers its policies
@@ -11,17 +11,20 @@ past it, so no version number ever names two different policies.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import shutil
 from pathlib import Path
 
 import torch
-from safetensors.torch import load_file, save_file
+from safetensors.torch import load as load_safetensors
+from safetensors.torch import save_file
 from torch import nn
 
 
 PUBLISHED = "published.json"
+TENSOR_FILES = ("model.safetensors", "optimizer.safetensors")
 
 
 class CheckpointError(ValueError):
@@ -44,7 +47,8 @@ def save_checkpoint(directory: Path, modules: dict[str, nn.Module], optimizers: 
         tensors.update({f"{name}.{k}": v for k, v in t.items()})
         scalars[name] = s
     save_file(tensors, tmp / "optimizer.safetensors")
-    meta = {"version": version, "modules": sorted(modules), "optimizers": scalars, **extra}
+    digests = {name: hashlib.sha256((tmp / name).read_bytes()).hexdigest() for name in TENSOR_FILES}
+    meta = {"version": version, "modules": sorted(modules), "optimizers": scalars, "sha256": digests, **extra}
     (tmp / "meta.json").write_text(json.dumps(meta, indent=2))
     if final.exists():
         shutil.rmtree(final)
@@ -75,11 +79,15 @@ def read_published(directory: Path) -> dict[str, int]:
 
 
 def latest_checkpoint(directory: Path) -> Path | None:
+    """The checkpoint `latest` names; None when there is none yet; CheckpointError when it names nothing."""
     pointer = Path(directory) / "latest"
     if not pointer.exists():
         return None
-    path = Path(directory) / pointer.read_text().strip()
-    return path if path.exists() else None
+    name = pointer.read_text().strip()
+    path = Path(directory) / name
+    if not name or "/" in name or not (path / "meta.json").exists():
+        raise CheckpointError(f"{pointer} names {name!r}, which is not a checkpoint there (dangling pointer)")
+    return path
 
 
 def resolve_checkpoint(path: Path) -> Path:
@@ -97,19 +105,54 @@ def resolve_checkpoint(path: Path) -> Path:
 def read_meta(path: Path) -> dict:
     path = resolve_checkpoint(path)
     try:
-        return json.loads((path / "meta.json").read_text())
+        meta = json.loads((path / "meta.json").read_text())
     except (OSError, ValueError) as exc:
         raise CheckpointError(f"{path}/meta.json is unreadable ({exc})") from None
+    if not isinstance(meta, dict) or not isinstance(meta.get("version"), int) or meta["version"] < 0:
+        raise CheckpointError(f"{path}/meta.json is not a checkpoint's meta (no non-negative integer version)")
+    return meta
+
+
+def load_tensors(path: Path, filename: str, device: torch.device | str = "cpu") -> dict[str, torch.Tensor]:
+    """The tensors of one file of checkpoint `path`, after checking its sha256 against meta.json's."""
+    meta = read_meta(path)
+    expected = (meta.get("sha256") or {}).get(filename) if isinstance(meta.get("sha256"), dict) else None
+    if not isinstance(expected, str):
+        raise CheckpointError(f"{path}/meta.json has no sha256 of {filename} (not written by this optima, or "
+                              "edited); refusing to load unverified tensors")
+    try:
+        data = (path / filename).read_bytes()
+    except OSError as exc:
+        raise CheckpointError(f"{path}/{filename} is unreadable ({exc.strerror})") from None
+    if hashlib.sha256(data).hexdigest() != expected:
+        raise CheckpointError(f"{path}/{filename} is damaged: its sha256 does not match meta.json "
+                              f"({len(data)} bytes)")
+    try:
+        tensors = load_safetensors(data)
+    except Exception as exc:  # safetensors raises its own error types for damaged bytes
+        raise CheckpointError(f"{path}/{filename} is not safetensors ({exc})") from None
+    return {k: v.to(device) for k, v in tensors.items()}
+
+
+def load_module(module: nn.Module, state: dict[str, torch.Tensor], where: str) -> None:
+    """load_state_dict, with a mismatch as one line naming the checkpoint and the first differing tensor."""
+    own = module.state_dict()
+    missing, extra = sorted(set(own) - set(state)), sorted(set(state) - set(own))
+    if missing or extra:
+        raise CheckpointError(f"{where} does not fit this model: missing {missing[:3]}, unexpected {extra[:3]} "
+                              "(another architecture; the run's own config.yaml has the one it was trained with)")
+    for key, value in state.items():
+        if value.shape != own[key].shape:
+            raise CheckpointError(f"{where} does not fit this model: {key} is {tuple(value.shape)}, the model's "
+                                  f"is {tuple(own[key].shape)} (another architecture)")
+    module.load_state_dict(state)
 
 
 def module_state(path: Path, name: str, device: torch.device | str = "cpu") -> dict[str, torch.Tensor]:
     """The saved state dict of module `name`."""
     path = resolve_checkpoint(path)
     prefix = f"{name}."
-    try:
-        tensors = load_file(path / "model.safetensors", device=str(device))
-    except Exception as exc:  # safetensors raises its own error types for damaged files
-        raise CheckpointError(f"{path}/model.safetensors is unreadable ({exc})") from None
+    tensors = load_tensors(path, "model.safetensors", device)
     state = {k[len(prefix):]: v for k, v in tensors.items() if k.startswith(prefix)}
     if not state:
         raise CheckpointError(f"{path} holds no module {name!r}")
@@ -122,8 +165,16 @@ def restore(path: Path, modules: dict[str, nn.Module], optimizers: dict[str, tor
     path = resolve_checkpoint(path)
     meta = read_meta(path)
     for name, module in modules.items():
-        module.load_state_dict(module_state(path, name, device))
-    tensors = load_file(path / "optimizer.safetensors", device=str(device))
+        load_module(module, module_state(path, name, device), f"{path} ({name})")
+    tensors = load_tensors(path, "optimizer.safetensors", device)
+    try:
+        _load_optimizers(optimizers, tensors, meta)
+    except (KeyError, ValueError, TypeError, RuntimeError) as exc:
+        raise CheckpointError(f"{path}: optimizer state does not fit ({type(exc).__name__}: {exc})") from None
+    return meta
+
+
+def _load_optimizers(optimizers: dict[str, torch.optim.Optimizer], tensors: dict, meta: dict) -> None:
     for name, optimizer in optimizers.items():
         prefix = f"{name}."
         state: dict = {}
@@ -136,7 +187,6 @@ def restore(path: Path, modules: dict[str, nn.Module], optimizers: dict[str, tor
             for field, v in values.items():
                 state.setdefault(int(index), {})[field] = torch.tensor(v) if field == "step" else v
         optimizer.load_state_dict({"state": state, "param_groups": scalars["param_groups"]})
-    return meta
 
 
 def _flatten_optimizer(optimizer: torch.optim.Optimizer) -> tuple[dict[str, torch.Tensor], dict]:
