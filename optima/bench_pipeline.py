@@ -82,7 +82,7 @@ def end_to_end(config: OptimaConfig, seconds: float, console: Console) -> dict[s
         learner=dataclasses.replace(config.learner, dist_port=free_port(), checkpoint_every=10**9),
         run=dataclasses.replace(config.run, name="bench", runs_dir=str(runs), metrics_port_base=0))
     deployment = LocalDeployment(config, runs / "bench")
-    monitor = Monitor(config)
+    monitor = Monitor(deployment.config)
     try:
         deployment.start_all()
         if not monitor.wait_for(lambda m: m.summary()["updates"] >= 2, 300):

@@ -202,6 +202,11 @@ class TransportConfig:
     router: str = "tcp/127.0.0.1:0"
     """endpoint of the Zenoh router every service connects to (the launcher runs it locally); port 0 asks
     `optima train` to pick a free port (written into the run's config.yaml); any other port is used as given"""
+    credentials: str = "generate"
+    """Zenoh authentication and access control: 'generate' (optima train makes fresh passwords for this run
+    under runs/<name>/credentials/, readable by you only, and writes the folder here in the run's
+    config.yaml), a folder holding users.txt and <user>.password files (compose, Kubernetes secrets), or
+    open for a transport without authentication (anyone who reaches the router can read and send anything)"""
     mode: Literal["client", "peer"] = "client"
     """Zenoh mode of the services"""
     max_message_bytes: int = 64 * 1024 * 1024
@@ -215,11 +220,17 @@ class TransportConfig:
     router_wait_s: float = 60.0
     """how long a service waits (with backoff, never a busy loop) for a router that is gone before it exits"""
 
+    @property
+    def authenticated(self) -> bool:
+        return self.credentials != "open"
+
     def __post_init__(self) -> None:
         check_types(self)
         if self.max_message_bytes < 1024:
             raise ConfigError("transport.max_message_bytes must be >= 1024")
         check_endpoint("transport.router", self.router)
+        if not self.credentials:
+            raise ConfigError("transport.credentials must be generate, open or a folder, got an empty value")
         for key in ("query_timeout_s", "status_interval_s", "router_wait_s"):
             if getattr(self, key) <= 0:
                 raise ConfigError(f"transport.{key} must be > 0, got {getattr(self, key)}")

@@ -8,6 +8,7 @@ their status and episode metrics over Zenoh (the same messages a compose or Kube
 from __future__ import annotations
 
 import csv
+import dataclasses
 import os
 import signal
 import socket
@@ -25,7 +26,8 @@ import zenoh
 
 from optima.config import ConfigError, OptimaConfig, dump_config
 from optima.wire.codec import WireError, decode, messages_pb2
-from optima.wire.keys import KeySpace
+from optima.wire.keys import SERVICES, KeySpace
+from optima.wire.access import generate_credentials
 from optima.wire.session import open_router, open_session
 
 START_ORDER = ("inference", "buffer", "learner", "actor")
@@ -63,13 +65,19 @@ class LocalDeployment:
     """The four services as separate processes of this machine, talking through a local router."""
 
     def __init__(self, config: OptimaConfig, run_dir: Path):
-        self.config, self.run_dir = config, Path(run_dir)
+        self.run_dir = Path(run_dir)
         self.run_dir.mkdir(parents=True, exist_ok=True)
         (self.run_dir / "logs").mkdir(exist_ok=True)
+        if config.transport.credentials == "generate":  # a closed transport by default: fresh passwords per run
+            folder = generate_credentials(self.run_dir / "credentials")
+            config = dataclasses.replace(config, transport=dataclasses.replace(config.transport,
+                                                                               credentials=str(folder.resolve())))
+        self.config = config
+        """the run's resolved config (with its credentials folder): what services and monitors must use"""
         self.config_path = self.run_dir / "config.yaml"
         self.config_path.write_text(dump_config(config))
         try:
-            self.router = open_router(config.transport)
+            self.router = open_router(config.transport, config.run.name)
         except zenoh.ZError as exc:
             raise ConfigError(f"transport.router {config.transport.router}: cannot listen there ({exc}); choose a "
                               "free port, or port 0 to let optima train pick one") from None
@@ -182,7 +190,7 @@ class Monitor:
 
     def __post_init__(self) -> None:
         keys = KeySpace(self.config.run.name)
-        self.session = open_session(self.config.transport)
+        self.session = open_session(self.config.transport, user="launcher")
         self._subs = [self.session.declare_subscriber(keys.key("status"), self._on_status),
                       self.session.declare_subscriber(keys.key("episode"), self._on_episode)]
         self._max = self.config.transport.max_message_bytes
@@ -198,6 +206,9 @@ class Monitor:
     def _on_status(self, sample) -> None:
         msg = self._receive(messages_pb2.ServiceStatus, sample)
         if msg is None:
+            return
+        if msg.header.service not in SERVICES or not all(np.isfinite(v) for v in msg.counters.values()):
+            self.rejected += 1  # a report the display and curves.csv cannot use is dropped and counted
             return
         with self.changed:
             self.status[msg.header.instance] = msg
@@ -253,6 +264,7 @@ class Monitor:
             "crash_vehicle": float(np.mean([e["crash_vehicle"] for e in window])) if window else float("nan"),
             "episode_return": float(np.mean([e["episode_return"] for e in window])) if window else float("nan"),
             "episodes": float(self.episode_count),
+            "monitor_rejected": float(self.rejected),
             # cumulative over restarts: each learner and buffer reports the total its run folder holds
             "updates_lost": newest(learners, "updates_lost"),
             "sequences_lost": newest(buffers, "sequences_lost"),

@@ -182,7 +182,7 @@ def run_router(config: OptimaConfig) -> None:
     stop = threading.Event()
     stop_on_signals(stop)
     setup_logging("router", str(os.getpid()))
-    router = open_router(config.transport)
+    router = open_router(config.transport, config.run.name)
     log.info("router listening on %s", config.transport.router)
     stop.wait()
     router.close()
@@ -197,10 +197,12 @@ def run_service(service: str, main: Callable[[OptimaConfig, ServiceContext], Non
         raise SystemExit(f"error: transport.router {config.transport.router}: port 0 is resolved by `optima train`; "
                          "pass the run's config.yaml (runs/<name>/config.yaml) or a real endpoint")
     try:
-        session = open_session(config.transport)
+        session = open_session(config.transport, user=service)
     except zenoh.ZError as exc:
-        raise SystemExit(f"error: {service}: cannot reach the Zenoh router at {config.transport.router} ({exc}); "
-                         "start it first (optima serve router --config ...) or set transport.router") from None
+        refused = " or it refused this service's credentials" if config.transport.authenticated else ""
+        raise SystemExit(f"error: {service}: cannot reach the Zenoh router at {config.transport.router}{refused} "
+                         f"({exc}); start it first (optima serve router --config ...) or set transport.router") \
+            from None
     ctx = ServiceContext(config=config, session=session, service=service, index=index, sender=sender, keys=keys,
                          resume=resume)
     port = metrics_port(config, service, index)

@@ -65,6 +65,7 @@ def train(config: OptimaConfig, resume: bool = False, console: Console | None = 
     config, run_dir = prepare(config, resume)
     budget = parse_duration(config.run.budget)
     deployment = LocalDeployment(config, run_dir)  # writes run_dir/config.yaml before anything is printed
+    config = deployment.config  # with the run's generated credentials
     console.print(f"[bold]OPTIMA[/bold] run [cyan]{config.run.name}[/cyan] ({config.algo.name}-{config.algo.policy})"
                   f" -> {run_dir}")
     console.print(f"  {config.run.budget} of training, then a {config.run.eval_episodes}-episode evaluation")
@@ -133,7 +134,8 @@ def train(config: OptimaConfig, resume: bool = False, console: Console | None = 
     run_summary = {"seconds": round(elapsed, 1), "samples": s["samples"], "updates": s["updates"],
                    "policy_version": s["version"], "interrupted": interrupted, "failure": failure,
                    "restarts": dict(deployment.restarts), "updates_lost": s["updates_lost"],
-                   "sequences_lost": s["sequences_lost"], "agent_steps_lost": s["agent_steps_lost"]}
+                   "sequences_lost": s["sequences_lost"], "agent_steps_lost": s["agent_steps_lost"],
+                   "monitor_rejected_messages": s["monitor_rejected"]}
     finish(config, run_dir, console, run_summary, episodes=config.run.eval_episodes if not interrupted else
            min(config.run.eval_episodes, 10))
     if failure:

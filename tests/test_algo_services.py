@@ -42,7 +42,7 @@ def config(tmp_path, algo: str, policy: str) -> OptimaConfig:
 def test_algorithm_trains_over_the_services(tmp_path, algo, policy):
     cfg = config(tmp_path, algo, policy)
     deployment = LocalDeployment(cfg, Path(cfg.run.runs_dir) / cfg.run.name)
-    monitor = Monitor(cfg)
+    monitor = Monitor(deployment.config)
     key, moved = DIRECTION[algo]
     seen: dict[float, float] = {}
 

@@ -49,10 +49,11 @@ def test_serve_router_carries_traffic_and_stops_on_sigterm(tmp_path):
 
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     proc = subprocess.Popen([sys.executable, "-m", "optima.cli", "serve", "router", "--set",
-                             f"transport.router={endpoint}"], stderr=subprocess.PIPE, text=True)
+                             f"transport.router={endpoint}", "--set", "transport.credentials=open"],
+                            stderr=subprocess.PIPE, text=True)
     try:
         assert "router listening" in proc.stderr.readline()
-        transport = TransportConfig(router=endpoint)
+        transport = TransportConfig(router=endpoint, credentials="open")  # an open router, as asked
         a, b = open_session(transport), open_session(transport)
         got = threading.Event()
         sub = b.declare_subscriber("optima/test/ping", lambda s: got.set())

@@ -111,7 +111,13 @@ CASES = {
     "train: resume a run that does not exist": (["train", "--resume", "--name", "never-ran", "--set",
                                                  "run.runs_dir={run}"], "no run 'never-ran'"),
     "eval: negative --envs": (["eval", "--checkpoint", "{run}", "--envs", "-1"], "--envs"),
-    "serve: no router at the configured endpoint": (["serve", "buffer", "--set", "transport.router=tcp/127.0.0.1:9"],
+    "serve: credentials to be generated, outside optima train": (["serve", "buffer", "--set",
+                                                                   "transport.router=tcp/127.0.0.1:9"], "generate"),
+    "serve: a credentials folder without the service's password": (
+        ["serve", "buffer", "--set", "transport.router=tcp/127.0.0.1:9", "--set", "transport.credentials={run}"],
+        "buffer.password"),
+    "serve: no router at the configured endpoint": (["serve", "buffer", "--set", "transport.router=tcp/127.0.0.1:9",
+                                                     "--set", "transport.credentials=open"],
                                                     "cannot reach the Zenoh router"),
 }
 

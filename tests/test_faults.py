@@ -5,6 +5,7 @@ Real processes, real Zenoh on loopback. The tests wait on what the services repo
 they write), never on fixed sleeps; deadlines only bound the wait.
 """
 
+import dataclasses
 import json
 import os
 import signal
@@ -16,9 +17,10 @@ from pathlib import Path
 import pytest
 import zenoh
 
-from optima.config import load_config
+from optima.config import dump_config, load_config
 from optima.launcher import Monitor, free_port
 from optima.rl.checkpoint import latest_checkpoint, read_meta, read_published
+from optima.wire.access import generate_credentials
 
 WAIT = 120.0
 TINY = {"scenario.num_vehicles": 8, "scenario.horizon": 60, "actor.num_envs": 2, "actor.segment_horizon": 16,
@@ -191,9 +193,9 @@ def test_services_ride_out_a_router_restart_and_leave_when_it_stays_away(tmp_pat
     config = load_config(None, sets)
     run = tmp_path / "router"
     run.mkdir()
+    config = dataclasses.replace(config, transport=dataclasses.replace(
+        config.transport, credentials=str(generate_credentials(run / "credentials"))))
     cfg_file = run / "config.yaml"
-    from optima.config import dump_config
-
     cfg_file.write_text(dump_config(config))
     serve = lambda what: subprocess.Popen([sys.executable, "-m", "optima.cli", "serve", *what, "--config",
                                            str(cfg_file)], stdout=open(run / f"{what[0]}.log", "a"),
@@ -234,8 +236,12 @@ def test_services_ride_out_a_router_restart_and_leave_when_it_stays_away(tmp_pat
 
 
 def _monitor(config):
+    """A monitor on the run's router, with the run's own config (its generated credentials) once written."""
+    saved = Path(config.run.runs_dir) / config.run.name / "config.yaml"
+    if not saved.exists():
+        return None
     try:
-        monitor = Monitor(config)
+        monitor = Monitor(load_config(str(saved)))
     except zenoh.ZError:  # no router there yet
         return None
     if any(True for _ in monitor.session.info.routers_zid()):

@@ -42,6 +42,7 @@ def tiny_config(tmp_path) -> OptimaConfig:
 def system(tmp_path_factory):
     config = tiny_config(tmp_path_factory.mktemp("runs"))
     deployment = LocalDeployment(config, Path(config.run.runs_dir) / config.run.name)
+    config = deployment.config  # with the run's generated credentials
     monitor = Monitor(config)
     deployment.start_all()
     yield config, deployment, monitor
@@ -71,7 +72,7 @@ def test_prometheus_metrics_endpoint(system):
 def test_malformed_messages_are_counted_and_survived(system):
     config, deployment, monitor = system
     keys = KeySpace(config.run.name)
-    session = open_session(config.transport)
+    session = open_session(config.transport, user="actor")  # a forger holding an actor's credential
     try:
         before = monitor.total("buffer", "rejected_messages")
         updates = learner_updates(monitor)

@@ -18,7 +18,7 @@ def test_two_learners_share_batches_and_agree_on_versions(tmp_path):
         "run": {"name": "two", "runs_dir": str(tmp_path), "metrics_port_base": 0},
     })
     deployment = LocalDeployment(config, Path(config.run.runs_dir) / config.run.name)
-    monitor = Monitor(config)
+    monitor = Monitor(deployment.config)
     try:
         deployment.start_all()
         ranks = lambda m: m.of("learner")

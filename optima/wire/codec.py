@@ -13,6 +13,7 @@ import numpy as np
 from google.protobuf.message import DecodeError, Message
 
 from optima.v1 import common_pb2, messages_pb2
+from optima.wire.keys import AUTHORS
 
 SCHEMA_VERSION = 2  # 2: named-tensor records (algorithm schemas), BufferFlow
 M = TypeVar("M", bound=Message)
@@ -83,7 +84,8 @@ def encode(message: Message, max_bytes: int) -> bytes:
 
 
 def decode(cls: type[M], payload: bytes, max_bytes: int, run_id: str | None = None) -> M:
-    """Parse and check a message; raises WireError('too_large' | 'malformed' | 'schema_version' | 'wrong_run')."""
+    """Parse and check a message; raises WireError('too_large' | 'malformed' | 'schema_version' | 'wrong_run' |
+    'wrong_sender': a header naming a service the topology does not let author this message kind)."""
     if len(payload) > max_bytes:
         raise WireError("too_large", f"{cls.__name__} of {len(payload)} bytes > limit {max_bytes}")
     message = cls()
@@ -98,6 +100,10 @@ def decode(cls: type[M], payload: bytes, max_bytes: int, run_id: str | None = No
                                           f"this build speaks {SCHEMA_VERSION}")
     if run_id is not None and message.header.run_id != run_id:
         raise WireError("wrong_run", f"{cls.__name__} from run {message.header.run_id!r}, expected {run_id!r}")
+    authors = AUTHORS.get(cls.__name__)
+    if authors is not None and message.header.service not in authors:
+        raise WireError("wrong_sender", f"{cls.__name__} from a {message.header.service!r}; only "
+                                        f"{sorted(authors)} send it")
     return message
 
 

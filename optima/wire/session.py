@@ -6,12 +6,14 @@ import json
 
 import zenoh
 
-from optima.config import TransportConfig
+from optima.config import ConfigError, TransportConfig
+from optima.wire.access import access_control, dictionary, password
 
 
-def zenoh_config(transport: TransportConfig, *, mode: str | None = None, listen: list[str] | None = None,
-                 connect: list[str] | None = None) -> zenoh.Config:
-    """Explicit endpoints, multicast scouting off, BLOCK wait raised, message size limit set."""
+def zenoh_config(transport: TransportConfig, *, user: str | None = None, mode: str | None = None,
+                 listen: list[str] | None = None, connect: list[str] | None = None) -> zenoh.Config:
+    """Explicit endpoints, multicast scouting off, BLOCK wait raised, message size limit set; with
+    transport.credentials, the user's password (a client) or the dictionary and access rules (the router)."""
     cfg = zenoh.Config()
     mode = mode or transport.mode
     cfg.insert_json5("mode", json.dumps(mode))
@@ -29,13 +31,30 @@ def zenoh_config(transport: TransportConfig, *, mode: str | None = None, listen:
                      str(transport.block_wait_before_close_ms * 1000))
     # larger messages vanish without error: keep Zenoh's limit above ours, so ours is the one that counts
     cfg.insert_json5("transport/link/rx/max_message_size", str(2 * transport.max_message_bytes))
+    if transport.authenticated:
+        if transport.credentials == "generate":
+            raise ConfigError("transport.credentials 'generate' is resolved by `optima train`; pass the run's "
+                              "config.yaml (runs/<name>/config.yaml) or a credentials folder")
+        if mode == "router":
+            cfg.insert_json5("transport/auth/usrpwd", json.dumps({"dictionary_file": dictionary(
+                transport.credentials)}))
+        else:
+            if user is None:
+                raise ValueError("a session with credentials needs its user (the service it acts as)")
+            cfg.insert_json5("transport/auth/usrpwd", json.dumps({"user": user, "password": password(
+                transport.credentials, user)}))
     return cfg
 
 
-def open_session(transport: TransportConfig, **kwargs) -> zenoh.Session:
-    return zenoh.open(zenoh_config(transport, **kwargs))
+def open_session(transport: TransportConfig, user: str | None = None, **kwargs) -> zenoh.Session:
+    """A client session acting as `user` (a service name, or 'launcher' for monitors and tools)."""
+    return zenoh.open(zenoh_config(transport, user=user, **kwargs))
 
 
-def open_router(transport: TransportConfig) -> zenoh.Session:
-    """A Python session in router mode listening on transport.router (the local deployment's router)."""
-    return zenoh.open(zenoh_config(transport, mode="router", listen=[transport.router], connect=[]))
+def open_router(transport: TransportConfig, run: str) -> zenoh.Session:
+    """A Python session in router mode listening on transport.router (the local deployment's router); with
+    credentials, it admits only known users and applies run `run`'s access rules."""
+    cfg = zenoh_config(transport, mode="router", listen=[transport.router], connect=[])
+    if transport.authenticated:
+        cfg.insert_json5("access_control", json.dumps(access_control(run)))
+    return zenoh.open(cfg)

@@ -1,0 +1,109 @@
+"""The transport is closed: a router with the run's credentials and the access rules derived from the topology
+admits only known users, and each user may send only what its service sends (real Zenoh on loopback)."""
+
+import threading
+
+import pytest
+import zenoh
+
+from optima.config import TransportConfig
+from optima.launcher import free_port
+from optima.wire.access import generate_credentials
+from optima.wire.keys import KeySpace
+from optima.wire.session import open_router, open_session
+
+RUN = "closed"
+
+
+@pytest.fixture(scope="module")
+def transport(tmp_path_factory):
+    folder = generate_credentials(tmp_path_factory.mktemp("run") / "credentials")
+    transport = TransportConfig(router=f"tcp/127.0.0.1:{free_port()}", credentials=str(folder))
+    router = open_router(transport, RUN)
+    yield transport
+    router.close()
+
+
+def test_credential_files_are_readable_by_their_owner_only(transport):
+    from pathlib import Path
+
+    folder = Path(transport.credentials)
+    assert folder.stat().st_mode & 0o777 == 0o700
+    assert all(f.stat().st_mode & 0o777 == 0o600 for f in folder.iterdir())
+
+
+@pytest.mark.parametrize("user, password", [(None, None), ("actor", "not-the-password"), ("stranger", "x")])
+def test_a_client_without_the_right_credentials_cannot_connect(transport, user, password):
+    cfg = zenoh.Config()
+    cfg.insert_json5("mode", '"client"')
+    cfg.insert_json5("scouting/multicast/enabled", "false")
+    cfg.insert_json5("connect/endpoints", f'["{transport.router}"]')
+    if user is not None:
+        cfg.insert_json5("transport/auth/usrpwd", f'{{"user": "{user}", "password": "{password}"}}')
+    with pytest.raises(zenoh.ZError):
+        zenoh.open(cfg)
+
+
+def delivered(transport, route: str, sender: str, receiver: str, legit: str, **parts) -> bool:
+    """Whether a put on `route` by `sender` reaches a subscriber of `receiver` (a probe put by the route's
+    legitimate sender afterwards proves the subscription was in place)."""
+    keys = KeySpace(RUN)
+    key = keys.key(route, **parts)
+    got, probe = [], threading.Event()
+    rx, tx = open_session(transport, user=receiver), open_session(transport, user=sender)
+    try:
+        sub = rx.declare_subscriber(key, lambda s: probe.set() if s.payload.to_bytes() == b"probe"
+                                    else got.append(s.payload.to_bytes()))
+        tx.put(key, b"forged")
+        own = open_session(transport, user=legit)
+        for _ in range(100):  # until the subscription has propagated
+            own.put(key, b"probe")
+            if probe.wait(0.05):
+                break
+        assert probe.is_set(), f"{legit}'s own {route} never arrived"
+        tx.put(key, b"forged")
+        probe.clear()
+        own.put(key, b"probe")
+        assert probe.wait(5.0)  # delivered in order after the forged one, had it passed
+        own.close()
+        sub.undeclare()
+        return bool(got)
+    finally:
+        rx.close()
+        tx.close()
+
+
+def test_only_the_learner_publishes_weights(transport):
+    assert not delivered(transport, "weights", sender="actor", receiver="inference", legit="learner")
+    assert not delivered(transport, "announce", sender="inference", receiver="buffer", legit="learner")
+
+
+def test_only_actors_send_segments(transport):
+    assert not delivered(transport, "segments", sender="learner", receiver="buffer", legit="actor")
+
+
+def test_only_the_buffer_answers_batch_requests_and_only_learners_ask(transport):
+    keys = KeySpace(RUN)
+    forger, learner, buffer = (open_session(transport, user=u) for u in ("actor", "learner", "buffer"))
+    try:
+        fake = forger.declare_queryable(keys.batch(0), lambda q: (q.reply(q.key_expr, b"forged"), q.drop()))
+        assert not [r for r in learner.get(keys.batch(0), timeout=1.0) if r.ok is not None]
+        fake.undeclare()
+        real = buffer.declare_queryable(keys.batch(0), lambda q: (q.reply(q.key_expr, b"batch"), q.drop()))
+        answers = []
+        for _ in range(20):  # until the queryable has propagated
+            answers = [r.ok.payload.to_bytes() for r in learner.get(keys.batch(0), timeout=1.0) if r.ok is not None]
+            if answers:
+                break
+        assert answers == [b"batch"]
+        assert not [r for r in forger.get(keys.batch(0), timeout=1.0) if r.ok is not None]  # nobody takes batches
+        assert not [r for r in forger.get(keys.key("weights_latest"), timeout=1.0) if r.ok is not None]
+        real.undeclare()
+    finally:
+        for s in (forger, learner, buffer):
+            s.close()
+
+
+def test_a_service_reports_status_under_its_own_name_only(transport):
+    assert not delivered(transport, "status", sender="actor", receiver="launcher", legit="learner",
+                         service="learner", instance="learner-0-1")
