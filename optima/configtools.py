@@ -57,12 +57,17 @@ def check_types(instance: Any) -> None:
             expected = hints[f.name]
             if typing.get_origin(expected) is Literal:
                 expected = " | ".join(map(str, typing.get_args(expected)))
-            raise ConfigError(f"{type(instance).__name__}.{f.name}: expected {expected}, got {value!r}")
+            hint = " (YAML reads off/on/yes/no as booleans: quote the word)" if isinstance(value, bool) else ""
+            raise ConfigError(f"{type(instance).__name__}.{f.name}: expected {expected}, got {value!r}{hint}")
 
 
 def _coerce(value: Any, annotation: Any) -> Any:
     """Turn YAML/JSON shapes into the annotated ones (lists to tuples, ints to floats)."""
     origin = typing.get_origin(annotation)
+    if isinstance(value, bool) and origin is Literal:  # YAML 1.1 reads a bare off/on as false/true
+        word = "on" if value else "off"
+        if word in typing.get_args(annotation):
+            return word
     if annotation is float and isinstance(value, int) and not isinstance(value, bool):
         return float(value)
     if origin is tuple and isinstance(value, list):

@@ -111,6 +111,9 @@ def test_config_errors_name_the_problem():
         IntersectionVecEnv(num_envs=1, lidar_cells=16)
     cfg = from_dict(ScenarioConfig, {"num_vehicles": 8, "initial_speed": [1, 2]})
     assert cfg.initial_speed == (1.0, 2.0)
+    from optima.config import load_config
+
+    assert load_config(None, ["buffer.normalization=off"]).buffer.normalization == "off"  # YAML's false, meant
 
 
 def test_observation_features_are_named():

@@ -110,6 +110,7 @@ CASES = {
     "train: infinite value": (["train", "--set", "learner.checkpoint_every_s=inf"], "checkpoint_every_s"),
     "train: resume a run that does not exist": (["train", "--resume", "--name", "never-ran", "--set",
                                                  "run.runs_dir={run}"], "no run 'never-ran'"),
+    "train: a word YAML reads as a boolean": (["train", "--set", "transport.credentials=no"], "quote the word"),
     "eval: negative --envs": (["eval", "--checkpoint", "{run}", "--envs", "-1"], "--envs"),
     "serve: credentials to be generated, outside optima train": (["serve", "buffer", "--set",
                                                                    "transport.router=tcp/127.0.0.1:9"], "generate"),
