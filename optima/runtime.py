@@ -188,6 +188,27 @@ def run_router(config: OptimaConfig) -> None:
     router.close()
 
 
+def connect(config: OptimaConfig, service: str) -> zenoh.Session:
+    """The service's session, waiting (with backoff) up to transport.router_wait_s for a router that is not up
+    yet: under compose or Kubernetes nothing orders the starts."""
+    started, delay = time.monotonic(), 0.1
+    while True:
+        try:
+            return open_session(config.transport, user=service)
+        except zenoh.ZError as exc:
+            waited = time.monotonic() - started
+            if waited + delay > config.transport.router_wait_s:
+                refused = " or it refused this service's credentials" if config.transport.authenticated else ""
+                raise SystemExit(f"error: {service}: cannot reach the Zenoh router at {config.transport.router}"
+                                 f"{refused} within {waited:.0f} s ({exc}); start it first (optima serve router "
+                                 "--config ...) or set transport.router") from None
+            if delay == 0.1:
+                log.warning("router %s not reachable yet; retrying for up to %.0f s", config.transport.router,
+                            config.transport.router_wait_s)
+            time.sleep(delay)  # nothing to wait on before a session exists
+            delay = min(2 * delay, 2.0)
+
+
 def run_service(service: str, main: Callable[[OptimaConfig, ServiceContext], None], config: OptimaConfig,
                 index: int = 0, resume: bool = False) -> None:
     keys = KeySpace(config.run.name)
@@ -196,13 +217,7 @@ def run_service(service: str, main: Callable[[OptimaConfig, ServiceContext], Non
     if config.transport.router.endswith(":0"):
         raise SystemExit(f"error: transport.router {config.transport.router}: port 0 is resolved by `optima train`; "
                          "pass the run's config.yaml (runs/<name>/config.yaml) or a real endpoint")
-    try:
-        session = open_session(config.transport, user=service)
-    except zenoh.ZError as exc:
-        refused = " or it refused this service's credentials" if config.transport.authenticated else ""
-        raise SystemExit(f"error: {service}: cannot reach the Zenoh router at {config.transport.router}{refused} "
-                         f"({exc}); start it first (optima serve router --config ...) or set transport.router") \
-            from None
+    session = connect(config, service)
     ctx = ServiceContext(config=config, session=session, service=service, index=index, sender=sender, keys=keys,
                          resume=resume)
     port = metrics_port(config, service, index)

@@ -2,6 +2,7 @@
 
 import hashlib
 import json
+import re
 import shutil
 import socket
 import subprocess
@@ -73,6 +74,7 @@ def test_a_damaged_checkpoint_is_one_line(run, tmp_path, case):
         assert len(lines) == 1 and lines[0].startswith("error:") and DAMAGE[case] in lines[0], proc.stderr
 
 
+LOG_LINE = re.compile(r"^\d{4}-\d\d-\d\d \d\d:\d\d:\d\d,\d+ ")
 BUSY = socket.socket()
 BUSY.bind(("127.0.0.1", 0))
 BUSY.listen()  # a port something else holds
@@ -118,7 +120,8 @@ CASES = {
         ["serve", "buffer", "--set", "transport.router=tcp/127.0.0.1:9", "--set", "transport.credentials={run}"],
         "buffer.password"),
     "serve: no router at the configured endpoint": (["serve", "buffer", "--set", "transport.router=tcp/127.0.0.1:9",
-                                                     "--set", "transport.credentials=open"],
+                                                     "--set", "transport.credentials=open", "--set",
+                                                     "transport.router_wait_s=1"],
                                                     "cannot reach the Zenoh router"),
 }
 
@@ -128,7 +131,8 @@ def test_cli_error_is_one_line(run, case):
     args, expected = CASES[case]
     proc = subprocess.run([sys.executable, "-m", "optima.cli", *[a.format(run=run) for a in args]],
                           capture_output=True, text=True, timeout=120)
-    lines = [line for line in proc.stderr.splitlines() if line.strip() and "Warning" not in line]
+    lines = [line for line in proc.stderr.splitlines() if line.strip() and "Warning" not in line
+             and not LOG_LINE.match(line)]  # a service's own log lines (it may say it is waiting) are not errors
     assert proc.returncode != 0, proc.stdout[-2000:]
     assert "Traceback" not in proc.stderr, proc.stderr[-3000:]
     assert len(lines) == 1 and lines[0].startswith("error:") and expected in lines[0], proc.stderr

@@ -189,7 +189,7 @@ def test_no_service_outlives_its_launcher(tmp_path, how):
 
 
 def test_services_ride_out_a_router_restart_and_leave_when_it_stays_away(tmp_path):
-    sets = overrides(tmp_path, "router", **{"learner.dist_port": free_port(), "transport.router_wait_s": 4.0})
+    sets = overrides(tmp_path, "router", **{"learner.dist_port": free_port(), "transport.router_wait_s": 10.0})
     config = load_config(None, sets)
     run = tmp_path / "router"
     run.mkdir()
@@ -200,8 +200,8 @@ def test_services_ride_out_a_router_restart_and_leave_when_it_stays_away(tmp_pat
     serve = lambda what: subprocess.Popen([sys.executable, "-m", "optima.cli", "serve", *what, "--config",
                                            str(cfg_file)], stdout=open(run / f"{what[0]}.log", "a"),
                                           stderr=subprocess.STDOUT)
-    router = serve(["router"])
     services = {name: serve([name]) for name in ("inference", "buffer", "learner", "actor")}
+    router = serve(["router"])  # after the services: they wait for it (nothing orders starts under compose)
     monitor = None
     try:
         monitor = until(lambda: _monitor(config), WAIT, "the router")
@@ -226,7 +226,7 @@ def test_services_ride_out_a_router_restart_and_leave_when_it_stays_away(tmp_pat
         router.wait()
         for name, proc in services.items():  # gone for longer than router_wait_s: each leaves, saying why
             assert proc.wait(timeout=60) != 0, name
-            assert "unreachable for 4 s" in (run / f"{name}.log").read_text(), name
+            assert "unreachable for 10 s" in (run / f"{name}.log").read_text(), name
     finally:
         if monitor is not None:
             monitor.close()
