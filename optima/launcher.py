@@ -237,6 +237,10 @@ class Monitor:
         """Sum of a counter over the instances of a service (restarted instances keep their last report)."""
         return float(sum(s.counters.get(counter, 0.0) for s in self.of(service)))
 
+    def largest(self, service: str, counter: str) -> float:
+        """The largest value of a counter over the instances of a service (0 when none reports it)."""
+        return float(max((s.counters.get(counter, 0.0) for s in self.of(service)), default=0.0))
+
     def wait_for(self, predicate, timeout: float) -> bool:
         """Block until predicate(self) holds (re-checked on every message), or timeout."""
         deadline = time.monotonic() + timeout
@@ -250,25 +254,23 @@ class Monitor:
 
     def summary(self) -> dict[str, float]:
         learners = self.of("learner")
-        buffers = self.of("buffer")
         window = list(self.episodes)
-        newest = lambda states, counter: max((s.counters.get(counter, 0.0) for s in states), default=0.0)
         return {
             "samples": self.total("learner", "samples"),
             "generated": self.total("actor", "agent_steps"),
-            "updates": max((s.counters.get("updates", 0.0) for s in learners), default=0.0),
+            "updates": self.largest("learner", "updates"),
             "version": max((s.policy_version for s in learners), default=0),
-            "version_gap": max((s.counters.get("mean_version_gap", 0.0) for s in learners), default=0.0),
-            "discarded": max((s.counters.get("discarded_fraction", 0.0) for s in buffers), default=0.0),
+            "version_gap": self.largest("learner", "mean_version_gap"),
+            "discarded": self.largest("buffer", "discarded_fraction"),
             "success_rate": float(np.mean([e["success_rate"] for e in window])) if window else float("nan"),
             "crash_vehicle": float(np.mean([e["crash_vehicle"] for e in window])) if window else float("nan"),
             "episode_return": float(np.mean([e["episode_return"] for e in window])) if window else float("nan"),
             "episodes": float(self.episode_count),
             "monitor_rejected": float(self.rejected),
             # cumulative over restarts: each learner and buffer reports the total its run folder holds
-            "updates_lost": newest(learners, "updates_lost"),
-            "sequences_lost": newest(buffers, "sequences_lost"),
-            "agent_steps_lost": newest(buffers, "agent_steps_lost"),
+            "updates_lost": self.largest("learner", "updates_lost"),
+            "sequences_lost": self.largest("buffer", "sequences_lost"),
+            "agent_steps_lost": self.largest("buffer", "agent_steps_lost"),
             **self._losses(learners),
         }
 

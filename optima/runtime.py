@@ -191,22 +191,22 @@ def run_router(config: OptimaConfig) -> None:
 def connect(config: OptimaConfig, service: str) -> zenoh.Session:
     """The service's session, waiting (with backoff) up to transport.router_wait_s for a router that is not up
     yet: under compose or Kubernetes nothing orders the starts."""
-    started, delay = time.monotonic(), 0.1
+    started = time.monotonic()
+    retry = Backoff(threading.Event(), first=0.1, most=2.0)  # no stop event exists before the session
     while True:
         try:
             return open_session(config.transport, user=service)
         except zenoh.ZError as exc:
             waited = time.monotonic() - started
-            if waited + delay > config.transport.router_wait_s:
+            if waited + retry.delay > config.transport.router_wait_s:
                 refused = " or it refused this service's credentials" if config.transport.authenticated else ""
                 raise SystemExit(f"error: {service}: cannot reach the Zenoh router at {config.transport.router}"
                                  f"{refused} within {waited:.0f} s ({exc}); start it first (optima serve router "
                                  "--config ...) or set transport.router") from None
-            if delay == 0.1:
+            if retry.delay == retry.first:
                 log.warning("router %s not reachable yet; retrying for up to %.0f s", config.transport.router,
                             config.transport.router_wait_s)
-            time.sleep(delay)  # nothing to wait on before a session exists
-            delay = min(2 * delay, 2.0)
+            retry.wait()
 
 
 def run_service(service: str, main: Callable[[OptimaConfig, ServiceContext], None], config: OptimaConfig,

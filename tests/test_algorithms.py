@@ -103,6 +103,7 @@ def test_replay_evicts_the_oldest_segments_beyond_capacity():
         store.add(("a", 0), *replay_segment(40, v))
     assert store.stored == 80 <= 100 and store.counters["agent_steps_evicted"] == 40
     assert [int(s.env["policy_version"][0]) for s in store.segments] == [1, 2]
+    assert store.held() == (sum(s.sequences for s in store.segments), 80)  # what a buffer fault would lose
     agent, env, info = store.take_batch()
     assert set(env["policy_version"].tolist()) <= {1, 2} and info["mean_version_gap"] <= 0
 

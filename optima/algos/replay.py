@@ -55,6 +55,7 @@ class ReplayStore:
         "agent_steps_served", "env_rows_served", "batches_served")})
 
     def __post_init__(self) -> None:
+        self._sequences = 0  # vehicle columns of the stored segments (what held() reports)
         algo = self.config.algorithm
         self.grouped = self.config.algo.policy == "ctce"
         self.share = algo.batch_size * algo.updates_per_batch
@@ -95,7 +96,9 @@ class ReplayStore:
             old = self.segments.popleft()
             self.counters["agent_steps_stored"] -= old.steps
             self.counters["agent_steps_evicted"] += old.steps
+            self._sequences -= old.sequences
         self.segments.append(seg)
+        self._sequences += seg.sequences
         self.counters["segments_received"] += 1
         self.counters["agent_steps_received"] += seg.steps
         self.counters["agent_steps_stored"] += seg.steps
@@ -156,7 +159,7 @@ class ReplayStore:
 
     def held(self) -> tuple[int, int]:
         """(sequences, agent-steps) in memory now: what a buffer fault would lose."""
-        return sum(s.sequences for s in self.segments), self.stored
+        return self._sequences, self.stored
 
     def state(self) -> dict:
         return {}

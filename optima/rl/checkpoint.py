@@ -2,8 +2,9 @@
 
 A checkpoint is a folder `update-<version>/` with `model.safetensors` (tensors named `<module>.<param>`),
 `optimizer.safetensors` (`<optimizer>.<index>.<state>`) and `meta.json` (version, algorithm, policy spec,
-the resolved config, optimizer scalars, the sha256 of both tensor files, checked on every load), written to a temporary folder and renamed into place (atomic);
-`latest` names the newest. Any algorithm's checkpoint holds a module named `policy`: what inference serves.
+the resolved config, optimizer scalars, the sha256 of both tensor files, checked on every load), written to a
+temporary folder and renamed into place (atomic); `latest` names the newest. Any algorithm's checkpoint holds a
+module named `policy`: what inference serves.
 `published.json` beside them notes the newest version the learner published: after a learner fault, the
 updates between the newest checkpoint and it are the work lost, and the resumed learner numbers its policies
 past it, so no version number ever names two different policies.
@@ -113,10 +114,11 @@ def read_meta(path: Path) -> dict:
     return meta
 
 
-def load_tensors(path: Path, filename: str, device: torch.device | str = "cpu") -> dict[str, torch.Tensor]:
-    """The tensors of one file of checkpoint `path`, after checking its sha256 against meta.json's."""
-    meta = read_meta(path)
-    expected = (meta.get("sha256") or {}).get(filename) if isinstance(meta.get("sha256"), dict) else None
+def load_tensors(path: Path, filename: str, meta: dict,
+                 device: torch.device | str = "cpu") -> dict[str, torch.Tensor]:
+    """The tensors of one file of checkpoint `path`, after checking its sha256 against the one in `meta`."""
+    digests = meta.get("sha256")
+    expected = digests.get(filename) if isinstance(digests, dict) else None
     if not isinstance(expected, str):
         raise CheckpointError(f"{path}/meta.json has no sha256 of {filename} (not written by this optima, or "
                               "edited); refusing to load unverified tensors")
@@ -151,8 +153,12 @@ def load_module(module: nn.Module, state: dict[str, torch.Tensor], where: str) -
 def module_state(path: Path, name: str, device: torch.device | str = "cpu") -> dict[str, torch.Tensor]:
     """The saved state dict of module `name`."""
     path = resolve_checkpoint(path)
+    return _module_of(load_tensors(path, "model.safetensors", read_meta(path), device), name, path)
+
+
+def _module_of(tensors: dict[str, torch.Tensor], name: str, path: Path) -> dict[str, torch.Tensor]:
+    """Module `name`'s state from a checkpoint's model tensors (named `<module>.<param>`)."""
     prefix = f"{name}."
-    tensors = load_tensors(path, "model.safetensors", device)
     state = {k[len(prefix):]: v for k, v in tensors.items() if k.startswith(prefix)}
     if not state:
         raise CheckpointError(f"{path} holds no module {name!r}")
@@ -164,9 +170,10 @@ def restore(path: Path, modules: dict[str, nn.Module], optimizers: dict[str, tor
     """Load every module and optimizer saved in `path` into the given ones; returns the meta."""
     path = resolve_checkpoint(path)
     meta = read_meta(path)
+    model = load_tensors(path, "model.safetensors", meta, device)  # read and verified once for every module
     for name, module in modules.items():
-        load_module(module, module_state(path, name, device), f"{path} ({name})")
-    tensors = load_tensors(path, "optimizer.safetensors", device)
+        load_module(module, _module_of(model, name, path), f"{path} ({name})")
+    tensors = load_tensors(path, "optimizer.safetensors", meta, device)
     try:
         _load_optimizers(optimizers, tensors, meta)
     except (KeyError, ValueError, TypeError, RuntimeError) as exc:

@@ -116,7 +116,8 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
             gauges[name].set(value)
         flow_pub.put(encode(messages_pb2.BufferFlow(header=ctx.sender.header(), accepting=store.accepting),
                             ctx.max_bytes))
-        ctx.publish_status("serving", {**store.counters, **counters, **ledger.lost, "discarded_fraction": store.discarded_fraction,
+        ctx.publish_status("serving", {**store.counters, **counters, **ledger.lost,
+                                       "discarded_fraction": store.discarded_fraction,
                                        "learner_version": float(store.learner_version),
                                        "accepting": float(store.accepting)},
                            policy_version=store.learner_version)

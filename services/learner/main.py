@@ -22,7 +22,8 @@ from optima.algos import batch_schema, make_learner, spec_for
 from optima.algos.common import batch_from_arrays, broadcast_parameters
 from optima.algos.schema import Dims, parse_batch
 from optima.config import OptimaConfig, dump_config, parse_duration
-from optima.rl.checkpoint import CheckpointError, latest_checkpoint, read_published, record_published, restore, save_checkpoint
+from optima.rl.checkpoint import (CheckpointError, latest_checkpoint, read_published, record_published, restore,
+                                  save_checkpoint)
 from optima.rl.nets import resolve_device
 from optima.runtime import Backoff, ServiceContext
 from optima.weights import weights_messages
@@ -54,15 +55,13 @@ def resume(learner, checkpoints: Path, device) -> dict[str, int]:
     """Where to continue: the newest checkpoint's state (loaded into `learner`), numbered past every version
     published before; the updates published after that checkpoint are lost, and counted."""
     published = read_published(checkpoints)
-    version = updates = 0
     try:
         found = latest_checkpoint(checkpoints)
-        meta = restore(found, learner.modules, learner.optimizers, device) if found is not None else {}
+        meta = restore(found, learner.modules, learner.optimizers, device) if found is not None else {"version": 0}
     except CheckpointError as exc:
         raise SystemExit(f"error: learner cannot resume: {exc}") from None
-    if found is not None:
-        version = int(meta["version"])
-        updates = int(meta.get("updates", version))
+    version = int(meta["version"])
+    updates = int(meta.get("updates", version))
     lost, renumbered = published["updates_lost"], published["version"] > version
     if renumbered:
         lost += published["version"] - version
