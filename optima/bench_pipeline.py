@@ -80,7 +80,8 @@ def end_to_end(config: OptimaConfig, seconds: float, console: Console) -> dict[s
     config = dataclasses.replace(
         config, transport=dataclasses.replace(config.transport, router=f"tcp/127.0.0.1:{free_port()}"),
         learner=dataclasses.replace(config.learner, dist_port=free_port(), checkpoint_every=10**9),
-        run=dataclasses.replace(config.run, name="bench", runs_dir=str(runs), metrics_port_base=0))
+        run=dataclasses.replace(config.run, name="bench", runs_dir=str(runs)),
+        metrics=dataclasses.replace(config.metrics, port=0))
     deployment = LocalDeployment(config, runs / "bench")
     monitor = Monitor(deployment.config)
     try:

@@ -1,4 +1,4 @@
-"""The `optima` command line: train, eval, serve, render, bench."""
+"""The `optima` command line: train, eval, serve, health, secrets, render, bench."""
 
 from __future__ import annotations
 
@@ -26,6 +26,17 @@ def parse_overrides(pairs: list[str]) -> dict:
             raise SystemExit(f"--set expects key=value, got {pair!r}")
         out[key.removeprefix("scenario.")] = parse_value(value)
     return out
+
+
+def instance_index(text: str) -> int:
+    if text == "auto":
+        import socket
+        import zlib
+
+        return zlib.crc32(socket.gethostname().encode()) % 1_000_000
+    if not text.isdigit():
+        raise argparse.ArgumentTypeError(f"must be a number >= 0 or auto, got {text!r}")
+    return int(text)
 
 
 def cmd_render(args) -> int:
@@ -104,12 +115,49 @@ def cmd_serve(args) -> int:
 
         run_router(config)
         return 0
-    main = importlib.import_module(f"services.{args.service}.main").main
+    main = importlib.import_module(f"optima.services.{args.service}.main").main
     if args.parent is not None:
         from optima.runtime import exit_with_parent
 
         exit_with_parent(args.parent)
     run_service(args.service, main, config, index=args.instance, resume=args.resume)
+    return 0
+
+
+def cmd_health(args) -> int:
+    """Probe a service's /readyz (or /livez): exit 0 when it answers 200, else 1 with the reason."""
+    import urllib.error
+    import urllib.request
+
+    config = _config(args)
+    if config.metrics.port <= 0:
+        raise SystemExit(f"error: metrics.port is {config.metrics.port}: health needs the service's fixed port")
+    host = {"0.0.0.0": "127.0.0.1", "::": "::1"}.get(config.metrics.bind, config.metrics.bind)
+    url = f"http://{'[' + host + ']' if ':' in host else host}:{config.metrics.port}/{'livez' if args.live else 'readyz'}"
+    try:
+        with urllib.request.urlopen(url, timeout=args.timeout) as response:
+            print(f"{url}: {response.read().decode(errors='replace').strip()}")
+            return 0
+    except urllib.error.HTTPError as exc:
+        print(f"error: {url}: {exc.code} {exc.read().decode(errors='replace').strip()}", file=sys.stderr)
+    except (urllib.error.URLError, OSError) as exc:
+        print(f"error: {url}: unreachable ({getattr(exc, 'reason', exc)})", file=sys.stderr)
+    return 1
+
+
+def cmd_secrets(args) -> int:
+    """Passwords for every service (and with --tls-host, a CA and the router's certificate) in one folder."""
+    from optima.wire.access import DICTIONARY, generate_credentials
+    from optima.wire.tls import CA, generate_tls
+
+    out = Path(args.out)
+    if args.keep and (out / DICTIONARY).is_file() and (not args.tls_host or (out / "tls" / CA).is_file()):
+        print(f"{out}: secrets exist; kept")
+        return 0
+    generate_credentials(out)
+    if args.tls_host:
+        generate_tls(out / "tls", args.tls_host)
+    print(f"wrote {out}: transport.credentials={out}" + (f", transport.tls={out / 'tls'}" if args.tls_host else ""))
     return 0
 
 
@@ -190,7 +238,9 @@ def build_parser() -> argparse.ArgumentParser:
     render.set_defaults(func=cmd_render)
 
     def config_args(p):
-        p.add_argument("--config", default=None, help="YAML config (default: the embedded local one)")
+        p.add_argument("--config", action="append", default=None, metavar="FILE",
+                       help="YAML config (default: the embedded local one); repeat to layer a placement file "
+                            "over it, key by key")
         p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE", help="config override")
 
     train = sub.add_parser("train", help="train on the embedded default: all services as local processes")
@@ -204,11 +254,24 @@ def build_parser() -> argparse.ArgumentParser:
     serve = sub.add_parser("serve", help="run one service in the foreground")
     serve.add_argument("service", choices=("router", "actor", "inference", "buffer", "learner"))
     config_args(serve)
-    serve.add_argument("--instance", type=int, default=0, help="replica / rank / actor index")
+    serve.add_argument("--instance", type=instance_index, default=0,
+                       help="replica / rank / actor index; auto: a number from the host name (replicas of a "
+                            "Kubernetes Deployment or a compose --scale)")
     serve.add_argument("--resume", action="store_true", help="learner: continue from the run's last checkpoint")
     serve.add_argument("--parent", type=int, default=None, metavar="PID",
                        help="exit (as on SIGTERM) when process PID, the launcher that started this one, dies")
     serve.set_defaults(func=cmd_serve)
+    health = sub.add_parser("health", help="probe a service's readiness (or liveness) on its metrics port")
+    config_args(health)
+    health.add_argument("--live", action="store_true", help="liveness (/livez) instead of readiness (/readyz)")
+    health.add_argument("--timeout", type=float, default=5.0, help="seconds to wait for the answer")
+    health.set_defaults(func=cmd_health)
+    secrets_cmd = sub.add_parser("secrets", help="write Zenoh credentials (and TLS certificates) for a deployment")
+    secrets_cmd.add_argument("--out", type=Path, required=True, help="folder (created 0700; files 0600)")
+    secrets_cmd.add_argument("--tls-host", action="append", default=[], metavar="NAME",
+                             help="a name or address services reach the router by (repeat); adds tls/")
+    secrets_cmd.add_argument("--keep", action="store_true", help="leave an existing folder as it is")
+    secrets_cmd.set_defaults(func=cmd_secrets)
     evaluate = sub.add_parser("eval", help="the paper's metrics of a checkpoint")
     evaluate.add_argument("--checkpoint", type=Path, required=True, help="checkpoint, checkpoints or run folder")
     evaluate.add_argument("--episodes", type=int, default=100)

@@ -20,12 +20,19 @@ from optima.configtools import ConfigError, check_types, apply_overrides, from_d
 CRASH_MODES = ("rigid", "continue", "stop", "remove")
 _RUN_NAME = re.compile(r"^[A-Za-z0-9_-]+$")
 _DEVICE = re.compile(r"^(auto|cpu|cuda(:\d+)?)$")
+_HOST = re.compile(r"^([A-Za-z0-9_.-]+|[0-9a-fA-F:]+)$")
 _ENDPOINT = re.compile(r"^(tcp|tls|quic|udp)/(\[[0-9a-fA-F:]+\]|[A-Za-z0-9_.-]+):(\d{1,5})$")
 
 
 def check_device(section: str, device: str) -> None:
     if not _DEVICE.match(device):
         raise ConfigError(f"{section}.device must be auto, cpu, cuda or cuda:N, got {device!r}")
+
+
+def check_host(key: str, host: str) -> None:
+    """A host name or an IPv4/IPv6 address (no scheme, no port)."""
+    if not _HOST.match(host):
+        raise ConfigError(f"{key} must be a host name or an IP address, got {host!r}")
 
 
 def check_endpoint(key: str, endpoint: str) -> None:
@@ -207,6 +214,16 @@ class TransportConfig:
     under runs/<name>/credentials/, readable by you only, and writes the folder here in the run's
     config.yaml), a folder holding users.txt and <user>.password files (compose, Kubernetes secrets), or
     open for a transport without authentication (anyone who reaches the router can read and send anything)"""
+    listen: tuple[str, ...] = ()
+    """endpoints the router listens on (`optima serve router`, the local launcher's router); empty: the
+    router endpoint itself. Under compose or Kubernetes e.g. tls/0.0.0.0:7447 while services connect to
+    tls/router:7447"""
+    tls: str = "off"
+    """off, or a folder holding ca.pem (every service verifies the router with it) and, for the router,
+    router.pem and router.key (`optima secrets --tls-host NAME` writes one); needs tls/ endpoints"""
+    zenoh_config: str = ""
+    """a Zenoh JSON5 configuration file every session starts from (shared memory, timeouts, mTLS, ...); the
+    settings above are applied on top of it (docs/deployment.md lists which)"""
     mode: Literal["client", "peer"] = "client"
     """Zenoh mode of the services"""
     max_message_bytes: int = 64 * 1024 * 1024
@@ -219,6 +236,9 @@ class TransportConfig:
     """how often each service publishes its ServiceStatus"""
     router_wait_s: float = 60.0
     """how long a service waits (with backoff, never a busy loop) for a router that is gone before it exits"""
+    max_version_jump: int = 1000
+    """a policy version more than this past the newest one a receiver has seen is rejected as forged (the learner
+    counts up by one per update and a restarted learner continues right after what it published)"""
 
     @property
     def authenticated(self) -> bool:
@@ -229,8 +249,21 @@ class TransportConfig:
         if self.max_message_bytes < 1024:
             raise ConfigError("transport.max_message_bytes must be >= 1024")
         check_endpoint("transport.router", self.router)
+        for endpoint in self.listen:
+            check_endpoint("transport.listen", endpoint)
+        uses_tls = [e for e in (self.router, *self.listen) if e.startswith("tls/")]
+        if self.tls != "off" and len(uses_tls) != 1 + len(self.listen):
+            raise ConfigError(f"transport.tls is set, so transport.router and transport.listen must be tls/ "
+                              f"endpoints, got {[self.router, *self.listen]}")
+        if self.tls == "off" and uses_tls:
+            raise ConfigError(f"transport: {uses_tls[0]} is a TLS endpoint but transport.tls is off (give the "
+                              "folder with ca.pem)")
+        if not self.tls:
+            raise ConfigError("transport.tls must be off or a folder, got an empty value")
         if not self.credentials:
             raise ConfigError("transport.credentials must be generate, open or a folder, got an empty value")
+        if self.max_version_jump < 1:
+            raise ConfigError(f"transport.max_version_jump must be >= 1, got {self.max_version_jump}")
         for key in ("query_timeout_s", "status_interval_s", "router_wait_s"):
             if getattr(self, key) <= 0:
                 raise ConfigError(f"transport.{key} must be > 0, got {getattr(self, key)}")
@@ -348,6 +381,9 @@ class LearnerConfig:
     """auto (CUDA when present, else CPU), cpu, cuda"""
     threads: int = 1
     """torch intra-op threads on CPU"""
+    dist_host: str = "127.0.0.1"
+    """host of learner rank 0, where the torch.distributed rendezvous listens (compose: learner-0;
+    Kubernetes: learner-0.learner)"""
     dist_port: int = 0
     """TCP port of the torch.distributed rendezvous on the first learner's host; 0: `optima train` picks a free
     one (written into the run's config.yaml)"""
@@ -359,6 +395,7 @@ class LearnerConfig:
         check_device("learner", self.device)
         if self.checkpoint_every_s <= 0:
             raise ConfigError(f"learner.checkpoint_every_s must be > 0, got {self.checkpoint_every_s}")
+        check_host("learner.dist_host", self.dist_host)
         if not 0 <= self.dist_port < 65536:
             raise ConfigError(f"learner.dist_port must be a TCP port (0: pick a free one), got {self.dist_port}")
 
@@ -379,10 +416,6 @@ class RunConfig:
     """episodes of the final evaluation"""
     eval_envs: int = 100
     """environments stepped together during evaluation (one forward pass per step for all of them)"""
-    metrics_port_base: int = -1
-    """Prometheus port of the first service, each instance the next one (fixed ports, for compose and
-    Kubernetes); -1: every service binds a free port and reports it (the local default, so runs never collide);
-    0: no metrics"""
     max_restarts: int = 3
     """restarts of one service instance (by the local launcher) before the run ends; 0: the first exit ends it"""
     restart_backoff_s: float = 1.0
@@ -398,9 +431,28 @@ class RunConfig:
                               "run.runs_dir and a Zenoh key chunk)")
         if self.eval_episodes < 1 or self.eval_envs < 1:
             raise ConfigError("run: eval_episodes and eval_envs must be >= 1")
-        if not (self.metrics_port_base in (-1, 0) or 1024 <= self.metrics_port_base <= 65000):
-            raise ConfigError(f"run.metrics_port_base must be -1 (free ports), 0 (off) or a port in 1024-65000, "
-                              f"got {self.metrics_port_base}")
+
+
+@dataclass(frozen=True)
+class MetricsConfig:
+    """Each service's HTTP endpoint: Prometheus `/metrics` and the probes `/livez` and `/readyz`."""
+
+    bind: str = "127.0.0.1"
+    """address the endpoint binds (0.0.0.0 in a container, so the orchestrator and Prometheus reach it)"""
+    port: int = -1
+    """-1: any free port, reported by the service (the local default: runs never collide); 0: no endpoint;
+    N: this port (in containers every service uses the same one; the local launcher, one host, gives the
+    services N, N+1, ... in start order and prints them)"""
+    liveness_timeout_s: float = 120.0
+    """/livez fails when the service's main loop has not come round for this long"""
+
+    def __post_init__(self) -> None:
+        check_types(self)
+        check_host("metrics.bind", self.bind)
+        if not (self.port in (-1, 0) or 1 <= self.port <= 65535):
+            raise ConfigError(f"metrics.port must be -1 (a free port), 0 (off) or a port in 1-65535, got {self.port}")
+        if not self.liveness_timeout_s > 0:
+            raise ConfigError(f"metrics.liveness_timeout_s must be > 0, got {self.liveness_timeout_s}")
 
 
 @dataclass(frozen=True)
@@ -418,6 +470,7 @@ class OptimaConfig:
     sac: SACConfig = field(default_factory=SACConfig)
     ddpg: DDPGConfig = field(default_factory=DDPGConfig)
     run: RunConfig = field(default_factory=RunConfig)
+    metrics: MetricsConfig = field(default_factory=MetricsConfig)
 
     def __post_init__(self) -> None:
         check_types(self)
@@ -448,29 +501,49 @@ def parse_duration(text: str) -> float:
     return value
 
 
-def load_config(path: str | None = None, overrides: list[str] | tuple[str, ...] = (),
-                text: str | None = None) -> OptimaConfig:
-    """YAML `text`, else the file at `path`, else the embedded default (configs/local.yaml), plus overrides."""
-    import yaml
+def load_config(path: str | list[str] | tuple[str, ...] | None = None,
+                overrides: list[str] | tuple[str, ...] = (), text: str | None = None) -> OptimaConfig:
+    """YAML `text`, else the file at `path`, else the embedded default (configs/local.yaml), plus overrides.
+
+    `path` may be several files: each later one is merged into the ones before, key by key within each section
+    (compose and Kubernetes mount the one config file and a small placement file beside it)."""
     from importlib import resources
 
-    if text is None and path is None:
-        text = resources.files("optima").joinpath("configs/local.yaml").read_text()
-    elif text is None:
-        try:
-            with open(path) as f:
-                text = f.read()
-        except OSError as exc:
-            raise ConfigError(f"config file {path}: {exc.strerror}") from None
+    if text is not None:
+        data = _parse_yaml(text, "text")
+    elif path is None:
+        data = _parse_yaml(resources.files("optima").joinpath("configs/local.yaml").read_text(), "local.yaml")
+    else:
+        data = {}
+        for one in [path] if isinstance(path, str) else path:
+            try:
+                with open(one) as f:
+                    layer = _parse_yaml(f.read(), one)
+            except OSError as exc:
+                raise ConfigError(f"config file {one}: {exc.strerror}") from None
+            data = _merge(data, layer)
+    return from_dict(OptimaConfig, apply_overrides(data, list(overrides)))
+
+
+def _parse_yaml(text: str, name: str) -> dict:
+    import yaml
+
     try:
         data = yaml.safe_load(text) or {}
     except yaml.YAMLError as exc:
         where = getattr(exc, "problem_mark", None)
         line = f" line {where.line + 1}" if where is not None else ""
-        raise ConfigError(f"config {path or 'text'} is not valid YAML{line}: {getattr(exc, 'problem', exc)}") from None
+        raise ConfigError(f"config {name} is not valid YAML{line}: {getattr(exc, 'problem', exc)}") from None
     if not isinstance(data, dict):
-        raise ConfigError(f"config {path or 'local.yaml'} must be a mapping of sections")
-    return from_dict(OptimaConfig, apply_overrides(data, list(overrides)))
+        raise ConfigError(f"config {name} must be a mapping of sections")
+    return data
+
+
+def _merge(base: dict, layer: dict) -> dict:
+    out = dict(base)
+    for key, value in layer.items():
+        out[key] = _merge(out[key], value) if isinstance(value, dict) and isinstance(out.get(key), dict) else value
+    return out
 
 
 def dump_config(config: OptimaConfig) -> str:
@@ -480,5 +553,5 @@ def dump_config(config: OptimaConfig) -> str:
 
 
 __all__ = ["ConfigError", "ScenarioConfig", "TransportConfig", "ActorConfig", "InferenceConfig", "BufferConfig",
-           "LearnerConfig", "AlgoConfig", "PPOConfig", "SACConfig", "DDPGConfig", "RunConfig", "OptimaConfig", "from_dict", "to_dict", "load_config", "dump_config",
+           "LearnerConfig", "MetricsConfig", "AlgoConfig", "PPOConfig", "SACConfig", "DDPGConfig", "RunConfig", "OptimaConfig", "from_dict", "to_dict", "load_config", "dump_config",
            "parse_duration", "apply_overrides", "parse_value", "CRASH_MODES", "ALGORITHMS", "POLICIES"]

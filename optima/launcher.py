@@ -99,6 +99,9 @@ class LocalDeployment:
         log_path = self.run_dir / "logs" / f"{service}-{index}.log"
         cmd = [sys.executable, "-m", "optima.cli", "serve", service, "--config", str(self.config_path),
                "--instance", str(index), "--parent", str(os.getpid())] + (["--resume"] if resume else [])
+        if self.config.metrics.port > 0:  # one host: the k-th process in start order gets metrics.port + k
+            slots = [(s, i) for s in START_ORDER for i in range(self.counts()[s])]
+            cmd += ["--set", f"metrics.port={self.config.metrics.port + slots.index((service, index))}"]
         env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "PYTHONUNBUFFERED": "1"}
         with open(log_path, "a") as log_file:
             popen = subprocess.Popen(cmd, stdout=log_file, stderr=subprocess.STDOUT, env=env,

@@ -1,5 +1,5 @@
-"""What every service process shares: logging, its Zenoh session, liveliness token, Prometheus metrics,
-status publishing, a stop event set by SIGTERM/SIGINT, and a router watch: a service whose router stays
+"""What every service process shares: logging, its Zenoh session, liveliness token, an HTTP endpoint with
+Prometheus metrics and the liveness/readiness probes (`Health`), status publishing, a stop event set by SIGTERM/SIGINT, and a router watch: a service whose router stays
 unreachable for `transport.router_wait_s` stops by itself and says why. A service is `main(config, ctx) -> None`."""
 
 from __future__ import annotations
@@ -43,6 +43,7 @@ class ServiceContext:
     """why the service stopped by itself (empty when it was asked to stop)"""
 
     def __post_init__(self) -> None:
+        self.health = Health(self.session, self.config.metrics.liveness_timeout_s)
         self.rejected = prom.Counter("optima_rejected_messages", "received messages dropped", ["kind", "reason"],
                                      registry=self.registry)
         self.rejections = Rejections(self.service, on_reject=lambda k, r: self.rejected.labels(k, r).inc())
@@ -79,6 +80,84 @@ class ServiceContext:
         thread = threading.Thread(target=loop, daemon=True, name=f"{self.service}-periodic")
         thread.start()
         return thread
+
+
+class Health:
+    """What the probes answer. Liveness: the main loop came round (`beat`) within the timeout. Readiness: live,
+    a router connected, and the service says it serves (`ready`; until then `waiting_for` says on what)."""
+
+    def __init__(self, session: zenoh.Session | None, liveness_timeout_s: float):
+        self.session, self.timeout = session, liveness_timeout_s
+        self.waiting_for = "starting"
+        self._beat = time.monotonic()
+
+    def beat(self) -> None:
+        self._beat = time.monotonic()
+
+    def ready(self) -> None:
+        self.waiting_for = ""
+        self.beat()
+
+    def not_ready(self, waiting_for: str) -> None:
+        self.waiting_for = waiting_for
+
+    def live(self) -> tuple[bool, str]:
+        quiet = time.monotonic() - self._beat
+        if quiet > self.timeout:
+            return False, f"main loop silent for {quiet:.0f} s (metrics.liveness_timeout_s={self.timeout:g})"
+        return True, "live"
+
+    def readiness(self) -> tuple[bool, str]:
+        live, why = self.live()
+        if not live:
+            return False, why
+        if self.session is not None and not any(True for _ in self.session.info.routers_zid()):
+            return False, "no router connected"
+        if self.waiting_for:
+            return False, f"waiting for {self.waiting_for}"
+        return True, "ready"
+
+
+def serve_http(bind: str, port: int, registry: prom.CollectorRegistry, health: Health):
+    """The service's HTTP endpoint (a daemon thread): /metrics (Prometheus), /livez and /readyz (200 or 503 with
+    the reason as text), for Prometheus, compose healthchecks and Kubernetes probes."""
+    from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+
+    class Handler(BaseHTTPRequestHandler):
+        def do_GET(self) -> None:
+            path = self.path.split("?", 1)[0]
+            if path == "/metrics":
+                code, body, kind = 200, prom.generate_latest(registry), prom.CONTENT_TYPE_LATEST
+            elif path in ("/livez", "/readyz"):
+                ok, why = health.live() if path == "/livez" else health.readiness()
+                code, body, kind = (200 if ok else 503), f"{why}\n".encode(), "text/plain; charset=utf-8"
+            else:
+                code, body, kind = 404, b"not found: /metrics, /livez, /readyz\n", "text/plain; charset=utf-8"
+            self.send_response(code)
+            self.send_header("Content-Type", kind)
+            self.send_header("Content-Length", str(len(body)))
+            self.end_headers()
+            self.wfile.write(body)
+
+        def log_message(self, *args) -> None:  # probes every few seconds would flood the service's log
+            pass
+
+    server = ThreadingHTTPServer((bind, port), Handler)
+    server.daemon_threads = True
+    threading.Thread(target=server.serve_forever, daemon=True, name="http").start()
+    return server
+
+
+def start_http(config: OptimaConfig, name: str, registry: prom.CollectorRegistry, health: Health) -> int | None:
+    """Start the endpoint on metrics.bind:metrics.port (-1: a free port); returns the port, None when off."""
+    port = {-1: 0, 0: None}.get(config.metrics.port, config.metrics.port)
+    if port is None:
+        return None
+    try:
+        return serve_http(config.metrics.bind, port, registry, health).server_port
+    except OSError as exc:
+        raise SystemExit(f"error: {name}: cannot serve metrics on {config.metrics.bind}:{port} ({exc.strerror}); "
+                         "set metrics.port to a free port, -1 for any, or 0 to disable") from None
 
 
 class Backoff:
@@ -160,18 +239,6 @@ def setup_logging(service: str, instance: str) -> None:
                         format=f"%(asctime)s {service}/{instance} %(levelname)s %(message)s")
 
 
-def metrics_port(config: OptimaConfig, service: str, index: int) -> int | None:
-    """The configured port of a service's metrics endpoint; 0: any free port; None: no endpoint."""
-    base = config.run.metrics_port_base
-    if base == 0:
-        return None
-    if base == -1:
-        return 0
-    offsets = {"inference": 0, "buffer": config.inference.replicas, "learner": config.inference.replicas + 1,
-               "actor": config.inference.replicas + 1 + config.learner.instances}
-    return base + offsets[service] + index
-
-
 def run_router(config: OptimaConfig) -> None:
     """A Zenoh router on transport.router, for deployments where the launcher does not hold one."""
     from optima.wire.session import open_router
@@ -182,9 +249,18 @@ def run_router(config: OptimaConfig) -> None:
     stop = threading.Event()
     stop_on_signals(stop)
     setup_logging("router", str(os.getpid()))
-    router = open_router(config.transport, config.run.name)
-    log.info("router listening on %s", config.transport.router)
-    stop.wait()
+    try:
+        router = open_router(config.transport, config.run.name)
+    except zenoh.ZError as exc:
+        raise SystemExit(f"error: router: cannot listen on {list(config.transport.listen) or config.transport.router}"
+                         f" ({str(exc).splitlines()[0]})") from None
+    health = Health(None, config.metrics.liveness_timeout_s)
+    port = start_http(config, "router", prom.CollectorRegistry(), health)
+    health.ready()
+    log.info("router listening on %s (metrics port %s)", list(config.transport.listen) or config.transport.router,
+             port or "off")
+    while not stop.wait(min(10.0, config.metrics.liveness_timeout_s / 4)):
+        health.beat()
     router.close()
 
 
@@ -220,16 +296,13 @@ def run_service(service: str, main: Callable[[OptimaConfig, ServiceContext], Non
     session = connect(config, service)
     ctx = ServiceContext(config=config, session=session, service=service, index=index, sender=sender, keys=keys,
                          resume=resume)
-    port = metrics_port(config, service, index)
+    try:
+        port = start_http(config, f"{service} {index}", ctx.registry, ctx.health)
+    except SystemExit:
+        session.close()
+        raise
     if port is not None:
-        try:
-            server, _ = prom.start_http_server(port, addr="127.0.0.1", registry=ctx.registry)
-            port = server.server_port
-            ctx.extra["metrics_port"] = float(port)
-        except OSError as exc:
-            session.close()
-            raise SystemExit(f"error: {service} {index}: metrics port {port} is not free ({exc.strerror}); "
-                             "set run.metrics_port_base to a free range, or 0 to disable") from None
+        ctx.extra["metrics_port"] = float(port)
     stop_on_signals(ctx.stop)
     faulthandler.register(signal.SIGUSR1, all_threads=True)  # `kill -USR1 <pid>`: every thread's stack to the log
     token = session.liveliness().declare_token(keys.alive(service, index, sender.instance))

@@ -86,8 +86,9 @@ def train(config: OptimaConfig, resume: bool = False, console: Console | None = 
         task = progress.add_task("train", total=budget, budget=config.run.budget)
         stats, faults = Text("starting services"), Text("")
         say = lambda line: console.print(f"[yellow]{line}[/yellow]")
-        if config.run.metrics_port_base and monitor.wait_for(lambda m: metrics_ports(m, deployment), 120):
-            console.print(f"  metrics (Prometheus) on 127.0.0.1: {metrics_ports(monitor, deployment)}")
+        if config.metrics.port and monitor.wait_for(lambda m: metrics_ports(m, deployment), 120):
+            console.print(f"  metrics (/metrics, /livez, /readyz) on {config.metrics.bind}: "
+                          f"{metrics_ports(monitor, deployment)}")
         with live_display(console, Group(progress, stats, faults)):
             last_samples, last_time = 0.0, start
             while (elapsed := time.monotonic() - start) < budget:

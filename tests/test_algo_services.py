@@ -34,7 +34,7 @@ def config(tmp_path, algo: str, policy: str) -> OptimaConfig:
         "learner": {"instances": 1, "dist_port": free_port(), "checkpoint_every": 5},
         "algo": {"name": algo, "policy": policy, "hidden": [32, 32]},
         "ppo": {"epochs": 4, "minibatches": 2, "lr": 1e-3, "vf_coef": 1.0}, "sac": off_policy, "ddpg": off_policy,
-        "run": {"name": f"{algo}-{policy}", "runs_dir": str(tmp_path), "metrics_port_base": 0},
+        "run": {"name": f"{algo}-{policy}", "runs_dir": str(tmp_path)}, "metrics": {"port": 0},
     })
 
 

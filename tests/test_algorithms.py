@@ -17,7 +17,7 @@ from optima.config import OptimaConfig, from_dict
 from optima.rl.nets import ActorBody, PolicySpec, Rows, polyak
 from optima.sim.core import IntersectionVecEnv
 from optima.wire.codec import Sender, WireError, messages_pb2
-from services.inference.main import batch_rows
+from optima.services.inference.main import batch_rows
 
 
 def test_sac_critic_target_by_hand():

@@ -123,6 +123,24 @@ CASES = {
                                                      "--set", "transport.credentials=open", "--set",
                                                      "transport.router_wait_s=1"],
                                                     "cannot reach the Zenoh router"),
+    "train: a metrics port out of range": (["train", "--set", "metrics.port=70000"], "metrics.port"),
+    "train: a listen endpoint that is not one": (["train", "--set", "transport.listen=[localhost]"],
+                                                 "transport.listen"),
+    "train: a TLS endpoint with TLS off": (["train", "--set", "transport.router=tls/127.0.0.1:7447"],
+                                           "transport.tls is off"),
+    "train: a rendezvous host that is not a host": (["train", "--set", "learner.dist_host=http://x"],
+                                                    "learner.dist_host"),
+    "serve: a TLS folder without ca.pem": (["serve", "buffer", "--set", "transport.router=tls/127.0.0.1:9", "--set",
+                                            "transport.tls={run}", "--set", "transport.credentials=open"],
+                                           "ca.pem is missing"),
+    "serve: a Zenoh configuration file that is not one": (
+        ["serve", "buffer", "--set", "transport.router=tcp/127.0.0.1:9", "--set", "transport.credentials=open",
+         "--set", "transport.zenoh_config={run}/bad.yaml"], "transport.zenoh_config"),
+    "serve router: its port is taken": (["serve", "router", "--set", "transport.credentials=open", "--set",
+                                         f"transport.router=tcp/127.0.0.1:{BUSY.getsockname()[1]}"],
+                                        "cannot listen"),
+    "health: nothing answers on the port": (["health", "--set", "metrics.port=9"], "unreachable"),
+    "health: no fixed port to probe": (["health"], "metrics.port"),
 }
 
 

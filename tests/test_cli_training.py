@@ -16,7 +16,7 @@ from optima.sim.metrics import PAPER_METRICS
 
 TINY = ["--set", "scenario.num_vehicles=8", "--set", "scenario.horizon=60", "--set", "actor.num_envs=2",
         "--set", "actor.segment_horizon=16", "--set", "buffer.batch_sequences=16", "--set", "ppo.epochs=1",
-        "--set", "algo.hidden=[32, 32]", "--set", "run.metrics_port_base=0", "--set", "run.eval_envs=2"]
+        "--set", "algo.hidden=[32, 32]", "--set", "metrics.port=0", "--set", "run.eval_envs=2"]
 
 
 def optima(*args, timeout=600):
@@ -126,12 +126,12 @@ def test_two_runs_at_once_pick_their_own_ports(tmp_path):
     from optima.config import load_config
 
     args = ["train", "--budget", "20s", "--set", f"run.runs_dir={tmp_path}", "--set", "run.eval_episodes=2",
-            *TINY[:-4], "--set", "run.eval_envs=2"]  # TINY without metrics_port_base=0: metrics stay on
+            *TINY[:-4], "--set", "run.eval_envs=2"]  # TINY without metrics.port=0: metrics stay on
     procs = [subprocess.Popen([sys.executable, "-m", "optima.cli", *args, "--name", f"twin{k}"],
                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True) for k in range(2)]
     outs = [p.communicate(timeout=600)[0] for p in procs]
     assert all(p.returncode == 0 for p in procs), [o[-2000:] for o in outs]
     configs = [load_config(str(tmp_path / f"twin{k}" / "config.yaml")) for k in range(2)]
     assert configs[0].transport.router != configs[1].transport.router
-    ports = [re.search(r"metrics \(Prometheus\) on 127.0.0.1: (.*)", o).group(1) for o in outs]
+    ports = [re.search(r"metrics \(/metrics, /livez, /readyz\) on 127.0.0.1: (.*)", o).group(1) for o in outs]
     assert ports[0] != ports[1]  # every service of both runs serves metrics, on ports of its own

@@ -24,7 +24,7 @@ from optima.wire.access import generate_credentials
 
 WAIT = 120.0
 TINY = {"scenario.num_vehicles": 8, "scenario.horizon": 60, "actor.num_envs": 2, "actor.segment_horizon": 16,
-        "buffer.batch_sequences": 16, "ppo.epochs": 1, "algo.hidden": "[32, 32]", "run.metrics_port_base": 0,
+        "buffer.batch_sequences": 16, "ppo.epochs": 1, "algo.hidden": "[32, 32]", "metrics.port": 0,
         "run.eval_envs": 2, "run.eval_episodes": 2, "transport.status_interval_s": 0.2,
         "transport.query_timeout_s": 5.0, "learner.checkpoint_every": 10, "run.restart_backoff_s": 0.5}
 

@@ -16,21 +16,24 @@ from hypothesis import strategies as st
 
 from optima.algos import batch_schema, make_policy, make_store, policy_outputs, record_schema
 from optima.algos.common import batch_from_arrays
-from optima.algos.schema import Dims, Field, batch_message, decode_fields, parse_batch, parse_segment, segment_message
+from optima.algos.schema import Dims, batch_message, parse_batch, parse_segment, segment_message
 from optima.config import OptimaConfig, from_dict
+from optima.services.actor.main import parse_reply
+from optima.services.buffer.main import take_announcement, take_segment
+from optima.services.inference.main import PolicySlot, batch_rows, parse_request
 from optima.weights import check_digest, load_weights, weights_to_bytes
-from optima.wire.codec import Sender, WireError, decode, encode, messages_pb2, tensor
-from services.inference.main import PolicySlot, batch_rows, parse_request
+from optima.wire.codec import Sender, VersionGate, WireError, decode, encode, messages_pb2, tensor
 
 RUN, H, E = "fuzz", 4, 2
 MAX = 1 << 20
+JUMP = 1000
 SETTINGS = settings(max_examples=150, deadline=None, suppress_health_check=list(HealthCheck))
 
 
 def config(algo: str) -> OptimaConfig:
     return from_dict(OptimaConfig, {"scenario": {"num_vehicles": 3, "horizon": 20}, "algo": {"name": algo,
                      "hidden": [8, 8]}, "actor": {"segment_horizon": H}, "buffer": {"batch_sequences": 3},
-                     "run": {"name": RUN}})
+                     "run": {"name": RUN}, "transport": {"max_message_bytes": MAX, "max_version_jump": JUMP}})
 
 
 def valid_arrays(fields, leading: tuple[int, ...], dims: Dims) -> dict[str, np.ndarray]:
@@ -82,10 +85,8 @@ def valid_weights(cfg: OptimaConfig) -> messages_pb2.WeightsBlob:
 
 # The receivers, each as its service runs it: decode, validate, then the step that uses the result.
 
-def buffer_receives_segment(cfg, store, payload: bytes) -> None:
-    msg = decode(messages_pb2.TrajectorySegment, payload, MAX, RUN)
-    store.add(("fuzz", msg.env_index), *parse_segment(msg, record_schema(cfg), Dims.of(cfg.scenario), H,
-                                                      cfg.algo.name))
+def buffer_receives_segment(cfg, store, payload: bytes, versions: VersionGate | None = None) -> None:
+    take_segment(cfg, Dims.of(cfg.scenario), store, versions or VersionGate(JUMP, "announced"), payload)
     store.take_batch()  # what once failed on a well-formed segment of the wrong width
 
 
@@ -108,11 +109,10 @@ def inference_receives_weights(cfg, slot, payload: bytes) -> None:
     slot.swap()
 
 
-def actor_receives_reply(cfg, payload: bytes) -> None:
-    answer = decode(messages_pb2.ActionReply, payload, MAX, RUN)
+def actor_receives_reply(cfg, payload: bytes, versions: VersionGate | None = None) -> None:
     n = cfg.scenario.num_vehicles
     expected = {"action": (E, n, 2), **{name: (E, n) for name in policy_outputs(cfg)}}
-    decode_fields(answer.outputs, tuple(Field(k, "float32") for k in expected), lambda f: expected[f.name], "reply")
+    parse_reply(cfg, payload, expected, versions or VersionGate(JUMP, "reply"))
 
 
 def corrupt_tensor(msg, data):
@@ -206,7 +206,7 @@ def test_inference_survives_any_request(data):
 @given(data=st.data())
 def test_inference_survives_any_weights(data):
     cfg = config("ppo")
-    slot = PolicySlot(make_policy(cfg))
+    slot = PolicySlot(make_policy(cfg), JUMP)
     payload = draw_payload(data, VALID_WEIGHTS)
     accepts_or_rejects(lambda p: inference_receives_weights(cfg, slot, p), payload)
     assert all(torch.isfinite(p).all() for p in slot.policy.parameters())
@@ -244,10 +244,10 @@ def test_the_cases_found_from_outside_are_rejections():
     with pytest.raises(WireError, match="non_finite"):
         buffer_receives_segment(cfg, make_store(cfg), encode(nan_reward, MAX))
     not_safetensors = valid_weights(cfg)
-    not_safetensors.version = 1 << 62
+    not_safetensors.version = 5
     not_safetensors.safetensors = b"\x00" * 64
     not_safetensors.sha256 = hashlib.sha256(not_safetensors.safetensors).hexdigest()
-    slot = PolicySlot(make_policy(cfg))
+    slot = PolicySlot(make_policy(cfg), JUMP)
     with pytest.raises(WireError, match="not safetensors"):
         inference_receives_weights(cfg, slot, encode(not_safetensors, MAX))
     assert slot.version == -1  # nothing was swapped in
@@ -263,6 +263,79 @@ def test_the_cases_found_from_outside_are_rejections():
     wrong_digest.sha256 = "0" * 64
     with pytest.raises(WireError, match="digest"):
         inference_receives_weights(cfg, slot, encode(wrong_digest, MAX))
+
+
+def test_versions_that_no_learner_could_have_produced_are_rejections():
+    """A version may not jump more than transport.max_version_jump past the newest a receiver has seen."""
+    cfg = config("ppo")
+    slot = PolicySlot(make_policy(cfg), JUMP)
+    forged = valid_weights(cfg)
+    forged.version = 1 << 62
+    with pytest.raises(WireError, match="implausible_version"):
+        inference_receives_weights(cfg, slot, encode(forged, MAX))
+    real = valid_weights(cfg)
+    real.version = 7
+    inference_receives_weights(cfg, slot, encode(real, MAX))
+    assert slot.version == 7
+    forged.version = 7 + JUMP + 1
+    with pytest.raises(WireError, match="implausible_version"):
+        inference_receives_weights(cfg, slot, encode(forged, MAX))
+    real.version = 8  # and the real learner's next version is still taken
+    inference_receives_weights(cfg, slot, encode(real, MAX))
+    assert slot.version == 8
+
+    store, announced = make_store(cfg), VersionGate(JUMP, "announced")
+    announcement = messages_pb2.WeightsAnnouncement(header=Sender("learner", RUN, "l-0").header(), version=40)
+    take_announcement(store, announced, announcement)
+    announcement.version = 1 << 62
+    with pytest.raises(WireError, match="implausible_version"):
+        take_announcement(store, announced, announcement)
+    assert store.learner_version == 40  # the freshness rule still runs against the real learner
+    from_the_future = valid_segment(cfg)
+    from_the_future.env["policy_version"].CopyFrom(tensor(np.full(H, 40 + JUMP + 1, np.int64)))
+    with pytest.raises(WireError, match="implausible_version"):
+        buffer_receives_segment(cfg, store, encode(from_the_future, MAX), announced)
+
+    replies = VersionGate(JUMP, "reply")
+    actor_receives_reply(cfg, encode(valid_reply(cfg), MAX), replies)
+    jumped = valid_reply(cfg)
+    jumped.policy_version = 1 << 40
+    with pytest.raises(WireError, match="implausible_version"):
+        actor_receives_reply(cfg, encode(jumped, MAX), replies)
+
+
+def test_values_beyond_what_the_scenario_can_produce_are_rejections():
+    """Finite but impossible values (a reward of 1e30, an observation of 1e30) would poison the statistics."""
+    cfg = config("ppo")
+    dims = Dims.of(cfg.scenario)
+    assert 100 < dims.feature_bound < 1e4 and 10 < dims.reward_bound < 1e4
+    huge_reward = valid_segment(cfg)
+    reward = np.zeros((H, 3), np.float32)
+    reward[0, 0] = 1e30
+    huge_reward.agent["reward"].CopyFrom(tensor(reward))
+    with pytest.raises(WireError, match="out_of_range"):
+        buffer_receives_segment(cfg, make_store(cfg), encode(huge_reward, MAX))
+    huge_obs = valid_request(cfg)
+    obs = np.zeros(tuple(huge_obs.observation.shape), np.float32)
+    obs[0, 0, 0] = -1e30
+    huge_obs.observation.CopyFrom(tensor(obs))
+    with pytest.raises(WireError, match="out_of_range"):
+        parse_request(encode(huge_obs, MAX), dims, MAX, RUN)
+
+
+def test_the_bounds_hold_for_what_the_simulator_produces():
+    """The bounds reject nothing real: a long random-action episode stays inside them."""
+    from optima.sim.core import IntersectionVecEnv
+
+    cfg = config("ppo")
+    dims, env = Dims.of(cfg.scenario), IntersectionVecEnv(cfg.scenario, num_envs=4)
+    res, rng = env.reset(seed=3), np.random.default_rng(3)
+    for _ in range(60):
+        res = env.step(rng.uniform(-1, 1, (4, 3, 2)))
+        assert np.abs(res.observation).max() <= dims.feature_bound
+        assert np.abs(res.global_state).max() <= dims.feature_bound
+        assert np.abs(res.neighbours).max() <= dims.feature_bound
+        assert np.abs(res.reward).max() <= dims.reward_bound
 
 
 POLICY = make_policy(config("ppo")).eval()

@@ -4,6 +4,10 @@ One deployment for the module, exercised in order: training runs, malformed mess
 accounting is exact, actors restart, inference fails over, the learner resumes its version counter.
 """
 
+import json
+import subprocess
+import sys
+import urllib.error
 import urllib.request
 from pathlib import Path
 
@@ -13,10 +17,8 @@ import zenoh
 
 from optima.config import OptimaConfig, from_dict
 from optima.launcher import LocalDeployment, Monitor, free_port
-import json
-
 from optima.rl.checkpoint import latest_checkpoint, read_meta
-from services.buffer.main import state_path
+from optima.services.buffer.main import state_path
 from optima.wire.codec import SCHEMA_VERSION, Sender, messages_pb2, tensor
 from optima.wire.keys import KeySpace
 from optima.wire.session import open_session
@@ -34,7 +36,7 @@ def tiny_config(tmp_path) -> OptimaConfig:
         "buffer": {"batch_sequences": 16, "capacity_batches": 2.0, "max_version_gap": 4.0},
         "learner": {"instances": 1, "checkpoint_every": 5, "dist_port": free_port()},
         "algo": {"hidden": [32, 32]}, "ppo": {"epochs": 1, "minibatches": 2},
-        "run": {"name": "itest", "runs_dir": str(tmp_path), "metrics_port_base": free_port()},
+        "run": {"name": "itest", "runs_dir": str(tmp_path)}, "metrics": {"port": free_port()},
     })
 
 
@@ -62,11 +64,25 @@ def test_training_runs_and_actors_act_with_new_versions(system):
     assert monitor.wait_for(lambda m: m.episode_count >= 1, WAIT)  # episode metrics flow
 
 
-def test_prometheus_metrics_endpoint(system):
-    config, _, monitor = system
-    with urllib.request.urlopen(f"http://127.0.0.1:{config.run.metrics_port_base}/metrics", timeout=10) as r:
-        text = r.read().decode()
-    assert "optima_inference_requests_total" in text
+def test_metrics_and_probes_of_every_service(system):
+    """One host, fixed metrics.port: the launcher gives the k-th process in start order port + k; each answers
+    /metrics, /livez and, once training flows, /readyz; an unknown path is a 404."""
+    config, deployment, monitor = system
+    assert monitor.wait_for(lambda m: learner_updates(m) >= 1, WAIT)
+    base = f"http://127.0.0.1:{config.metrics.port}"
+    with urllib.request.urlopen(f"{base}/metrics", timeout=10) as r:  # inference-0 starts first
+        assert "optima_inference_requests_total" in r.read().decode()
+    order = [(s, i) for s in ("inference", "buffer", "learner", "actor") for i in range(deployment.counts()[s])]
+    for k, (service, index) in enumerate(order):
+        port = config.metrics.port + k
+        for probe in ("livez", "readyz"):
+            with urllib.request.urlopen(f"http://127.0.0.1:{port}/{probe}", timeout=10) as r:
+                assert r.status == 200, (service, index, probe)
+        assert subprocess.run([sys.executable, "-m", "optima.cli", "health", "--set", f"metrics.port={port}"],
+                              capture_output=True, timeout=60).returncode == 0, (service, index)
+    with pytest.raises(urllib.error.HTTPError) as missing:
+        urllib.request.urlopen(f"{base}/nothing", timeout=10)
+    assert missing.value.code == 404
 
 
 def test_malformed_messages_are_counted_and_survived(system):

@@ -15,7 +15,7 @@ def test_two_learners_share_batches_and_agree_on_versions(tmp_path):
         "buffer": {"batch_sequences": 16},
         "learner": {"instances": 2, "dist_port": free_port()},
         "algo": {"hidden": [32, 32]}, "ppo": {"epochs": 1, "minibatches": 2},
-        "run": {"name": "two", "runs_dir": str(tmp_path), "metrics_port_base": 0},
+        "run": {"name": "two", "runs_dir": str(tmp_path)}, "metrics": {"port": 0},
     })
     deployment = LocalDeployment(config, Path(config.run.runs_dir) / config.run.name)
     monitor = Monitor(deployment.config)

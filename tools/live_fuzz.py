@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 import test_fuzz as F
-from test_faults import _monitor, until, learner_version, serving
+from test_faults import _monitor, until, learner_version
 from optima.config import load_config
 from optima.launcher import free_port
 from optima.algos import record_schema
@@ -14,14 +14,14 @@ from optima.algos.schema import Dims, parse_segment
 from optima.wire.codec import WireError, decode, messages_pb2, Sender
 from optima.wire.keys import KeySpace, publisher
 from optima.wire.session import open_session
-from services.inference.main import parse_request
+from optima.services.inference.main import parse_request
 rng = np.random.default_rng(0)
 OUT = Path(sys.argv[1] if len(sys.argv) > 1 else "runs/measure"); OUT.mkdir(parents=True, exist_ok=True)
 root = OUT
 name = f"lf{int(time.time())}"
 sets = [f"run.runs_dir={root}", f"run.name={name}", f"transport.router=tcp/127.0.0.1:{free_port()}",
         "scenario.num_vehicles=3", "scenario.horizon=20", "actor.segment_horizon=4", "buffer.batch_sequences=3",
-        "algo.hidden=[8, 8]", "run.metrics_port_base=0", "run.eval_episodes=2", "run.eval_envs=2"]
+        "algo.hidden=[8, 8]", "metrics.port=0", "run.eval_episodes=2", "run.eval_envs=2"]
 config = load_config(None, sets)
 cmd = [sys.executable, "-m", "optima.cli", "train", "--budget", "150s"]
 for s in sets: cmd += ["--set", s]

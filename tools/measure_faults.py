@@ -3,7 +3,7 @@ default 40-vehicle config. Usage: python tools/measure_faults.py [OUTDIR]  (writ
 import json, os, signal, subprocess, sys, time
 from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-from test_faults import children, serving, learner_version, steady, _monitor, until
+from test_faults import children, serving, learner_version, _monitor, until
 from optima.config import load_config
 from optima.launcher import free_port
 from optima.rl.checkpoint import latest_checkpoint, read_meta, read_published

@@ -1,6 +1,6 @@
 """CPU seconds per second of each service while training, then while its standalone router is gone, and the
 time from a router restart to the next policy version. Usage: python tools/router_cpu.py [OUTDIR]"""
-import dataclasses, json, os, subprocess, sys, time
+import dataclasses, json, subprocess, sys, time
 from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from test_faults import overrides, until, _monitor, learner_version, _cpu_seconds

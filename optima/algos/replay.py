@@ -17,16 +17,16 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from optima.algos.schema import Field, RecordSchema
+from optima.algos.schema import GLOBAL_STATE, NEIGHBOURS, OBSERVATION, REWARD, Field, RecordSchema
 
 RECORD = RecordSchema((
-    Field("observation", "float32", ("O",), tail=True),
-    Field("neighbours", "float32", ("K", "F"), tail=True),
+    replace(OBSERVATION, tail=True),
+    replace(NEIGHBOURS, tail=True),
     Field("action", "float32", ("A",)),
-    Field("reward", "float32"),
+    REWARD,
     Field("done", "bool"),
     Field("mask", "bool"),
-    Field("global_state", "float32", ("G",), per="env", tail=True),
+    replace(GLOBAL_STATE, tail=True),
     Field("policy_version", "int64", per="env"),
 ))
 CONSUMED = ("mask",)

@@ -10,6 +10,7 @@ off-policy algorithms). Numpy only: the actor and buffer use it without torch.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Literal
 
@@ -30,13 +31,17 @@ class Dims:
     F: int  # features per neighbour
     G: int  # global-state size
     A: int = 2  # action size
+    feature_bound: float = math.inf  # largest |value| of an observation, neighbour or global-state feature
+    reward_bound: float = math.inf  # largest |reward| of one vehicle-step
 
     @classmethod
     def of(cls, scenario) -> "Dims":
         from optima.sim import obs as sim_obs
+        from optima.sim.core import reward_bound
 
         return cls(N=scenario.num_vehicles, O=sim_obs.ObservationLayout.of(scenario).size, K=scenario.neighbours,
-                   F=len(sim_obs.NEIGHBOUR_FEATURES), G=scenario.num_vehicles * len(sim_obs.GLOBAL_FEATURES))
+                   F=len(sim_obs.NEIGHBOUR_FEATURES), G=scenario.num_vehicles * len(sim_obs.GLOBAL_FEATURES),
+                   feature_bound=sim_obs.feature_bound(scenario), reward_bound=reward_bound(scenario))
 
     def resolve(self, shape: tuple) -> tuple[int, ...]:
         return tuple(getattr(self, s) if isinstance(s, str) else int(s) for s in shape)
@@ -50,6 +55,7 @@ class Field:
     per: Per = "agent"
     tail: bool = False  # also recorded once after the segment's last step
     finite: bool = True  # floats must be finite (NaN/inf is a rejection)
+    bound: str = ""  # a Dims attribute: |values| beyond it cannot come from the scenario (a rejection)
 
     def step_shape(self, dims: Dims) -> tuple[int, ...]:
         own = dims.resolve(self.shape)
@@ -79,18 +85,34 @@ class RecordSchema:
         return RecordSchema(self.fields + tuple(fields))
 
 
-def check_array(field: Field, a: np.ndarray, expected_shape: tuple[int, ...], where: str) -> np.ndarray:
-    """Dtype, exact shape and finiteness of one received array (raises WireError naming the field)."""
+# what every algorithm records of the scene, and what inference receives: declared once
+OBSERVATION = Field("observation", "float32", ("O",), bound="feature_bound")
+NEIGHBOURS = Field("neighbours", "float32", ("K", "F"), bound="feature_bound")
+GLOBAL_STATE = Field("global_state", "float32", ("G",), per="env", bound="feature_bound")
+REWARD = Field("reward", "float32", bound="reward_bound")
+
+
+def check_array(field: Field, a: np.ndarray, expected_shape: tuple[int, ...], where: str,
+                dims: Dims | None = None) -> np.ndarray:
+    """Dtype, exact shape, finiteness and (with `dims`) the declared bound of one received array (raises
+    WireError naming the field)."""
     if a.dtype != np.dtype(field.dtype):
         raise WireError("schema", f"{where}.{field.name}: expected {field.dtype}, got {a.dtype}")
     if a.shape != expected_shape:
         raise WireError("schema", f"{where}.{field.name}: expected shape {expected_shape}, got {a.shape}")
     if field.finite and a.dtype.kind == "f" and not np.isfinite(a).all():
         raise WireError("non_finite", f"{where}.{field.name} has NaN or inf values")
+    if field.bound and dims is not None and a.size:
+        limit = getattr(dims, field.bound)
+        largest = float(np.abs(a).max())
+        if largest > limit:
+            raise WireError("out_of_range", f"{where}.{field.name} has |value| {largest:.3g} > {limit:.3g}, "
+                                            "beyond what the scenario can produce")
     return a
 
 
-def decode_fields(tensors, fields: tuple[Field, ...], shape_of, where: str) -> dict[str, np.ndarray]:
+def decode_fields(tensors, fields: tuple[Field, ...], shape_of, where: str,
+                  dims: Dims | None = None) -> dict[str, np.ndarray]:
     """A protobuf map of named tensors against the declared fields: every field present, nothing else,
     each with its dtype and the shape `shape_of(field)`."""
     names = {f.name for f in fields}
@@ -100,7 +122,7 @@ def decode_fields(tensors, fields: tuple[Field, ...], shape_of, where: str) -> d
     missing = sorted(names - set(tensors.keys()))
     if missing:
         raise WireError("schema", f"{where}: missing fields {missing}")
-    return {f.name: check_array(f, array(tensors[f.name], f.name), shape_of(f), where) for f in fields}
+    return {f.name: check_array(f, array(tensors[f.name], f.name), shape_of(f), where, dims) for f in fields}
 
 
 def encode_fields(target, arrays: dict[str, np.ndarray]) -> None:
@@ -164,9 +186,9 @@ def parse_segment(msg, schema: RecordSchema, dims: Dims, horizon: int, algo: str
     """(agent, env, tail) arrays of a decoded TrajectorySegment, every field checked against the schema."""
     if msg.algo != algo:
         raise WireError("wrong_algo", f"segment of algorithm {msg.algo!r}, this run trains {algo!r}")
-    agent = decode_fields(msg.agent, schema.of("agent"), lambda f: (horizon, *f.step_shape(dims)), "segment.agent")
-    env = decode_fields(msg.env, schema.of("env"), lambda f: (horizon, *f.step_shape(dims)), "segment.env")
-    tail = decode_fields(msg.tail, schema.tail_fields, lambda f: f.step_shape(dims), "segment.tail")
+    agent = decode_fields(msg.agent, schema.of("agent"), lambda f: (horizon, *f.step_shape(dims)), "segment.agent", dims)
+    env = decode_fields(msg.env, schema.of("env"), lambda f: (horizon, *f.step_shape(dims)), "segment.env", dims)
+    tail = decode_fields(msg.tail, schema.tail_fields, lambda f: f.step_shape(dims), "segment.tail", dims)
     if "policy_version" in env and (env["policy_version"] < 0).any():
         raise WireError("schema", "segment.env.policy_version has negative versions")
     return agent, env, tail
@@ -191,8 +213,8 @@ def parse_batch(msg, schema: RecordSchema, dims: Dims, algo: str) -> tuple[dict,
     if len(rows_m) != 1 or len(rows_r) != 1:
         raise WireError("schema", "batch row counts missing")
     m, r = rows_m[0], rows_r[0]
-    agent = decode_fields(msg.agent, schema.of("agent"), lambda f: (m, *dims.resolve(f.shape)), "batch.agent")
-    env = decode_fields(msg.env, schema.of("env"), lambda f: (r, *dims.resolve(f.shape)), "batch.env")
+    agent = decode_fields(msg.agent, schema.of("agent"), lambda f: (m, *dims.resolve(f.shape)), "batch.agent", dims)
+    env = decode_fields(msg.env, schema.of("env"), lambda f: (r, *dims.resolve(f.shape)), "batch.env", dims)
     for name in ("env_row", "next_env_row"):
         if name in agent and agent[name].size and not (0 <= agent[name].min() and agent[name].max() < r):
             raise WireError("schema", f"batch.agent.{name} points outside the {r} environment rows")

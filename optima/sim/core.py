@@ -8,6 +8,8 @@ physics object differs.
 
 from __future__ import annotations
 
+import math
+
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -41,6 +43,18 @@ class StepResult:
     final_observation: np.ndarray | None = None  # [E, N, O] last observation of finished envs (rows env_done)
     episode_metrics: dict[int, dict[str, float]] = field(default_factory=dict)
     events: dict[str, np.ndarray] = field(default_factory=dict)  # per-agent arrived/crash/out_of_road
+
+
+def reward_bound(cfg: ScenarioConfig) -> float:
+    """No vehicle's reward of one step can exceed this in magnitude, whatever happens (each term at its
+    extreme, every other vehicle in contact at twice the crash penalty, SVO mixing at its gain); a received
+    reward beyond it cannot have come from this scenario."""
+    own = (abs(cfg.reward_progress) * (cfg.max_speed / cfg.policy_frequency + 1.0)
+           + abs(cfg.reward_speed) * max(1.0, -cfg.min_speed / cfg.max_speed) + abs(cfg.reward_arrival)
+           + 2.0 * abs(cfg.penalty_crash) * (cfg.num_vehicles - 1) + abs(cfg.penalty_out_of_road)
+           + abs(cfg.safe_distance_coef))
+    gain = abs(math.cos(cfg.svo_phi)) + abs(math.sin(cfg.svo_phi)) if cfg.svo else 1.0
+    return own * gain
 
 
 class IntersectionVecEnv:

@@ -23,6 +23,14 @@ ROUTE_POINT_SCALE = 20.0  # metres, route points in the ego frame
 REMAINING_SCALE = 100.0  # metres
 
 
+def feature_bound(cfg: ScenarioConfig) -> float:
+    """No observation, neighbour or global-state feature can exceed this in magnitude: a vehicle gets at most
+    `reach` metres from the box (the road plus driving flat out for the whole horizon), and the smallest scale a
+    distance is divided by is the lane width; receivers reject larger values."""
+    reach = cfg.approach_length + cfg.exit_length + max(cfg.max_speed, -cfg.min_speed) * cfg.horizon / cfg.policy_frequency
+    return 2.0 * reach / min(cfg.lane_width, ROUTE_POINT_SCALE, POSITION_SCALE) + 10.0
+
+
 @dataclass(frozen=True)
 class ObservationLayout:
     ego: slice

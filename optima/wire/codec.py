@@ -107,6 +107,33 @@ def decode(cls: type[M], payload: bytes, max_bytes: int, run_id: str | None = No
     return message
 
 
+MAX_VERSION = 2 ** 53  # versions also travel as float counters: beyond this they are not exact
+
+
+class VersionGate:
+    """Policy versions come only from the learner and grow by one per update; a restarted learner goes on past
+    every version it published. So a version may not jump more than `max_jump` past the newest one seen
+    (transport.max_version_jump): such a message cannot have been produced, and is a rejection. The first
+    version a receiver sees has no predecessor to bound it (only the learner may publish it: access control)."""
+
+    def __init__(self, max_jump: int, what: str):
+        self.max_jump, self.what = max_jump, what
+        self.newest: int | None = None
+
+    def check(self, version: int) -> None:
+        """Raises WireError('implausible_version') for a version that cannot come from the learner."""
+        if not 0 <= version < MAX_VERSION:
+            raise WireError("implausible_version", f"{self.what} version {version} is outside [0, 2^53)")
+        if self.newest is not None and version > self.newest + self.max_jump:
+            raise WireError("implausible_version", f"{self.what} version {version} jumps {version - self.newest} "
+                                                   f"past {self.newest} (transport.max_version_jump="
+                                                   f"{self.max_jump})")
+
+    def accept(self, version: int) -> None:
+        """Record a checked version the receiver has taken."""
+        self.newest = version if self.newest is None else max(self.newest, version)
+
+
 class Rejections:
     """Counts dropped messages per (kind, reason); logs the first of each, then keeps serving."""
 
@@ -131,5 +158,5 @@ class Rejections:
             return sum(self.counts.values())
 
 
-__all__ = ["SCHEMA_VERSION", "WireError", "Sender", "Rejections", "tensor", "array", "encode", "decode",
+__all__ = ["SCHEMA_VERSION", "MAX_VERSION", "VersionGate", "WireError", "Sender", "Rejections", "tensor", "array", "encode", "decode",
            "messages_pb2", "common_pb2"]

@@ -125,6 +125,15 @@ class KeySpace:
         return int(str(alive_key).rsplit("/", 2)[-2])
 
 
+def every_reply():
+    """Zenoh's reply consolidation for every request: none. Each reply arrives as it comes and the receiver
+    takes the first valid one, so a late answer cannot win by consolidation (and access control already lets
+    only the route's receivers reply)."""
+    import zenoh
+
+    return zenoh.ConsolidationMode.NONE
+
+
 def publisher(session, keys: KeySpace, route: str, **parts):
     """A Zenoh publisher on `route` with the delivery guarantees the table declares."""
     import zenoh

@@ -24,8 +24,8 @@ from optima.algos.schema import Field, SegmentRecorder, decode_fields, segment_m
 from optima.config import OptimaConfig
 from optima.runtime import Backoff, ServiceContext
 from optima.sim.core import IntersectionVecEnv, StepResult
-from optima.wire.codec import WireError, decode, encode, messages_pb2, tensor
-from optima.wire.keys import publisher
+from optima.wire.codec import VersionGate, WireError, decode, encode, messages_pb2, tensor
+from optima.wire.keys import every_reply, publisher
 
 log = logging.getLogger("optima.actor")
 
@@ -80,23 +80,36 @@ class Backpressure:
             with self.cond:
                 self.accepting = False
 
-    def wait(self, stop: threading.Event) -> None:
+    def wait(self, ctx: ServiceContext) -> None:
         with self.cond:
-            while not self.accepting and not stop.is_set():
+            while not self.accepting and not ctx.stop.is_set():
+                ctx.health.beat()  # held back, not stuck
                 self.cond.wait(timeout=0.5)
 
 
+def parse_reply(config: OptimaConfig, payload: bytes, expected: dict[str, tuple[int, ...]],
+                versions: VersionGate) -> dict:
+    """An ActionReply's outputs (each float32 of its expected shape, finite) and its plausible policy version
+    (raises WireError naming what is wrong)."""
+    answer = decode(messages_pb2.ActionReply, payload, config.transport.max_message_bytes, config.run.name)
+    fields = tuple(Field(name, "float32") for name in expected)
+    arrays = decode_fields(answer.outputs, fields, lambda f: expected[f.name], "reply")
+    versions.check(answer.policy_version)
+    versions.accept(answer.policy_version)
+    return {"outputs": arrays, "version": answer.policy_version}
+
+
 def request_actions(ctx: ServiceContext, replicas: Replicas, res: StepResult, outputs: tuple[str, ...],
-                    counters: dict) -> dict | None:
+                    counters: dict, versions: VersionGate) -> dict | None:
     """One ObservationBatch to a live replica, failing over to the others; None if stopping."""
     message = messages_pb2.ObservationBatch(
         header=ctx.sender.header(), observation=tensor(res.observation), neighbours=tensor(res.neighbours),
         global_state=tensor(res.global_state), active=tensor(res.active))
     payload = encode(message, ctx.max_bytes)
     expected = {"action": (*res.active.shape, 2), **{name: res.active.shape for name in outputs}}
-    fields = tuple(Field(name, "float32") for name in expected)
     retry, failed_rounds = Backoff(ctx.stop), 0
     while not ctx.stop.is_set():
+        ctx.health.beat()
         if not replicas.wait_any(ctx.stop):
             continue
         if failed_rounds:
@@ -104,15 +117,12 @@ def request_actions(ctx: ServiceContext, replicas: Replicas, res: StepResult, ou
         failed_rounds += 1
         for replica in replicas.order(ctx.keys.index_of):
             for reply in ctx.session.get(ctx.keys.infer(replica), payload=payload,
-                                         timeout=ctx.config.transport.query_timeout_s):
+                                         timeout=ctx.config.transport.query_timeout_s, consolidation=every_reply()):
                 if reply.ok is None:
                     counters["inference_errors"] += 1
                     continue
                 try:
-                    answer = decode(messages_pb2.ActionReply, reply.ok.payload.to_bytes(), ctx.max_bytes,
-                                    ctx.keys.run)
-                    arrays = decode_fields(answer.outputs, fields, lambda f: expected[f.name], "reply")
-                    return {"outputs": arrays, "version": answer.policy_version}
+                    return parse_reply(ctx.config, reply.ok.payload.to_bytes(), expected, versions)
                 except WireError as exc:
                     ctx.rejections.record("ActionReply", exc)
             counters["failovers"] += 1
@@ -139,14 +149,18 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
     agent_steps = prom.Counter("optima_actor_agent_steps", "agent-steps generated", registry=ctx.registry)
     ctx.every(config.transport.status_interval_s, lambda: ctx.publish_status("serving", dict(counters)))
     recorder = SegmentRecorder(schema)
+    versions = VersionGate(config.transport.max_version_jump, "reply")
     returns = np.zeros(res.active.shape)
     latencies: deque = deque(maxlen=2000)
-    backpressure.wait(ctx.stop)  # then again at every segment boundary
+    ctx.health.not_ready("a first action from an inference replica")
+    backpressure.wait(ctx)  # then again at every segment boundary
     while not ctx.stop.is_set():
         started = time.perf_counter()
-        reply = request_actions(ctx, replicas, res, outputs, counters)
+        reply = request_actions(ctx, replicas, res, outputs, counters, versions)
         if reply is None:
             break
+        if not latencies:
+            ctx.health.ready()  # stepping: the first action came back
         latencies.append(time.perf_counter() - started)
         if len(latencies) >= 20:
             counters["rpc_p50_ms"], counters["rpc_p99_ms"] = (1000 * float(q) for q in
@@ -162,7 +176,7 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
                 counters["sequences_published"] += int(steps["mask"].any(axis=0).sum())
                 counters["segment_bytes"] += len(payload)
             recorder = SegmentRecorder(schema)
-            backpressure.wait(ctx.stop)
+            backpressure.wait(ctx)
         after = env.step(np.clip(action, -1.0, 1.0))
         recorder.record(step_values(res, reply["outputs"], reply["version"], after))
         acted = int(res.active.sum())

@@ -24,7 +24,7 @@ from optima.algos import make_store, record_schema
 from optima.algos.schema import Dims, batch_message, parse_segment
 from optima.config import OptimaConfig
 from optima.runtime import ServiceContext
-from optima.wire.codec import WireError, decode, encode, messages_pb2
+from optima.wire.codec import VersionGate, WireError, decode, encode, messages_pb2
 from optima.wire.keys import publisher
 
 log = logging.getLogger("optima.buffer")
@@ -84,10 +84,26 @@ class Ledger:
         self.values.flush()
 
 
+def take_segment(config: OptimaConfig, dims: Dims, store, versions: VersionGate, payload: bytes) -> None:
+    """Decode, check and store one TrajectorySegment (raises WireError naming what is wrong)."""
+    msg = decode(messages_pb2.TrajectorySegment, payload, config.transport.max_message_bytes, config.run.name)
+    agent, env, tail = parse_segment(msg, record_schema(config), dims, config.actor.segment_horizon,
+                                     config.algo.name)
+    if versions.newest is not None:  # steps cannot come from a policy far past the learner's
+        versions.check(int(env["policy_version"].max()))
+    store.add((msg.header.instance, msg.env_index), agent, env, tail)
+
+
+def take_announcement(store, versions: VersionGate, msg) -> None:
+    """The learner's version from a decoded WeightsAnnouncement (raises WireError for an implausible one)."""
+    versions.check(int(msg.version))
+    versions.accept(int(msg.version))
+    store.learner_version = max(store.learner_version, int(msg.version))
+
+
 def main(config: OptimaConfig, ctx: ServiceContext) -> None:
     store = make_store(config)
-    schema, dims = record_schema(config), Dims.of(config.scenario)
-    algo, horizon = config.algo.name, config.actor.segment_horizon
+    dims, algo = Dims.of(config.scenario), config.algo.name
     path = state_path(config)
     counters = {"batch_bytes": 0.0, "state_restored": float(load_state(path, store))}
     if counters["state_restored"]:
@@ -102,10 +118,16 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
     batches = ctx.session.declare_queryable(ctx.keys.key("batch"), lambda q: work.put(("request", q)))
     flow_pub = publisher(ctx.session, ctx.keys, "flow")
 
+    versions = VersionGate(config.transport.max_version_jump, "announced")
+
     def on_announce(sample) -> None:
         msg = ctx.receive(messages_pb2.WeightsAnnouncement, sample)
-        if msg is not None:
-            store.learner_version = max(store.learner_version, int(msg.version))
+        if msg is None:
+            return
+        try:
+            take_announcement(store, versions, msg)
+        except WireError as exc:
+            ctx.rejections.record("WeightsAnnouncement", exc)
 
     announcements = ctx.session.declare_subscriber(ctx.keys.key("announce"), on_announce)
     gauges = {name: prom.Gauge(f"optima_buffer_{name}", name.replace("_", " "), registry=ctx.registry)
@@ -126,16 +148,16 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
     ctx.every(config.buffer.state_every_s, lambda: save_state(path, store))
     waiting: list = []
     was_accepting = True
+    ctx.health.ready()  # subscribed and answering batch requests
     while not ctx.stop.is_set():
+        ctx.health.beat()
         try:
             kind, item = work.get(timeout=0.5)
         except queue.Empty:
             continue
         if kind == "segment":
             try:
-                msg = decode(messages_pb2.TrajectorySegment, item.to_bytes(), ctx.max_bytes, ctx.keys.run)
-                agent, env, tail = parse_segment(msg, schema, dims, horizon, algo)
-                store.add((msg.header.instance, msg.env_index), agent, env, tail)
+                take_segment(config, dims, store, versions, item.to_bytes())
             except WireError as exc:
                 ctx.rejections.record("TrajectorySegment", exc)
         else:

@@ -21,12 +21,13 @@ import prometheus_client as prom
 import torch
 
 from optima.algos import make_policy
-from optima.algos.schema import Dims, Field, check_array, encode_fields
+from optima.algos.schema import GLOBAL_STATE, NEIGHBOURS, OBSERVATION, Dims, Field, check_array, encode_fields
 from optima.config import OptimaConfig
 from optima.rl.nets import Rows, resolve_device
 from optima.runtime import Backoff, ServiceContext
 from optima.weights import check_digest, load_weights
-from optima.wire.codec import WireError, array, decode, encode, messages_pb2
+from optima.wire.codec import VersionGate, WireError, array, decode, encode, messages_pb2
+from optima.wire.keys import every_reply
 
 log = logging.getLogger("optima.inference")
 
@@ -34,8 +35,9 @@ log = logging.getLogger("optima.inference")
 class PolicySlot:
     """The policy in use plus the newest checked weights waiting to be swapped in."""
 
-    def __init__(self, policy: torch.nn.Module):
+    def __init__(self, policy: torch.nn.Module, max_version_jump: int):
         self.policy, self.version = policy, -1
+        self.gate = VersionGate(max_version_jump, "weights")
         self._pending: tuple[int, dict] | None = None
         self._lock = threading.Lock()
         self.ready = threading.Event()
@@ -44,10 +46,12 @@ class PolicySlot:
     def offer(self, version: int, blob: bytes) -> None:
         """Check the weights now (raises WireError); they replace the policy's at the next swap."""
         with self._lock:
+            self.gate.check(version)
             newest = self._pending[0] if self._pending else self.version
             if version <= newest:
                 return
             load_weights(self._scratch, blob)
+            self.gate.accept(version)
             self._pending = (version, {k: v.clone() for k, v in self._scratch.state_dict().items()})
 
     def swap(self) -> bool:
@@ -66,7 +70,7 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
     device = resolve_device(cfg.device)
     if device.type == "cpu":
         torch.set_num_threads(cfg.threads)
-    slot = PolicySlot(make_policy(config).to(device).eval())
+    slot = PolicySlot(make_policy(config).to(device).eval(), config.transport.max_version_jump)
     dims = Dims.of(config.scenario)
     requests_total = prom.Counter("optima_inference_requests", "requests answered", registry=ctx.registry)
     batch_hist = prom.Histogram("optima_inference_batch_requests", "requests per forward pass",
@@ -92,15 +96,20 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
               lambda: ctx.publish_status("serving" if slot.ready.is_set() else "starting", dict(counters),
                                          policy_version=max(slot.version, 0)))
     log.info("device %s, waiting for weights", device)
+    ctx.health.not_ready("the learner's first weights")
     retry = Backoff(ctx.stop, most=2.0)
     while not ctx.stop.is_set() and not slot.ready.is_set():
-        for reply in ctx.session.get(ctx.keys.key("weights_latest"), timeout=config.transport.query_timeout_s):
+        ctx.health.beat()
+        for reply in ctx.session.get(ctx.keys.key("weights_latest"), timeout=config.transport.query_timeout_s,
+                                     consolidation=every_reply()):
             if reply.ok is not None:
                 on_weights(reply.ok)
         if not slot.swap():
             retry.wait()  # no learner yet (or no router): ask again, never in a busy loop
     log.info("serving policy version %d on %s", slot.version, ctx.keys.infer(ctx.index))
+    ctx.health.ready()
     while not ctx.stop.is_set():
+        ctx.health.beat()
         try:
             first = pending.get(timeout=0.2)
         except queue.Empty:
@@ -130,14 +139,13 @@ def parse_request(payload: bytes | None, dims: Dims, max_bytes: int, run: str) -
     if payload is None:
         raise WireError("malformed", "request without payload")
     request = decode(messages_pb2.ObservationBatch, payload, max_bytes, run)
-    fields = (Field("observation", "float32", ("O",)), Field("neighbours", "float32", ("K", "F")),
-              Field("active", "bool"), Field("global_state", "float32", ("G",), per="env"))
+    fields = (OBSERVATION, NEIGHBOURS, Field("active", "bool"), GLOBAL_STATE)
     obs = array(request.observation, "observation")
     envs = obs.shape[0] if obs.ndim == 3 else -1
     if envs < 1:
         raise WireError("schema", f"request.observation: expected [E, {dims.N}, {dims.O}], got {obs.shape}")
-    return {f.name: check_array(f, array(getattr(request, f.name), f.name), (envs, *f.step_shape(dims)), "request")
-            for f in fields}
+    return {f.name: check_array(f, array(getattr(request, f.name), f.name), (envs, *f.step_shape(dims)), "request",
+                                dims) for f in fields}
 
 
 def batch_rows(requests: list[dict[str, np.ndarray]], device) -> tuple[Rows, list[tuple[int, int]]]:

@@ -9,7 +9,6 @@ nothing but batches and announcements of its own: the buffer's statistics are th
 from __future__ import annotations
 
 import logging
-import os
 import threading
 import time
 from pathlib import Path
@@ -28,7 +27,7 @@ from optima.rl.nets import resolve_device
 from optima.runtime import Backoff, ServiceContext
 from optima.weights import weights_messages
 from optima.wire.codec import WireError, decode, encode, messages_pb2
-from optima.wire.keys import publisher
+from optima.wire.keys import every_reply, publisher
 
 log = logging.getLogger("optima.learner")
 
@@ -39,7 +38,8 @@ def run_dir(config: OptimaConfig) -> Path:
 
 def fetch_batch(ctx: ServiceContext, rank: int, schema, dims: Dims) -> tuple[dict, dict, float] | None:
     """Ask the buffer for this rank's share; waits (bounded by the query timeout) until it is ready."""
-    for reply in ctx.session.get(ctx.keys.batch(rank), timeout=ctx.config.transport.query_timeout_s):
+    for reply in ctx.session.get(ctx.keys.batch(rank), timeout=ctx.config.transport.query_timeout_s,
+                                 consolidation=every_reply()):
         if reply.ok is None:
             return None
         try:
@@ -88,8 +88,9 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
         torch.set_num_threads(cfg.threads)
     if world > 1:
         backend = "nccl" if device.type == "cuda" else "gloo"
-        host = os.environ.get("OPTIMA_LEARNER_HOST", "127.0.0.1")
-        dist.init_process_group(backend, init_method=f"tcp://{host}:{cfg.dist_port}", rank=rank, world_size=world)
+        ctx.health.not_ready(f"the other learner ranks at {cfg.dist_host}:{cfg.dist_port}")
+        dist.init_process_group(backend, init_method=f"tcp://{cfg.dist_host}:{cfg.dist_port}", rank=rank,
+                                world_size=world)
     torch.manual_seed(config.run.seed)
     out_dir = run_dir(config)
     checkpoints = out_dir / "checkpoints"
@@ -150,7 +151,9 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
     log.info("%s-%s rank %d/%d on %s, version %d", config.algo.name, config.algo.policy, rank, world, device,
              version)
     retry = Backoff(ctx.stop)
+    ctx.health.ready()  # ranks joined and (rank 0) the first weights published
     while not agree(ctx.stop.is_set()):
+        ctx.health.beat()
         fetched = fetch_batch(ctx, rank, schema, dims)
         if not agree(fetched is not None, dist.ReduceOp.MIN):
             retry.wait()  # a get with no route returns at once: never a busy loop while the buffer is away

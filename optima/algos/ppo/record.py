@@ -1,18 +1,18 @@
 """PPO's record: the behaviour policy's log-probability and value travel with every step (GAE and the
 importance ratio need them), the value once more after the segment's last step (the bootstrap)."""
 
-from optima.algos.schema import Field, RecordSchema
+from optima.algos.schema import GLOBAL_STATE, NEIGHBOURS, OBSERVATION, REWARD, Field, RecordSchema
 
 RECORD = RecordSchema((
-    Field("observation", "float32", ("O",)),
-    Field("neighbours", "float32", ("K", "F")),
+    OBSERVATION,
+    NEIGHBOURS,
     Field("action", "float32", ("A",)),
     Field("log_prob", "float32"),
     Field("value", "float32", tail=True),
-    Field("reward", "float32"),
+    REWARD,
     Field("done", "bool"),
     Field("mask", "bool"),
-    Field("global_state", "float32", ("G",), per="env"),
+    GLOBAL_STATE,
     Field("policy_version", "int64", per="env"),
 ))
 
