@@ -5,7 +5,10 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 BUDGET ?= 60m
 
-.PHONY: install test train bench clean
+IMAGE ?= optima:latest
+ENGINE ?= $(shell command -v docker >/dev/null && docker info >/dev/null 2>&1 && echo docker || echo podman)
+
+.PHONY: install test test-compose image train bench clean
 
 install: $(STAMP)
 
@@ -20,6 +23,17 @@ $(STAMP): requirements.lock pyproject.toml
 
 test: install
 	$(PY) -m pytest -q
+
+# The service image (Dockerfile): torch's CPU build staged from this machine's wheels, then `pip install .`.
+image:
+	@ls deploy/wheelhouse/torch-*.whl >/dev/null 2>&1 || $(PYTHON) -m pip download --quiet --no-deps \
+	  -d deploy/wheelhouse "torch==2.13.0+cpu"
+	$(ENGINE) build -t $(IMAGE) .
+
+# The image, `compose up` of the local profile and the fault drills in it (tests/compose/; needs a container
+# engine: ../shared/tools/container-engine.sh sets up podman here).
+test-compose: install
+	OPTIMA_TEST_COMPOSE=1 $(PY) -m pytest -q -s -p no:cacheprovider tests/compose
 
 train: install
 	$(PY) -m optima.cli train --budget $(BUDGET)

@@ -1,8 +1,13 @@
+import os
+
 import numpy as np
 import pytest
 
 from optima.config import ScenarioConfig
 from optima.sim.geometry import TURN_LEFT, TURN_RIGHT, TURN_STRAIGHT, build_intersection
+
+# tests/compose builds an image and runs containers: `make test-compose` runs it, `make test` does not
+collect_ignore = [] if os.environ.get("OPTIMA_TEST_COMPOSE") == "1" else ["compose"]
 
 
 @pytest.fixture(scope="session")
