@@ -40,6 +40,7 @@ train: install
 
 bench: install
 	$(PY) -m optima.cli bench sim --json
+	$(PY) -m optima.cli bench learner --json
 	$(PY) -m optima.cli bench pipeline --json
 
 clean:

@@ -75,6 +75,34 @@ def learner_alone(config: OptimaConfig, updates: int = 3) -> float:
     return updates * m * config.learner.instances / (time.perf_counter() - start)
 
 
+def bench_learner(config: OptimaConfig, rounds: int = 3, console: Console | None = None) -> dict:
+    """The update alone in fp32 and in bf16 (learner.precision), alternating `rounds` times on the same
+    synthetic batch so that the machine's other load hits both alike; medians and their ratio."""
+    import statistics
+
+    console = console or Console(stderr=True)
+    rates: dict[str, list[float]] = {"fp32": [], "bf16": []}
+    for _ in range(rounds):
+        for precision in rates:
+            cfg = dataclasses.replace(config, learner=dataclasses.replace(config.learner, precision=precision))
+            rates[precision].append(learner_alone(cfg))
+    median = {k: statistics.median(v) for k, v in rates.items()}
+    result = {"fp32_samples_per_s": median["fp32"], "bf16_samples_per_s": median["bf16"],
+              "bf16_speedup": median["bf16"] / median["fp32"], "rounds": {k: [round(r) for r in v]
+                                                                          for k, v in rates.items()},
+              "config": {"algo": config.algo.name, "policy": config.algo.policy, "hidden": list(config.algo.hidden),
+                         "batch_agent_steps": config.batch_agent_steps // config.learner.instances,
+                         "epochs": config.ppo.epochs, "minibatches": config.ppo.minibatches, "threads": 1}}
+    table = Table(title="learner alone: one update of one learner's batch, one thread")
+    for column in ("precision", "samples/s (median)", "rounds"):
+        table.add_column(column, justify="right")
+    for precision, values in rates.items():
+        table.add_row(precision, f"{median[precision]:,.0f}", " ".join(f"{v:,.0f}" for v in values))
+    table.add_row("bf16 / fp32", f"{result['bf16_speedup']:.2f}x", "")
+    console.print(table)
+    return result
+
+
 def end_to_end(config: OptimaConfig, seconds: float, console: Console) -> dict[str, float]:
     runs = Path(tempfile.mkdtemp(prefix="optima-bench-"))
     config = dataclasses.replace(

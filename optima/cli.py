@@ -211,6 +211,13 @@ def cmd_bench(args) -> int:
         from optima.bench_pipeline import bench_pipeline
 
         result = bench_pipeline(_config(args), seconds=args.seconds or 60.0)
+    elif args.target == "learner":
+        from optima.bench_pipeline import bench_learner
+
+        config = _config(args)
+        if config.algo.name != "ppo":
+            raise SystemExit("error: bench learner compares fp32 and bf16, which is implemented for ppo")
+        result = bench_learner(config)
     else:
         result = bench_sim(seconds=args.seconds or 5.0, reference_seconds=args.reference_seconds)
     if args.out:
@@ -283,7 +290,7 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE")
     evaluate.set_defaults(func=cmd_eval)
     bench = sub.add_parser("bench", help="benchmarks (JSON on the last line with --json)")
-    bench.add_argument("target", choices=("sim", "pipeline"))
+    bench.add_argument("target", choices=("sim", "pipeline", "learner"))
     config_args(bench)
     bench.add_argument("--json", action="store_true")
     bench.add_argument("--algo", choices=("ppo", "sac", "ddpg"), default=None, help="algorithm (algo.name)")

@@ -381,6 +381,9 @@ class LearnerConfig:
     """auto (CUDA when present, else CPU), cpu, cuda"""
     threads: int = 1
     """torch intra-op threads on CPU"""
+    precision: Literal["fp32", "bf16"] = "fp32"
+    """matrix products of the update: fp32, or bf16 (torch.autocast; weights, Adam state and losses stay fp32;
+    PPO). `optima bench learner` measures both on this machine"""
     dist_host: str = "127.0.0.1"
     """host of learner rank 0, where the torch.distributed rendezvous listens (compose: learner-0;
     Kubernetes: learner-0.learner)"""
@@ -393,6 +396,8 @@ class LearnerConfig:
         if self.instances < 1 or self.checkpoint_every < 1 or self.threads < 1:
             raise ConfigError("learner: instances, checkpoint_every and threads must be >= 1")
         check_device("learner", self.device)
+        if self.precision not in ("fp32", "bf16"):
+            raise ConfigError(f"learner.precision must be fp32 or bf16, got {self.precision!r}")
         if self.checkpoint_every_s <= 0:
             raise ConfigError(f"learner.checkpoint_every_s must be > 0, got {self.checkpoint_every_s}")
         check_host("learner.dist_host", self.dist_host)
@@ -474,6 +479,8 @@ class OptimaConfig:
 
     def __post_init__(self) -> None:
         check_types(self)
+        if self.learner.precision == "bf16" and self.algo.name != "ppo":
+            raise ConfigError(f"learner.precision bf16 is implemented for ppo only, not {self.algo.name}")
 
     @property
     def algorithm(self):

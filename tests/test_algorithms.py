@@ -265,3 +265,58 @@ def test_each_algorithm_updates_on_its_batch_schema(algo):
     stats = learner.update(batch_from_arrays(*synthetic_batch(config, 32), "cpu"))
     assert stats and all(math.isfinite(v) for v in stats.values())
     assert any(not torch.equal(a, b) for a, b in zip(before, learner.policy.parameters()))
+
+
+def test_a_bf16_update_follows_the_fp32_one_and_keeps_fp32_state():
+    """learner.precision=bf16: the same minibatch's losses and gradients as fp32 within bf16's precision, the
+    weights and Adam's moments stay fp32, and the update moves the parameters the same way."""
+    import dataclasses
+
+    from optima.algos.common import batch_from_arrays
+    from optima.bench_pipeline import synthetic_batch
+
+    base = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 4}, "algo": {"hidden": [64, 64]},
+                                    "ppo": {"epochs": 1, "minibatches": 1, "target_kl": 0.0}})
+    batch = batch_from_arrays(*synthetic_batch(base, 256), "cpu")
+    learners, grads, parts = {}, {}, {}
+    for precision in ("fp32", "bf16"):
+        config = dataclasses.replace(base, learner=dataclasses.replace(base.learner, precision=precision))
+        torch.manual_seed(0)
+        learners[precision] = make_learner(config, "cpu")
+        parts[precision] = learners[precision].compute_gradients(batch)
+        grads[precision] = torch.cat([p.grad.flatten() for p in learners[precision].policy.parameters()])
+    cosine = torch.nn.functional.cosine_similarity(grads["fp32"], grads["bf16"], dim=0)
+    assert cosine > 0.99, cosine
+    for key in ("policy_loss", "value_loss", "entropy"):
+        assert parts["bf16"][key] == pytest.approx(parts["fp32"][key], rel=0.03, abs=1e-3), key
+    low = learners["bf16"]
+    before = [p.detach().clone() for p in low.policy.parameters()]
+    low.update(batch)
+    assert all(p.dtype == torch.float32 for p in low.policy.parameters())
+    assert all(v.dtype == torch.float32 for s in low.optimizer.state.values() for v in s.values()
+               if torch.is_tensor(v) and v.is_floating_point())
+    assert any(not torch.equal(a, b) for a, b in zip(before, low.policy.parameters()))
+
+
+@pytest.mark.parametrize("with_action", [False, True])
+def test_the_factored_critic_equals_its_concatenated_reference(with_action):
+    """The global state's share of the first layer, computed once per environment row, is the same function as
+    the one Linear over each row's concatenated input (values and gradients)."""
+    from optima.rl.nets import Critic, PolicySpec, Rows
+
+    torch.manual_seed(1)
+    spec = PolicySpec(observation_size=9, neighbour_size=12, global_size=20, hidden=(32, 32))
+    critic = Critic(spec, with_action=with_action).double()
+    m, r = 50, 7
+    rows = Rows(observation=torch.randn(m, 9, dtype=torch.float64), neighbours=torch.randn(m, 3, 4, dtype=torch.float64),
+                env_row=torch.randint(0, r, (m,)), active=torch.ones(m, dtype=torch.bool),
+                global_state=torch.randn(r, 20, dtype=torch.float64))
+    action = torch.randn(m, 2, dtype=torch.float64) if with_action else None
+    fast, slow = critic(rows, action), critic.reference(rows, action)
+    torch.testing.assert_close(fast.double(), slow.double(), rtol=1e-6, atol=1e-6)
+    grads = []
+    for out in (fast, slow):
+        critic.zero_grad()
+        out.square().sum().backward()
+        grads.append(torch.cat([p.grad.flatten() for p in critic.parameters()]))
+    torch.testing.assert_close(grads[0], grads[1], rtol=1e-6, atol=1e-6)

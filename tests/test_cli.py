@@ -68,3 +68,12 @@ def test_serve_router_carries_traffic_and_stops_on_sigterm(tmp_path):
     finally:
         proc.send_signal(signal.SIGTERM)
         assert proc.wait(timeout=30) == 0
+
+
+def test_bench_learner_compares_fp32_and_bf16_in_one_run():
+    proc = run("bench", "learner", "--json", "--set", "scenario.num_vehicles=4", "--set", "algo.hidden=[16, 16]",
+               "--set", "buffer.batch_sequences=8", "--set", "actor.segment_horizon=16", "--set", "ppo.epochs=1")
+    assert proc.returncode == 0, proc.stderr
+    result = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert len(result["rounds"]["fp32"]) == len(result["rounds"]["bf16"]) == 3
+    assert result["bf16_speedup"] == result["bf16_samples_per_s"] / result["fp32_samples_per_s"] > 0

@@ -141,6 +141,8 @@ CASES = {
                                         "cannot listen"),
     "health: nothing answers on the port": (["health", "--set", "metrics.port=9"], "unreachable"),
     "health: no fixed port to probe": (["health"], "metrics.port"),
+    "train: bf16 for an algorithm that does not have it": (["train", "--algo", "sac", "--set",
+                                                            "learner.precision=bf16"], "learner.precision"),
 }
 
 

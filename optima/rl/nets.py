@@ -120,27 +120,51 @@ class ActorBody(nn.Module):
             self.head = mlp(spec.actor_input, spec.hidden, outputs, last_gain)
 
     def forward(self, rows: Rows) -> torch.Tensor:
+        # .float(): under bf16 autocast the matrix products run in bf16; what follows them stays fp32
         if self.spec.policy != "ctce":
-            return self.head(rows.actor_input)
+            return self.head(rows.actor_input).float()
         h = self.encoder(rows.actor_input)
         mean, top = pool(h, rows.env_row, rows.active, int(rows.global_state.shape[0]))
-        return self.head(torch.cat([h, mean, top], dim=-1))
+        return self.head(torch.cat([h, mean, top], dim=-1)).float()
 
 
 class Critic(nn.Module):
     """Centralized critic: the row's observation, neighbours and its environment's global state (and an
-    action for Q functions) -> one value per row."""
+    action for Q functions) -> one value per row.
+
+    The first layer is one Linear over [own features, global state, action], computed in parts: the global
+    state's share once per environment row, then given to each of that environment's agent rows (up to 40
+    share one), which removes most of the layer's work. `reference` is the plain concatenated form."""
 
     def __init__(self, spec: PolicySpec, with_action: bool = False):
         super().__init__()
-        self.with_action = with_action
+        self.spec, self.with_action = spec, with_action
         self.net = mlp(spec.critic_input + (spec.action_size if with_action else 0), spec.hidden, 1, 1.0)
 
     def forward(self, rows: Rows, action: torch.Tensor | None = None) -> torch.Tensor:
+        first, own, glob = self.net[0], self.spec.actor_input, self.spec.global_size
+        w = first.weight
+        h = nn.functional.linear(rows.actor_input, w[:, :own], first.bias)
+        h = h + nn.functional.linear(rows.global_state, w[:, own:own + glob])[rows.env_row]
+        if self.with_action:
+            h = h + nn.functional.linear(action, w[:, own + glob:])
+        return self.net[1:](h).squeeze(-1).float()
+
+    def reference(self, rows: Rows, action: torch.Tensor | None = None) -> torch.Tensor:
         x = rows.critic_input
         if self.with_action:
             x = torch.cat([x, action], dim=-1)
-        return self.net(x).squeeze(-1)
+        return self.net(x).squeeze(-1).float()
+
+
+def matmul_precision(precision: str, device: torch.device):
+    """The context a learner's forward pass runs in: fp32, or bf16 matrix products (AMX / AVX-512 bf16 on these
+    CPUs, tensor cores on GPUs) with fp32 weights, optimizer state and losses (torch.autocast)."""
+    import contextlib
+
+    if precision == "fp32":
+        return contextlib.nullcontext()
+    return torch.autocast(device.type, dtype=torch.bfloat16)
 
 
 @torch.no_grad()

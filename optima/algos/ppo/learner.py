@@ -8,6 +8,7 @@ import torch
 from optima.algos.common import TensorBatch, clip_and_step, global_count, minibatches, sum_gradients, sum_scalars
 from optima.algos.ppo.config import PPOConfig
 from optima.algos.ppo.policy import make_policy
+from optima.rl.nets import matmul_precision
 
 
 def ppo_loss(new_log_prob, entropy, new_value, old_log_prob, old_value, advantage, returns, cfg: PPOConfig,
@@ -34,6 +35,7 @@ class PPOLearner:
     def __init__(self, config, spec, device, seed: int = 0):
         self.cfg: PPOConfig = config.ppo
         self.grouped = config.algo.policy == "ctce"
+        self.precision = config.learner.precision
         self.policy = make_policy(config, spec).to(device)
         self.optimizer = torch.optim.Adam(self.policy.parameters(), lr=self.cfg.lr, eps=1e-5)
         self.modules = {"policy": self.policy}
@@ -44,7 +46,8 @@ class PPOLearner:
         """Backward pass of one minibatch, gradients summed over ranks (no optimizer step)."""
         a = batch.agent
         normalizer = global_count(len(batch), a["log_prob"].device)
-        new_log_prob, entropy, new_value = self.policy.evaluate(batch.rows(), a["action"])
+        with matmul_precision(self.precision, a["log_prob"].device):
+            new_log_prob, entropy, new_value = self.policy.evaluate(batch.rows(), a["action"])
         loss, parts = ppo_loss(new_log_prob, entropy, new_value, a["log_prob"], a["value"], a["advantage"],
                                a["returns"], self.cfg, normalizer)
         self.policy.zero_grad(set_to_none=False)
