@@ -396,8 +396,6 @@ class LearnerConfig:
         if self.instances < 1 or self.checkpoint_every < 1 or self.threads < 1:
             raise ConfigError("learner: instances, checkpoint_every and threads must be >= 1")
         check_device("learner", self.device)
-        if self.precision not in ("fp32", "bf16"):
-            raise ConfigError(f"learner.precision must be fp32 or bf16, got {self.precision!r}")
         if self.checkpoint_every_s <= 0:
             raise ConfigError(f"learner.checkpoint_every_s must be > 0, got {self.checkpoint_every_s}")
         check_host("learner.dist_host", self.dist_host)

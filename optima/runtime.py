@@ -1,6 +1,7 @@
 """What every service process shares: logging, its Zenoh session, liveliness token, an HTTP endpoint with
-Prometheus metrics and the liveness/readiness probes (`Health`), status publishing, a stop event set by SIGTERM/SIGINT, and a router watch: a service whose router stays
-unreachable for `transport.router_wait_s` stops by itself and says why. A service is `main(config, ctx) -> None`."""
+Prometheus metrics and the liveness/readiness probes (`Health`), status publishing, a stop event set by
+SIGTERM/SIGINT, and a router watch: a service whose router stays unreachable for `transport.router_wait_s`
+stops by itself and says why. A service is `main(config, ctx) -> None`."""
 
 from __future__ import annotations
 

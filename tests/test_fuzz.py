@@ -86,7 +86,7 @@ def valid_weights(cfg: OptimaConfig) -> messages_pb2.WeightsBlob:
 # The receivers, each as its service runs it: decode, validate, then the step that uses the result.
 
 def buffer_receives_segment(cfg, store, payload: bytes, versions: VersionGate | None = None) -> None:
-    take_segment(cfg, Dims.of(cfg.scenario), store, versions or VersionGate(JUMP, "announced"), payload)
+    take_segment(cfg, record_schema(cfg), Dims.of(cfg.scenario), store, versions or VersionGate(JUMP, "announced"), payload)
     store.take_batch()  # what once failed on a well-formed segment of the wrong width
 
 

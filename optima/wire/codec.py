@@ -133,6 +133,11 @@ class VersionGate:
         """Record a checked version the receiver has taken."""
         self.newest = version if self.newest is None else max(self.newest, version)
 
+    def admit(self, version: int) -> None:
+        """check, then accept: for receivers that take every plausible version."""
+        self.check(version)
+        self.accept(version)
+
 
 class Rejections:
     """Counts dropped messages per (kind, reason); logs the first of each, then keeps serving."""
@@ -158,5 +163,5 @@ class Rejections:
             return sum(self.counts.values())
 
 
-__all__ = ["SCHEMA_VERSION", "MAX_VERSION", "VersionGate", "WireError", "Sender", "Rejections", "tensor", "array", "encode", "decode",
-           "messages_pb2", "common_pb2"]
+__all__ = ["SCHEMA_VERSION", "MAX_VERSION", "VersionGate", "WireError", "Sender", "Rejections", "tensor", "array",
+           "encode", "decode", "messages_pb2", "common_pb2"]

@@ -94,8 +94,7 @@ def parse_reply(config: OptimaConfig, payload: bytes, expected: dict[str, tuple[
     answer = decode(messages_pb2.ActionReply, payload, config.transport.max_message_bytes, config.run.name)
     fields = tuple(Field(name, "float32") for name in expected)
     arrays = decode_fields(answer.outputs, fields, lambda f: expected[f.name], "reply")
-    versions.check(answer.policy_version)
-    versions.accept(answer.policy_version)
+    versions.admit(answer.policy_version)
     return {"outputs": arrays, "version": answer.policy_version}
 
 

@@ -21,7 +21,7 @@ import numpy as np
 import prometheus_client as prom
 
 from optima.algos import make_store, record_schema
-from optima.algos.schema import Dims, batch_message, parse_segment
+from optima.algos.schema import Dims, RecordSchema, batch_message, parse_segment
 from optima.config import OptimaConfig
 from optima.runtime import ServiceContext
 from optima.wire.codec import VersionGate, WireError, decode, encode, messages_pb2
@@ -84,11 +84,11 @@ class Ledger:
         self.values.flush()
 
 
-def take_segment(config: OptimaConfig, dims: Dims, store, versions: VersionGate, payload: bytes) -> None:
+def take_segment(config: OptimaConfig, schema: RecordSchema, dims: Dims, store, versions: VersionGate,
+                 payload: bytes) -> None:
     """Decode, check and store one TrajectorySegment (raises WireError naming what is wrong)."""
     msg = decode(messages_pb2.TrajectorySegment, payload, config.transport.max_message_bytes, config.run.name)
-    agent, env, tail = parse_segment(msg, record_schema(config), dims, config.actor.segment_horizon,
-                                     config.algo.name)
+    agent, env, tail = parse_segment(msg, schema, dims, config.actor.segment_horizon, config.algo.name)
     if versions.newest is not None:  # steps cannot come from a policy far past the learner's
         versions.check(int(env["policy_version"].max()))
     store.add((msg.header.instance, msg.env_index), agent, env, tail)
@@ -96,14 +96,13 @@ def take_segment(config: OptimaConfig, dims: Dims, store, versions: VersionGate,
 
 def take_announcement(store, versions: VersionGate, msg) -> None:
     """The learner's version from a decoded WeightsAnnouncement (raises WireError for an implausible one)."""
-    versions.check(int(msg.version))
-    versions.accept(int(msg.version))
+    versions.admit(int(msg.version))
     store.learner_version = max(store.learner_version, int(msg.version))
 
 
 def main(config: OptimaConfig, ctx: ServiceContext) -> None:
     store = make_store(config)
-    dims, algo = Dims.of(config.scenario), config.algo.name
+    schema, dims, algo = record_schema(config), Dims.of(config.scenario), config.algo.name
     path = state_path(config)
     counters = {"batch_bytes": 0.0, "state_restored": float(load_state(path, store))}
     if counters["state_restored"]:
@@ -157,7 +156,7 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
             continue
         if kind == "segment":
             try:
-                take_segment(config, dims, store, versions, item.to_bytes())
+                take_segment(config, schema, dims, store, versions, item.to_bytes())
             except WireError as exc:
                 ctx.rejections.record("TrajectorySegment", exc)
         else:
