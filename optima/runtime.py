@@ -44,6 +44,8 @@ class ServiceContext:
     """why the service stopped by itself (empty when it was asked to stop)"""
 
     def __post_init__(self) -> None:
+        self.periodic: list[threading.Thread] = []
+        """the `every` threads: stopped and joined before the session closes"""
         self.health = Health(self.session, self.config.metrics.liveness_timeout_s)
         self.rejected = prom.Counter("optima_rejected_messages", "received messages dropped", ["kind", "reason"],
                                      registry=self.registry)
@@ -80,6 +82,7 @@ class ServiceContext:
 
         thread = threading.Thread(target=loop, daemon=True, name=f"{self.service}-periodic")
         thread.start()
+        self.periodic.append(thread)
         return thread
 
 
@@ -313,6 +316,11 @@ def run_service(service: str, main: Callable[[OptimaConfig, ServiceContext], Non
         main(config, ctx)
     finally:
         log.info("stopping")
+        # a main loop may end without the stop event (a learner rank whose peer left): set it, so no periodic
+        # publish runs on a closed session (an exception there at interpreter exit aborts the process)
+        ctx.stop.set()
+        for thread in ctx.periodic:
+            thread.join(timeout=10.0)
         token.undeclare()
         session.close()
     if ctx.failure:
