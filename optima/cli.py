@@ -1,4 +1,4 @@
-"""The `optima` command line: train, eval, serve, health, secrets, render, bench."""
+"""The `optima` command line: train, eval, experiment, serve, health, secrets, render, bench."""
 
 from __future__ import annotations
 
@@ -227,6 +227,47 @@ def cmd_bench(args) -> int:
     return 0
 
 
+def cmd_experiment(args) -> int:
+    from rich.console import Console
+    from rich.table import Table
+
+    from optima.experiments import report, spec
+
+    console = Console()
+    if args.action != "list" and not args.target:
+        raise SystemExit(f"error: experiment {args.action} needs a "
+                         f"{'name (see optima experiment list)' if args.action == 'run' else 'run folder'}")
+    if args.action == "list":
+        table = Table(box=None, header_style="bold")
+        for column in ("experiment", "paper", "variants", "what it compares"):
+            table.add_column(column)
+        for name, path in spec.available(args.dir).items():
+            try:
+                e = spec.parse(path)
+                table.add_row(name, e.paper and f"Table {e.paper}", ", ".join(e.variants), e.title)
+            except spec.ConfigError as exc:
+                table.add_row(name, "", "[red]invalid[/red]", str(exc))
+        console.print(table)
+        console.print(f"declarations: {spec.builtin_dir()} and {args.dir}/<name>.yaml (yours shadow the catalog)")
+        return 0
+    if args.action == "report":
+        results = report.load(args.target)
+        report.write_all(results, args.target, console)
+        return 0
+    from optima.experiments.runner import Settings, run_experiment
+
+    experiment = spec.find(args.target, args.dir)
+    settings = Settings(budget=args.budget or experiment.budget, seeds=args.seeds, user_set=tuple(args.set),
+                        base=tuple(args.config or ()), eval_episodes=args.eval_episodes,
+                        selection_episodes=args.selection_episodes, candidates=args.candidates)
+    try:
+        run_experiment(experiment, settings, args.dir, parallel=args.parallel, fresh=args.fresh, console=console)
+    except RuntimeError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="optima", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -289,6 +330,25 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--record", type=Path, default=None, help="write the first episode to this MCAP file")
     evaluate.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE")
     evaluate.set_defaults(func=cmd_eval)
+    experiment = sub.add_parser("experiment", help="the paper's comparisons: list, run, report")
+    experiment.add_argument("action", choices=("list", "run", "report"),
+                            help="list: the declared experiments; run NAME: train and evaluate every variant x "
+                                 "seed (resumes an interrupted run); report DIR: rebuild tables and figures")
+    experiment.add_argument("target", nargs="?", default=None,
+                            help="run: an experiment name or a .yaml declaration; report: a run folder")
+    config_args(experiment)
+    experiment.add_argument("--budget", default=None, help="training budget per variant x seed (default: the "
+                                                           "declaration's)")
+    experiment.add_argument("--seeds", type=int, default=3, help="seeds 0..N-1 per variant")
+    experiment.add_argument("--parallel", type=int, default=1, help="variant x seed runs at a time")
+    experiment.add_argument("--fresh", action="store_true", help="start over instead of resuming")
+    experiment.add_argument("--eval-episodes", type=int, default=100, help="evaluation episodes of each best model")
+    experiment.add_argument("--selection-episodes", type=int, default=10,
+                            help="episodes (seeds of their own) each candidate checkpoint drives to pick the best")
+    experiment.add_argument("--candidates", type=int, default=5, help="checkpoints that compete for best")
+    experiment.add_argument("--dir", type=Path, default=Path("experiments"),
+                            help="your declarations (<name>.yaml) and the runs' output (<name>/<timestamp>/)")
+    experiment.set_defaults(func=cmd_experiment)
     bench = sub.add_parser("bench", help="benchmarks (JSON on the last line with --json)")
     bench.add_argument("target", choices=("sim", "pipeline", "learner"))
     config_args(bench)

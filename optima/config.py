@@ -419,6 +419,9 @@ class RunConfig:
     """episodes of the final evaluation"""
     eval_envs: int = 100
     """environments stepped together during evaluation (one forward pass per step for all of them)"""
+    evaluate: bool = True
+    """end the run with the evaluation of its latest checkpoint (`optima experiment` turns it off: it picks the
+    best checkpoint on episodes of its own, then evaluates that one)"""
     max_restarts: int = 3
     """restarts of one service instance (by the local launcher) before the run ends; 0: the first exit ends it"""
     restart_backoff_s: float = 1.0

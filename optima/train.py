@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 import signal
 import time
 from contextlib import contextmanager
@@ -137,8 +138,10 @@ def train(config: OptimaConfig, resume: bool = False, console: Console | None = 
                    "restarts": dict(deployment.restarts), "updates_lost": s["updates_lost"],
                    "sequences_lost": s["sequences_lost"], "agent_steps_lost": s["agent_steps_lost"],
                    "monitor_rejected_messages": s["monitor_rejected"]}
-    finish(config, run_dir, console, run_summary, episodes=config.run.eval_episodes if not interrupted else
-           min(config.run.eval_episodes, 10))
+    (run_dir / "run.json").write_text(json.dumps(run_summary, indent=2))
+    if config.run.evaluate:
+        finish(config, run_dir, console, run_summary, episodes=config.run.eval_episodes if not interrupted else
+               min(config.run.eval_episodes, 10))
     if failure:
         raise ServiceFailed(failure)
     return run_dir

@@ -57,6 +57,9 @@ def test_the_wheel_holds_the_services_in_the_namespace_and_the_config(tmp_path):
                     str(tmp_path), str(ROOT)], check=True, capture_output=True, timeout=300)
     names = zipfile.ZipFile(next(tmp_path.glob("optima-*.whl"))).namelist()
     assert "optima/configs/local.yaml" in names
+    assert "optima/experiments/paper.yaml" in names
+    for experiment in (ROOT / "optima" / "experiments" / "catalog").glob("*.yaml"):
+        assert f"optima/experiments/catalog/{experiment.name}" in names
     for service in ("actor", "inference", "buffer", "learner"):
         assert f"optima/services/{service}/main.py" in names
     assert not [n for n in names if n.split("/")[0] not in ("optima",) and ".dist-info/" not in n]

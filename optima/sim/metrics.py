@@ -46,6 +46,18 @@ UNITS = {"success": "vehicles", "out_of_road": "agent-steps", "crash_vehicle": "
          "pair_distance": "m", "success_rate": "fraction", "crash_pairs": "pair-steps",
          "crashed_vehicles": "vehicles"}
 
+BETTER = {"success": "higher", "out_of_road": "lower", "crash_vehicle": "lower", "velocity_mean": "higher",
+          "velocity_mean_in_conflict_zone": "higher", "acceleration": "lower",
+          "acceleration_in_conflict_zone": "lower", "arrive_steps": "lower", "episode_steps": "lower",
+          "mean_conflict_zone_num": "lower", "max_conflict_zone_num": "lower", "conflict_zone_when_crash": "lower",
+          "front_end_distance": "higher", "limited_lidar": "higher", "limited_lidar_in_conflict_zone": "higher",
+          "front_end_distance_in_conflict_zone": "higher", "pair_distance": "higher", "success_rate": "higher",
+          "crash_pairs": "lower", "crashed_vehicles": "lower"}
+"""Which value of each table metric is the better one (experiment tables bold it). Safety and efficiency read as
+in the paper's text: more arrivals, speed and clearance, fewer crashes, steps and vehicles crowding the conflict
+zone (the paper's Table III bolds the fewest, its Table IV the most; we keep one direction), and gentler
+acceleration (the paper bolds the larger; comfort and energy favour the smaller)."""
+
 _SUMS = ("success", "out_of_road", "crash_vehicle", "crash_pairs", "agent_steps", "speed", "acceleration", "front", "limited",
          "zone_agent_steps", "zone_speed", "zone_acceleration", "zone_front", "zone_limited", "arrive_steps",
          "steps", "zone_count", "zone_max", "crash_steps", "zone_count_at_crash", "pair_distance",

@@ -1,0 +1,125 @@
+"""One variant x seed of an experiment, in its own process: train, pick the best checkpoint, evaluate it.
+
+`python -m optima.experiments.job JOB_DIR` reads JOB_DIR/job.json (written by the runner: the resolved config
+and the episode counts), trains through `optima train`'s own code (the same local services, the run folder
+run.runs_dir/run.name) and writes JOB_DIR/result.json last, atomically: a run is finished exactly when that
+file exists. Its phase goes to JOB_DIR/phase.json for the runner's display, what it prints to JOB_DIR/job.log.
+
+"Best": the checkpoints the learner wrote (at most `candidates` of them, evenly spaced, the last always among
+them) each drive `selection_episodes` episodes from seeds of their own (run.seed + SELECTION_SEED); the one with
+the highest mean success wins, ties to fewer crash_vehicle, then to the later one. The winner alone is then
+evaluated on `eval_episodes` episodes from run.seed + EVAL_SEED, the seeds `optima train` evaluates on, which
+no selection episode shares.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+from pathlib import Path
+
+import numpy as np
+from rich.console import Console
+
+from optima.config import load_config
+from optima.evaluate import evaluate, summarize
+
+SELECTION_SEED = 500_000
+EVAL_SEED = 1000
+CURVE_POINTS = 200
+CURVE_COLUMNS = ("seconds", "samples", "success_rate", "crash_vehicle", "episode_return")
+
+
+def write_json(path: Path, data: dict) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(json.dumps(data, indent=2))
+    os.replace(tmp, path)
+
+
+def candidates(checkpoints: Path, count: int) -> list[Path]:
+    """Up to `count` checkpoints, evenly spaced over the run, the last one always included."""
+    found = sorted(p for p in checkpoints.glob("update-*") if (p / "meta.json").is_file())
+    if len(found) <= count:
+        return found
+    picks = np.unique(np.linspace(len(found) - 1, 0, count).round().astype(int))
+    return [found[i] for i in sorted(picks)]
+
+
+def score(summary: dict) -> tuple[float, float]:
+    """Larger is better: mean success, then fewer crash vehicle-steps."""
+    return summary["success"]["mean"], -summary["crash_vehicle"]["mean"]
+
+
+def curve(csv_path: Path) -> dict[str, list[float]]:
+    """The run's learning curve (curves.csv), thinned to at most CURVE_POINTS rows."""
+    import csv
+
+    if not csv_path.is_file():
+        return {c: [] for c in CURVE_COLUMNS}
+    with open(csv_path) as f:
+        rows = list(csv.DictReader(f))
+    keep = np.unique(np.linspace(0, len(rows) - 1, min(len(rows), CURVE_POINTS)).round().astype(int)) if rows else []
+    value = lambda text: float(text) if text not in ("", None) else float("nan")
+    return {c: [round(value(rows[i].get(c)), 6) for i in keep] for c in CURVE_COLUMNS}
+
+
+def run_job(job_dir: Path, console: Console) -> int:
+    from optima.algos import load_policy
+    from optima.launcher import ServiceFailed
+    from optima.train import train
+
+    job = json.loads((job_dir / "job.json").read_text())
+    config = load_config(text=job["config"])
+    phase = lambda text: write_json(job_dir / "phase.json", {"phase": text})
+    phase("training")
+    try:
+        run_dir = train(config, console=console)
+    except ServiceFailed as exc:
+        console.print(f"training failed: {exc}")
+        return 1
+    trained = json.loads((run_dir / "run.json").read_text())
+    if trained["interrupted"]:
+        return 130
+    picks = candidates(run_dir / "checkpoints", job["candidates"])
+    if not picks:
+        console.print("no checkpoint was written; see logs/learner-0.log")
+        return 1
+    selection = []
+    for i, path in enumerate(picks):
+        phase(f"selecting {i + 1}/{len(picks)}")
+        model, meta, _ = load_policy(path)
+        summary = summarize(evaluate(model, config.scenario, job["selection_episodes"], progress=False,
+                                     num_envs=min(config.run.eval_envs, job["selection_episodes"]),
+                                     seed=config.run.seed + SELECTION_SEED))
+        selection.append({"checkpoint": path.name, "version": int(meta["version"]),
+                          "success": summary["success"]["mean"], "crash_vehicle": summary["crash_vehicle"]["mean"],
+                          "score": score(summary)})
+    best = max(range(len(picks)), key=lambda i: (selection[i]["score"], i))
+    phase("evaluating")
+    model, meta, _ = load_policy(picks[best])
+    episodes = evaluate(model, config.scenario, job["eval_episodes"], num_envs=config.run.eval_envs,
+                        seed=config.run.seed + EVAL_SEED, progress=False)
+    for entry in selection:
+        entry.pop("score")
+    write_json(job_dir / "result.json", {
+        "variant": job["variant"], "seed": config.run.seed, "run": run_dir.name, "checkpoint": picks[best].name,
+        "version": int(meta["version"]), "selection": selection, "summary": summarize(episodes),
+        "training": {k: trained[k] for k in ("seconds", "samples", "updates", "restarts")},
+        "curve": curve(run_dir / "curves.csv")})
+    phase("done")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    job_dir = Path((argv or sys.argv[1:])[0])
+    with open(job_dir / "job.log", "a") as log:
+        console = Console(file=log, width=100, force_terminal=False)
+        try:
+            return run_job(job_dir, console)
+        except KeyboardInterrupt:
+            return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

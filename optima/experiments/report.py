@@ -1,0 +1,220 @@
+"""An experiment's table and figures, from its results.json alone (`optima experiment report DIR`).
+
+table.md / table.csv: rows are the paper's 17 metrics and our crash counts, columns the variants (mean +- std
+over seeds of each seed's 100-episode mean), the better value of each row in bold (the direction is
+optima.sim.metrics.BETTER), the paper's number beside ours where its table has one. metrics.png: bar charts of
+the key metrics with error bars, the paper's values as markers; curves-<variant>.png: learning curves per seed.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+from rich.console import Console
+from rich.table import Table
+
+from optima.experiments.spec import slug
+from optima.sim.metrics import BETTER, TABLE_METRICS, UNITS
+
+KEY_METRICS = ("success", "crash_vehicle", "out_of_road", "velocity_mean", "arrive_steps", "episode_steps")
+CURVE_PANELS = (("success_rate", "success rate (training episodes)"),
+                ("crash_vehicle", "crash vehicle-steps per episode"))
+
+
+def load(out: Path) -> dict:
+    path = Path(out) / "results.json"
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no results.json (is {out} an experiment run folder?)")
+    return json.loads(path.read_text())
+
+
+def variants(results: dict) -> list[str]:
+    return list(results["experiment"]["variants"])
+
+
+def aggregate(results: dict) -> dict[str, dict[str, dict[str, float]]]:
+    """variant -> metric -> mean over seeds of the per-seed means, std over seeds (ddof 1; NaN for one seed),
+    seeds (how many seeds have a finite value)."""
+    out = {}
+    for variant in variants(results):
+        runs = [r for r in results["runs"] if r["variant"] == variant]
+        out[variant] = {}
+        for metric in TABLE_METRICS:
+            values = np.array([r["summary"][metric]["mean"] for r in runs], dtype=float)
+            values = values[np.isfinite(values)]
+            out[variant][metric] = {
+                "mean": float(values.mean()) if values.size else math.nan,
+                "std": float(values.std(ddof=1)) if values.size > 1 else math.nan, "seeds": int(values.size)}
+    return out
+
+
+def best_columns(row: dict[str, float], better: str) -> set[str]:
+    """The variants whose mean is the better of the row (all of them on a tie); none with fewer than two
+    finite values or when they are all equal."""
+    finite = {k: v for k, v in row.items() if v == v}
+    if len(finite) < 2 or len(set(finite.values())) == 1:
+        return set()
+    target = max(finite.values()) if better == "higher" else min(finite.values())
+    return {k for k, v in finite.items() if math.isclose(v, target, rel_tol=1e-9, abs_tol=1e-12)}
+
+
+def fmt(value: float) -> str:
+    if value != value:
+        return "–"
+    if abs(value) >= 1000:
+        return f"{value:,.0f}"
+    return f"{value:.1f}" if abs(value) >= 100 else f"{value:.2f}"
+
+
+def cell(stats: dict[str, float]) -> str:
+    if stats["mean"] != stats["mean"]:
+        return "–"
+    return fmt(stats["mean"]) + (f" ± {fmt(stats['std'])}" if stats["std"] == stats["std"] else "")
+
+
+def rows(results: dict) -> list[dict]:
+    """One dict per table row: metric, unit, better, each variant's cell and bolding, the paper's number."""
+    agg, paper = aggregate(results), results["paper"]["columns"]
+    out = []
+    for metric in TABLE_METRICS:
+        means = {v: agg[v][metric]["mean"] for v in agg}
+        out.append({"metric": metric, "unit": UNITS[metric], "better": BETTER[metric],
+                    "bold": best_columns(means, BETTER[metric]),
+                    "cells": {v: cell(agg[v][metric]) for v in agg}, "stats": {v: agg[v][metric] for v in agg},
+                    "paper": {v: paper.get(v, {}).get(metric, math.nan) for v in agg}})
+    return out
+
+
+def headline(results: dict) -> str:
+    s, e = results["settings"], results["experiment"]
+    seeds = sorted({r["seed"] for r in results["runs"]})
+    paper = f", beside the paper's Table {results['paper']['table']}" if results["paper"]["columns"] else ""
+    return (f"{e['title']}: {s['budget']} of training per run, seeds {seeds or 'none finished'}, each run's best "
+            f"of {s['candidates']} checkpoints (by success on {s['selection_episodes']} episodes of their own) "
+            f"evaluated on {s['eval_episodes']} episodes; mean ± std over seeds{paper}")
+
+
+def markdown(results: dict) -> str:
+    names, with_paper = variants(results), bool(results["paper"]["columns"])
+    head = ["metric", "unit", "better"]
+    for v in names:
+        head += [v] + ([f"{v} (paper)"] if with_paper else [])
+    lines = [f"# {results['experiment']['name']}", "", headline(results), "",
+             "| " + " | ".join(head) + " |", "|" + "---|" * 3 + "---:|" * (len(head) - 3)]
+    for row in rows(results):
+        cells = [row["metric"], row["unit"], row["better"]]
+        for v in names:
+            cells.append(f"**{row['cells'][v]}**" if v in row["bold"] else row["cells"][v])
+            if with_paper:
+                cells.append(fmt(row["paper"][v]))
+        lines.append("| " + " | ".join(cells) + " |")
+    missing = results.get("unfinished", [])
+    if missing:
+        lines += ["", "Not finished: " + ", ".join(f"{m['variant']} seed {m['seed']} ({m['state']})"
+                                                  for m in missing)]
+    lines += ["", "crash_vehicle: vehicle-steps in contact (the paper's unit); crash_pairs: contacting pairs per "
+              "step; crashed_vehicles: distinct vehicles with a contact. Bold: the better variant of the row."]
+    return "\n".join(lines) + "\n"
+
+
+def write_csv(results: dict, path: Path) -> None:
+    names = variants(results)
+    with open(path, "w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(["metric", "unit", "better"] + [f"{v} {k}" for v in names
+                                                        for k in ("mean", "std", "seeds", "paper")])
+        for row in rows(results):
+            writer.writerow([row["metric"], row["unit"], row["better"]] + [
+                x for v in names for x in (row["stats"][v]["mean"], row["stats"][v]["std"],
+                                           row["stats"][v]["seeds"], row["paper"][v])])
+
+
+def console_table(results: dict) -> Table:
+    table = Table(title=results["experiment"]["name"], caption="bold: the better variant of the row")
+    table.add_column("metric")
+    for v in variants(results):
+        table.add_column(v[:24], justify="right")
+    for row in rows(results):
+        table.add_row(row["metric"], *[f"[bold]{row['cells'][v]}[/bold]" if v in row["bold"] else row["cells"][v]
+                                       for v in variants(results)])
+    return table
+
+
+def plot_metrics(results: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names, agg, paper = variants(results), aggregate(results), results["paper"]["columns"]
+    fig, axes = plt.subplots(2, 3, figsize=(13, 7))
+    x = np.arange(len(names))
+    for ax, metric in zip(axes.ravel(), KEY_METRICS):
+        means = [agg[v][metric]["mean"] for v in names]
+        errors = [agg[v][metric]["std"] if agg[v][metric]["std"] == agg[v][metric]["std"] else 0 for v in names]
+        ax.bar(x, np.nan_to_num(means), yerr=errors, capsize=4, color="tab:blue", alpha=0.8, label="ours")
+        theirs = [paper.get(v, {}).get(metric, math.nan) for v in names]
+        if any(t == t for t in theirs):
+            ax.scatter(x, theirs, marker="D", color="black", zorder=3, label="paper")
+            ax.legend(fontsize=8)
+        if _wide(means + theirs):  # DDPG's 16,543 crash vehicle-steps beside PPO's 31
+            ax.set_yscale("symlog")
+        ax.set_title(f"{metric} [{UNITS[metric]}], {BETTER[metric]} is better", fontsize=9)
+        ax.set_xticks(x, [v[:16] for v in names], rotation=20, fontsize=8)
+        ax.grid(axis="y", alpha=0.3)
+    fig.suptitle(f"{results['experiment']['name']}: mean ± std over seeds")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def _wide(values: list[float]) -> bool:
+    positive = [v for v in values if v == v and v > 0]
+    return len(positive) > 1 and max(positive) > 50 * min(positive)
+
+
+def plot_curves(results: dict, out: Path) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.ticker import EngFormatter
+
+    from optima.launcher import smooth
+
+    paths = []
+    for variant in variants(results):
+        fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+        for run in sorted((r for r in results["runs"] if r["variant"] == variant), key=lambda r: r["seed"]):
+            samples = np.array(run["curve"]["samples"], dtype=float)
+            for ax, (key, _) in zip(axes, CURVE_PANELS):
+                ax.plot(samples, smooth(np.array(run["curve"][key], dtype=float)), label=f"seed {run['seed']}")
+        for ax, (_, label) in zip(axes, CURVE_PANELS):
+            ax.set_title(label, fontsize=10)
+            ax.set_xlabel("training samples consumed (agent-steps)", fontsize=9)
+            ax.xaxis.set_major_formatter(EngFormatter())
+            ax.grid(alpha=0.3)
+            if ax.lines:
+                ax.legend(fontsize=8)
+        fig.suptitle(f"{results['experiment']['name']}: {variant}")
+        fig.tight_layout()
+        path = out / f"curves-{slug(variant)}.png"
+        fig.savefig(path, dpi=100)
+        plt.close(fig)
+        paths.append(path)
+    return paths
+
+
+def write_all(results: dict, out: Path, console: Console | None = None) -> None:
+    out = Path(out)
+    (out / "table.md").write_text(markdown(results))
+    write_csv(results, out / "table.csv")
+    plot_metrics(results, out / "metrics.png")
+    plot_curves(results, out)
+    if console is not None:
+        console.print(console_table(results))
+        console.print(f"wrote {out}/table.md, table.csv, results.json, metrics.png, curves-*.png")

@@ -1,0 +1,279 @@
+"""`optima experiment run`: every variant x seed of a declaration as a job process, resumable, with a live view.
+
+Folder of one experiment run (experiments/<name>/<timestamp>/):
+    experiment.json   the declaration and the settings; a rerun resumes here when they are the same
+    jobs/<run>/       job.json (the resolved config), job.log, phase.json, result.json once finished
+    runs/<run>/       the training run (`optima train`'s outputs: config.yaml, checkpoints, curves.csv, logs)
+    results.json      every finished run's evaluation, the paper's numbers: the report is rebuilt from it alone
+    table.md, table.csv, metrics.png, curves-<variant>.png   (report.py)
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import asdict, dataclass
+from datetime import datetime
+from pathlib import Path
+
+from rich.console import Console, Group
+from rich.live import Live
+from rich.table import Table
+from rich.text import Text
+
+from optima.config import ConfigError, dump_config, parse_duration
+from optima.experiments import report
+from optima.experiments.job import write_json
+from optima.experiments.spec import Experiment, paper_table, resolve
+
+
+@dataclass(frozen=True)
+class Settings:
+    """What an experiment run is asked for on the command line (all but `parallel` and `fresh` define it)."""
+
+    budget: str
+    """training budget of each variant x seed"""
+    seeds: int = 3
+    """seeds 0 .. seeds-1 per variant (run.seed: model initialization, actors, evaluation episodes)"""
+    user_set: tuple[str, ...] = ()
+    """--set overrides for every variant (keys the variants set are refused)"""
+    base: tuple[str, ...] = ()
+    """--config files under everything (default: the embedded local config)"""
+    eval_episodes: int = 100
+    """episodes of the final evaluation of each run's best checkpoint"""
+    selection_episodes: int = 10
+    """episodes, on seeds of their own, each candidate checkpoint drives to pick the best"""
+    candidates: int = 5
+    """checkpoints (evenly spaced, the last always among them) that compete for best"""
+
+    def __post_init__(self) -> None:
+        parse_duration(self.budget)
+        for name in ("seeds", "eval_episodes", "selection_episodes", "candidates"):
+            if getattr(self, name) < 1:
+                raise ConfigError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(self, name)}")
+
+
+@dataclass
+class Job:
+    variant: str
+    seed: int
+    name: str
+    job_dir: Path
+    run_dir: Path
+    config_text: str
+    process: subprocess.Popen | None = None
+    state: str = "queued"
+    started: float = 0.0
+
+    @property
+    def result_path(self) -> Path:
+        return self.job_dir / "result.json"
+
+
+def fingerprint(experiment: Experiment, settings: Settings) -> dict:
+    """What must match for a rerun to resume: the declaration and the settings but the seed count (more seeds
+    extend a run), as the JSON experiment.json keeps."""
+    defining = {k: v for k, v in asdict(settings).items() if k != "seeds"}
+    return json.loads(json.dumps({"experiment": experiment.declaration(), "settings": defining}))
+
+
+def choose_dir(experiment: Experiment, settings: Settings, root: Path, fresh: bool, console: Console) -> Path:
+    """The newest run of this experiment when its declaration and settings match (resume), else a new one."""
+    folder = root / experiment.name
+    previous = sorted(p for p in folder.glob("*/experiment.json")) if folder.is_dir() else []
+    if previous and not fresh:
+        saved = json.loads(previous[-1].read_text())
+        if saved.get("fingerprint") == fingerprint(experiment, settings):
+            return previous[-1].parent
+        console.print(f"[yellow]{previous[-1].parent}: other settings or declaration; starting a new run "
+                      "(its results stay where they are)[/yellow]")
+    out = folder / datetime.now().strftime("%Y%m%d-%H%M%S")
+    while out.exists():
+        out = out.with_name(out.name + "x")
+    return out
+
+
+def plan(experiment: Experiment, settings: Settings, out: Path) -> list[Job]:
+    """Seed-major order, so that an interrupted run already has every column; configs resolved up front, so
+    that a bad override stops the run before anything trains."""
+    jobs = []
+    for seed in range(settings.seeds):
+        for variant in experiment.variants:
+            config = resolve(experiment, variant, seed, settings.budget, str(out / "runs"),
+                             base=list(settings.base) or None, user_set=settings.user_set)
+            name = config.run.name
+            jobs.append(Job(variant, seed, name, out / "jobs" / name, out / "runs" / name, dump_config(config)))
+    return jobs
+
+
+def start(job: Job, settings: Settings) -> None:
+    """A fresh attempt: what an unfinished earlier attempt left is removed first."""
+    shutil.rmtree(job.run_dir, ignore_errors=True)
+    shutil.rmtree(job.job_dir, ignore_errors=True)
+    job.job_dir.mkdir(parents=True)
+    write_json(job.job_dir / "job.json", {
+        "variant": job.variant, "config": job.config_text, "eval_episodes": settings.eval_episodes,
+        "selection_episodes": settings.selection_episodes, "candidates": settings.candidates})
+    with open(job.job_dir / "job.log", "a") as log:
+        # its own session: Ctrl-C reaches the runner alone, which passes it on once, to each job
+        job.process = subprocess.Popen([sys.executable, "-m", "optima.experiments.job", str(job.job_dir)],
+                                       stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
+                                       env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    job.state, job.started = "training", time.monotonic()
+
+
+def run_experiment(experiment: Experiment, settings: Settings, root: Path, parallel: int = 1, fresh: bool = False,
+                   console: Console | None = None) -> Path:
+    console = console or Console()
+    if parallel < 1:
+        raise ConfigError(f"--parallel must be >= 1, got {parallel}")
+    out = choose_dir(experiment, settings, root, fresh, console)
+    jobs = plan(experiment, settings, out)
+    out.mkdir(parents=True, exist_ok=True)
+    write_json(out / "experiment.json", {"fingerprint": fingerprint(experiment, settings),
+                                         "description": experiment.description, "source": experiment.source})
+    for job in jobs:
+        if job.result_path.is_file():
+            job.state = "done before"
+    todo = [j for j in jobs if j.state == "queued"]
+    console.print(f"[bold]experiment {experiment.name}[/bold]: {experiment.title}")
+    console.print(f"  {len(experiment.variants)} variants x {settings.seeds} seeds, {settings.budget} each, "
+                  f"{parallel} at a time -> {out}")
+    if len(todo) < len(jobs):
+        console.print(f"  resuming: {len(jobs) - len(todo)} of {len(jobs)} runs finished before, not repeated")
+    interrupted = supervise(jobs, todo, settings, parallel, console)
+    results = collect(experiment, settings, jobs, out)
+    report.write_all(results, out, console)
+    failed = [j for j in jobs if j.state.startswith("failed")]
+    if interrupted:
+        console.print(f"[yellow]interrupted: {sum(j.result_path.is_file() for j in jobs)} of {len(jobs)} runs "
+                      "finished; the same command resumes[/yellow]")
+        raise KeyboardInterrupt
+    if failed:
+        raise RuntimeError(f"{len(failed)} runs failed: " + ", ".join(f"{j.job_dir / 'job.log'}" for j in failed))
+    return out
+
+
+def supervise(jobs: list[Job], todo: list[Job], settings: Settings, parallel: int, console: Console) -> bool:
+    """Run the queue `parallel` at a time; returns True when interrupted (Ctrl-C, SIGTERM)."""
+    changed = threading.Event()
+    queue = list(todo)
+    budget = parse_duration(settings.budget)
+    previous_term = signal.signal(signal.SIGTERM, _as_interrupt)
+    interrupted = False
+    try:
+        with Live(view(jobs, budget), console=console, refresh_per_second=2) as live:
+            try:
+                while queue or any(_alive(j) for j in jobs):
+                    while queue and sum(_alive(j) for j in jobs) < parallel:
+                        job = queue.pop(0)
+                        start(job, settings)
+                        threading.Thread(target=lambda p=job.process: (p.wait(), changed.set()), daemon=True).start()
+                    changed.wait(1.0)  # a job ended, or the display's tick
+                    changed.clear()
+                    for job in jobs:
+                        update(job)
+                    live.update(view(jobs, budget))
+            except KeyboardInterrupt:
+                interrupted = True
+                for job in filter(_alive, jobs):
+                    job.process.send_signal(signal.SIGINT)
+                live.update(Group(view(jobs, budget), Text("interrupted: stopping the running jobs")))
+                signal.signal(signal.SIGINT, signal.SIG_IGN)  # their shutdown must not be cut short
+                for job in jobs:
+                    if job.process:
+                        job.process.wait()
+                        update(job)
+                live.update(view(jobs, budget))
+    finally:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+        signal.signal(signal.SIGTERM, previous_term)
+        if not console.is_terminal:
+            console.line()
+    return interrupted
+
+
+def _as_interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt
+
+
+def _alive(job: Job) -> bool:
+    return job.process is not None and job.process.poll() is None
+
+
+def update(job: Job) -> None:
+    if job.process is None or job.state in ("done", "done before") or job.state.startswith("failed"):
+        return
+    code = job.process.poll()
+    if code is not None:
+        job.state = "done" if code == 0 and job.result_path.is_file() else (
+            "interrupted" if code == 130 else f"failed ({code})")
+        return
+    try:
+        job.state = json.loads((job.job_dir / "phase.json").read_text())["phase"]
+    except (OSError, ValueError, KeyError):
+        pass
+
+
+def progress(job: Job) -> dict[str, float]:
+    """The last row of the run's curves.csv (training time, success and crashes so far); {} before the first."""
+    try:
+        with open(job.run_dir / "curves.csv") as f:
+            rows = list(csv.DictReader(f))
+    except OSError:
+        return {}
+    return {k: float(v) for k, v in rows[-1].items() if v not in ("", None)} if rows else {}
+
+
+def view(jobs: list[Job], budget: float) -> Table:
+    """One row per variant x seed: state, training time left, its training episodes' success and crashes, then
+    the evaluation of its best checkpoint once finished; fits 80 columns."""
+    table = Table(box=None, padding=(0, 1), header_style="bold")
+    for column, justify in (("variant", "left"), ("seed", "right"), ("state", "left"), ("train ok", "right"),
+                            ("crash/ep", "right"), ("eval ok", "right"), ("crash/ep", "right")):
+        table.add_column(column, justify=justify, no_wrap=True)
+    for job in jobs:
+        state = job.state
+        train_ok = train_crash = eval_ok = eval_crash = ""
+        if job.state == "training" and job.process is not None:
+            p = progress(job)
+            left = max(budget - p.get("seconds", 0.0), 0.0)
+            state = f"training {int(left // 60)}:{int(left % 60):02d} left"
+            train_ok = _percent(p.get("success_rate"))
+            train_crash = _number(p.get("crash_vehicle"))
+        if job.result_path.is_file() and job.state in ("done", "done before"):
+            summary = json.loads(job.result_path.read_text())["summary"]
+            eval_ok = f"{summary['success']['mean']:.1f}"
+            eval_crash = _number(summary["crash_vehicle"]["mean"])
+        table.add_row(job.variant[:24], str(job.seed), state, train_ok, train_crash, eval_ok, eval_crash)
+    return table
+
+
+def _percent(value) -> str:
+    return "" if value is None or value != value else f"{100 * value:.0f}%"
+
+
+def _number(value) -> str:
+    return "" if value is None or value != value else f"{value:,.1f}"
+
+
+def collect(experiment: Experiment, settings: Settings, jobs: list[Job], out: Path) -> dict:
+    """results.json: every finished run's result, the declaration, the settings and the paper's numbers."""
+    results = {
+        "experiment": {**experiment.declaration(), "description": experiment.description,
+                       "source": experiment.source},
+        "settings": asdict(settings),
+        "paper": {"table": experiment.paper, "columns": paper_table(experiment.paper)},
+        "runs": [json.loads(j.result_path.read_text()) for j in jobs if j.result_path.is_file()],
+        "unfinished": [{"variant": j.variant, "seed": j.seed, "state": j.state}
+                       for j in jobs if not j.result_path.is_file()],
+    }
+    write_json(out / "results.json", results)
+    return results

@@ -1,0 +1,167 @@
+"""Experiments as data: one YAML file each (its variants as config overrides), found, checked and resolved here.
+
+A declaration (optima/experiments/catalog/<name>.yaml, or experiments/<name>.yaml in the working directory,
+which takes precedence):
+
+    title: PPO vs SAC vs DDPG            # one line
+    paper: II                            # optional: the paper's table these variants reproduce (paper.yaml)
+    description: what it compares and what the paper found
+    budget: 20m                          # default training budget of each variant x seed
+    set: {algo.policy: ctde}             # overrides every variant shares
+    variants:                            # column name -> overrides (section.key: value)
+      PPO: {algo.name: ppo}
+      SAC: {algo.name: sac}
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+
+import yaml
+
+from optima.config import ConfigError, OptimaConfig, load_config, parse_duration
+
+PAPER_FILE = "paper.yaml"
+KEYS = {"title", "paper", "description", "budget", "set", "variants"}
+_OVERRIDE_KEY = re.compile(r"^[a-z_]+\.[a-z_0-9]+$")
+RUN_KEYS = {"run.name", "run.runs_dir", "run.seed", "run.budget", "run.evaluate"}
+"""Keys the experiment runner sets per variant x seed; declarations and --set may not."""
+
+
+@dataclass(frozen=True)
+class Experiment:
+    name: str
+    title: str
+    variants: dict[str, dict]
+    """column name -> overrides, in declaration order"""
+    shared: dict = field(default_factory=dict)
+    """overrides every variant gets before its own"""
+    paper: str = ""
+    """the paper's table number ("II"), or "" when the paper has none"""
+    description: str = ""
+    budget: str = "20m"
+    source: str = ""
+    """the file it was read from"""
+
+    def declaration(self) -> dict:
+        """What defines its results (compared when a rerun resumes)."""
+        return {"name": self.name, "title": self.title, "paper": self.paper, "set": self.shared,
+                "variants": self.variants}
+
+
+def builtin_dir() -> Path:
+    return Path(str(resources.files("optima").joinpath("experiments", "catalog")))
+
+
+def find(name: str, user_dir: Path) -> Experiment:
+    """NAME from the user's folder, else the catalog; or a path to a YAML file."""
+    path = Path(name)
+    if path.suffix in (".yaml", ".yml") and path.is_file():
+        return parse(path)
+    for folder in (user_dir, builtin_dir()):
+        candidate = folder / f"{name}.yaml"
+        if candidate.is_file():
+            return parse(candidate)
+    known = ", ".join(sorted(available(user_dir))) or "none"
+    raise ConfigError(f"no experiment {name!r} (known: {known}; or give a path to a .yaml declaration)")
+
+
+def available(user_dir: Path) -> dict[str, Path]:
+    """name -> declaration file; the user's folder shadows the catalog."""
+    found = {p.stem: p for p in sorted(builtin_dir().glob("*.yaml"))}
+    if user_dir.is_dir():
+        found.update({p.stem: p for p in sorted(user_dir.glob("*.yaml"))})
+    return found
+
+
+def parse(path: Path) -> Experiment:
+    """Read and check a declaration; every problem is one ConfigError naming the file and the key."""
+    where = str(path)
+    try:
+        data = yaml.safe_load(Path(path).read_text())
+    except OSError as exc:
+        raise ConfigError(f"experiment {where}: {exc.strerror}") from None
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"experiment {where} is not valid YAML: {getattr(exc, 'problem', exc)}") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"experiment {where} must be a mapping with title and variants")
+    unknown = sorted(set(data) - KEYS)
+    if unknown:
+        raise ConfigError(f"experiment {where}: unknown key {unknown[0]!r} (expected one of {sorted(KEYS)})")
+    for key in ("title", "variants"):
+        if key not in data:
+            raise ConfigError(f"experiment {where}: {key!r} is missing")
+    variants = data["variants"]
+    if not isinstance(variants, dict) or not variants:
+        raise ConfigError(f"experiment {where}: variants must be a non-empty mapping of name -> overrides")
+    budget = str(data.get("budget", "20m"))
+    try:
+        parse_duration(budget)
+    except ConfigError as exc:
+        raise ConfigError(f"experiment {where}: budget: {exc}") from None
+    experiment = Experiment(
+        name=Path(path).stem, title=str(data["title"]), paper=str(data.get("paper") or ""),
+        description=" ".join(str(data.get("description", "")).split()), budget=budget, source=where,
+        shared=_overrides(data.get("set") or {}, f"experiment {where}: set"),
+        variants={str(name): _overrides(over or {}, f"experiment {where}: variant {name!r}")
+                  for name, over in variants.items()})
+    folders = [slug(v) for v in experiment.variants]
+    if len(set(folders)) < len(folders):
+        raise ConfigError(f"experiment {where}: two variant names give the same folder name {folders}; rename one")
+    for variant in experiment.variants:  # every variant resolves to a valid config, or the file is refused
+        resolve(experiment, variant, seed=0, budget=budget, runs_dir="runs")
+    return experiment
+
+
+def _overrides(data, where: str) -> dict:
+    if not isinstance(data, dict):
+        raise ConfigError(f"{where} must be a mapping of section.key: value")
+    for key in data:
+        if not isinstance(key, str) or not _OVERRIDE_KEY.match(key):
+            raise ConfigError(f"{where}: {key!r} is not a section.key override")
+        if key in RUN_KEYS:
+            raise ConfigError(f"{where}: {key} is set by the experiment runner per variant and seed")
+    return dict(data)
+
+
+def as_strings(overrides: dict) -> list[str]:
+    """Typed overrides as the `section.key=value` strings load_config takes (JSON is valid YAML)."""
+    return [f"{key}={json.dumps(value)}" for key, value in overrides.items()]
+
+
+def slug(variant: str) -> str:
+    """A folder and run name for a variant column: 'safe_distance & right-of-way' -> 'safe_distance-right-of-way'."""
+    return re.sub(r"[^A-Za-z0-9_]+", "-", variant).strip("-") or "variant"
+
+
+def resolve(experiment: Experiment, variant: str, seed: int, budget: str, runs_dir: str,
+            base: list[str] | None = None, user_set: tuple[str, ...] = ()) -> OptimaConfig:
+    """The config one variant x seed trains with: the base config (the embedded default or `base` files), the
+    experiment's shared overrides, the variant's, the user's --set, then the runner's run keys."""
+    own = {**experiment.shared, **experiment.variants[variant]}
+    for item in user_set:
+        key = item.partition("=")[0]
+        if key in own:
+            raise ConfigError(f"--set {key}: the experiment's variants set this key; write a new experiment "
+                              f"(a copy of {experiment.source}) to vary it")
+        if key in RUN_KEYS:
+            raise ConfigError(f"--set {key} is set by the experiment runner per variant and seed")
+    run = [f"run.name={slug(variant)}-s{seed}", f"run.runs_dir={runs_dir}", f"run.seed={seed}",
+           f"run.budget={budget}", "run.evaluate=false"]
+    try:
+        return load_config(base, as_strings(own) + list(user_set) + run)
+    except ConfigError as exc:
+        raise ConfigError(f"experiment {experiment.name}, variant {variant!r}: {exc}") from None
+
+
+def paper_table(table: str) -> dict[str, dict[str, float]]:
+    """The paper's numbers for one table: column -> metric -> value ({} when the paper has no such table)."""
+    if not table:
+        return {}
+    data = yaml.safe_load(resources.files("optima.experiments").joinpath(PAPER_FILE).read_text())
+    columns = data["tables"].get(table, {}).get("columns", {})
+    return {str(col): {k: float(v) for k, v in metrics.items()} for col, metrics in columns.items()}

@@ -1,0 +1,219 @@
+"""`optima experiment`: every declared experiment at a tiny budget through the real services, resume, the
+report from results.json alone, the bolding by declared direction, declarations that are refused."""
+
+import json
+import math
+import re
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from optima.config import ConfigError
+from optima.experiments import report, spec
+from optima.experiments.job import EVAL_SEED, SELECTION_SEED, candidates
+from optima.experiments.runner import Settings, choose_dir
+from optima.sim.metrics import BETTER, TABLE_METRICS
+
+TINY = ["--set", "scenario.num_vehicles=4", "--set", "scenario.horizon=40", "--set", "actor.num_envs=2",
+        "--set", "actor.segment_horizon=16", "--set", "buffer.batch_sequences=8", "--set", "ppo.epochs=1",
+        "--set", "algo.hidden=[32, 32]", "--set", "metrics.port=0", "--set", "run.eval_envs=2"]
+SMALL = ["--budget", "10s", "--seeds", "1", "--eval-episodes", "2", "--selection-episodes", "2", "--candidates", "2"]
+CATALOG = sorted(spec.available(spec.builtin_dir()))
+
+
+def experiment(*args, timeout=600):
+    return subprocess.run([sys.executable, "-m", "optima.cli", "experiment", *args], capture_output=True,
+                          text=True, timeout=timeout, check=False)
+
+
+def run_folder(root, name):
+    folders = sorted((root / name).glob("*/results.json"))
+    assert folders, f"no run of {name} under {root}"
+    return folders[-1].parent
+
+
+@pytest.fixture(scope="module")
+def catalog_runs(tmp_path_factory):
+    """Each catalog experiment once, tiny (4 vehicles, 10 s per variant), two runs at a time."""
+    root = tmp_path_factory.mktemp("experiments")
+    procs = {name: experiment("run", name, *SMALL, "--parallel", "2", "--dir", str(root), *TINY)
+             for name in CATALOG}
+    return root, procs
+
+
+def test_catalog_declares_the_papers_comparisons():
+    assert {"algorithms", "rules", "coordination", "svo"} <= set(CATALOG)
+    rules = spec.find("rules", spec.builtin_dir())
+    assert rules.paper == "III" and list(rules.variants) == list(spec.paper_table("III"))
+    svo = spec.find("svo", spec.builtin_dir())
+    angles = [spec.resolve(svo, v, 0, "1m", "runs").scenario.svo_phi for v in svo.variants]
+    assert angles == pytest.approx([0, math.pi / 12, math.pi / 6, math.pi / 4, math.pi / 3])
+
+
+@pytest.mark.parametrize("name", CATALOG)
+def test_tiny_run_writes_every_output(catalog_runs, name):
+    root, procs = catalog_runs
+    proc = procs[name]
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    out = run_folder(root, name)
+    declared = spec.find(name, spec.builtin_dir())
+    for file in ("table.md", "table.csv", "results.json", "metrics.png", "experiment.json"):
+        assert (out / file).is_file(), file
+    for variant in declared.variants:
+        assert (out / f"curves-{spec.slug(variant)}.png").is_file(), variant
+    results = json.loads((out / "results.json").read_text())
+    assert sorted(r["variant"] for r in results["runs"]) == sorted(declared.variants)
+    for run in results["runs"]:
+        assert run["selection"] and run["checkpoint"] in {s["checkpoint"] for s in run["selection"]}
+        assert run["summary"]["episode_steps"]["episodes"] == 2
+        config = (out / "runs" / run["run"] / "config.yaml").read_text()  # trained by optima train's services
+        assert "evaluate: false" in config and (out / "runs" / run["run"] / "logs" / "learner-0.log").is_file()
+    table = (out / "table.md").read_text()
+    header = next(line for line in table.splitlines() if line.startswith("| metric"))
+    for variant in declared.variants:
+        assert f"| {variant} |" in header
+        if declared.paper:
+            assert f"| {variant} (paper) |" in header
+    for metric in TABLE_METRICS:
+        assert re.search(rf"^\| {metric} \|", table, re.M), metric
+    assert len((out / "table.csv").read_text().splitlines()) == 1 + len(TABLE_METRICS)
+
+
+def test_rerun_resumes_and_report_rebuilds(catalog_runs):
+    root, _ = catalog_runs
+    out = run_folder(root, "coordination")
+    results = json.loads((out / "results.json").read_text())
+    kept, redo = (out / "jobs" / results["runs"][0]["run"]), (out / "jobs" / results["runs"][1]["run"])
+    kept_mtime = (kept / "result.json").stat().st_mtime_ns
+    (redo / "result.json").unlink()  # as if that run had been interrupted
+    proc = experiment("run", "coordination", *SMALL, "--dir", str(root), *TINY)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    assert "1 of 2 runs finished before" in proc.stdout and str(out) in proc.stdout.replace("\n", "")
+    assert (kept / "result.json").stat().st_mtime_ns == kept_mtime and (redo / "result.json").is_file()
+    table = (out / "table.md").read_text()
+    for name in ("table.md", "table.csv", "metrics.png", "curves-CTDE.png"):
+        (out / name).unlink()
+    proc = experiment("report", str(out))
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert (out / "table.md").read_text() == table and (out / "metrics.png").is_file()
+    assert (out / "curves-CTDE.png").is_file()
+
+
+def test_user_declared_experiment_interrupted_then_resumed(tmp_path):
+    """A few lines of YAML make an experiment; Ctrl-C keeps the finished runs and the rerun does the rest."""
+    (tmp_path / "lr.yaml").write_text("title: two learning rates\nset: {algo.name: ppo}\n"
+                                      "variants:\n  slow: {ppo.lr: 1.0e-4}\n  fast: {ppo.lr: 1.0e-3}\n")
+    listed = experiment("list", "--dir", str(tmp_path))
+    assert listed.returncode == 0 and "lr" in listed.stdout and "two learning rates" in listed.stdout
+    args = ["run", "lr", *SMALL, "--budget", "10s", "--dir", str(tmp_path), *TINY]
+    proc = subprocess.Popen([sys.executable, "-m", "optima.cli", "experiment", *args], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+    deadline = time.monotonic() + 240
+    while not list(tmp_path.glob("lr/*/jobs/slow-s0/result.json")) and time.monotonic() < deadline:
+        time.sleep(0.5)
+    time.sleep(3)  # the second run is training now
+    proc.send_signal(signal.SIGINT)
+    output, _ = proc.communicate(timeout=240)
+    assert proc.returncode == 130, output[-3000:]
+    assert "interrupted: 1 of 2 runs finished" in output
+    out = run_folder(tmp_path, "lr")
+    assert not (out / "jobs" / "fast-s0" / "result.json").exists()
+    assert [r["variant"] for r in json.loads((out / "results.json").read_text())["runs"]] == ["slow"]
+    again = experiment(*args)
+    assert again.returncode == 0, again.stdout[-3000:] + again.stderr[-3000:]
+    assert "1 of 2 runs finished before" in again.stdout
+    assert sorted(r["variant"] for r in json.loads((out / "results.json").read_text())["runs"]) == ["fast", "slow"]
+
+
+def hand_made(values: dict[str, dict[str, list[float]]]) -> dict:
+    """results.json for variants -> metric -> per-seed means (other metrics 1.0)."""
+    runs = []
+    for variant, metrics in values.items():
+        for seed in range(len(next(iter(metrics.values())))):
+            summary = {m: {"mean": metrics.get(m, [1.0] * 9)[seed], "std": 0.0, "episodes": 100}
+                       for m in TABLE_METRICS}
+            runs.append({"variant": variant, "seed": seed, "summary": summary,
+                         "curve": {"samples": [0, 1], "success_rate": [0, 1], "crash_vehicle": [3, 2]}})
+    return {"experiment": {"name": "hand", "title": "hand-made", "variants": {v: {} for v in values}},
+            "settings": {"budget": "1m", "candidates": 5, "selection_episodes": 10, "eval_episodes": 100},
+            "paper": {"table": "", "columns": {}}, "runs": runs, "unfinished": []}
+
+
+def row_of(table: str, metric: str) -> list[str]:
+    line = next(line for line in table.splitlines() if line.startswith(f"| {metric} |"))
+    return [c.strip() for c in line.strip("|").split("|")]
+
+
+def test_bold_follows_each_metrics_declared_direction(tmp_path):
+    results = hand_made({"A": {"success": [30, 34], "crash_vehicle": [10, 14], "episode_steps": [500, 500]},
+                         "B": {"success": [38, 40], "crash_vehicle": [30, 34], "episode_steps": [500, 500]}})
+    table = report.markdown(results)
+    assert BETTER["success"] == "higher" and BETTER["crash_vehicle"] == "lower"
+    assert row_of(table, "success")[3:] == ["32.00 ± 2.83", "**39.00 ± 1.41**"]
+    assert row_of(table, "crash_vehicle")[3:] == ["**12.00 ± 2.83**", "32.00 ± 2.83"]
+    assert row_of(table, "episode_steps")[3:] == ["500.0 ± 0.00", "500.0 ± 0.00"]  # a tie of all: no bold
+    assert report.best_columns({"A": 1.0, "B": 1.0, "C": 2.0}, "lower") == {"A", "B"}
+    assert report.best_columns({"A": 1.0, "B": math.nan}, "higher") == set()
+    for direction in set(BETTER.values()):
+        assert direction in ("higher", "lower")
+    assert set(TABLE_METRICS) <= set(BETTER)
+    report.write_all(results, tmp_path)
+    assert (tmp_path / "curves-A.png").is_file() and (tmp_path / "metrics.png").is_file()
+
+
+def test_selection_and_evaluation_episodes_differ_and_candidates_span_the_run(tmp_path):
+    assert SELECTION_SEED != EVAL_SEED
+    for v in range(0, 100, 10):
+        (tmp_path / f"update-{v:07d}").mkdir()
+        (tmp_path / f"update-{v:07d}" / "meta.json").write_text("{}")
+    picked = [p.name for p in candidates(tmp_path, 4)]
+    assert picked[0] == "update-0000000" and picked[-1] == "update-0000090" and len(picked) == 4
+    assert len(candidates(tmp_path, 50)) == 10
+
+
+@pytest.mark.parametrize("text, expected", [
+    ("title: x\nvariants: {a: {}}\nbogus: 1\n", "unknown key 'bogus'"),
+    ("title: x\n", "'variants' is missing"),
+    ("title: x\nvariants: {a: {ppo.nope: 1}}\n", "['nope'] in 'ppo'"),
+    ("title: x\nvariants: {a: {ppo.lr: -1}}\n", "ppo.lr"),
+    ("title: x\nvariants: {a: {run.seed: 3}}\n", "run.seed is set by the experiment runner"),
+    ("title: x\nvariants: {a: {lr: 3}}\n", "not a section.key override"),
+    ("title: x\nvariants: {a b: {}, a-b: {}}\n", "same folder name"),
+    ("title: x\nbudget: soon\nvariants: {a: {}}\n", "budget"),
+])
+def test_bad_declarations_are_refused_naming_the_key(tmp_path, text, expected):
+    path = tmp_path / "bad.yaml"
+    path.write_text(text)
+    with pytest.raises(ConfigError, match=re.escape(expected)):
+        spec.parse(path)
+
+
+def test_cli_refuses_what_it_cannot_run(tmp_path):
+    proc = experiment("run", "algorithms", "--set", "algo.name=sac", "--dir", str(tmp_path))
+    assert proc.returncode == 2 and "--set algo.name: the experiment's variants set this key" in proc.stderr
+    proc = experiment("run", "nonesuch", "--dir", str(tmp_path))
+    assert proc.returncode == 2 and "no experiment 'nonesuch'" in proc.stderr and "algorithms" in proc.stderr
+    proc = experiment("run", "rules", "--seeds", "0", "--dir", str(tmp_path))
+    assert proc.returncode == 2 and "--seeds must be >= 1" in proc.stderr
+    proc = experiment("report", str(tmp_path))
+    assert proc.returncode == 2 and "no results.json" in proc.stderr
+    assert not list(tmp_path.iterdir())  # nothing was started or written
+
+
+def test_changed_settings_start_a_new_folder(tmp_path):
+    from rich.console import Console
+
+    rules = spec.find("rules", spec.builtin_dir())
+    settings = Settings(budget="1m")
+    first = choose_dir(rules, settings, tmp_path, fresh=False, console=Console(quiet=True))
+    first.mkdir(parents=True)
+    from optima.experiments.runner import fingerprint
+
+    (first / "experiment.json").write_text(json.dumps({"fingerprint": fingerprint(rules, settings)}))
+    assert choose_dir(rules, settings, tmp_path, fresh=False, console=Console(quiet=True)) == first
+    assert choose_dir(rules, Settings(budget="1m", seeds=5), tmp_path, False, Console(quiet=True)) == first
+    assert choose_dir(rules, Settings(budget="2m"), tmp_path, False, Console(quiet=True)) != first
+    assert choose_dir(rules, settings, tmp_path, fresh=True, console=Console(quiet=True)) != first
