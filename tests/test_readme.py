@@ -32,7 +32,9 @@ def wait_for_line(log: Path, text: str, proc: subprocess.Popen, timeout: float) 
 
 def test_readme_commands_work_as_written(tmp_path):
     work = tmp_path / "clone"
-    shutil.copytree(ROOT, work, ignore=shutil.ignore_patterns(".git", ".venv", "runs", "*.mcap", "*.gif"))
+    patterns = shutil.ignore_patterns(".git", ".venv", "runs", "*.mcap", "*.gif")
+    outputs = lambda folder, names: patterns(folder, names) | ({"experiments"} if Path(folder) == ROOT else set())
+    shutil.copytree(ROOT, work, ignore=outputs)
     (work / ".venv").symlink_to(ROOT / ".venv")  # installed: `make install` finds it complete and does nothing
     (foreground,) = blocks("foreground")
     (background,) = blocks("background")

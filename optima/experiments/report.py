@@ -93,7 +93,10 @@ def headline(results: dict) -> str:
     s, e = results["settings"], results["experiment"]
     seeds = sorted({r["seed"] for r in results["runs"]})
     paper = f", beside the paper's Table {results['paper']['table']}" if results["paper"]["columns"] else ""
-    return (f"{e['title']}: {s['budget']} of training per run, seeds {seeds or 'none finished'}, each run's best "
+    scenario = "".join(f", {key} {'/'.join(map(str, values))}"
+                       for key, values in results.get("scenario", {}).items())
+    return (f"{e['title']}{scenario}: {s['budget']} of training per run, seeds {seeds or 'none finished'}, "
+            f"each run's best "
             f"of {s['candidates']} checkpoints (by success on {s['selection_episodes']} episodes of their own) "
             f"evaluated on {s['eval_episodes']} episodes; mean ± std over seeds{paper}")
 
@@ -155,14 +158,18 @@ def plot_metrics(results: dict, path: Path) -> None:
     x = np.arange(len(names))
     for ax, metric in zip(axes.ravel(), KEY_METRICS):
         means = [agg[v][metric]["mean"] for v in names]
-        errors = [agg[v][metric]["std"] if agg[v][metric]["std"] == agg[v][metric]["std"] else 0 for v in names]
-        ax.bar(x, np.nan_to_num(means), yerr=errors, capsize=4, color="tab:blue", alpha=0.8, label="ours")
+        errors = np.array([agg[v][metric]["std"] if agg[v][metric]["std"] == agg[v][metric]["std"] else 0
+                           for v in names])
+        bars = np.nan_to_num(np.array(means, dtype=float))
+        below = np.where(bars >= 0, np.minimum(errors, bars), errors)  # counts do not go below zero
+        ax.bar(x, bars, yerr=[below, errors], capsize=4, color="tab:blue", alpha=0.8, label="ours")
         theirs = [paper.get(v, {}).get(metric, math.nan) for v in names]
         if any(t == t for t in theirs):
             ax.scatter(x, theirs, marker="D", color="black", zorder=3, label="paper")
             ax.legend(fontsize=8)
         if _wide(means + theirs):  # DDPG's 16,543 crash vehicle-steps beside PPO's 31
-            ax.set_yscale("symlog")
+            ax.set_yscale("symlog", linthresh=1.0)
+            ax.set_ylim(bottom=0)
         ax.set_title(f"{metric} [{UNITS[metric]}], {BETTER[metric]} is better", fontsize=9)
         ax.set_xticks(x, [v[:16] for v in names], rotation=20, fontsize=8)
         ax.grid(axis="y", alpha=0.3)

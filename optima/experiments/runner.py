@@ -28,7 +28,7 @@ from rich.live import Live
 from rich.table import Table
 from rich.text import Text
 
-from optima.config import ConfigError, dump_config, parse_duration
+from optima.config import ConfigError, dump_config, load_config, parse_duration
 from optima.experiments import report
 from optima.experiments.job import write_json
 from optima.experiments.spec import Experiment, paper_table, resolve
@@ -264,6 +264,16 @@ def _number(value) -> str:
     return "" if value is None or value != value else f"{value:,.1f}"
 
 
+SCENARIO_KEYS = ("num_vehicles", "crash_mode", "corner_radius", "horizon")
+"""What the table's headline says of the scenario, since the paper's figures depend on it."""
+
+
+def scenario_of(jobs: list[Job]) -> dict[str, list]:
+    """Each SCENARIO_KEYS value the runs used (one value unless a variant changes it)."""
+    configs = [load_config(text=j.config_text).scenario for j in jobs]
+    return {key: sorted({getattr(c, key) for c in configs}) for key in SCENARIO_KEYS}
+
+
 def collect(experiment: Experiment, settings: Settings, jobs: list[Job], out: Path) -> dict:
     """results.json: every finished run's result, the declaration, the settings and the paper's numbers."""
     results = {
@@ -271,6 +281,7 @@ def collect(experiment: Experiment, settings: Settings, jobs: list[Job], out: Pa
                        "source": experiment.source},
         "settings": asdict(settings),
         "paper": {"table": experiment.paper, "columns": paper_table(experiment.paper)},
+        "scenario": scenario_of(jobs),
         "runs": [json.loads(j.result_path.read_text()) for j in jobs if j.result_path.is_file()],
         "unfinished": [{"variant": j.variant, "seed": j.seed, "state": j.state}
                        for j in jobs if not j.result_path.is_file()],
