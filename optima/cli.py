@@ -57,7 +57,7 @@ def cmd_render(args) -> int:
 
     if args.checkpoint:  # a trained policy of any algorithm, on the scenario it was trained on
         from optima.algos import load_policy
-        from optima.evaluate import policy_actions
+        from optima.app.evaluate import policy_actions
         from optima.rl.checkpoint import CheckpointError
 
         try:
@@ -162,8 +162,8 @@ def cmd_secrets(args) -> int:
 
 
 def cmd_train(args) -> int:
-    from optima.launcher import ServiceFailed
-    from optima.train import train
+    from optima.app.launcher import ServiceFailed
+    from optima.app.train import train
 
     try:
         train(_config(args), resume=args.resume)
@@ -176,7 +176,7 @@ def cmd_eval(args) -> int:
     from rich.console import Console
 
     from optima.algos import load_policy
-    from optima.evaluate import evaluate, summarize, table
+    from optima.app.evaluate import evaluate, summarize, table
     from optima.rl.checkpoint import resolve_checkpoint
 
     if args.episodes < 1 or (args.envs is not None and args.envs < 1):
@@ -187,7 +187,7 @@ def cmd_eval(args) -> int:
     model, meta, config = load_policy(path, overrides=tuple(args.set))
     recorder = None
     if args.record:
-        from optima.recording import McapRecorder
+        from optima.sim.recording import McapRecorder
 
         recorder = McapRecorder(args.record)
     try:
@@ -205,14 +205,14 @@ def cmd_eval(args) -> int:
 
 
 def cmd_bench(args) -> int:
-    from optima.bench import bench_sim
+    from optima.app.bench import bench_sim
 
     if args.target == "pipeline":
-        from optima.bench_pipeline import bench_pipeline
+        from optima.app.bench_pipeline import bench_pipeline
 
         result = bench_pipeline(_config(args), seconds=args.seconds or 60.0)
     elif args.target == "learner":
-        from optima.bench_pipeline import bench_learner
+        from optima.app.bench_pipeline import bench_learner
 
         config = _config(args)
         if config.algo.name != "ppo":

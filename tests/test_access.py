@@ -7,7 +7,7 @@ import pytest
 import zenoh
 
 from optima.config import TransportConfig
-from optima.launcher import free_port
+from optima.app.launcher import free_port
 from optima.wire.access import generate_credentials
 from optima.wire.keys import KeySpace
 from optima.wire.session import open_router, open_session

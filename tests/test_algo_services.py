@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from optima.config import OptimaConfig, from_dict
-from optima.launcher import LocalDeployment, Monitor, free_port
+from optima.app.launcher import LocalDeployment, Monitor, free_port
 from optima.rl.checkpoint import latest_checkpoint, read_meta
 
 # the reported quantity, and what it must do between the first three reports and the last three

@@ -255,7 +255,7 @@ def test_segments_that_do_not_match_the_schema_are_rejected():
 @pytest.mark.parametrize("algo", ["ppo", "sac", "ddpg"])
 def test_each_algorithm_updates_on_its_batch_schema(algo):
     from optima.algos.common import batch_from_arrays
-    from optima.bench_pipeline import synthetic_batch
+    from optima.app.bench_pipeline import synthetic_batch
 
     config = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 4}, "algo": {"name": algo, "hidden": [16, 16]},
                                       "sac": {"batch_size": 16, "updates_per_batch": 2},
@@ -273,7 +273,7 @@ def test_a_bf16_update_follows_the_fp32_one_and_keeps_fp32_state():
     import dataclasses
 
     from optima.algos.common import batch_from_arrays
-    from optima.bench_pipeline import synthetic_batch
+    from optima.app.bench_pipeline import synthetic_batch
 
     base = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 4}, "algo": {"hidden": [64, 64]},
                                     "ppo": {"epochs": 1, "minibatches": 1, "target_kl": 0.0}})

@@ -44,7 +44,7 @@ def test_serve_router_carries_traffic_and_stops_on_sigterm(tmp_path):
     import threading
 
     from optima.config import TransportConfig
-    from optima.launcher import free_port
+    from optima.app.launcher import free_port
     from optima.wire.session import open_session
 
     endpoint = f"tcp/127.0.0.1:{free_port()}"

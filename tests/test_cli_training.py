@@ -86,7 +86,7 @@ def test_bench_pipeline_json(tmp_path):
 def test_ctrl_c_stops_cleanly_with_a_final_checkpoint(tmp_path):
     import signal
 
-    from optima.launcher import Monitor
+    from optima.app.launcher import Monitor
     from optima.config import load_config
 
     run = tmp_path / "interrupted"

@@ -18,7 +18,7 @@ import pytest
 import zenoh
 
 from optima.config import dump_config, load_config
-from optima.launcher import Monitor, free_port
+from optima.app.launcher import Monitor, free_port
 from optima.rl.checkpoint import latest_checkpoint, read_meta, read_published
 from optima.wire.access import generate_credentials
 

@@ -6,7 +6,7 @@ scenario's defaults must not decide whether it passes."""
 import torch
 
 from optima.config import OptimaConfig, from_dict
-from optima.evaluate import evaluate, summarize
+from optima.app.evaluate import evaluate, summarize
 from optima.rl.sync import train_sync
 
 

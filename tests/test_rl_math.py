@@ -132,7 +132,7 @@ def test_checkpoint_round_trip_restores_model_optimizer_and_version(tmp_path):
 def test_two_learners_sum_to_one_learner_gradient(tmp_path, algo, policy):
     """Two gloo processes on the two halves of a batch produce the one-process full-batch gradient."""
     script = HERE / "helpers" / "grad_rank.py"
-    port = str(__import__("optima.launcher", fromlist=["free_port"]).free_port())
+    port = str(__import__("optima.app.launcher", fromlist=["free_port"]).free_port())
     procs = [subprocess.Popen([sys.executable, str(script), str(rank), "2", port, str(tmp_path), algo, policy])
              for rank in range(2)]
     assert all(p.wait(timeout=120) == 0 for p in procs)

@@ -12,7 +12,7 @@ import pytest
 import zenoh
 
 from optima.config import ConfigError, TransportConfig
-from optima.launcher import free_port
+from optima.app.launcher import free_port
 from optima.wire.session import open_router, open_session, zenoh_config
 
 RUN = "tls"

@@ -3,7 +3,7 @@
 from pathlib import Path
 
 from optima.config import OptimaConfig, from_dict
-from optima.launcher import LocalDeployment, Monitor, free_port
+from optima.app.launcher import LocalDeployment, Monitor, free_port
 from optima.rl.checkpoint import latest_checkpoint, read_meta
 
 

@@ -6,7 +6,7 @@ from pathlib import Path
 
 here, base = Path(__file__).resolve().parents[1], Path(sys.argv[1]).resolve()
 rounds = int(sys.argv[2]) if len(sys.argv) > 2 else 3
-probe = ("import dataclasses, json; from optima.config import load_config; from optima.bench_pipeline import "
+probe = ("import dataclasses, json; from optima.config import load_config; from optima.app.bench_pipeline import "
          "learner_alone; c = load_config(); {set}print(json.dumps(learner_alone(c)))")
 variants = {"baseline fp32": (base, ""),
             "this fp32": (here, ""),

@@ -8,7 +8,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 import test_fuzz as F
 from test_faults import _monitor, until, learner_version
 from optima.config import load_config
-from optima.launcher import free_port
+from optima.app.launcher import free_port
 from optima.algos import record_schema
 from optima.algos.schema import Dims, parse_segment
 from optima.wire.codec import WireError, decode, messages_pb2, Sender

@@ -5,7 +5,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from test_faults import children, serving, learner_version, _monitor, until
 from optima.config import load_config
-from optima.launcher import free_port
+from optima.app.launcher import free_port
 from optima.rl.checkpoint import latest_checkpoint, read_meta, read_published
 
 OUT = Path(sys.argv[1] if len(sys.argv) > 1 else "runs/measure"); OUT.mkdir(parents=True, exist_ok=True)

@@ -5,7 +5,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from test_faults import overrides, until, _monitor, learner_version, _cpu_seconds
 from optima.config import dump_config, load_config
-from optima.launcher import free_port
+from optima.app.launcher import free_port
 from optima.wire.access import generate_credentials
 OUT = Path(sys.argv[1] if len(sys.argv) > 1 else "runs/measure"); OUT.mkdir(parents=True, exist_ok=True)
 tmp = OUT

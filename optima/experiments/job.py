@@ -23,7 +23,7 @@ import numpy as np
 from rich.console import Console
 
 from optima.config import load_config
-from optima.evaluate import evaluate, summarize
+from optima.app.evaluate import evaluate, summarize
 
 SELECTION_SEED = 500_000
 EVAL_SEED = 1000
@@ -66,8 +66,8 @@ def curve(csv_path: Path) -> dict[str, list[float]]:
 
 def run_job(job_dir: Path, console: Console) -> int:
     from optima.algos import load_policy
-    from optima.launcher import ServiceFailed
-    from optima.train import train
+    from optima.app.launcher import ServiceFailed
+    from optima.app.train import train
 
     job = json.loads((job_dir / "job.json").read_text())
     config = load_config(text=job["config"])

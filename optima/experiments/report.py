@@ -191,7 +191,7 @@ def plot_curves(results: dict, out: Path) -> list[Path]:
     import matplotlib.pyplot as plt
     from matplotlib.ticker import EngFormatter
 
-    from optima.launcher import smooth
+    from optima.app.launcher import smooth
 
     paths = []
     for variant in variants(results):

@@ -149,7 +149,7 @@ def gif_from_frames(frames: list[Image.Image], path: Path, fps: float) -> None:
 
 def gif_from_mcap(mcap_path: Path, gif_path: Path, every: int = 2, lidar_vehicle: int | None = None) -> int:
     """Turn an `optima eval --record` MCAP file into a GIF; returns the number of frames."""
-    from optima.recording import read_frames
+    from optima.sim.recording import read_frames
 
     images = []
     for k, f in enumerate(read_frames(mcap_path)):

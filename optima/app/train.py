@@ -16,8 +16,8 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, Ti
 from rich.text import Text
 
 from optima.config import ConfigError, OptimaConfig, load_config, parse_duration
-from optima.evaluate import evaluate, policy_actions, summarize, write_reports
-from optima.launcher import CurveLog, LocalDeployment, Monitor, ServiceFailed, free_port, plot_curves
+from optima.app.evaluate import evaluate, policy_actions, summarize, write_reports
+from optima.app.launcher import CurveLog, LocalDeployment, Monitor, ServiceFailed, free_port, plot_curves
 from optima.algos import load_policy
 from optima.rl.checkpoint import latest_checkpoint
 from optima.sim.core import IntersectionVecEnv

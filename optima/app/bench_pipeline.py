@@ -14,7 +14,7 @@ from rich.console import Console
 from rich.table import Table
 
 from optima.config import OptimaConfig
-from optima.launcher import LocalDeployment, Monitor, free_port
+from optima.app.launcher import LocalDeployment, Monitor, free_port
 from optima.algos import batch_schema, make_learner, make_policy
 from optima.algos.common import batch_from_arrays
 from optima.algos.schema import Dims
