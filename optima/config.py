@@ -504,8 +504,8 @@ def parse_duration(text: str) -> float:
         value = float(t[:-1]) * units[t[-1]] if t and t[-1] in units else float(t)
     except ValueError:
         raise ConfigError(f"budget {text!r} is not a duration like 90s, 2m or 1h") from None
-    if value <= 0:
-        raise ConfigError(f"budget {text!r} must be positive")
+    if not 0 < value < math.inf:
+        raise ConfigError(f"budget {text!r} must be positive and finite")
     return value
 
 

@@ -217,3 +217,22 @@ def test_changed_settings_start_a_new_folder(tmp_path):
     assert choose_dir(rules, Settings(budget="1m", seeds=5), tmp_path, False, Console(quiet=True)) == first
     assert choose_dir(rules, Settings(budget="2m"), tmp_path, False, Console(quiet=True)) != first
     assert choose_dir(rules, settings, tmp_path, fresh=True, console=Console(quiet=True)) != first
+
+
+@pytest.mark.parametrize("edit, expected", [
+    (lambda r: r.pop("runs"), "'runs' is missing"),
+    (lambda r: r["runs"][0]["summary"].pop("crash_vehicle"), "runs[0].summary.crash_vehicle.mean"),
+    (lambda r: r["runs"][1].update(variant="Z"), "runs[1]: variant missing"),
+    (lambda r: r["runs"][0]["curve"]["samples"].append(2), "its lists differ in length"),
+    (lambda r: r["experiment"].update(variants={}), "experiment.variants is missing or empty"),
+])
+def test_report_refuses_a_damaged_results_file(tmp_path, edit, expected):
+    results = hand_made({"A": {"success": [30, 34]}, "B": {"success": [38, 40]}})
+    edit(results)
+    (tmp_path / "results.json").write_text(json.dumps(results))
+    with pytest.raises(ConfigError, match=re.escape(expected)):
+        report.load(tmp_path)
+    (tmp_path / "results.json").write_text('{"runs": [')
+    proc = experiment("report", str(tmp_path))
+    assert proc.returncode == 2 and proc.stderr.startswith("error:") and "is not JSON" in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1

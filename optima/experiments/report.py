@@ -11,25 +11,71 @@ from __future__ import annotations
 import csv
 import json
 import math
+import textwrap
 from pathlib import Path
 
 import numpy as np
 from rich.console import Console
 from rich.table import Table
 
+from optima.config import ConfigError
 from optima.experiments.spec import slug
 from optima.sim.metrics import BETTER, TABLE_METRICS, UNITS
 
 KEY_METRICS = ("success", "crash_vehicle", "out_of_road", "velocity_mean", "arrive_steps", "episode_steps")
 CURVE_PANELS = (("success_rate", "success rate (training episodes)"),
                 ("crash_vehicle", "crash vehicle-steps per episode"))
+CURVE_KEYS = ("samples",) + tuple(key for key, _ in CURVE_PANELS)
 
 
 def load(out: Path) -> dict:
+    """results.json, checked: a file edited or cut short gives one error naming what is wrong."""
     path = Path(out) / "results.json"
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no results.json (is {out} an experiment run folder?)")
-    return json.loads(path.read_text())
+    try:
+        results = json.loads(path.read_text())
+    except ValueError as exc:
+        raise ConfigError(f"{path} is not JSON: {exc}") from None
+    problem = check(results)
+    if problem:
+        raise ConfigError(f"{path}: {problem}")
+    return results
+
+
+def check(results) -> str:
+    """What makes `results` unusable for the report ('' when nothing does)."""
+    if not isinstance(results, dict):
+        return "not a mapping"
+    shape = {"experiment": dict, "settings": dict, "paper": dict, "runs": list}
+    for key, kind in shape.items():
+        if not isinstance(results.get(key), kind):
+            return f"{key!r} is missing or not a {kind.__name__}"
+    if not isinstance(results["experiment"].get("variants"), dict) or not results["experiment"]["variants"]:
+        return "experiment.variants is missing or empty"
+    for key in ("name", "title"):
+        if not isinstance(results["experiment"].get(key), str):
+            return f"experiment.{key} is missing"
+    for key in ("budget", "candidates", "selection_episodes", "eval_episodes"):
+        if key not in results["settings"]:
+            return f"settings.{key} is missing"
+    if not isinstance(results["paper"].get("columns"), dict):
+        return "paper.columns is missing"
+    for i, run in enumerate(results["runs"]):
+        if not isinstance(run, dict) or run.get("variant") not in results["experiment"]["variants"]:
+            return f"runs[{i}]: variant missing or not one of the experiment's"
+        if not isinstance(run.get("seed"), int) or not isinstance(run.get("summary"), dict):
+            return f"runs[{i}]: seed or summary missing"
+        for metric in TABLE_METRICS:
+            value = run["summary"].get(metric)
+            if not isinstance(value, dict) or not isinstance(value.get("mean"), (int, float)):
+                return f"runs[{i}].summary.{metric}.mean is missing or not a number"
+        curve = run.get("curve")
+        if not isinstance(curve, dict) or not all(isinstance(curve.get(k), list) for k in CURVE_KEYS):
+            return f"runs[{i}].curve needs lists {list(CURVE_KEYS)}"
+        if len({len(curve[k]) for k in CURVE_KEYS}) != 1:
+            return f"runs[{i}].curve: its lists differ in length"
+    return ""
 
 
 def variants(results: dict) -> list[str]:
@@ -171,7 +217,7 @@ def plot_metrics(results: dict, path: Path) -> None:
             ax.set_yscale("symlog", linthresh=1.0)
             ax.set_ylim(bottom=0)
         ax.set_title(f"{metric} [{UNITS[metric]}], {BETTER[metric]} is better", fontsize=9)
-        ax.set_xticks(x, [v[:16] for v in names], rotation=20, fontsize=8)
+        ax.set_xticks(x, [textwrap.fill(v, 16) for v in names], fontsize=8)
         ax.grid(axis="y", alpha=0.3)
     fig.suptitle(f"{results['experiment']['name']}: mean ± std over seeds")
     fig.tight_layout()
