@@ -8,7 +8,7 @@ BUDGET ?= 60m
 IMAGE ?= optima:latest
 ENGINE ?= $(shell command -v docker >/dev/null && docker info >/dev/null 2>&1 && echo docker || echo podman)
 
-.PHONY: install test test-compose image train bench clean
+.PHONY: install test test-experiments test-compose image train bench clean
 
 install: $(STAMP)
 
@@ -23,6 +23,10 @@ $(STAMP): requirements.lock pyproject.toml
 
 test: install
 	$(PY) -m pytest -q
+
+# Every catalog experiment at a tiny budget through the real services (`make test` runs two of them).
+test-experiments: install
+	OPTIMA_TEST_EXPERIMENTS=all $(PY) -m pytest -q -k tiny_run tests/test_experiments.py
 
 # The service image (Dockerfile): torch's CPU build staged from this machine's wheels, then `pip install .`.
 image:

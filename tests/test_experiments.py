@@ -3,6 +3,7 @@ report from results.json alone, the bolding by declared direction, declarations 
 
 import json
 import math
+import os
 import re
 import signal
 import subprocess
@@ -17,11 +18,14 @@ from optima.experiments.job import EVAL_SEED, SELECTION_SEED, candidates
 from optima.experiments.runner import Settings, choose_dir
 from optima.sim.metrics import BETTER, TABLE_METRICS
 
-TINY = ["--set", "scenario.num_vehicles=4", "--set", "scenario.horizon=40", "--set", "actor.num_envs=2",
+TINY = ["--set", "scenario.num_vehicles=4", "--set", "scenario.horizon=40", "--set", "actor.num_envs=1",
         "--set", "actor.segment_horizon=16", "--set", "buffer.batch_sequences=8", "--set", "ppo.epochs=1",
         "--set", "algo.hidden=[32, 32]", "--set", "metrics.port=0", "--set", "run.eval_envs=2"]
-SMALL = ["--budget", "10s", "--seeds", "1", "--eval-episodes", "2", "--selection-episodes", "2", "--candidates", "2"]
+SMALL = ["--budget", "3s", "--seeds", "1", "--eval-episodes", "2", "--selection-episodes", "2", "--candidates", "2"]
 CATALOG = sorted(spec.available(spec.builtin_dir()))
+RUN_IN_TEST = CATALOG if os.environ.get("OPTIMA_TEST_EXPERIMENTS") == "all" else ["algorithms", "coordination"]
+"""Catalog experiments the tiny run covers: `make test` two of them (every algorithm, both policy kinds), `make
+test-experiments` (in .ci/run) every one; each start of five processes costs seconds on 2 cores."""
 
 
 def experiment(*args, timeout=600):
@@ -37,10 +41,10 @@ def run_folder(root, name):
 
 @pytest.fixture(scope="module")
 def catalog_runs(tmp_path_factory):
-    """Each catalog experiment once, tiny (4 vehicles, 10 s per variant), two runs at a time."""
+    """Catalog experiments once, tiny (4 vehicles, 3 s of training per variant), two runs at a time."""
     root = tmp_path_factory.mktemp("experiments")
     procs = {name: experiment("run", name, *SMALL, "--parallel", "2", "--dir", str(root), *TINY)
-             for name in CATALOG}
+             for name in RUN_IN_TEST}
     return root, procs
 
 
@@ -53,7 +57,7 @@ def test_catalog_declares_the_papers_comparisons():
     assert angles == pytest.approx([0, math.pi / 12, math.pi / 6, math.pi / 4, math.pi / 3])
 
 
-@pytest.mark.parametrize("name", CATALOG)
+@pytest.mark.parametrize("name", RUN_IN_TEST)
 def test_tiny_run_writes_every_output(catalog_runs, name):
     root, procs = catalog_runs
     proc = procs[name]
@@ -108,13 +112,13 @@ def test_user_declared_experiment_interrupted_then_resumed(tmp_path):
                                       "variants:\n  slow: {ppo.lr: 1.0e-4}\n  fast: {ppo.lr: 1.0e-3}\n")
     listed = experiment("list", "--dir", str(tmp_path))
     assert listed.returncode == 0 and "lr" in listed.stdout and "two learning rates" in listed.stdout
-    args = ["run", "lr", *SMALL, "--budget", "10s", "--dir", str(tmp_path), *TINY]
+    args = ["run", "lr", *SMALL, "--budget", "4s", "--dir", str(tmp_path), *TINY]
     proc = subprocess.Popen([sys.executable, "-m", "optima.cli", "experiment", *args], stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)
     deadline = time.monotonic() + 240
     while not list(tmp_path.glob("lr/*/jobs/slow-s0/result.json")) and time.monotonic() < deadline:
         time.sleep(0.5)
-    time.sleep(3)  # the second run is training now
+    time.sleep(2)  # the second run is starting or training now
     proc.send_signal(signal.SIGINT)
     output, _ = proc.communicate(timeout=240)
     assert proc.returncode == 130, output[-3000:]

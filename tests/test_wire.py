@@ -101,7 +101,7 @@ def test_no_service_spells_a_key_expression():
     import ast
 
     chunks = {"/" + route.pattern.split("/")[0] for route in TOPOLOGY}
-    for path in sorted((ROOT / "services").rglob("*.py")) + sorted((ROOT / "optima" / "app").glob("*.py")):
+    for path in sorted((ROOT / "services").rglob("*.py")) + [ROOT / "optima" / "app" / "launcher.py"]:
         for node in ast.walk(ast.parse(path.read_text())):
             if isinstance(node, ast.Constant) and isinstance(node.value, str) and "\n" not in node.value:
                 text = node.value

@@ -44,6 +44,9 @@ def prepare(config: OptimaConfig, resume: bool) -> tuple[OptimaConfig, Path]:
     return config, Path(run.runs_dir) / name
 
 
+STARTUP_WAIT_S = 120.0
+"""How long the budget's clock waits for the first learner report (a service that exits ends the wait)."""
+
 RUN_DEFINING = ("scenario", "algo", "ppo", "sac", "ddpg")
 """Sections a resumed run takes from its own saved config: they define the model and the problem it learns."""
 
@@ -81,6 +84,9 @@ def train(config: OptimaConfig, resume: bool = False, console: Console | None = 
     previous_term = signal.signal(signal.SIGTERM, stop_like_ctrl_c)
     try:
         deployment.start_all(resume=resume)
+        # the budget is training time: its clock starts once a learner reports, not while processes import
+        monitor.wait_for(lambda m: bool(m.of("learner")) or deployment.exited.is_set(), STARTUP_WAIT_S)
+        start = time.monotonic()
         progress = Progress(TextColumn("[bold]train"), BarColumn(bar_width=None), TimeElapsedColumn(),
                             TextColumn("of {task.fields[budget]}, left"), TimeRemainingColumn(compact=True),
                             console=console, expand=True)
