@@ -22,13 +22,13 @@ from pathlib import Path
 import numpy as np
 from rich.console import Console
 
-from optima.config import load_config
 from optima.app.evaluate import evaluate, summarize
+from optima.config import load_config
+from optima.experiments.report import CURVE_KEYS
 
 SELECTION_SEED = 500_000
 EVAL_SEED = 1000
 CURVE_POINTS = 200
-CURVE_COLUMNS = ("seconds", "samples", "success_rate", "crash_vehicle", "episode_return")
 
 
 def write_json(path: Path, data: dict) -> None:
@@ -37,31 +37,33 @@ def write_json(path: Path, data: dict) -> None:
     os.replace(tmp, path)
 
 
+def spread(items: list, count: int) -> list:
+    """At most `count` of `items`, evenly spaced, the first and the last always among them, in order."""
+    if len(items) <= count:
+        return list(items)
+    return [items[i] for i in np.unique(np.linspace(0, len(items) - 1, count).round().astype(int))]
+
+
 def candidates(checkpoints: Path, count: int) -> list[Path]:
     """Up to `count` checkpoints, evenly spaced over the run, the last one always included."""
-    found = sorted(p for p in checkpoints.glob("update-*") if (p / "meta.json").is_file())
-    if len(found) <= count:
-        return found
-    picks = np.unique(np.linspace(len(found) - 1, 0, count).round().astype(int))
-    return [found[i] for i in sorted(picks)]
+    return spread(sorted(p for p in checkpoints.glob("update-*") if (p / "meta.json").is_file()), count)
 
 
-def score(summary: dict) -> tuple[float, float]:
+def score(entry: dict) -> tuple[float, float]:
     """Larger is better: mean success, then fewer crash vehicle-steps."""
-    return summary["success"]["mean"], -summary["crash_vehicle"]["mean"]
+    return entry["success"], -entry["crash_vehicle"]
 
 
 def curve(csv_path: Path) -> dict[str, list[float]]:
-    """The run's learning curve (curves.csv), thinned to at most CURVE_POINTS rows."""
+    """The run's learning curve (curves.csv) in the columns the report reads, at most CURVE_POINTS rows."""
     import csv
 
-    if not csv_path.is_file():
-        return {c: [] for c in CURVE_COLUMNS}
-    with open(csv_path) as f:
-        rows = list(csv.DictReader(f))
-    keep = np.unique(np.linspace(0, len(rows) - 1, min(len(rows), CURVE_POINTS)).round().astype(int)) if rows else []
-    value = lambda text: float(text) if text not in ("", None) else float("nan")
-    return {c: [round(value(rows[i].get(c)), 6) for i in keep] for c in CURVE_COLUMNS}
+    rows = []
+    if csv_path.is_file():
+        with open(csv_path) as f:
+            rows = spread(list(csv.DictReader(f)), CURVE_POINTS)
+    value = lambda text: round(float(text), 6) if text not in ("", None) else float("nan")
+    return {c: [value(row.get(c)) for row in rows] for c in CURVE_KEYS}
 
 
 def run_job(job_dir: Path, console: Console) -> int:
@@ -85,26 +87,23 @@ def run_job(job_dir: Path, console: Console) -> int:
     if not picks:
         console.print("no checkpoint was written; see logs/learner-0.log")
         return 1
-    selection = []
+    selection, models = [], []
     for i, path in enumerate(picks):
         phase(f"selecting {i + 1}/{len(picks)}")
         model, meta, _ = load_policy(path)
         summary = summarize(evaluate(model, config.scenario, job["selection_episodes"], progress=False,
                                      num_envs=min(config.run.eval_envs, job["selection_episodes"]),
                                      seed=config.run.seed + SELECTION_SEED))
+        models.append(model)
         selection.append({"checkpoint": path.name, "version": int(meta["version"]),
-                          "success": summary["success"]["mean"], "crash_vehicle": summary["crash_vehicle"]["mean"],
-                          "score": score(summary)})
-    best = max(range(len(picks)), key=lambda i: (selection[i]["score"], i))
+                          "success": summary["success"]["mean"], "crash_vehicle": summary["crash_vehicle"]["mean"]})
+    best = max(range(len(picks)), key=lambda i: (score(selection[i]), i))
     phase("evaluating")
-    model, meta, _ = load_policy(picks[best])
-    episodes = evaluate(model, config.scenario, job["eval_episodes"], num_envs=config.run.eval_envs,
+    episodes = evaluate(models[best], config.scenario, job["eval_episodes"], num_envs=config.run.eval_envs,
                         seed=config.run.seed + EVAL_SEED, progress=False)
-    for entry in selection:
-        entry.pop("score")
     write_json(job_dir / "result.json", {
         "variant": job["variant"], "seed": config.run.seed, "run": run_dir.name, "checkpoint": picks[best].name,
-        "version": int(meta["version"]), "selection": selection, "summary": summarize(episodes),
+        "version": selection[best]["version"], "selection": selection, "summary": summarize(episodes),
         "training": {k: trained[k] for k in ("seconds", "samples", "updates", "restarts")},
         "curve": curve(run_dir / "curves.csv")})
     phase("done")

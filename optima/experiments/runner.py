@@ -18,7 +18,6 @@ import signal
 import subprocess
 import sys
 import threading
-import time
 from dataclasses import asdict, dataclass
 from datetime import datetime
 from pathlib import Path
@@ -28,7 +27,7 @@ from rich.live import Live
 from rich.table import Table
 from rich.text import Text
 
-from optima.config import ConfigError, dump_config, load_config, parse_duration
+from optima.config import ConfigError, OptimaConfig, dump_config, parse_duration
 from optima.experiments import report
 from optima.experiments.job import write_json
 from optima.experiments.spec import Experiment, paper_table, resolve
@@ -67,10 +66,11 @@ class Job:
     name: str
     job_dir: Path
     run_dir: Path
-    config_text: str
+    config: OptimaConfig
     process: subprocess.Popen | None = None
     state: str = "queued"
-    started: float = 0.0
+    evaluation: dict | None = None
+    """its result's summary, read once when it is done (the display shows it on every tick)"""
 
     @property
     def result_path(self) -> Path:
@@ -109,7 +109,7 @@ def plan(experiment: Experiment, settings: Settings, out: Path) -> list[Job]:
             config = resolve(experiment, variant, seed, settings.budget, str(out / "runs"),
                              base=list(settings.base) or None, user_set=settings.user_set)
             name = config.run.name
-            jobs.append(Job(variant, seed, name, out / "jobs" / name, out / "runs" / name, dump_config(config)))
+            jobs.append(Job(variant, seed, name, out / "jobs" / name, out / "runs" / name, config))
     return jobs
 
 
@@ -119,14 +119,14 @@ def start(job: Job, settings: Settings) -> None:
     shutil.rmtree(job.job_dir, ignore_errors=True)
     job.job_dir.mkdir(parents=True)
     write_json(job.job_dir / "job.json", {
-        "variant": job.variant, "config": job.config_text, "eval_episodes": settings.eval_episodes,
+        "variant": job.variant, "config": dump_config(job.config), "eval_episodes": settings.eval_episodes,
         "selection_episodes": settings.selection_episodes, "candidates": settings.candidates})
     with open(job.job_dir / "job.log", "a") as log:
         # its own session: Ctrl-C reaches the runner alone, which passes it on once, to each job
         job.process = subprocess.Popen([sys.executable, "-m", "optima.experiments.job", str(job.job_dir)],
                                        stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
                                        env={**os.environ, "PYTHONUNBUFFERED": "1"})
-    job.state, job.started = "training", time.monotonic()
+    job.state = "training"
 
 
 def run_experiment(experiment: Experiment, settings: Settings, root: Path, parallel: int = 1, fresh: bool = False,
@@ -248,8 +248,10 @@ def view(jobs: list[Job], budget: float) -> Table:
             state = f"training {int(left // 60)}:{int(left % 60):02d} left"
             train_ok = _percent(p.get("success_rate"))
             train_crash = _number(p.get("crash_vehicle"))
-        if job.result_path.is_file() and job.state in ("done", "done before"):
-            summary = json.loads(job.result_path.read_text())["summary"]
+        if job.state in ("done", "done before"):
+            if job.evaluation is None:
+                job.evaluation = json.loads(job.result_path.read_text())["summary"]
+            summary = job.evaluation
             eval_ok = f"{summary['success']['mean']:.1f}"
             eval_crash = _number(summary["crash_vehicle"]["mean"])
         table.add_row(job.variant[:24], str(job.seed), state, train_ok, train_crash, eval_ok, eval_crash)
@@ -270,8 +272,7 @@ SCENARIO_KEYS = ("num_vehicles", "crash_mode", "corner_radius", "horizon")
 
 def scenario_of(jobs: list[Job]) -> dict[str, list]:
     """Each SCENARIO_KEYS value the runs used (one value unless a variant changes it)."""
-    configs = [load_config(text=j.config_text).scenario for j in jobs]
-    return {key: sorted({getattr(c, key) for c in configs}) for key in SCENARIO_KEYS}
+    return {key: sorted({getattr(j.config.scenario, key) for j in jobs}) for key in SCENARIO_KEYS}
 
 
 def collect(experiment: Experiment, settings: Settings, jobs: list[Job], out: Path) -> dict:
