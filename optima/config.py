@@ -122,7 +122,10 @@ class ScenarioConfig:
     reward_arrival: float = 10.0
     """reward once on arrival"""
     penalty_crash: float = 10.0
-    """penalty per other vehicle in contact per step (with right_of_way: weighted by fault per pair)"""
+    """crash penalty, per crash_penalty_unit (with right_of_way: per pair, weighted by fault)"""
+    crash_penalty_unit: Literal["vehicle_step", "pair"] = "pair"
+    """vehicle_step: penalty_crash once per step in contact, however many others are touched (MetaDrive's
+    per-step crash flag, the unit of crash_vehicle); pair: once per other vehicle in contact per step"""
     penalty_out_of_road: float = 10.0
     """penalty per out-of-road step"""
     safe_distance: bool = False

@@ -35,8 +35,12 @@ def test_bench_sim_json_last_line():
     assert result["optima"]["num_envs"] in (1, 64)
     assert result["speedup"] == result["optima"]["agent_steps_per_s"] / result["highway_env"]["agent_steps_per_s"]
     assert result["highway_env"]["agent_steps_per_s"] > 0
-    modes = result["crash_modes"]  # both contact modes, measured in the same run
-    assert set(modes["agent_steps_per_s"]) == {"rigid", "continue"} and modes["rigid_over_continue"] > 0
+    modes = result["crash_modes"]["by_workload"]  # both contact modes in both workloads, in the same run
+    assert set(modes) == {"random", "route_follower"}
+    for workload in modes.values():
+        rate = workload["agent_steps_per_s"]
+        assert set(rate) == {"rigid", "continue"} and min(rate.values()) > 0
+        assert workload["rigid_over_continue"] == rate["rigid"] / rate["continue"]
 
 
 def test_serve_router_carries_traffic_and_stops_on_sigterm(tmp_path):

@@ -110,3 +110,32 @@ def test_lidar_consistent_with_highway_lidar_up_to_binning(geo, rng):
             compared += k not in centre_cells
     assert compared > 2000
     assert missed <= 0.01 * compared
+
+
+def test_atan2_approx_within_its_stated_bound():
+    """The lidar widens each sector by more than ATAN2_ERROR; the bound must hold in every octant."""
+    angles = np.linspace(-np.pi, np.pi, 200_001)
+    for radius in (1e-3, 1.0, 57.0):
+        ys, xs = radius * np.sin(angles), radius * np.cos(angles)
+        approx = np.array([kernels.atan2_approx(a, b) for a, b in zip(ys[::7], xs[::7])])
+        error = np.abs(np.angle(np.exp(1j * (approx - np.arctan2(ys[::7], xs[::7])))))
+        assert error.max() <= kernels.ATAN2_ERROR
+    assert kernels.atan2_approx(0.0, 0.0) == 0.0
+
+
+def test_lidar_exact_in_packed_traffic(rng):
+    """Vehicles a little more than a length apart, every beam near a sector edge somewhere: still exact."""
+    cfg = ScenarioConfig()
+    gx, gy = np.meshgrid(np.arange(6) * 5.6, np.arange(6) * 2.4)
+    x = (gx.ravel() + rng.uniform(-0.2, 0.2, 36))[None]
+    y = (gy.ravel() + rng.uniform(-0.1, 0.1, 36))[None]
+    h = rng.uniform(-0.05, 0.05, (1, 36))
+    solid, observe = np.ones((1, 36), dtype=bool), np.ones((1, 36), dtype=bool)
+    out = np.zeros((1, 36, cfg.lidar_beams))
+    kernels.lidar(x, y, h, solid, observe, cfg.vehicle_length, cfg.vehicle_width, cfg.lidar_beams,
+                  cfg.lidar_range, out)
+    for i in rng.choice(36, 8, replace=False):
+        boxes = [(x[0, j], y[0, j], h[0, j]) for j in range(36) if j != i]
+        ref = slow_lidar(x[0, i], y[0, i], h[0, i], boxes, cfg.vehicle_length, cfg.vehicle_width,
+                         cfg.lidar_beams, cfg.lidar_range)
+        np.testing.assert_allclose(out[0, i], ref, atol=1e-4)

@@ -53,6 +53,22 @@ def test_arrival_once_then_leaves_the_scene(geo):
     assert metrics["success"] == 1 and metrics["arrive_steps"] == 1 and metrics["success_rate"] == 0.5
 
 
+def test_arrival_needs_the_carriageway_and_past_its_end_a_vehicle_has_left_the_map(geo):
+    """The zone is the exit lane's last arrival_zone metres: beyond the lane's end there is no arrival, only the
+    end of the map (out of road, the agent done); off the carriageway inside the zone is no arrival either."""
+    env = scene(geo, n=3)
+    r = route_id(env.geo, 0, 1, "right")  # exit on the east arm at y = -5.25, heading east
+    cfg = env.config
+    lane_end = env.geo.box_half + cfg.exit_length
+    env.place(0, x=[lane_end + 3.0, lane_end - 5.0, lane_end - 5.0], y=[-5.25, -5.25, 6.0], heading=0.0,
+              speed=[10.0, 0.0, 0.0], route=r)
+    res = env.step(still(env))
+    assert res.reward_terms["arrival"][0].tolist() == [0.0, 10.0, 0.0]  # beyond the end / in zone / wrong side
+    assert res.events["out_of_road"][0, 0] and res.reward_terms["out_of_road"][0, 0] == -cfg.penalty_out_of_road
+    assert res.terminated[0].tolist() == [True, True, False] and not env.state.present[0, 0]
+    assert res.active[0].tolist() == [False, False, True]
+
+
 @pytest.mark.parametrize("mode", ["rigid", "continue", "stop", "remove"])
 def test_crash_modes(geo, mode):
     env = scene(geo, n=3, crash_mode=mode)

@@ -129,9 +129,15 @@ class IntersectionVecEnv:
         bounds = self.geo.routes.lateral_bounds[st.route]
         length = self.geo.routes.length[st.route]
         # on the exit carriageway, within the arrival zone: not past the lane's end, not off the road
-        arrived = (acted & (geo.segment == EXIT_SEGMENT) & (geo.s_route >= length - cfg.arrival_zone)
+        on_exit = acted & (geo.segment == EXIT_SEGMENT)
+        arrived = (on_exit & (geo.s_route >= length - cfg.arrival_zone) & (geo.s_route <= length)
                    & (geo.lateral <= bounds[..., 0]) & (geo.lateral >= bounds[..., 1]))
-        off_road = geo.off_road & acted
+        # past the end of its exit arm (either carriageway) without arriving, a vehicle has left the map: an
+        # out-of-road step, and its episode ends; one off the road elsewhere is only off the road
+        in_arm = (geo.lateral >= bounds[..., 1]) & (geo.lateral <= bounds[..., 0]
+                                                     + cfg.lanes_per_direction * cfg.lane_width)
+        left_map = on_exit & (geo.s_route > length) & in_arm & ~arrived
+        off_road = (geo.off_road & acted) | left_map
         contact = geo.contact | touched
         crash_events, crash_pairs, crash_penalty, rule_counts = self._crashes(contact, geo, acted)
 
@@ -143,7 +149,7 @@ class IntersectionVecEnv:
             st.alive &= ~crashed
             st.present &= ~crashed
         st.arrived |= arrived
-        leaving = arrived | (off_road & cfg.out_of_road_terminal)
+        leaving = arrived | left_map | (off_road & cfg.out_of_road_terminal)
         st.alive &= ~leaving
         st.present &= ~leaving
         st.zone_entry = np.where(np.isinf(st.zone_entry) & in_zone, self.steps[:, None], st.zone_entry)
@@ -232,12 +238,13 @@ class IntersectionVecEnv:
     def _crashes(self, contact: np.ndarray, geo: Geometry, acted: np.ndarray):
         """Others in contact per agent, contacting pairs per env, crash penalty per agent and rule counts.
 
-        The penalty is per other vehicle in contact per step; with right_of_way it is assigned per pair: 2x to
-        the at-fault vehicle, 0 to the other, 1x each when undetermined.
+        The penalty is per step in contact or per other vehicle in contact per step (crash_penalty_unit); with
+        right_of_way it is assigned per pair: 2x to the at-fault vehicle, 0 to the other, 1x each when
+        undetermined.
         """
         cfg, st = self.config, self.state
         events = contact.sum(axis=-1)
-        penalty = events * cfg.penalty_crash
+        penalty = (events > 0 if cfg.crash_penalty_unit == "vehicle_step" else events) * cfg.penalty_crash
         rule_counts = np.zeros((self.num_envs, len(RULES)))
         e, i, j = np.nonzero(np.triu(contact, 1))
         keep = acted[e, i] | acted[e, j]

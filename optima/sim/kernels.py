@@ -101,21 +101,46 @@ def _slab(px, py, dx, dy, half_length, half_width):
     return max(t_min, 0.0)
 
 
+ATAN2_ERROR = 2.5e-4
+"""Bound on |atan2_approx - atan2| [rad] (tests/test_lidar.py checks it); the lidar's sectors are widened by
+more than this, so the approximation only decides which beams are cast, never a distance."""
+
+
+@njit(cache=True, inline="always")
+def atan2_approx(y, x):
+    """atan2 from a cubic-in-a^2 minimax fit of atan on [0, 1] and octant symmetry (within ATAN2_ERROR)."""
+    ax, ay = abs(x), abs(y)
+    big = max(ax, ay)
+    if big == 0.0:
+        return 0.0
+    a = min(ax, ay) / big
+    s = a * a
+    r = ((-0.0464964749 * s + 0.15931422) * s - 0.327622764) * s * a + a
+    if ay > ax:
+        r = 0.5 * math.pi - r
+    if x < 0.0:
+        r = math.pi - r
+    return -r if y < 0.0 else r
+
+
 @njit(cache=True)
 def lidar(x, y, heading, solid, observe, length, width, beams, max_range, out):
     """Exact ray casts: out[e, i, k] = distance to the nearest solid other box along beam k, else max_range.
 
     Beam k points at heading + k * 2 pi / beams; a beam starting inside a box reads 0. Only the beams within
-    each box's bounding-circle sector are cast (slab method in the box's frame).
+    each box's bounding-circle sector are cast (slab method in the box's frame). The sector is bounded from
+    outside, cheaply (tan(asin z) >= asin z, atan2_approx, a margin): an extra beam cast misses the box.
     """
     num_envs, num_vehicles = x.shape
     step = 2.0 * math.pi / beams
     half_length, half_width = 0.5 * length, 0.5 * width
-    half_diag = math.sqrt(half_length * half_length + half_width * half_width)
-    reach = max_range + half_diag
+    half_diag2 = half_length * half_length + half_width * half_width
+    reach = max_range + math.sqrt(half_diag2)
+    margin = 4.0 * ATAN2_ERROR
     beam_cos = np.cos(np.arange(beams) * step)
     beam_sin = np.sin(np.arange(beams) * step)
     cos_h, sin_h = np.empty(num_vehicles), np.empty(num_vehicles)
+    ux, uy = np.empty(beams), np.empty(beams)
     for e in range(num_envs):
         for j in range(num_vehicles):
             cos_h[j], sin_h[j] = math.cos(heading[e, j]), math.sin(heading[e, j])
@@ -125,8 +150,11 @@ def lidar(x, y, heading, solid, observe, length, width, beams, max_range, out):
                 row[k] = max_range
             if not observe[e, i]:
                 continue
-            ox, oy, oh = x[e, i], y[e, i], heading[e, i]
+            ox, oy = x[e, i], y[e, i]
             co, so = cos_h[i], sin_h[i]
+            for k in range(beams):  # the beams in the world frame
+                ux[k] = co * beam_cos[k] - so * beam_sin[k]
+                uy[k] = so * beam_cos[k] + co * beam_sin[k]
             for j in range(num_vehicles):
                 if j == i or not solid[e, j]:
                     continue
@@ -140,17 +168,17 @@ def lidar(x, y, heading, solid, observe, length, width, beams, max_range, out):
                     for k in range(beams):
                         row[k] = 0.0
                     break
-                dist = math.sqrt(dist2)
                 # a box whose bounding circle holds the observer can span more than 180 degrees: cast all
-                spread = math.asin(half_diag / dist) if dist > half_diag else math.pi
-                centre = math.atan2(dy, dx) - oh
+                spread = math.pi
+                if dist2 > 1.0001 * half_diag2:
+                    z2 = half_diag2 / dist2
+                    spread = min(math.sqrt(z2 / (1.0 - z2)) + margin, math.pi)
+                centre = atan2_approx(-so * dx + co * dy, co * dx + so * dy)  # in the observer's frame
                 first = int(math.ceil((centre - spread) / step))
                 last = int(math.floor((centre + spread) / step))
                 for b in range(first, last + 1):
-                    k = b % beams
-                    ux = co * beam_cos[k] - so * beam_sin[k]
-                    uy = so * beam_cos[k] + co * beam_sin[k]
-                    d = _slab(px, py, c * ux + s * uy, -s * ux + c * uy, half_length, half_width)
+                    k = b + beams if b < 0 else (b - beams if b >= beams else b)
+                    d = _slab(px, py, c * ux[k] + s * uy[k], -s * ux[k] + c * uy[k], half_length, half_width)
                     if d < row[k]:
                         row[k] = d
 
