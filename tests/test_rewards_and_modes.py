@@ -155,6 +155,17 @@ def test_right_of_way_doubles_the_at_fault_penalty(geo):
     assert res.reward_terms["crash"][0].tolist() == [-20.0, 0.0]
 
 
+@pytest.mark.parametrize("unit,middle", [("pair", -20.0), ("vehicle_step", -10.0)])
+def test_crash_penalty_unit(geo, unit, middle):
+    """The middle of three overlapping vehicles touches two: per pair it pays twice, per vehicle-step once."""
+    env = scene(geo, n=3, crash_mode="continue", crash_penalty_unit=unit)
+    r = route_id(env.geo, 0, 1, "straight")
+    env.place(0, x=[3.7, 5.25, 6.8], y=-40.0, heading=NORTH, speed=0.0, route=r)
+    res = env.step(still(env))
+    assert res.events["crash"][0].tolist() == [1, 2, 1]  # others in contact, whatever the unit
+    assert res.reward_terms["crash"][0].tolist() == [-10.0, middle, -10.0]
+
+
 def test_determinism_by_seed():
     def rollout(seed):
         env = IntersectionVecEnv(num_envs=2, num_vehicles=16)
