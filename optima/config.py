@@ -52,12 +52,11 @@ class ScenarioConfig:
     """lane width [m]"""
     lanes_per_direction: int = 2
     """lanes per travel direction on every arm (left lane: left/straight, right lane: right/straight)"""
-    corner_radius: float = 5.0
-    """radius of the kerb return at each corner of the intersection box [m]. At 5 m the right turn runs at
-    6.75 m and the kinematic bicycle's rear inner corner, which swings about 1.5 m inside its centre's path at
-    the slip angle a tight turn needs, clips the kerb; 7 m (right turn at 8.75 m, above a passenger-car design
-    vehicle's 7.3 m minimum turning radius) is drivable and becomes the default with the retuned training
-    (docs/simulator.md)"""
+    corner_radius: float = 7.0
+    """radius of the kerb return at each corner of the intersection box [m]. The right turn runs at this +
+    lane_width / 2 (8.75 m, above a passenger-car design vehicle's 7.3 m minimum turning radius), so the kinematic
+    bicycle's rear inner corner, which swings about 1.5 m inside its centre's path at the slip angle a tight
+    turn needs, clears the kerb; at the earlier 5 m it clips it on every right turn (docs/simulator.md)"""
     approach_length: float = 70.0
     """length of each approach (entry) lane up to the intersection box [m]"""
     exit_length: float = 60.0
@@ -92,7 +91,7 @@ class ScenarioConfig:
     """kinematic integration sub-steps per policy step"""
     horizon: int = 1000
     """policy steps before the episode is truncated"""
-    crash_mode: Literal["rigid", "continue", "stop", "remove"] = "continue"
+    crash_mode: Literal["rigid", "continue", "stop", "remove"] = "rigid"
     """rigid: vehicles are rigid bodies that block and push each other (overlaps separated, an inelastic impulse
     exchanged along the contact normal, every physics sub-step) and keep driving after a crash, as in the
     paper's MetaDrive setting; continue: they pass through each other; stop: crashed vehicles halt and stay as
@@ -123,7 +122,7 @@ class ScenarioConfig:
     """reward once on arrival"""
     penalty_crash: float = 10.0
     """crash penalty, per crash_penalty_unit (with right_of_way: per pair, weighted by fault)"""
-    crash_penalty_unit: Literal["vehicle_step", "pair"] = "pair"
+    crash_penalty_unit: Literal["vehicle_step", "pair"] = "vehicle_step"
     """vehicle_step: penalty_crash once per step in contact, however many others are touched (MetaDrive's
     per-step crash flag, the unit of crash_vehicle); pair: once per other vehicle in contact per step"""
     penalty_out_of_road: float = 10.0

@@ -14,7 +14,8 @@ from optima.rl.sync import train_sync
 def test_ppo_reaches_85_percent_arrivals_on_four_vehicles():
     torch.set_num_threads(1)  # determinism of the fixed-seed run
     config = from_dict(OptimaConfig, {
-        "scenario": {"num_vehicles": 4, "horizon": 300, "crash_mode": "continue", "corner_radius": 5.0},
+        "scenario": {"num_vehicles": 4, "horizon": 300, "crash_mode": "continue", "corner_radius": 5.0,
+                     "crash_penalty_unit": "pair"},
         "actor": {"num_envs": 8, "segment_horizon": 128},
         "buffer": {"batch_sequences": 64, "normalization": "advantage"},
         "ppo": {"epochs": 4, "minibatches": 4, "lr": 3e-4, "vf_coef": 0.5},
