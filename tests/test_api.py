@@ -133,3 +133,35 @@ def test_neighbour_kernel_matches_numpy_reference(rng):
     out = np.empty((e, n, k, 7), dtype=np.float32)
     kernels.neighbour_features(index, x, y, heading, speed, cfg.neighbour_radius, cfg.max_speed, out)
     np.testing.assert_allclose(out, obs.build_neighbours(cfg, index, x, y, heading, speed), atol=1e-5)
+
+
+def test_fewer_vehicles_spawn_in_the_nearest_slots_and_count_as_the_episode():
+    """spawn_vehicles (the vehicle-count curriculum) fills the nearest slots of every lane, leaves the rest
+    empty, and success_rate is over the vehicles the episode had; a change applies from the next reset."""
+    env = IntersectionVecEnv(num_envs=2, horizon=3)
+    full = env.reset(seed=0)
+    env.spawn_vehicles = 16
+    assert env.state.present.all() and env.spawned.tolist() == [40, 40]  # the running episodes keep theirs
+    for _ in range(3):
+        res = env.step(np.zeros((2, 40, 2)))
+    assert env.state.present.sum(axis=1).tolist() == [16, 16] and env.spawned.tolist() == [16, 16]
+    assert res.active[:, :16].all() and not res.active[:, 16:].any()
+    assert full.observation.shape == res.observation.shape  # the same slots, fewer of them filled
+    for _ in range(3):
+        res = env.step(np.zeros((2, 40, 2)))
+    metrics = res.episode_metrics[0]
+    assert metrics["success_rate"] == metrics["success"] / 16
+    env.spawn_vehicles = 0
+    with pytest.raises(ValueError, match="spawn_vehicles must be in"):
+        env.reset(seed=0)
+
+
+def test_vehicle_curriculum_config():
+    from optima.config import OptimaConfig
+
+    cfg = from_dict(OptimaConfig, {"actor": {"vehicle_curriculum": [16, 24, 32], "curriculum_stage_updates": 100}})
+    assert [cfg.actor.vehicles_at(v, 40) for v in (0, 99, 100, 250, 300, 10_000)] == [16, 16, 24, 32, 40, 40]
+    assert from_dict(OptimaConfig, {}).actor.vehicles_at(0, 40) == 40  # no curriculum: the full scenario
+    for bad, text in (([24, 16], "increasing order"), ([0, 8], ">= 1"), ([8, 41], "at most scenario.num_vehicles")):
+        with pytest.raises(ConfigError, match=text):
+            from_dict(OptimaConfig, {"actor": {"vehicle_curriculum": bad}})

@@ -69,7 +69,8 @@ class EpisodeMetrics:
     """Running sums for E environments; `finish(e)` returns env e's metrics and clears its sums."""
 
     def __init__(self, num_envs: int, num_vehicles: int):
-        self.num_vehicles = num_vehicles
+        self.vehicles = np.full(num_envs, num_vehicles)
+        """vehicles in each environment's episode (success_rate's denominator)"""
         self.sums = np.zeros((num_envs, len(_SUMS)))
         self.crashed = np.zeros((num_envs, num_vehicles), dtype=bool)
 
@@ -149,7 +150,7 @@ class EpisodeMetrics:
             "limited_lidar_in_conflict_zone": ratio(s["zone_limited"], s["zone_agent_steps"]),
             "front_end_distance_in_conflict_zone": ratio(s["zone_front"], s["zone_agent_steps"]),
             "pair_distance": ratio(s["pair_distance"], s["pair_steps"]),
-            "success_rate": s["success"] / self.num_vehicles,
+            "success_rate": s["success"] / max(int(self.vehicles[env]), 1),
             "crash_pairs": s["crash_pairs"], "crashed_vehicles": crashed_vehicles,
         }
         out.update({f"right_of_way_{r}": ratio(s[f"rule_{r}"], rule_total) for r in RULES})

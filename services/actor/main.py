@@ -150,6 +150,7 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
     recorder = SegmentRecorder(schema)
     versions = VersionGate(config.transport.max_version_jump, "reply")
     returns = np.zeros(res.active.shape)
+    vehicles = env.spawned.copy()  # of each environment's current episode, for its mean return
     latencies: deque = deque(maxlen=2000)
     ctx.health.not_ready("a first action from an inference replica")
     backpressure.wait(ctx)  # then again at every segment boundary
@@ -165,6 +166,7 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
             counters["rpc_p50_ms"], counters["rpc_p99_ms"] = (1000 * float(q) for q in
                                                               np.percentile(latencies, [50, 99]))
         action = reply["outputs"]["action"]
+        env.spawn_vehicles = cfg.vehicles_at(reply["version"], config.scenario.num_vehicles)  # from next resets
         if len(recorder) == cfg.segment_horizon:
             tail = step_values(res, reply["outputs"], reply["version"])
             for e, steps, tail_e in recorder.segments(tail):
@@ -187,9 +189,10 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
         for e, metrics in after.episode_metrics.items():
             counters["episodes"] += 1
             message = messages_pb2.EpisodeMetrics(header=ctx.sender.header(), policy_version=reply["version"],
-                                                  metrics=metrics, episode_return=float(returns[e].mean()))
+                                                  metrics=metrics, episode_return=float(returns[e].sum() / vehicles[e]))
             metrics_pub.put(encode(message, ctx.max_bytes))
             returns[e] = 0.0
+            vehicles[e] = env.spawned[e]
         res = after
     ctx.publish_status("stopping", dict(counters))
     for sub in (live_sub, flow_sub, buffer_sub):
