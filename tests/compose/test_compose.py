@@ -89,8 +89,8 @@ class Engine:
         status, restarts = out.split()
         return status, int(restarts)
 
-    def python(self, container: str, code: str) -> str:
-        return self.run(*self.cli, "exec", container, "python", "-c", code, timeout=120).stdout
+    def python(self, container: str, code: str, check: bool = True) -> str:
+        return self.run(*self.cli, "exec", container, "python", "-c", code, timeout=120, check=check).stdout
 
     def logs(self, container: str) -> str:
         done = self.run(*self.cli, "logs", container, check=False)
@@ -184,10 +184,12 @@ def test_compose_local_profile_trains_survives_an_actor_and_resumes_the_learner(
     engine.run(*engine.cli, "kill", gone)
     before = learner_updates(engine, learner)
     wait_until(lambda: learner_updates(engine, learner) >= before + 3, 300, "updates with one actor killed")
-    # an actor whose process dies is restarted by the restart policy
+    # an actor whose process dies is restarted by the restart policy. The exec takes its own container down, so
+    # the engine may not report the exec's exit ("exec died event ... not found" from podman under load): the
+    # restart below is what is checked
     engine.python(crashing, "import os, signal\nfor p in os.listdir('/proc'):\n if p.isdigit() and int(p) not in "
                             "(1, os.getpid()) and b'serve' in open(f'/proc/{p}/cmdline', 'rb').read(): "
-                            "os.kill(int(p), signal.SIGKILL)")
+                            "os.kill(int(p), signal.SIGKILL)", check=False)
     wait_until(lambda: engine.state(crashing)[1] >= 1 and engine.state(crashing)[0] == "running", 120,
                f"{crashing} restarted by its restart policy")
     wait_until(lambda: engine.healthy(crashing), 300, f"{crashing} healthy again")
