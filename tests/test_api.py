@@ -151,9 +151,9 @@ def test_fewer_vehicles_spawn_in_the_nearest_slots_and_count_as_the_episode():
         res = env.step(np.zeros((2, 40, 2)))
     metrics = res.episode_metrics[0]
     assert metrics["success_rate"] == metrics["success"] / 16
-    env.spawn_vehicles = 0
     with pytest.raises(ValueError, match="spawn_vehicles must be in"):
-        env.reset(seed=0)
+        env.spawn_vehicles = 0
+    assert env.spawn_vehicles == 16
 
 
 def test_vehicle_curriculum_config():

@@ -69,9 +69,10 @@ def bench_sim(seconds: float = 5.0, reference_seconds: float = 10.0, env_counts:
     config = ScenarioConfig()
     plan = [("optima", e, seconds, config, "random") for e in env_counts]
     plan.append(("highway", 1, reference_seconds, config, "random"))
-    # the two contact modes in each workload, in the same run
+    # the two contact modes in each workload, in the same run (the default's own random run is the headline's)
     contact_plan = [("optima", max(env_counts), seconds, config.replace(crash_mode=mode), workload)
-                    for workload in WORKLOADS for mode in ("rigid", "continue")]
+                    for workload in WORKLOADS for mode in ("rigid", "continue")
+                    if (workload, mode) != ("random", config.crash_mode)]
     with Progress(TextColumn("{task.description}"), BarColumn(), TimeElapsedColumn(), console=console,
                   transient=True) as progress:
         def timed(backend, envs, budget, cfg, workload):
@@ -82,6 +83,7 @@ def bench_sim(seconds: float = 5.0, reference_seconds: float = 10.0, env_counts:
 
         runs = [timed(*entry) for entry in plan]
         contact_runs = {(entry[4], entry[3].crash_mode): timed(*entry) for entry in contact_plan}
+    contact_runs["random", config.crash_mode] = runs[env_counts.index(max(env_counts))]
     ours = [r for r in runs if r.backend == "optima"]
     best = max(ours, key=lambda r: r.agent_steps_per_s)
     reference = runs[-1]

@@ -74,11 +74,7 @@ class IntersectionVecEnv:
         self.state = VehicleState.empty(num_envs, cfg.num_vehicles)
         self.metrics = EpisodeMetrics(num_envs, cfg.num_vehicles)
         self.steps = np.zeros(num_envs, dtype=np.int64)
-        self.spawn_vehicles = cfg.num_vehicles
-        """vehicles placed at each reset, the first in spawn order (the nearest slots of every lane); the other
-        slots stay empty. A curriculum lowers it; a change applies from each environment's next reset."""
-        self.spawned = np.full(num_envs, cfg.num_vehicles, dtype=np.int64)
-        """vehicles placed at the start of each environment's current episode"""
+        self._spawn_vehicles = cfg.num_vehicles
         self._rngs = [np.random.default_rng(s) for s in np.random.SeedSequence().spawn(num_envs)]
         self._s_route = np.zeros((num_envs, cfg.num_vehicles))
         self._front = _front_beams(cfg)
@@ -96,6 +92,25 @@ class IntersectionVecEnv:
     @property
     def neighbour_shape(self) -> tuple[int, int]:
         return (self.config.neighbours, len(obs.NEIGHBOUR_FEATURES))
+
+    @property
+    def spawn_vehicles(self) -> int:
+        """Vehicles placed at each reset, the first in spawn order (the nearest slots of every lane); the other
+        slots stay empty. A curriculum lowers it; a change applies from each environment's next reset."""
+        return self._spawn_vehicles
+
+    @spawn_vehicles.setter
+    def spawn_vehicles(self, count: int) -> None:
+        if not 1 <= count <= self.num_vehicles:
+            raise ValueError(f"spawn_vehicles must be in [1, {self.num_vehicles}], got {count}")
+        self._spawn_vehicles = count
+
+    @property
+    def spawned(self) -> np.ndarray:
+        """Vehicles placed at the start of each environment's current episode (read-only view)."""
+        view = self.metrics.vehicles.view()
+        view.flags.writeable = False
+        return view
 
     # api -------------------------------------------------------------------------------------------
     def reset(self, seed: int | None = None) -> StepResult:
@@ -202,13 +217,12 @@ class IntersectionVecEnv:
         for arr in (st.steering, st.acceleration, st.last_action):
             arr[env] = 0.0
         st.alive[env] = st.present[env] = present
-        self.spawned[env] = int(present.sum())
         st.halted[env] = st.arrived[env] = False
         inside = (np.abs(st.x[env]) <= self.geo.box_half) & (np.abs(st.y[env]) <= self.geo.box_half)
         st.zone_entry[env] = np.where(inside & present, 0.0, np.inf)
         self.steps[env] = 0
         self.metrics.clear(env)
-        self.metrics.vehicles[env] = self.spawned[env]
+        self.metrics.vehicles[env] = int(present.sum())
         self.physics.spawn(st, env)
         zb = np.zeros((self.num_envs, n), dtype=bool)
         return self._observe(self.physics.measure(st), st.alive, terminated=zb, truncated=zb,
@@ -231,15 +245,13 @@ class IntersectionVecEnv:
         return np.clip(np.where(np.isfinite(a), a, 0.0), -1.0, 1.0).astype(np.float64)
 
     def _reset_env(self, e: int) -> None:
-        if not 1 <= self.spawn_vehicles <= self.num_vehicles:
-            raise ValueError(f"spawn_vehicles must be in [1, {self.num_vehicles}], got {self.spawn_vehicles}")
         plan = sample_spawn(self.geo, self._rngs[e])
         st = self.state
         st.x[e], st.y[e], st.heading[e], st.speed[e], st.route[e] = plan.x, plan.y, plan.heading, plan.speed, plan.route
         for arr in (st.steering, st.acceleration, st.last_action):
             arr[e] = 0.0
         st.alive[e] = st.present[e] = np.arange(self.num_vehicles) < self.spawn_vehicles
-        self.spawned[e] = self.metrics.vehicles[e] = self.spawn_vehicles
+        self.metrics.vehicles[e] = self.spawn_vehicles
         st.halted[e] = st.arrived[e] = False
         st.zone_entry[e] = np.inf
         self.steps[e] = 0
