@@ -24,9 +24,11 @@ def test_two_learners_share_batches_and_agree_on_versions(tmp_path):
         ranks = lambda m: m.of("learner")
         assert monitor.wait_for(lambda m: len(ranks(m)) == 2 and min(s.counters["updates"] for s in ranks(m)) >= 3,
                                 120), deployment.failed()
-        buffer = monitor.of("buffer")[0].counters
+        # Each rank's update consumed its own share, served before it; the buffer's status may be older than
+        # the learners', so a later one is awaited rather than comparing two snapshots taken apart.
         updates = sum(s.counters["updates"] for s in ranks(monitor))
-        assert buffer["batches_served"] >= updates - 2  # each rank's update consumed its own share
+        served = lambda m: m.of("buffer")[0].counters["batches_served"] if m.of("buffer") else 0
+        assert monitor.wait_for(lambda m: served(m) >= updates, 30), (served(monitor), updates)
         for s in ranks(monitor):  # every share is half the batch
             assert s.counters["samples"] <= s.counters["updates"] * 8 * 16
         assert deployment.stop("learner", 1) == 0
