@@ -129,13 +129,16 @@ def lidar(x, y, heading, solid, observe, length, width, beams, max_range, out):
 
     Beam k points at heading + k * 2 pi / beams; a beam starting inside a box reads 0. Only the beams within
     each box's bounding-circle sector are cast (slab method in the box's frame). The sector is bounded from
-    outside, cheaply (tan(asin z) >= asin z, atan2_approx, a margin): an extra beam cast misses the box.
+    outside, cheaply (tan(asin z) >= asin z, atan2_approx, a margin): an extra beam cast misses the box. A beam
+    that already reads no more than the box's nearest possible distance is not cast (occluded: in queues and
+    jams most beams are).
     """
     num_envs, num_vehicles = x.shape
     step = 2.0 * math.pi / beams
     half_length, half_width = 0.5 * length, 0.5 * width
     half_diag2 = half_length * half_length + half_width * half_width
-    reach = max_range + math.sqrt(half_diag2)
+    half_diag = math.sqrt(half_diag2)
+    reach = max_range + half_diag
     margin = 4.0 * ATAN2_ERROR
     beam_cos = np.cos(np.arange(beams) * step)
     beam_sin = np.sin(np.arange(beams) * step)
@@ -169,8 +172,9 @@ def lidar(x, y, heading, solid, observe, length, width, beams, max_range, out):
                         row[k] = 0.0
                     break
                 # a box whose bounding circle holds the observer can span more than 180 degrees: cast all
-                spread = math.pi
+                spread, near = math.pi, 0.0  # near: no point of the box is closer than this
                 if dist2 > 1.0001 * half_diag2:
+                    near = math.sqrt(dist2) - half_diag
                     z2 = half_diag2 / dist2
                     spread = min(math.sqrt(z2 / (1.0 - z2)) + margin, math.pi)
                 centre = atan2_approx(-so * dx + co * dy, co * dx + so * dy)  # in the observer's frame
@@ -178,6 +182,8 @@ def lidar(x, y, heading, solid, observe, length, width, beams, max_range, out):
                 last = int(math.floor((centre + spread) / step))
                 for b in range(first, last + 1):
                     k = b + beams if b < 0 else (b - beams if b >= beams else b)
+                    if near >= row[k]:  # this beam already hits something no farther than the box could be
+                        continue
                     d = _slab(px, py, c * ux[k] + s * uy[k], -s * ux[k] + c * uy[k], half_length, half_width)
                     if d < row[k]:
                         row[k] = d
