@@ -6,6 +6,7 @@ import dataclasses
 import json
 import signal
 import time
+from collections import deque
 from contextlib import contextmanager
 from datetime import datetime
 from pathlib import Path
@@ -46,6 +47,8 @@ def prepare(config: OptimaConfig, resume: bool) -> tuple[OptimaConfig, Path]:
 
 STARTUP_WAIT_S = 120.0
 """How long the budget's clock waits for the first learner report (a service that exits ends the wait)."""
+RATE_WINDOW_S = 10.0
+"""The display's samples/s is over this many seconds: updates are discrete, and one tick may hold none."""
 
 RUN_DEFINING = ("scenario", "algo", "ppo", "sac", "ddpg")
 """Sections a resumed run takes from its own saved config: they define the model and the problem it learns."""
@@ -97,7 +100,7 @@ def train(config: OptimaConfig, resume: bool = False, console: Console | None = 
             console.print(f"  metrics (/metrics, /livez, /readyz) on {config.metrics.bind}: "
                           f"{metrics_ports(monitor, deployment)}")
         with live_display(console, Group(progress, stats, faults)):
-            last_samples, last_time = 0.0, start
+            recent = deque([(start, monitor.summary()["samples"])])  # (time, samples) within RATE_WINDOW_S
             while (elapsed := time.monotonic() - start) < budget:
                 # the display's refresh tick, cut short when a service exits or a restart is due
                 due = deployment.next_restart_in()
@@ -105,8 +108,10 @@ def train(config: OptimaConfig, resume: bool = False, console: Console | None = 
                 deployment.supervise(say)
                 s = monitor.summary()
                 now = time.monotonic()
-                rate = (s["samples"] - last_samples) / max(now - last_time, 1e-9)
-                last_samples, last_time = s["samples"], now
+                while len(recent) > 1 and now - recent[1][0] >= RATE_WINDOW_S:
+                    recent.popleft()
+                rate = (s["samples"] - recent[0][1]) / max(now - recent[0][0], 1e-9)
+                recent.append((now, s["samples"]))
                 curves.append(now - start, s)
                 log_progress(board, s, rate)
                 progress.update(task, completed=now - start)
