@@ -314,7 +314,8 @@ class InferenceConfig:
     max_batch: int = 8
     """most requests answered by one forward pass"""
     max_wait_ms: float = 2.0
-    """longest a request waits for others to join its batch"""
+    """longest a request waits for others to join its batch, and only while an actor heard from in the last
+    second has no request in it"""
     device: str = "auto"
     """auto (CUDA when present, else CPU), cpu, cuda, cuda:N"""
     threads: int = 1

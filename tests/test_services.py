@@ -173,3 +173,16 @@ def test_buffer_owns_and_restores_its_statistics(system):
     deployment.spawn("buffer", 0)
     assert monitor.wait_for(lambda m: any(b.counters.get("state_restored") == 1.0 for b in m.of("buffer")), WAIT)
     assert monitor.wait_for(lambda m: learner_updates(m) >= updates + 2, WAIT)  # and training goes on
+
+
+def test_inference_waits_for_a_straggler_only_while_a_recent_actor_is_missing():
+    from optima.services.inference.main import Requesters
+
+    seen = Requesters(horizon_s=1.0)
+    seen.heard("actor-0", now=10.0)
+    assert not seen.missing_from({"actor-0"}, now=10.1)  # one actor: its request is the whole batch
+    seen.heard("actor-1", now=10.2)
+    assert seen.missing_from({"actor-0"}, now=10.3)  # two: wait (up to max_wait_ms) for the other
+    assert not seen.missing_from({"actor-0", "actor-1"}, now=10.3)
+    seen.heard("actor-0", now=11.1)
+    assert not seen.missing_from({"actor-0"}, now=11.3)  # actor-1 silent for over a second: not awaited

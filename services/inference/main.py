@@ -1,7 +1,9 @@
 """Inference: dynamic batching of observation requests from many actors, forward pass on its device.
 
-Requests are queued by a Zenoh callback; the loop takes the first, waits up to max_wait_ms for up to
-max_batch, answers all with one forward pass and the policy version used. A request is always answered
+Requests are queued by a Zenoh callback; the loop takes the first and whatever else is queued, up to max_batch,
+and waits up to max_wait_ms for more only while an actor seen in the last second has no request in the batch
+(one actor never waits for a second request that cannot come); it answers all with one forward pass and the
+policy version used. A request is always answered
 whole: its E environments become E environment rows of the pass, so a CTCE pool never mixes or splits
 environments (`batch_rows`). The policy is the algorithm's inference side (PPO: actor and critic, since GAE
 needs behaviour values; SAC, DDPG: the actor only). New weights are checked (digest, names, shapes,
@@ -15,6 +17,7 @@ import logging
 import queue
 import threading
 import time
+from dataclasses import dataclass
 
 import numpy as np
 import prometheus_client as prom
@@ -65,6 +68,29 @@ class PolicySlot:
         return True
 
 
+@dataclass
+class Request:
+    """One checked ObservationBatch: its arrays and who sent it."""
+
+    arrays: dict[str, np.ndarray]
+    sender: str
+
+
+class Requesters:
+    """The actors heard from lately: a batch waits for a straggler only while one of them is missing."""
+
+    def __init__(self, horizon_s: float = 1.0):
+        self.horizon_s = horizon_s
+        self.last_seen: dict[str, float] = {}
+
+    def heard(self, sender: str, now: float) -> None:
+        self.last_seen[sender] = now
+
+    def missing_from(self, senders: set[str], now: float) -> bool:
+        self.last_seen = {k: t for k, t in self.last_seen.items() if now - t < self.horizon_s}
+        return not self.last_seen.keys() <= senders
+
+
 def main(config: OptimaConfig, ctx: ServiceContext) -> None:
     cfg = config.inference
     device = resolve_device(cfg.device)
@@ -108,24 +134,48 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
             retry.wait()  # no learner yet (or no router): ask again, never in a busy loop
     log.info("serving policy version %d on %s", slot.version, ctx.keys.infer(ctx.index))
     ctx.health.ready()
+    requesters = Requesters()
+
+    def take(query, batch: list) -> None:
+        """Check one request: a good one joins the batch, a bad one gets its error reply now."""
+        try:
+            request = parse_request(query.payload.to_bytes() if query.payload is not None else None, dims,
+                                    ctx.max_bytes, ctx.keys.run)
+        except WireError as exc:
+            ctx.rejections.record("ObservationBatch", exc)
+            query.reply_err(str(exc).encode())
+            query.drop()
+            return
+        requesters.heard(request.sender, time.perf_counter())
+        batch.append((query, request))
+
     while not ctx.stop.is_set():
         ctx.health.beat()
         try:
             first = pending.get(timeout=0.2)
         except queue.Empty:
             continue
-        batch = [first]
+        batch: list = []
+        take(first, batch)
         deadline = time.perf_counter() + cfg.max_wait_ms / 1000
         while len(batch) < cfg.max_batch:
-            remaining = deadline - time.perf_counter()
             try:
-                batch.append(pending.get(timeout=remaining) if remaining > 0 else pending.get_nowait())
+                take(pending.get_nowait(), batch)
+                continue
+            except queue.Empty:
+                pass
+            now = time.perf_counter()
+            if now >= deadline or not requesters.missing_from({r.sender for _, r in batch}, now):
+                break
+            try:
+                take(pending.get(timeout=deadline - now), batch)
             except queue.Empty:
                 break
         if slot.swap():
             counters["swaps"] += 1
             version_gauge.set(slot.version)
-        answer(ctx, slot, batch, dims, device)
+        if batch:
+            answer(ctx, slot, batch, device)
         counters["requests"] += len(batch)
         counters["batches"] += 1
         requests_total.inc(len(batch))
@@ -134,8 +184,8 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
     weights_sub.undeclare()
 
 
-def parse_request(payload: bytes | None, dims: Dims, max_bytes: int, run: str) -> dict[str, np.ndarray]:
-    """The arrays of one ObservationBatch, checked against the scenario's sizes (raises WireError)."""
+def parse_request(payload: bytes | None, dims: Dims, max_bytes: int, run: str) -> Request:
+    """One ObservationBatch, its arrays checked against the scenario's sizes (raises WireError)."""
     if payload is None:
         raise WireError("malformed", "request without payload")
     request = decode(messages_pb2.ObservationBatch, payload, max_bytes, run)
@@ -144,8 +194,8 @@ def parse_request(payload: bytes | None, dims: Dims, max_bytes: int, run: str) -
     envs = obs.shape[0] if obs.ndim == 3 else -1
     if envs < 1:
         raise WireError("schema", f"request.observation: expected [E, {dims.N}, {dims.O}], got {obs.shape}")
-    return {f.name: check_array(f, array(getattr(request, f.name), f.name), (envs, *f.step_shape(dims)), "request",
-                                dims) for f in fields}
+    return Request({f.name: check_array(f, array(getattr(request, f.name), f.name), (envs, *f.step_shape(dims)),
+                                        "request", dims) for f in fields}, request.header.instance)
 
 
 def batch_rows(requests: list[dict[str, np.ndarray]], device) -> tuple[Rows, list[tuple[int, int]]]:
@@ -162,24 +212,12 @@ def batch_rows(requests: list[dict[str, np.ndarray]], device) -> tuple[Rows, lis
     return Rows(t(obs), t(nbr), t(env_row), t(active), t(glob)), sizes
 
 
-def answer(ctx: ServiceContext, slot: PolicySlot, queries: list, dims: Dims, device: torch.device) -> None:
-    """Decode every request (dropping bad ones with an error reply), one forward pass, one reply each."""
-    good, parsed = [], []
-    for query in queries:
-        try:
-            parsed.append(parse_request(query.payload.to_bytes() if query.payload is not None else None, dims,
-                                        ctx.max_bytes, ctx.keys.run))
-            good.append(query)
-        except WireError as exc:
-            ctx.rejections.record("ObservationBatch", exc)
-            query.reply_err(str(exc).encode())
-            query.drop()
-    if not good:
-        return
-    rows, sizes = batch_rows(parsed, device)
+def answer(ctx: ServiceContext, slot: PolicySlot, batch: list[tuple], device: torch.device) -> None:
+    """One forward pass over the (query, Request) pairs of a batch, one reply each."""
+    rows, sizes = batch_rows([request.arrays for _, request in batch], device)
     outputs = {k: v.float().cpu().numpy() for k, v in slot.policy.act(rows).items()}
     start = 0
-    for query, (envs, agents) in zip(good, sizes):
+    for (query, _), (envs, agents) in zip(batch, sizes):
         stop = start + envs * agents
         reply = messages_pb2.ActionReply(header=ctx.sender.header(), policy_version=slot.version)
         encode_fields(reply.outputs, {k: v[start:stop].reshape(envs, agents, *v.shape[1:])
