@@ -210,7 +210,7 @@ def cmd_bench(args) -> int:
     if args.target == "pipeline":
         from optima.app.bench_pipeline import bench_pipeline
 
-        result = bench_pipeline(_config(args), seconds=args.seconds or 60.0)
+        result = bench_pipeline(_config(args), seconds=args.seconds or 60.0, split=not args.no_split)
     elif args.target == "learner":
         from optima.app.bench_pipeline import bench_learner
 
@@ -357,6 +357,9 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--policy", choices=("ctde", "ctce"), default=None, help="policy kind (algo.policy)")
     bench.add_argument("--seconds", type=float, default=None, help="timed seconds per run (sim: 5, pipeline: 60)")
     bench.add_argument("--reference-seconds", type=float, default=10.0, help="timed seconds for highway-env")
+    bench.add_argument("--no-split", action="store_true",
+                       help="pipeline: only the configured deployment, not also the paper's split (2 actors, 2 "
+                            "inference, 2 learners)")
     bench.add_argument("--out", type=Path, default=None, help="also write the JSON here")
     bench.set_defaults(func=cmd_bench)
     return parser

@@ -79,6 +79,10 @@ def test_bench_pipeline_json(tmp_path):
                 "batch_bytes_per_agent_step"):
         assert key in result, key
     assert result["samples_per_s"] > 0 and 0 <= result["discarded_fraction"] <= 1
+    assert result["mean_version_gap"] >= 0
+    split = result["paper_split"]  # the paper's split of the same config, measured in the same run
+    assert split["config"]["learners"] == split["config"]["actors"] == split["config"]["inference"] == 2
+    assert split["samples_per_s"] > 0 and 0 <= split["discarded_fraction"] <= 1 and split["mean_version_gap"] >= 0
     bottleneck = min(result["sim_plus_inference_samples_per_s"], result["learner_alone_samples_per_s"])
     assert abs(result["ratio"] - result["samples_per_s"] / bottleneck) < 1e-9
 

@@ -118,6 +118,7 @@ def end_to_end(config: OptimaConfig, seconds: float, console: Console) -> dict[s
             raise RuntimeError(f"the pipeline did not start training; logs in {runs / 'bench' / 'logs'}")
         first, t0 = monitor.summary(), time.perf_counter()
         discarded0 = (monitor.total("buffer", "agent_steps_discarded"), monitor.total("buffer", "agent_steps_received"))
+        gap0 = monitor.total("learner", "version_gap_sum")
         console.print(f"measuring {seconds:.0f} s of training")
         time.sleep(seconds)  # the measurement window
         last, elapsed = monitor.summary(), time.perf_counter() - t0
@@ -125,12 +126,16 @@ def end_to_end(config: OptimaConfig, seconds: float, console: Console) -> dict[s
         discarded = monitor.total("buffer", "agent_steps_discarded") - discarded0[0]
         actors = monitor.of("actor")
         served = monitor.total("buffer", "agent_steps_served")
+        consumed = last["samples"] - first["samples"]
         return {"batch_bytes_per_agent_step": monitor.total("buffer", "batch_bytes") / served if served else 0.0,
                 "segment_bytes_per_agent_step": monitor.total("actor", "segment_bytes") /
-                max(monitor.total("actor", "agent_steps"), 1.0),"samples_per_s": (last["samples"] - first["samples"]) / elapsed,
+                max(monitor.total("actor", "agent_steps"), 1.0),
+                "samples_per_s": consumed / elapsed,
                 "generated_per_s": (last["generated"] - first["generated"]) / elapsed,
                 "updates_per_min": 60 * (last["updates"] - first["updates"]) / elapsed,
                 "discarded_fraction": discarded / received if received else 0.0,
+                "mean_version_gap": (monitor.total("learner", "version_gap_sum") - gap0) / consumed
+                if consumed else float("nan"),
                 "rpc_p50_ms": float(np.mean([a.counters.get("rpc_p50_ms", np.nan) for a in actors])),
                 "rpc_p99_ms": float(np.mean([a.counters.get("rpc_p99_ms", np.nan) for a in actors]))}
     finally:
@@ -138,25 +143,54 @@ def end_to_end(config: OptimaConfig, seconds: float, console: Console) -> dict[s
         deployment.close()
 
 
-def bench_pipeline(config: OptimaConfig, seconds: float = 60.0, console: Console | None = None) -> dict:
+PAPER_SPLIT = {"actor": {"instances": 2}, "inference": {"replicas": 2}, "learner": {"instances": 2}}
+"""The paper's split of services on this box: two of each of actor, inference and learner."""
+
+
+def paper_split(config: OptimaConfig) -> OptimaConfig:
+    return dataclasses.replace(config, **{section: dataclasses.replace(getattr(config, section), **values)
+                                          for section, values in PAPER_SPLIT.items()})
+
+
+def topology(config: OptimaConfig) -> dict:
+    return {"actors": config.actor.instances, "envs_per_actor": config.actor.num_envs,
+            "inference": config.inference.replicas, "learners": config.learner.instances,
+            "segment_horizon": config.actor.segment_horizon, "batch_agent_steps": config.batch_agent_steps,
+            "algo": config.algo.name, "policy": config.algo.policy}
+
+
+def bench_pipeline(config: OptimaConfig, seconds: float = 60.0, split: bool = True,
+                   console: Console | None = None) -> dict:
+    """End to end in `config` and (split) in the paper's split of it, one after the other, then the parts of
+    `config` alone."""
     console = console or Console(stderr=True)
     e2e = end_to_end(config, seconds, console)
+    split_e2e = {**end_to_end(paper_split(config), seconds, console), "config": topology(paper_split(config))} \
+        if split else None
     parts = {"sim_plus_inference_samples_per_s": sim_plus_inference(config, min(seconds, 15.0)),
              "learner_alone_samples_per_s": learner_alone(config)}
     bottleneck = min(parts.values())
     result = {**e2e, **parts, "ratio": e2e["samples_per_s"] / bottleneck,
               "ratio_to_sim_plus_inference": e2e["samples_per_s"] / parts["sim_plus_inference_samples_per_s"],
               "ratio_to_learner_alone": e2e["samples_per_s"] / parts["learner_alone_samples_per_s"],
-              "config": {"actors": config.actor.instances, "envs_per_actor": config.actor.num_envs,
-                         "inference": config.inference.replicas, "learners": config.learner.instances,
-                         "batch_agent_steps": config.batch_agent_steps, "algo": config.algo.name,
-                         "policy": config.algo.policy, "seconds": seconds}}
+              "config": {**topology(config), "seconds": seconds}}
+    if split_e2e is not None:
+        result["paper_split"] = split_e2e
     table = Table(title="training pipeline, one box (local processes)")
     table.add_column("measure")
-    table.add_column("value", justify="right")
+    table.add_column("configured", justify="right")
+    if split_e2e is not None:
+        table.add_column("paper split", justify="right")
+
+    def cell(source: dict | None, key: str) -> str:
+        if source is None or key not in source:
+            return ""
+        value = source[key]
+        return f"{value:,.3f}" if abs(value) < 10 else f"{value:,.0f}"
+
     for key in ("samples_per_s", "generated_per_s", "sim_plus_inference_samples_per_s", "learner_alone_samples_per_s",
-                "ratio", "updates_per_min", "discarded_fraction", "rpc_p50_ms", "rpc_p99_ms",
+                "ratio", "updates_per_min", "discarded_fraction", "mean_version_gap", "rpc_p50_ms", "rpc_p99_ms",
                 "batch_bytes_per_agent_step", "segment_bytes_per_agent_step"):
-        table.add_row(key, f"{result[key]:,.3f}" if abs(result[key]) < 10 else f"{result[key]:,.0f}")
+        table.add_row(key, cell(result, key), *([cell(split_e2e, key)] if split_e2e is not None else []))
     console.print(table)
     return result

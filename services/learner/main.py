@@ -125,7 +125,7 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
         publishers["announce"].put(encode(announcement, ctx.max_bytes))
 
     counters = {"updates": float(updates), "samples": 0.0, "policy_version": float(version),
-                "mean_version_gap": 0.0, "updates_lost": float(lost)}
+                "mean_version_gap": 0.0, "version_gap_sum": 0.0, "updates_lost": float(lost)}
     saved = {"updates": updates, "at": time.monotonic()}
 
     def checkpoint():
@@ -170,6 +170,7 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
             counters["samples"] += len(agent["env_row"])
             counters["policy_version"] = float(version)
             counters["mean_version_gap"] = float(gap)
+            counters["version_gap_sum"] += float(gap) * len(agent["env_row"])  # a window's mean: per sample
             counters.update({f"loss_{k}": float(v) for k, v in stats.items()})
             # ranks must stay identical; a cheap fingerprint lets monitors and tests check it
             counters["weights_checksum"] = float(sum(p.detach().double().abs().sum()
