@@ -281,6 +281,10 @@ class ActorConfig:
     """environments per actor, stepped as one batch"""
     segment_horizon: int = 128
     """steps per trajectory segment"""
+    segment_stagger: int = 4
+    """groups of environments whose segments end at evenly spaced steps (each group's first segment starts
+    horizon / stagger steps after the previous group's; the steps before it are not recorded, once per actor
+    start), so data reaches the buffer 1/stagger of a segment at a time; 1: every segment ends at once"""
     seed: int = 0
     """base seed; actor i of a start seeds with (seed, i, a fresh instance id)"""
     vehicle_curriculum: tuple[int, ...] = ()
@@ -291,7 +295,7 @@ class ActorConfig:
 
     def __post_init__(self) -> None:
         check_types(self)
-        for name in ("instances", "num_envs", "segment_horizon", "curriculum_stage_updates"):
+        for name in ("instances", "num_envs", "segment_horizon", "segment_stagger", "curriculum_stage_updates"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"actor.{name} must be >= 1")
         if any(n < 1 for n in self.vehicle_curriculum) or list(self.vehicle_curriculum) != sorted(

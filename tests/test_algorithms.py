@@ -12,7 +12,7 @@ from optima.algos.ddpg.learner import critic_target as ddpg_target
 from optima.algos.ddpg.learner import smoothed_target_action
 from optima.algos.sac.learner import actor_loss, critic_loss, critic_target, temperature_loss
 from optima.algos.schema import (Dims, Field, RecordSchema, SegmentRecorder, batch_message, parse_batch,
-                                 parse_segment, segment_message, step_values)
+                                 parse_segment, segment_message, staggered_groups, step_values)
 from optima.config import OptimaConfig, from_dict
 from optima.rl.nets import ActorBody, PolicySpec, Rows, polyak
 from optima.sim.core import IntersectionVecEnv
@@ -225,6 +225,39 @@ def test_a_field_added_to_the_record_reaches_the_learner(monkeypatch):
     agent, env = record_round_trip(config, extended)
     assert agent["truncated"].dtype == np.bool_ and agent["truncated"].shape == agent["log_prob"].shape
     assert env["global_state"].shape[0] < len(agent["env_row"])  # environment rows travel once
+
+
+def test_staggered_groups_cover_every_environment_once_with_evenly_spaced_segment_ends():
+    for envs, horizon, stagger in ((8, 128, 4), (2, 16, 4), (5, 32, 3), (3, 10, 1)):
+        groups = staggered_groups(envs, horizon, stagger)
+        covered = np.concatenate([np.arange(envs)[g] for g, _ in groups])
+        assert covered.tolist() == list(range(envs))  # every environment in exactly one group, in order
+        starts = [first for _, first in groups]
+        assert len(groups) == min(stagger, envs) and starts[0] == 0 and starts == sorted(set(starts))
+        assert all(0 <= first < horizon for first in starts)
+        assert max(np.diff(starts + [horizon])) - min(np.diff(starts + [horizon])) <= 1  # evenly spread
+
+
+def test_a_recorder_of_some_environments_slices_their_steps_and_names_them_by_actor_index():
+    config = small_config()
+    schema = record_schema(config)
+    env = IntersectionVecEnv(config.scenario, num_envs=3)
+    res = env.reset(seed=0)
+    whole, part = SegmentRecorder(schema), SegmentRecorder(schema, slice(1, 3))
+    outputs = {"action": np.zeros((3, config.scenario.num_vehicles, 2), np.float32),
+               "log_prob": np.zeros((3, config.scenario.num_vehicles), np.float32),
+               "value": np.arange(3 * config.scenario.num_vehicles, dtype=np.float32).reshape(3, -1)}
+    for _ in range(4):
+        after = env.step(np.zeros((3, config.scenario.num_vehicles, 2)))
+        for recorder in (whole, part):
+            recorder.record(step_values(res, outputs, 0, after))
+        res = after
+    full = {e: (steps, tail) for e, steps, tail in whole.segments(step_values(res, outputs, 0))}
+    sliced = list(part.segments(step_values(res, outputs, 0)))
+    assert [e for e, _, _ in sliced] == [1, 2]
+    for e, steps, tail in sliced:
+        assert all(np.array_equal(steps[k], full[e][0][k]) for k in steps)
+        assert all(np.array_equal(tail[k], full[e][1][k]) for k in tail)
 
 
 def test_segments_that_do_not_match_the_schema_are_rejected():

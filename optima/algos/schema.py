@@ -144,32 +144,42 @@ def step_values(before, outputs: dict, version: int, after=None) -> dict:
 
 
 class SegmentRecorder:
-    """Per-step arrays of E environments for one segment, as the schema declares; cut per environment.
+    """Per-step arrays of some of an actor's environments (`envs`, all by default) for one segment, as the
+    schema declares; cut per environment.
 
-    `record(step)` takes a dict with at least every schema field's name (the actor's step values);
-    `close(tail)` takes the values after the last step for the tail fields.
+    `record(values)` takes a dict with at least every schema field's name (the actor's step values, every one
+    with the actor's environments first); `segments(tail)` takes the values after the last step for the tail
+    fields.
     """
 
-    def __init__(self, schema: RecordSchema):
-        self.schema = schema
+    def __init__(self, schema: RecordSchema, envs: slice = slice(None)):
+        self.schema, self.envs = schema, envs
         self.steps: dict[str, list[np.ndarray]] = {f.name: [] for f in schema}
-        self.tail: dict[str, np.ndarray] = {}
 
     def __len__(self) -> int:
         return len(next(iter(self.steps.values())))
 
     def record(self, values: dict[str, np.ndarray]) -> None:
         for f in self.schema:
-            self.steps[f.name].append(np.asarray(values[f.name], dtype=f.dtype))
+            self.steps[f.name].append(np.asarray(values[f.name][self.envs], dtype=f.dtype))
 
     def segments(self, tail_values: dict[str, np.ndarray]):
-        """Yield (env index, steps {name: [H, ...]}, tail {name: [...]}) for each environment."""
+        """Yield (the actor's env index, steps {name: [H, ...]}, tail {name: [...]}) for each environment."""
         stacked = {k: np.stack(v) for k, v in self.steps.items()}  # [H, E, ...]
-        tail = {f.name: np.asarray(tail_values[f.name], dtype=f.dtype) for f in self.schema.tail_fields}
+        tail = {f.name: np.asarray(tail_values[f.name][self.envs], dtype=f.dtype) for f in self.schema.tail_fields}
         envs = next(iter(stacked.values())).shape[1]
         for e in range(envs):
-            yield e, {k: np.ascontiguousarray(v[:, e]) for k, v in stacked.items()}, \
+            yield (self.envs.start or 0) + e, {k: np.ascontiguousarray(v[:, e]) for k, v in stacked.items()}, \
                 {k: np.ascontiguousarray(v[e]) for k, v in tail.items()}
+
+
+def staggered_groups(num_envs: int, horizon: int, groups: int) -> list[tuple[slice, int]]:
+    """The actor's environments in `groups` contiguous groups, each with the step it starts recording at,
+    spread over one horizon: the groups' segments then end at evenly spaced steps, so an actor's data reaches
+    the buffer a fraction of a segment at a time instead of in one lump of num_envs segments."""
+    groups = max(1, min(groups, num_envs))
+    bounds = np.linspace(0, num_envs, groups + 1).round().astype(int)
+    return [(slice(int(a), int(b)), (g * horizon) // groups) for g, (a, b) in enumerate(zip(bounds[:-1], bounds[1:]))]
 
 
 def segment_message(messages_pb2, header, algo: str, env_index: int, steps: dict, tail: dict,

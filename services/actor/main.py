@@ -1,6 +1,8 @@
 """Actor: steps E environments; one inference request per step; trajectory segments to the buffer.
 
-Dumb and restartable (SEED RL): it holds no policy. It spreads requests over the live inference replicas
+Dumb and restartable (SEED RL): it holds no policy. Its environments' segments end in `segment_stagger`
+groups at evenly spaced steps, so its data reaches the buffer in pieces that stay fresh rather than in one lump
+that the learner takes several versions to consume. It spreads requests over the live inference replicas
 (liveliness) and fails over when one disappears; it waits while the buffer reports it is full
 (backpressure) instead of producing data only to have it discarded, and while no buffer is alive (its
 liveliness token is gone), so segments are never sent into a restart.
@@ -20,7 +22,8 @@ import prometheus_client as prom
 import zenoh
 
 from optima.algos import policy_outputs, record_schema
-from optima.algos.schema import Field, SegmentRecorder, decode_fields, segment_message, step_values
+from optima.algos.schema import (Field, SegmentRecorder, decode_fields, segment_message, staggered_groups,
+                                 step_values)
 from optima.config import OptimaConfig
 from optima.runtime import Backoff, ServiceContext
 from optima.sim.core import IntersectionVecEnv, StepResult
@@ -147,7 +150,9 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
                 "policy_version": 0.0}
     agent_steps = prom.Counter("optima_actor_agent_steps", "agent-steps generated", registry=ctx.registry)
     ctx.every(config.transport.status_interval_s, lambda: ctx.publish_status("serving", dict(counters)))
-    recorder = SegmentRecorder(schema)
+    groups = staggered_groups(cfg.num_envs, cfg.segment_horizon, cfg.segment_stagger)
+    recorders = [SegmentRecorder(schema, envs) for envs, _ in groups]
+    steps_taken = 0
     versions = VersionGate(config.transport.max_version_jump, "reply")
     returns = np.zeros(res.active.shape)
     vehicles = env.spawned.copy()  # of each environment's current episode, for its mean return
@@ -167,19 +172,25 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
                                                               np.percentile(latencies, [50, 99]))
         action = reply["outputs"]["action"]
         env.spawn_vehicles = cfg.vehicles_at(reply["version"], config.scenario.num_vehicles)  # from next resets
-        if len(recorder) == cfg.segment_horizon:
+        full = [g for g, recorder in enumerate(recorders) if len(recorder) == cfg.segment_horizon]
+        if full:
             tail = step_values(res, reply["outputs"], reply["version"])
-            for e, steps, tail_e in recorder.segments(tail):
-                payload = encode(segment_message(messages_pb2, ctx.sender.header(), config.algo.name, e, steps,
-                                                 tail_e, schema), ctx.max_bytes)
-                segments_pub.put(payload)
-                counters["segments_published"] += 1
-                counters["sequences_published"] += int(steps["mask"].any(axis=0).sum())
-                counters["segment_bytes"] += len(payload)
-            recorder = SegmentRecorder(schema)
+            for g in full:
+                for e, steps, tail_e in recorders[g].segments(tail):
+                    payload = encode(segment_message(messages_pb2, ctx.sender.header(), config.algo.name, e, steps,
+                                                     tail_e, schema), ctx.max_bytes)
+                    segments_pub.put(payload)
+                    counters["segments_published"] += 1
+                    counters["sequences_published"] += int(steps["mask"].any(axis=0).sum())
+                    counters["segment_bytes"] += len(payload)
+                recorders[g] = SegmentRecorder(schema, groups[g][0])
             backpressure.wait(ctx)
         after = env.step(np.clip(action, -1.0, 1.0))
-        recorder.record(step_values(res, reply["outputs"], reply["version"], after))
+        values = step_values(res, reply["outputs"], reply["version"], after)
+        for recorder, (_, first_step) in zip(recorders, groups):
+            if steps_taken >= first_step:  # a group's first steps are not recorded: that is its offset
+                recorder.record(values)
+        steps_taken += 1
         acted = int(res.active.sum())
         counters["env_steps"] += cfg.num_envs
         counters["agent_steps"] += acted
