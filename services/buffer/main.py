@@ -14,6 +14,7 @@ import json
 import logging
 import os
 import queue
+import threading
 import time
 from pathlib import Path
 
@@ -132,19 +133,25 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
     gauges = {name: prom.Gauge(f"optima_buffer_{name}", name.replace("_", " "), registry=ctx.registry)
               for name in store.counters}
 
+    # the loop changes several counters per segment or batch: a status shows them between two items only
+    lock = threading.Lock()
+
     def publish() -> None:
-        for name, value in store.counters.items():
-            gauges[name].set(value)
-        flow_pub.put(encode(messages_pb2.BufferFlow(header=ctx.sender.header(), accepting=store.accepting),
+        with lock:
+            status = {**store.counters, **counters, **ledger.lost, "discarded_fraction": store.discarded_fraction,
+                      "learner_version": float(store.learner_version), "accepting": float(store.accepting)}
+        for name in store.counters:
+            gauges[name].set(status[name])
+        flow_pub.put(encode(messages_pb2.BufferFlow(header=ctx.sender.header(), accepting=bool(status["accepting"])),
                             ctx.max_bytes))
-        ctx.publish_status("serving", {**store.counters, **counters, **ledger.lost,
-                                       "discarded_fraction": store.discarded_fraction,
-                                       "learner_version": float(store.learner_version),
-                                       "accepting": float(store.accepting)},
-                           policy_version=store.learner_version)
+        ctx.publish_status("serving", status, policy_version=int(status["learner_version"]))
 
     ctx.every(config.transport.status_interval_s, publish)
-    ctx.every(config.buffer.state_every_s, lambda: save_state(path, store))
+    def save() -> None:
+        with lock:
+            save_state(path, store)
+
+    ctx.every(config.buffer.state_every_s, save)
     waiting: list = []
     was_accepting = True
     ctx.health.ready()  # subscribed and answering batch requests
@@ -154,29 +161,30 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
             kind, item = work.get(timeout=0.5)
         except queue.Empty:
             continue
-        if kind == "segment":
-            try:
-                take_segment(config, schema, dims, store, versions, item.to_bytes())
-            except WireError as exc:
-                ctx.rejections.record("TrajectorySegment", exc)
-        else:
-            waiting.append((time.monotonic(), item))
-        # a request older than most of the learner's timeout may be gone: answering it would lose the data
-        expiry = time.monotonic() - 0.8 * config.transport.query_timeout_s
-        while waiting and waiting[0][0] < expiry:
-            _, query = waiting.pop(0)
-            query.reply_err(b"request expired")
-            query.drop()
-        while waiting:
-            taken = store.take_batch()
-            if taken is None:
-                break
-            _, query = waiting.pop(0)
-            payload = encode(batch_message(messages_pb2, ctx.sender.header(), algo, *taken), ctx.max_bytes)
-            counters["batch_bytes"] += len(payload)
-            query.reply(query.key_expr, payload)
-            query.drop()
-        ledger.hold(*store.held())
+        with lock:
+            if kind == "segment":
+                try:
+                    take_segment(config, schema, dims, store, versions, item.to_bytes())
+                except WireError as exc:
+                    ctx.rejections.record("TrajectorySegment", exc)
+            else:
+                waiting.append((time.monotonic(), item))
+            # a request older than most of the learner's timeout may be gone: answering it would lose the data
+            expiry = time.monotonic() - 0.8 * config.transport.query_timeout_s
+            while waiting and waiting[0][0] < expiry:
+                _, query = waiting.pop(0)
+                query.reply_err(b"request expired")
+                query.drop()
+            while waiting:
+                taken = store.take_batch()
+                if taken is None:
+                    break
+                _, query = waiting.pop(0)
+                payload = encode(batch_message(messages_pb2, ctx.sender.header(), algo, *taken), ctx.max_bytes)
+                counters["batch_bytes"] += len(payload)
+                query.reply(query.key_expr, payload)
+                query.drop()
+            ledger.hold(*store.held())
         if store.accepting != was_accepting:
             was_accepting = store.accepting
             publish()

@@ -140,9 +140,14 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
 
     updates_total = prom.Counter("optima_learner_updates", "updates", registry=ctx.registry)
     version_gauge = prom.Gauge("optima_learner_policy_version", "latest policy version", registry=ctx.registry)
-    lock = threading.Lock()
-    ctx.every(config.transport.status_interval_s,
-              lambda: ctx.publish_status("serving", dict(counters), policy_version=version))
+    lock = threading.Lock()  # a status is one update's counters, never half of the next one's
+
+    def publish_status() -> None:
+        with lock:
+            snapshot, published_version = dict(counters), version
+        ctx.publish_status("serving", snapshot, policy_version=published_version)
+
+    ctx.every(config.transport.status_interval_s, publish_status)
     if rank == 0:
         if renumbered:
             checkpoint()  # the resumed weights under their new version, so a second fault counts from here
