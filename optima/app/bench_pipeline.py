@@ -165,8 +165,10 @@ def bench_pipeline(config: OptimaConfig, seconds: float = 60.0, split: bool = Tr
     `config` alone."""
     console = console or Console(stderr=True)
     e2e = end_to_end(config, seconds, console)
-    split_e2e = {**end_to_end(paper_split(config), seconds, console), "config": topology(paper_split(config))} \
-        if split else None
+    split_e2e = None
+    if split:
+        split_config = paper_split(config)
+        split_e2e = {**end_to_end(split_config, seconds, console), "config": topology(split_config)}
     parts = {"sim_plus_inference_samples_per_s": sim_plus_inference(config, min(seconds, 15.0)),
              "learner_alone_samples_per_s": learner_alone(config)}
     bottleneck = min(parts.values())
