@@ -1,12 +1,12 @@
-"""Every mistake a user can make on the command line ends in one line naming it and a non-zero exit."""
+"""Every mistake a user can make on the command line ends in one line naming it and a non-zero exit.
+
+Each command is a real process, forked from one that has imported the command line once (`forked_cli`)."""
 
 import hashlib
 import json
 import re
 import shutil
 import socket
-import subprocess
-import sys
 
 import pytest
 import torch
@@ -61,14 +61,13 @@ DAMAGE = {"flipped": "sha256 does not match", "truncated": "sha256 does not matc
 
 
 @pytest.mark.parametrize("case", sorted(DAMAGE))
-def test_a_damaged_checkpoint_is_one_line(run, tmp_path, case):
+def test_a_damaged_checkpoint_is_one_line(run, tmp_path, case, forked_cli):
     copy = tmp_path / "run"
     shutil.copytree(run / "checkpoints", copy / "checkpoints")
     damage(copy, case)
     for command in (["eval", "--checkpoint", str(copy), "--episodes", "1", "--envs", "1"],
                     ["render", "--checkpoint", str(copy), "--steps", "2", "--png", str(tmp_path / "x.png")]):
-        proc = subprocess.run([sys.executable, "-m", "optima.cli", *command], capture_output=True, text=True,
-                              timeout=120)
+        proc = forked_cli(command)
         lines = [line for line in proc.stderr.splitlines() if line.strip() and "Warning" not in line]
         assert proc.returncode != 0 and "Traceback" not in proc.stderr, proc.stderr[-3000:]
         assert len(lines) == 1 and lines[0].startswith("error:") and DAMAGE[case] in lines[0], proc.stderr
@@ -152,10 +151,9 @@ CASES = {
 
 
 @pytest.mark.parametrize("case", sorted(CASES))
-def test_cli_error_is_one_line(run, case):
+def test_cli_error_is_one_line(run, case, forked_cli):
     args, expected = CASES[case]
-    proc = subprocess.run([sys.executable, "-m", "optima.cli", *[a.format(run=run) for a in args]],
-                          capture_output=True, text=True, timeout=120)
+    proc = forked_cli([a.format(run=run) for a in args])
     lines = [line for line in proc.stderr.splitlines() if line.strip() and "Warning" not in line
              and not LOG_LINE.match(line)]  # a service's own log lines (it may say it is waiting) are not errors
     assert proc.returncode != 0, proc.stdout[-2000:]

@@ -39,13 +39,13 @@ def test_train_writes_every_output(tmp_path):
 
 
 @pytest.mark.parametrize("algo", ["ppo", "sac", "ddpg"])
-def test_eval_record_and_render_mcap(tmp_path, algo):
+def test_eval_record_and_render_mcap(tmp_path, algo, forked_cli):
     config = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 4, "horizon": 40}, "algo": {"name": algo}})
     learner = make_learner(config, torch.device("cpu"))
     save_checkpoint(tmp_path / "checkpoints", learner.modules, learner.optimizers, 3,
                     {"config": dump_config(config)})
     mcap = tmp_path / "episodes.mcap"
-    proc = optima("eval", "--checkpoint", str(tmp_path), "--episodes", "3", "--json", "--record", str(mcap))
+    proc = forked_cli(["eval", "--checkpoint", str(tmp_path), "--episodes", "3", "--json", "--record", str(mcap)])
     assert proc.returncode == 0, proc.stderr[-3000:]
     result = json.loads(proc.stdout.strip().splitlines()[-1])
     assert result["version"] == 3 and set(PAPER_METRICS) <= set(result["summary"])
@@ -60,14 +60,14 @@ def test_eval_record_and_render_mcap(tmp_path, algo):
     assert counts == {"/scene": 40, "/tf": 40, "/optima/scene": 40}
     assert summary.statistics.message_start_time > 1_600_000_000 * 10**9  # real timestamps, not 1970
     gif = tmp_path / "episodes.gif"
-    proc = optima("render", "--mcap", str(mcap), "--gif", str(gif), "--lidar", "0")
+    proc = forked_cli(["render", "--mcap", str(mcap), "--gif", str(gif), "--lidar", "0"])
     assert proc.returncode == 0, proc.stderr[-3000:]
     with Image.open(gif) as img:
         assert img.n_frames == 20  # 40 steps, every second frame
     png = tmp_path / "policy.png"
-    proc = optima("render", "--checkpoint", str(tmp_path), "--png", str(png), "--steps", "10")
+    proc = forked_cli(["render", "--checkpoint", str(tmp_path), "--png", str(png), "--steps", "10"])
     assert proc.returncode == 0 and png.exists(), proc.stderr[-3000:]
-    assert optima("render", "--checkpoint", str(tmp_path / "nowhere")).stderr.startswith("error: no checkpoint")
+    assert forked_cli(["render", "--checkpoint", str(tmp_path / "nowhere")]).stderr.startswith("error: no checkpoint")
 
 
 def test_bench_pipeline_json(tmp_path):

@@ -28,9 +28,9 @@ RUN_IN_TEST = CATALOG if os.environ.get("OPTIMA_TEST_EXPERIMENTS") == "all" else
 test-experiments` (in .ci/run) every one; each start of five processes costs seconds on 2 cores."""
 
 
-def experiment(*args, timeout=600):
-    return subprocess.run([sys.executable, "-m", "optima.cli", "experiment", *args], capture_output=True,
-                          text=True, timeout=timeout, check=False)
+def experiment(cli, *args, timeout=600):
+    """`optima experiment ...` as a process forked by `cli` (the `forked_cli` fixture)."""
+    return cli(["experiment", *args], timeout=timeout)
 
 
 def run_folder(root, name):
@@ -40,10 +40,10 @@ def run_folder(root, name):
 
 
 @pytest.fixture(scope="module")
-def catalog_runs(tmp_path_factory):
+def catalog_runs(tmp_path_factory, forked_cli):
     """Catalog experiments once, tiny (4 vehicles, 3 s of training per variant), two runs at a time."""
     root = tmp_path_factory.mktemp("experiments")
-    procs = {name: experiment("run", name, *SMALL, "--parallel", "2", "--dir", str(root), *TINY)
+    procs = {name: experiment(forked_cli, "run", name, *SMALL, "--parallel", "2", "--dir", str(root), *TINY)
              for name in RUN_IN_TEST}
     return root, procs
 
@@ -86,31 +86,31 @@ def test_tiny_run_writes_every_output(catalog_runs, name):
     assert len((out / "table.csv").read_text().splitlines()) == 1 + len(TABLE_METRICS)
 
 
-def test_rerun_resumes_and_report_rebuilds(catalog_runs):
+def test_rerun_resumes_and_report_rebuilds(catalog_runs, forked_cli):
     root, _ = catalog_runs
     out = run_folder(root, "coordination")
     results = json.loads((out / "results.json").read_text())
     kept, redo = (out / "jobs" / results["runs"][0]["run"]), (out / "jobs" / results["runs"][1]["run"])
     kept_mtime = (kept / "result.json").stat().st_mtime_ns
     (redo / "result.json").unlink()  # as if that run had been interrupted
-    proc = experiment("run", "coordination", *SMALL, "--dir", str(root), *TINY)
+    proc = experiment(forked_cli, "run", "coordination", *SMALL, "--dir", str(root), *TINY)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     assert "1 of 2 runs finished before" in proc.stdout and str(out) in proc.stdout.replace("\n", "")
     assert (kept / "result.json").stat().st_mtime_ns == kept_mtime and (redo / "result.json").is_file()
     table = (out / "table.md").read_text()
     for name in ("table.md", "table.csv", "metrics.png", "curves-CTDE.png"):
         (out / name).unlink()
-    proc = experiment("report", str(out))
+    proc = experiment(forked_cli, "report", str(out))
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert (out / "table.md").read_text() == table and (out / "metrics.png").is_file()
     assert (out / "curves-CTDE.png").is_file()
 
 
-def test_user_declared_experiment_interrupted_then_resumed(tmp_path):
+def test_user_declared_experiment_interrupted_then_resumed(tmp_path, forked_cli):
     """A few lines of YAML make an experiment; Ctrl-C keeps the finished runs and the rerun does the rest."""
     (tmp_path / "lr.yaml").write_text("title: two learning rates\nset: {algo.name: ppo}\n"
                                       "variants:\n  slow: {ppo.lr: 1.0e-4}\n  fast: {ppo.lr: 1.0e-3}\n")
-    listed = experiment("list", "--dir", str(tmp_path))
+    listed = experiment(forked_cli, "list", "--dir", str(tmp_path))
     assert listed.returncode == 0 and "lr" in listed.stdout and "two learning rates" in listed.stdout
     args = ["run", "lr", *SMALL, "--budget", "4s", "--dir", str(tmp_path), *TINY]
     proc = subprocess.Popen([sys.executable, "-m", "optima.cli", "experiment", *args], stdout=subprocess.PIPE,
@@ -126,7 +126,7 @@ def test_user_declared_experiment_interrupted_then_resumed(tmp_path):
     out = run_folder(tmp_path, "lr")
     assert not (out / "jobs" / "fast-s0" / "result.json").exists()
     assert [r["variant"] for r in json.loads((out / "results.json").read_text())["runs"]] == ["slow"]
-    again = experiment(*args)
+    again = experiment(forked_cli, *args)
     assert again.returncode == 0, again.stdout[-3000:] + again.stderr[-3000:]
     assert "1 of 2 runs finished before" in again.stdout
     assert sorted(r["variant"] for r in json.loads((out / "results.json").read_text())["runs"]) == ["fast", "slow"]
@@ -195,14 +195,14 @@ def test_bad_declarations_are_refused_naming_the_key(tmp_path, text, expected):
         spec.parse(path)
 
 
-def test_cli_refuses_what_it_cannot_run(tmp_path):
-    proc = experiment("run", "algorithms", "--set", "algo.name=sac", "--dir", str(tmp_path))
+def test_cli_refuses_what_it_cannot_run(tmp_path, forked_cli):
+    proc = experiment(forked_cli, "run", "algorithms", "--set", "algo.name=sac", "--dir", str(tmp_path))
     assert proc.returncode == 2 and "--set algo.name: the experiment's variants set this key" in proc.stderr
-    proc = experiment("run", "nonesuch", "--dir", str(tmp_path))
+    proc = experiment(forked_cli, "run", "nonesuch", "--dir", str(tmp_path))
     assert proc.returncode == 2 and "no experiment 'nonesuch'" in proc.stderr and "algorithms" in proc.stderr
-    proc = experiment("run", "rules", "--seeds", "0", "--dir", str(tmp_path))
+    proc = experiment(forked_cli, "run", "rules", "--seeds", "0", "--dir", str(tmp_path))
     assert proc.returncode == 2 and "--seeds must be >= 1" in proc.stderr
-    proc = experiment("report", str(tmp_path))
+    proc = experiment(forked_cli, "report", str(tmp_path))
     assert proc.returncode == 2 and "no results.json" in proc.stderr
     assert not list(tmp_path.iterdir())  # nothing was started or written
 
@@ -230,13 +230,13 @@ def test_changed_settings_start_a_new_folder(tmp_path):
     (lambda r: r["runs"][0]["curve"]["samples"].append(2), "its lists differ in length"),
     (lambda r: r["experiment"].update(variants={}), "experiment.variants is missing or empty"),
 ])
-def test_report_refuses_a_damaged_results_file(tmp_path, edit, expected):
+def test_report_refuses_a_damaged_results_file(tmp_path, edit, expected, forked_cli):
     results = hand_made({"A": {"success": [30, 34]}, "B": {"success": [38, 40]}})
     edit(results)
     (tmp_path / "results.json").write_text(json.dumps(results))
     with pytest.raises(ConfigError, match=re.escape(expected)):
         report.load(tmp_path)
     (tmp_path / "results.json").write_text('{"runs": [')
-    proc = experiment("report", str(tmp_path))
+    proc = experiment(forked_cli, "report", str(tmp_path))
     assert proc.returncode == 2 and proc.stderr.startswith("error:") and "is not JSON" in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1

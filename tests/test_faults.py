@@ -96,7 +96,8 @@ def test_each_service_killed_mid_run_is_restarted_and_what_was_lost_is_counted(t
     sets = overrides(tmp_path, "faults")
     config = load_config(None, sets)
     run = tmp_path / "faults"
-    launcher = optima(["train", "--budget", "80s"], sets, tmp_path / "train.log")
+    # a budget the drill cannot outlast; Ctrl-C ends the run once the drill is done
+    launcher = optima(["train", "--budget", "600s"], sets, tmp_path / "train.log")
     monitor = until(lambda: _monitor(config), WAIT, "the launcher's router")
     try:
         assert monitor.wait_for(lambda m: learner_version(m) >= 3 and serving(m, "actor"), WAIT)
@@ -130,6 +131,7 @@ def test_each_service_killed_mid_run_is_restarted_and_what_was_lost_is_counted(t
         checkpointed = read_meta(newest)["version"] if newest is not None else 0
         os.kill(learner, signal.SIGKILL)
         assert monitor.wait_for(lambda m: learner_version(m) > published + 3, WAIT)  # numbered past the lost ones
+        launcher.send_signal(signal.SIGINT)
         assert launcher.wait(timeout=300) == 0, (tmp_path / "train.log").read_text()[-3000:]
     finally:
         monitor.close()
@@ -139,7 +141,7 @@ def test_each_service_killed_mid_run_is_restarted_and_what_was_lost_is_counted(t
     assert report["restarts"] == {"actor-0": 1, "inference-0": 1, "buffer-0": 1, "learner-0": 1}
     assert report["sequences_lost"] == queued
     assert report["updates_lost"] == published - checkpointed
-    assert not report["failure"] and not report["interrupted"]
+    assert not report["failure"] and report["interrupted"]
     evaluated = subprocess.run([sys.executable, "-m", "optima.cli", "eval", "--checkpoint", str(run), "--episodes",
                                 "2", "--envs", "2", "--json"], capture_output=True, text=True, timeout=300)
     assert evaluated.returncode == 0, evaluated.stderr[-2000:]
