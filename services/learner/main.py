@@ -11,6 +11,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
+from concurrent.futures import Future
 from pathlib import Path
 
 import prometheus_client as prom
@@ -49,6 +50,21 @@ def fetch_batch(ctx: ServiceContext, rank: int, schema, dims: Dims) -> tuple[dic
         except WireError as exc:
             ctx.rejections.record("TrainingBatch", exc)
     return None
+
+
+def in_background(function, *args) -> Future:
+    """`function(*args)` on a daemon thread of its own: a fetch still waiting when the learner stops does not
+    hold the process up (a pool's worker would be joined at exit)."""
+    future: Future = Future()
+
+    def run() -> None:
+        try:
+            future.set_result(function(*args))
+        except BaseException as exc:  # handed to whoever takes the result
+            future.set_exception(exc)
+
+    threading.Thread(target=run, daemon=True, name="fetch").start()
+    return future
 
 
 def resume(learner, checkpoints: Path, device) -> dict[str, int]:
@@ -125,7 +141,8 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
         publishers["announce"].put(encode(announcement, ctx.max_bytes))
 
     counters = {"updates": float(updates), "samples": 0.0, "policy_version": float(version),
-                "mean_version_gap": 0.0, "version_gap_sum": 0.0, "updates_lost": float(lost)}
+                "mean_version_gap": 0.0, "version_gap_sum": 0.0, "updates_lost": float(lost),
+                "batch_wait_s": 0.0, "update_s": 0.0}
     saved = {"updates": updates, "at": time.monotonic()}
 
     def checkpoint():
@@ -156,10 +173,16 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
     log.info("%s-%s rank %d/%d on %s, version %d", config.algo.name, config.algo.policy, rank, world, device,
              version)
     retry = Backoff(ctx.stop)
+    # the next batch is asked for as soon as one is taken: the buffer assembles and sends it, and a thread here
+    # decodes it, while this one trains (one batch ahead, so one more version of gap)
+    pending = in_background(fetch_batch, ctx, rank, schema, dims)
     ctx.health.ready()  # ranks joined and (rank 0) the first weights published
     while not agree(ctx.stop.is_set()):
         ctx.health.beat()
-        fetched = fetch_batch(ctx, rank, schema, dims)
+        waited = time.monotonic()
+        fetched = pending.result()
+        pending = in_background(fetch_batch, ctx, rank, schema, dims)
+        waited = time.monotonic() - waited
         if not agree(fetched is not None, dist.ReduceOp.MIN):
             retry.wait()  # a get with no route returns at once: never a busy loop while the buffer is away
             continue
@@ -168,8 +191,12 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
         progress = torch.tensor([min(1.0, (time.monotonic() - started) / budget)])
         if world > 1:
             dist.broadcast(progress, src=0)  # rank 0's clock, so the ranks stay identical
+        updating = time.monotonic()
         stats = learner.update(batch_from_arrays(agent, env, device), float(progress))
+        updating = time.monotonic() - updating
         with lock:
+            counters["batch_wait_s"] += waited
+            counters["update_s"] += updating
             version += 1
             counters["updates"] += 1
             counters["samples"] += len(agent["env_row"])
