@@ -289,8 +289,27 @@ def connect(config: OptimaConfig, service: str) -> zenoh.Session:
             retry.wait()
 
 
+def keep_freed_memory() -> bool:
+    """Have glibc's allocator keep freed memory for reuse instead of handing it back to the kernel.
+
+    By default a freed block of a few MB (one activation of an update) is unmapped or trimmed, and the next
+    one page-faults on first touch: 14,000-37,000 minor faults per bf16 PPO update measured here, about a fifth
+    of its time. Blocks up to 32 MB now come from the heap, which is trimmed only past 1 GiB free. False where
+    the C library has no mallopt (musl)."""
+    import ctypes
+    import ctypes.util
+
+    try:
+        mallopt = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6").mallopt
+    except (OSError, AttributeError):
+        return False
+    m_trim_threshold, m_mmap_threshold = -1, -3
+    return bool(mallopt(m_mmap_threshold, 32 << 20)) and bool(mallopt(m_trim_threshold, 1 << 30))
+
+
 def run_service(service: str, main: Callable[[OptimaConfig, ServiceContext], None], config: OptimaConfig,
                 index: int = 0, resume: bool = False) -> None:
+    keep_freed_memory()
     keys = KeySpace(config.run.name)
     sender = Sender(service, config.run.name, instance=f"{service}-{index}-{os.getpid()}-{int(time.time())}")
     setup_logging(service, sender.instance)

@@ -331,6 +331,37 @@ def test_a_bf16_update_follows_the_fp32_one_and_keeps_fp32_state():
     assert any(not torch.equal(a, b) for a, b in zip(before, low.policy.parameters()))
 
 
+@pytest.mark.parametrize("dtype", [torch.float32, torch.bfloat16])
+def test_the_fp32_tanh_gives_nn_tanhs_values_and_gradients(dtype):
+    """nets.Tanh evaluates in fp32 for speed; in either dtype its outputs and input gradients are nn.Tanh's
+    (bf16 rounds the same fp32 result), alone and under autocast."""
+    from optima.rl.nets import Tanh
+
+    torch.manual_seed(3)
+    x = (4 * torch.randn(512, 64)).to(dtype)
+    grad = torch.randn(512, 64).to(dtype)
+    out = {}
+    for name, module in (("reference", torch.nn.Tanh()), ("ours", Tanh())):
+        xx = x.clone().requires_grad_()
+        y = module(xx)
+        y.backward(grad)
+        out[name] = (y.detach(), xx.grad)
+    assert out["ours"][0].dtype == dtype
+    assert torch.equal(out["ours"][0], out["reference"][0]) and torch.equal(out["ours"][1], out["reference"][1])
+    layer = torch.nn.Linear(64, 64)
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        a, b = torch.nn.Tanh()(layer(x.float())), Tanh()(layer(x.float()))
+    assert a.dtype == b.dtype == torch.bfloat16 and torch.equal(a, b)
+
+
+def test_freed_memory_is_kept_for_reuse():
+    """The services' allocator setting (glibc's mallopt) takes: without it a bf16 update page-faults on every
+    fresh activation."""
+    from optima.runtime import keep_freed_memory
+
+    assert keep_freed_memory()
+
+
 @pytest.mark.parametrize("with_action", [False, True])
 def test_the_factored_critic_equals_its_concatenated_reference(with_action):
     """The global state's share of the first layer, computed once per environment row, is the same function as

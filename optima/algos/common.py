@@ -34,7 +34,7 @@ class TensorBatch:
                     global_state=self.env["global_state"])
 
     def take(self, index: torch.Tensor) -> "TensorBatch":
-        return TensorBatch({k: v[index] for k, v in self.agent.items()}, self.env)
+        return TensorBatch({k: v.index_select(0, index) for k, v in self.agent.items()}, self.env)
 
 
 def batch_from_arrays(agent: dict[str, np.ndarray], env: dict[str, np.ndarray], device) -> TensorBatch:

@@ -19,6 +19,7 @@ from optima.algos import batch_schema, make_learner, make_policy
 from optima.algos.common import batch_from_arrays
 from optima.algos.schema import Dims
 from optima.rl.nets import act_on_arrays
+from optima.runtime import keep_freed_memory
 from optima.sim.core import IntersectionVecEnv
 
 
@@ -64,6 +65,7 @@ def learner_alone(config: OptimaConfig, updates: int = 3) -> float:
     """Samples/s of the algorithm's update (PPO: all configured epochs x minibatches) on a synthetic batch of
     one learner's share. KL early stopping is off here: on random data it would cut epochs a real batch needs."""
     torch.set_num_threads(1)
+    keep_freed_memory()  # as the learner service does
     config = dataclasses.replace(config, ppo=dataclasses.replace(config.ppo, target_kl=0.0))
     learner = make_learner(config, torch.device("cpu"))
     m = config.batch_agent_steps // config.learner.instances
@@ -119,6 +121,7 @@ def end_to_end(config: OptimaConfig, seconds: float, console: Console) -> dict[s
         first, t0 = monitor.summary(), time.perf_counter()
         discarded0 = (monitor.total("buffer", "agent_steps_discarded"), monitor.total("buffer", "agent_steps_received"))
         gap0 = monitor.total("learner", "version_gap_sum")
+        learner0 = {k: monitor.total("learner", k) for k in ("update_s", "batch_wait_s")}
         console.print(f"measuring {seconds:.0f} s of training")
         time.sleep(seconds)  # the measurement window
         last, elapsed = monitor.summary(), time.perf_counter() - t0
@@ -136,6 +139,11 @@ def end_to_end(config: OptimaConfig, seconds: float, console: Console) -> dict[s
                 "discarded_fraction": discarded / received if received else 0.0,
                 "mean_version_gap": (monitor.total("learner", "version_gap_sum") - gap0) / consumed
                 if consumed else float("nan"),
+                # where a learner's wall-clock goes: in its update, and waiting for its next batch
+                "learner_update_fraction": (monitor.total("learner", "update_s") - learner0["update_s"]) /
+                (elapsed * config.learner.instances),
+                "learner_batch_wait_fraction": (monitor.total("learner", "batch_wait_s") - learner0["batch_wait_s"]) /
+                (elapsed * config.learner.instances),
                 "rpc_p50_ms": float(np.mean([a.counters.get("rpc_p50_ms", np.nan) for a in actors])),
                 "rpc_p99_ms": float(np.mean([a.counters.get("rpc_p99_ms", np.nan) for a in actors]))}
     finally:

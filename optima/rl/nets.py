@@ -66,6 +66,29 @@ def rows_from_arrays(observation: np.ndarray, neighbours: np.ndarray, global_sta
                 active=t(active.reshape(e * n), torch.bool), global_state=t(global_state, torch.float32))
 
 
+class _Tanh(torch.autograd.Function):
+    """tanh evaluated in fp32 whatever the input's dtype; the backward is tanh's own (1 - y^2) on the output."""
+
+    @staticmethod
+    def forward(ctx, x: torch.Tensor) -> torch.Tensor:
+        y = torch.tanh(x.float()).to(x.dtype)
+        ctx.save_for_backward(y)
+        return y
+
+    @staticmethod
+    def backward(ctx, grad: torch.Tensor) -> torch.Tensor:
+        (y,) = ctx.saved_tensors
+        return torch.ops.aten.tanh_backward(grad, y)
+
+
+class Tanh(nn.Module):
+    """nn.Tanh, faster under bf16 autocast: bf16 tanh runs about 6x slower than fp32 tanh on these CPUs, and
+    the casts there and back cost less than the difference. The same numbers as nn.Tanh in fp32 and bf16."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return _Tanh.apply(x)
+
+
 def mlp(inputs: int, hidden: tuple[int, ...], outputs: int | None, last_gain: float = 1.0) -> nn.Sequential:
     """tanh MLP with orthogonal initialization (CleanRL); no output layer when outputs is None."""
     layers: list[nn.Module] = []
@@ -74,7 +97,7 @@ def mlp(inputs: int, hidden: tuple[int, ...], outputs: int | None, last_gain: fl
         linear = nn.Linear(size, h)
         nn.init.orthogonal_(linear.weight, math.sqrt(2))
         nn.init.zeros_(linear.bias)
-        layers += [linear, nn.Tanh()]
+        layers += [linear, Tanh()]
         size = h
     if outputs is not None:
         head = nn.Linear(size, outputs)
@@ -97,7 +120,7 @@ def pool(h: torch.Tensor, env_row: torch.Tensor, active: torch.Tensor, rows: int
     top = torch.full((rows + 1, h.shape[1]), -torch.inf, device=h.device, dtype=h.dtype)
     top = top.scatter_reduce(0, group[:, None].expand_as(h), h, reduce="amax", include_self=True)
     top = torch.where(count[:, None] > 0, top, torch.zeros_like(top))
-    return mean[env_row], top[env_row]
+    return mean.index_select(0, env_row), top.index_select(0, env_row)
 
 
 class ActorBody(nn.Module):
@@ -145,7 +168,8 @@ class Critic(nn.Module):
         first, own, glob = self.net[0], self.spec.actor_input, self.spec.global_size
         w = first.weight
         h = nn.functional.linear(rows.actor_input, w[:, :own], first.bias)
-        h = h + nn.functional.linear(rows.global_state, w[:, own:own + glob])[rows.env_row]
+        # index_select, not [env_row]: on CPU its backward is an index_add, 6x faster than indexing's (bf16)
+        h = h + nn.functional.linear(rows.global_state, w[:, own:own + glob]).index_select(0, rows.env_row)
         if self.with_action:
             h = h + nn.functional.linear(action, w[:, own + glob:])
         return self.net[1:](h).squeeze(-1).float()
