@@ -281,10 +281,12 @@ class ActorConfig:
     """environments per actor, stepped as one batch"""
     segment_horizon: int = 128
     """steps per trajectory segment"""
-    segment_stagger: int = 4
+    segment_stagger: int = 1
     """groups of environments whose segments end at evenly spaced steps (each group's first segment starts
     horizon / stagger steps after the previous group's; the steps before it are not recorded, once per actor
-    start), so data reaches the buffer 1/stagger of a segment at a time; 1: every segment ends at once"""
+    start), so data reaches the buffer 1/stagger of a segment at a time; 1: every segment ends at once. Not the
+    default: with 4, two 8-minute 16-vehicle runs peaked near 25 % success and fell to 0, where 1 reaches 80 %
+    (docs/training.md, Freshness)"""
     seed: int = 0
     """base seed; actor i of a start seeds with (seed, i, a fresh instance id)"""
     vehicle_curriculum: tuple[int, ...] = ()
@@ -402,9 +404,11 @@ class LearnerConfig:
     """auto (CUDA when present, else CPU), cpu, cuda"""
     threads: int = 1
     """torch intra-op threads on CPU"""
-    precision: Literal["fp32", "bf16"] = "fp32"
+    precision: Literal["auto", "fp32", "bf16"] = "auto"
     """matrix products of the update: fp32, or bf16 (torch.autocast; weights, Adam state and losses stay fp32;
-    PPO). `optima bench learner` measures both on this machine"""
+    PPO only). auto: bf16 for PPO where the learner's device has bf16 matrix units (a CPU with AMX or AVX-512
+    bf16, a CUDA GPU that supports bf16), else fp32; the learner logs which. `optima bench learner` measures
+    both on this machine"""
     dist_host: str = "127.0.0.1"
     """host of learner rank 0, where the torch.distributed rendezvous listens (compose: learner-0;
     Kubernetes: learner-0.learner)"""

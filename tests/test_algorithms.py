@@ -354,6 +354,20 @@ def test_the_fp32_tanh_gives_nn_tanhs_values_and_gradients(dtype):
     assert a.dtype == b.dtype == torch.bfloat16 and torch.equal(a, b)
 
 
+def test_auto_precision_is_bf16_for_ppo_where_the_cpu_has_bf16_units():
+    from optima.rl.nets import cpu_has_bf16_units, resolve_precision
+
+    cpu = torch.device("cpu")
+    assert resolve_precision("fp32", cpu, "ppo") == "fp32" and resolve_precision("bf16", cpu, "ppo") == "bf16"
+    assert resolve_precision("auto", cpu, "sac") == resolve_precision("auto", cpu, "ddpg") == "fp32"
+    assert resolve_precision("auto", cpu, "ppo") == ("bf16" if cpu_has_bf16_units() else "fp32")
+    flags = open("/proc/cpuinfo").read()
+    assert cpu_has_bf16_units() == (" amx_bf16" in flags or " avx512_bf16" in flags)
+    config = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 4}, "algo": {"hidden": [8]}})
+    assert config.learner.precision == "auto"
+    assert make_learner(config, "cpu").precision == resolve_precision("auto", cpu, "ppo")
+
+
 def test_freed_memory_is_kept_for_reuse():
     """The services' allocator setting (glibc's mallopt) takes: without it a bf16 update page-faults on every
     fresh activation."""

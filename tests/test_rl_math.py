@@ -128,21 +128,29 @@ def test_checkpoint_round_trip_restores_model_optimizer_and_version(tmp_path):
         assert torch.equal(s1[k]["exp_avg"], s2[k]["exp_avg"]) and float(s1[k]["step"]) == float(s2[k]["step"])
 
 
-@pytest.mark.parametrize("algo,policy", [("ppo", "ctde"), ("ppo", "ctce"), ("sac", "ctde"), ("ddpg", "ctde")])
-def test_two_learners_sum_to_one_learner_gradient(tmp_path, algo, policy):
-    """Two gloo processes on the two halves of a batch produce the one-process full-batch gradient."""
+@pytest.mark.parametrize("algo,policy,precision", [("ppo", "ctde", "fp32"), ("ppo", "ctce", "fp32"),
+                                                    ("sac", "ctde", "fp32"), ("ddpg", "ctde", "fp32"),
+                                                    ("ppo", "ctde", "bf16")])
+def test_two_learners_sum_to_one_learner_gradient(tmp_path, algo, policy, precision):
+    """Two gloo processes on the two halves of a batch produce the one-process full-batch gradient: to fp32
+    rounding in fp32; in bf16 (whose products round each half differently) to within bf16's precision."""
     script = HERE / "helpers" / "grad_rank.py"
     port = str(__import__("optima.app.launcher", fromlist=["free_port"]).free_port())
-    procs = [subprocess.Popen([sys.executable, str(script), str(rank), "2", port, str(tmp_path), algo, policy])
-             for rank in range(2)]
+    args = [str(tmp_path), algo, policy, precision]
+    procs = [subprocess.Popen([sys.executable, str(script), str(rank), "2", port, *args]) for rank in range(2)]
     assert all(p.wait(timeout=120) == 0 for p in procs)
-    single = subprocess.run([sys.executable, str(script), "0", "1", port, str(tmp_path), algo, policy], timeout=120)
+    single = subprocess.run([sys.executable, str(script), "0", "1", port, *args], timeout=120)
     assert single.returncode == 0
     g_single = load_file(tmp_path / "grad-world1-rank0.safetensors")
     for rank in range(2):
         g = load_file(tmp_path / f"grad-world2-rank{rank}.safetensors")
         for name in g_single:
-            np.testing.assert_allclose(g[name], g_single[name], rtol=1e-5, atol=1e-7, err_msg=name)
+            if precision == "fp32":
+                np.testing.assert_allclose(g[name], g_single[name], rtol=1e-5, atol=1e-7, err_msg=name)
+            else:
+                error = np.linalg.norm(g[name] - g_single[name]) / max(np.linalg.norm(g_single[name]), 1e-12)
+                assert error < 0.03, (name, error)
     parts = json.loads((tmp_path / "parts-world2-rank0.json").read_text())
     assert g_single and parts["policy_loss"] == pytest.approx(
-        json.loads((tmp_path / "parts-world1-rank0.json").read_text())["policy_loss"], rel=1e-5)
+        json.loads((tmp_path / "parts-world1-rank0.json").read_text())["policy_loss"],
+        rel=1e-5 if precision == "fp32" else 0.02)

@@ -8,9 +8,10 @@ here, base = Path(__file__).resolve().parents[1], Path(sys.argv[1]).resolve()
 rounds = int(sys.argv[2]) if len(sys.argv) > 2 else 3
 probe = ("import dataclasses, json; from optima.config import load_config; from optima.app.bench_pipeline import "
          "learner_alone; c = load_config(); {set}print(json.dumps(learner_alone(c)))")
-variants = {"baseline fp32": (base, ""),
-            "this fp32": (here, ""),
-            "this bf16": (here, "c = dataclasses.replace(c, learner=dataclasses.replace(c.learner, precision='bf16')); ")}
+precision = "c = dataclasses.replace(c, learner=dataclasses.replace(c.learner, precision='{}')); "
+variants = {"baseline fp32": (base, ""),  # trees before learner.precision existed are fp32
+            "this fp32": (here, precision.format("fp32")),
+            "this bf16": (here, precision.format("bf16"))}
 rates = {k: [] for k in variants}
 for _ in range(rounds):
     for name, (tree, setting) in variants.items():

@@ -181,6 +181,28 @@ class Critic(nn.Module):
         return self.net(x).squeeze(-1).float()
 
 
+def cpu_has_bf16_units() -> bool:
+    """AMX or AVX-512 bf16 in this CPU's flags (Linux); where they are missing, bf16 matrix products are
+    emulated and slower than fp32."""
+    try:
+        with open("/proc/cpuinfo") as f:
+            flags = next((line.split(":", 1)[1].split() for line in f if line.startswith("flags")), [])
+    except OSError:
+        return False
+    return "amx_bf16" in flags or "avx512_bf16" in flags
+
+
+def resolve_precision(precision: str, device: torch.device, algo: str) -> str:
+    """learner.precision as the update runs it: auto picks bf16 for PPO on a device with bf16 matrix units."""
+    if precision != "auto":
+        return precision
+    if algo != "ppo":
+        return "fp32"
+    if device.type == "cuda":
+        return "bf16" if torch.cuda.is_bf16_supported() else "fp32"
+    return "bf16" if device.type == "cpu" and cpu_has_bf16_units() else "fp32"
+
+
 def matmul_precision(precision: str, device: torch.device):
     """The context a learner's forward pass runs in: fp32, or bf16 matrix products (AMX / AVX-512 bf16 on these
     CPUs, tensor cores on GPUs) with fp32 weights, optimizer state and losses (torch.autocast)."""

@@ -18,12 +18,13 @@ from optima.algos.common import batch_from_arrays
 from optima.app.bench_pipeline import synthetic_batch
 from optima.config import OptimaConfig, from_dict
 
-rank, world, port, out, algo, policy = (int(sys.argv[1]), int(sys.argv[2]), sys.argv[3], Path(sys.argv[4]),
-                                        sys.argv[5], sys.argv[6])
+rank, world, port, out, algo, policy, precision = (int(sys.argv[1]), int(sys.argv[2]), sys.argv[3], Path(sys.argv[4]),
+                                                   sys.argv[5], sys.argv[6], sys.argv[7])
 if world > 1:
     dist.init_process_group("gloo", init_method=f"tcp://127.0.0.1:{port}", rank=rank, world_size=world)
 config = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 8}, "algo": {"name": algo, "policy": policy,
-                                                                             "hidden": [16, 16]}})
+                                                                             "hidden": [16, 16]},
+                                   "learner": {"precision": precision}})
 torch.manual_seed(0)
 learner = make_learner(config, torch.device("cpu"))
 agent, env = synthetic_batch(config, 64, seed=1)

@@ -8,7 +8,7 @@ import torch
 from optima.algos.common import TensorBatch, clip_and_step, global_count, minibatches, sum_gradients, sum_scalars
 from optima.algos.ppo.config import PPOConfig
 from optima.algos.ppo.policy import make_policy
-from optima.rl.nets import matmul_precision
+from optima.rl.nets import matmul_precision, resolve_precision
 
 
 def ppo_loss(new_log_prob, entropy, new_value, old_log_prob, old_value, advantage, returns, cfg: PPOConfig,
@@ -35,7 +35,7 @@ class PPOLearner:
     def __init__(self, config, spec, device, seed: int = 0):
         self.cfg: PPOConfig = config.ppo
         self.grouped = config.algo.policy == "ctce"
-        self.precision = config.learner.precision
+        self.precision = resolve_precision(config.learner.precision, torch.device(device), "ppo")
         self.policy = make_policy(config, spec).to(device)
         self.optimizer = torch.optim.Adam(self.policy.parameters(), lr=self.cfg.lr, eps=1e-5)
         self.modules = {"policy": self.policy}
