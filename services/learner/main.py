@@ -170,8 +170,8 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
             checkpoint()  # the resumed weights under their new version, so a second fault counts from here
         publish_weights()
     budget, started = parse_duration(config.run.budget), time.monotonic()
-    log.info("%s-%s rank %d/%d on %s, version %d", config.algo.name, config.algo.policy, rank, world, device,
-             version)
+    log.info("%s-%s rank %d/%d on %s (%s matrix products), version %d", config.algo.name, config.algo.policy, rank,
+             world, device, getattr(learner, "precision", "fp32"), version)
     retry = Backoff(ctx.stop)
     # the next batch is asked for as soon as one is taken: the buffer assembles and sends it, and a thread here
     # decodes it, while this one trains (one batch ahead, so one more version of gap)
