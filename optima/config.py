@@ -404,11 +404,12 @@ class LearnerConfig:
     """auto (CUDA when present, else CPU), cpu, cuda"""
     threads: int = 1
     """torch intra-op threads on CPU"""
-    precision: Literal["auto", "fp32", "bf16"] = "auto"
+    precision: Literal["auto", "fp32", "bf16"] = "fp32"
     """matrix products of the update: fp32, or bf16 (torch.autocast; weights, Adam state and losses stay fp32;
     PPO only). auto: bf16 for PPO where the learner's device has bf16 matrix units (a CPU with AMX or AVX-512
-    bf16, a CUDA GPU that supports bf16), else fp32; the learner logs which. `optima bench learner` measures
-    both on this machine"""
+    bf16, a CUDA GPU that supports bf16), else fp32; the learner logs which. Not the default: bf16 fails the
+    4-vehicle learning test (tests/test_learning.py: 0-17.5 % arrivals against 87.5 % in fp32, several seeds).
+    `optima bench learner` measures both on this machine"""
     dist_host: str = "127.0.0.1"
     """host of learner rank 0, where the torch.distributed rendezvous listens (compose: learner-0;
     Kubernetes: learner-0.learner)"""

@@ -364,8 +364,10 @@ def test_auto_precision_is_bf16_for_ppo_where_the_cpu_has_bf16_units():
     flags = open("/proc/cpuinfo").read()
     assert cpu_has_bf16_units() == (" amx_bf16" in flags or " avx512_bf16" in flags)
     config = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 4}, "algo": {"hidden": [8]}})
-    assert config.learner.precision == "auto"
-    assert make_learner(config, "cpu").precision == resolve_precision("auto", cpu, "ppo")
+    assert make_learner(config, "cpu").precision == "fp32"  # the default
+    auto = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 4}, "algo": {"hidden": [8]},
+                                    "learner": {"precision": "auto"}})
+    assert make_learner(auto, "cpu").precision == resolve_precision("auto", cpu, "ppo")
 
 
 def test_freed_memory_is_kept_for_reuse():
