@@ -1,4 +1,10 @@
+import json
 import os
+import select
+import signal
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -31,10 +37,6 @@ class ForkedCli:
     ...], capture_output=True, text=True)` gives, in a fraction of the start-up time. Not for benchmarks."""
 
     def __init__(self, folder):
-        import subprocess
-        import sys
-        from pathlib import Path
-
         self.folder, self.count = Path(folder), 0
         server = Path(__file__).parent / "helpers" / "cli_server.py"
         self.proc = subprocess.Popen([sys.executable, str(server)], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
@@ -42,9 +44,6 @@ class ForkedCli:
         assert self._read(120) == {"ready": True}
 
     def _read(self, timeout: float) -> dict:
-        import json
-        import select
-
         if not select.select([self.proc.stdout], [], [], timeout)[0]:
             raise TimeoutError(f"no answer from the CLI server in {timeout} s")
         line = self.proc.stdout.readline()
@@ -52,10 +51,6 @@ class ForkedCli:
         return json.loads(line)
 
     def __call__(self, argv, timeout: float = 120, cwd=None, env=None):
-        import json
-        import signal
-        import subprocess
-
         self.count += 1
         out, err = self.folder / f"{self.count}.out", self.folder / f"{self.count}.err"
         request = {"argv": [str(a) for a in argv], "cwd": str(cwd or os.getcwd()), "env": dict(env or os.environ),

@@ -119,14 +119,15 @@ def end_to_end(config: OptimaConfig, seconds: float, console: Console) -> dict[s
         if not monitor.wait_for(lambda m: m.summary()["updates"] >= 2, 300):
             raise RuntimeError(f"the pipeline did not start training; logs in {runs / 'bench' / 'logs'}")
         first, t0 = monitor.summary(), time.perf_counter()
-        discarded0 = (monitor.total("buffer", "agent_steps_discarded"), monitor.total("buffer", "agent_steps_received"))
-        gap0 = monitor.total("learner", "version_gap_sum")
-        learner0 = {k: monitor.total("learner", k) for k in ("update_s", "batch_wait_s")}
+        windowed = [("buffer", "agent_steps_discarded"), ("buffer", "agent_steps_received"),
+                    ("learner", "version_gap_sum"), ("learner", "update_s"), ("learner", "batch_wait_s")]
+        at_start = {key: monitor.total(*key) for key in windowed}
         console.print(f"measuring {seconds:.0f} s of training")
         time.sleep(seconds)  # the measurement window
         last, elapsed = monitor.summary(), time.perf_counter() - t0
-        received = monitor.total("buffer", "agent_steps_received") - discarded0[1]
-        discarded = monitor.total("buffer", "agent_steps_discarded") - discarded0[0]
+        grown = lambda service, counter: monitor.total(service, counter) - at_start[(service, counter)]
+        received, discarded = grown("buffer", "agent_steps_received"), grown("buffer", "agent_steps_discarded")
+        learner_seconds = elapsed * config.learner.instances
         actors = monitor.of("actor")
         served = monitor.total("buffer", "agent_steps_served")
         consumed = last["samples"] - first["samples"]
@@ -137,13 +138,10 @@ def end_to_end(config: OptimaConfig, seconds: float, console: Console) -> dict[s
                 "generated_per_s": (last["generated"] - first["generated"]) / elapsed,
                 "updates_per_min": 60 * (last["updates"] - first["updates"]) / elapsed,
                 "discarded_fraction": discarded / received if received else 0.0,
-                "mean_version_gap": (monitor.total("learner", "version_gap_sum") - gap0) / consumed
-                if consumed else float("nan"),
+                "mean_version_gap": grown("learner", "version_gap_sum") / consumed if consumed else float("nan"),
                 # where a learner's wall-clock goes: in its update, and waiting for its next batch
-                "learner_update_fraction": (monitor.total("learner", "update_s") - learner0["update_s"]) /
-                (elapsed * config.learner.instances),
-                "learner_batch_wait_fraction": (monitor.total("learner", "batch_wait_s") - learner0["batch_wait_s"]) /
-                (elapsed * config.learner.instances),
+                "learner_update_fraction": grown("learner", "update_s") / learner_seconds,
+                "learner_batch_wait_fraction": grown("learner", "batch_wait_s") / learner_seconds,
                 "rpc_p50_ms": float(np.mean([a.counters.get("rpc_p50_ms", np.nan) for a in actors])),
                 "rpc_p99_ms": float(np.mean([a.counters.get("rpc_p99_ms", np.nan) for a in actors]))}
     finally:
