@@ -153,11 +153,12 @@ def test_the_manifests_config_is_the_launchers():
     assert (ROOT / "deploy" / "k8s" / "base" / "optima.yaml").read_text() == LOCAL.read_text()
 
 
-def test_the_image_is_multi_stage_non_root_and_serves():
+def test_the_image_is_one_stage_with_mounted_inputs_non_root_and_serves():
     text = (ROOT / "Dockerfile").read_text()
-    assert "ARG BASE=python:3.11-slim" in text and text.count("\nFROM ${BASE}") == 2  # build stage, final stage
-    final = text.rsplit("\nFROM ${BASE}", 1)[1]
-    assert "\nUSER optima" in final and 'ENTRYPOINT ["optima", "serve"]' in final
-    assert "COPY --from=build /opt/optima /opt/optima" in final and "pip install" not in final
+    assert "ARG BASE=python:3.11-slim" in text and text.count("\nFROM ") == 1
+    # the wheels and sources reach the build by bind mounts, so no layer holds a copy of them
+    assert "\nCOPY " not in text and "--mount=type=bind,source=deploy/wheelhouse" in text
+    after_user = text.split("\nUSER optima", 1)[1]
+    assert 'ENTRYPOINT ["optima", "serve"]' in after_user and "RUN " not in after_user
     ignored = [l for l in (ROOT / ".dockerignore").read_text().splitlines() if l and not l.startswith("#")]
     assert ignored[0] == "*" and not any(p in ignored for p in ("!runs/", "!.venv/", "!tests/"))

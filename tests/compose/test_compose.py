@@ -23,6 +23,7 @@ COMPOSE = ROOT / "deploy" / "compose.yaml"
 IMAGE = "localhost/optima:latest"
 PROJECT = f"optima-test-{os.getpid()}"
 REPORT = ROOT / "runs" / "test-compose.json"
+BUILD_DISK_BYTES = 5 * 2**30  # the build peaked 4.2 GB above its start (podman, overlay), the image is 1.7 GB
 BATCH_AGENT_STEPS = 64 * 128  # buffer.batch_sequences x actor.segment_horizon of optima/configs/local.yaml
 
 
@@ -60,6 +61,15 @@ class Engine:
             if done.returncode != 0:
                 _unavailable(f"{script} failed: {done.stderr.strip().splitlines()[-1:]}")
         self.cli, self.compose = ["podman"], ["podman-compose"]
+
+    def storage(self) -> Path:
+        """The folder the engine keeps its images in."""
+        query = (["podman", "info", "--format", "{{.Store.GraphRoot}}"] if self.cli == ["podman"]
+                 else ["docker", "info", "--format", "{{.DockerRootDir}}"])
+        folder = Path(self.run(*query).stdout.strip())
+        while not folder.exists():  # a root the engine has not made yet lies on its parent's disk
+            folder = folder.parent
+        return folder
 
     def run(self, *args: str, timeout: float = 600, check: bool = True) -> subprocess.CompletedProcess:
         done = subprocess.run(list(args), capture_output=True, text=True, timeout=timeout, cwd=ROOT,
@@ -125,6 +135,11 @@ def engine():
     if not list(wheelhouse.glob("torch-*.whl")):
         subprocess.run([sys.executable, "-m", "pip", "download", "--quiet", "--no-deps", "-d", str(wheelhouse),
                         "torch==2.13.0+cpu"], check=True, timeout=600)
+    storage = engine.storage()
+    free = shutil.disk_usage(storage).free
+    if free < BUILD_DISK_BYTES:
+        pytest.fail(f"the image build needs about {BUILD_DISK_BYTES / 2**30:.0f} GiB free where the engine keeps "
+                    f"images ({storage}) and has {free / 2**30:.1f} GiB", pytrace=False)
     started = time.monotonic()
     engine.run(*engine.cli, "build", "-t", IMAGE, ".", timeout=1800)
     engine.build_s = time.monotonic() - started
