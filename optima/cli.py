@@ -217,7 +217,7 @@ def cmd_bench(args) -> int:
         config = _config(args)
         if config.algo.name != "ppo":
             raise SystemExit("error: bench learner compares fp32 and bf16, which is implemented for ppo")
-        result = bench_learner(config)
+        result = bench_learner(config, force_bf16=args.bf16)
     else:
         result = bench_sim(seconds=args.seconds or 5.0, reference_seconds=args.reference_seconds)
     if args.out:
@@ -360,6 +360,8 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--no-split", action="store_true",
                        help="pipeline: only the configured deployment, not also the paper's split (2 actors, 2 "
                             "inference, 2 learners)")
+    bench.add_argument("--bf16", action="store_true",
+                       help="learner: measure bf16 also on a CPU without bf16 matrix units (emulated there, slow)")
     bench.add_argument("--out", type=Path, default=None, help="also write the JSON here")
     bench.set_defaults(func=cmd_bench)
     return parser

@@ -409,7 +409,8 @@ class LearnerConfig:
     PPO only). auto: bf16 for PPO where the learner's device has bf16 matrix units (a CPU with AMX or AVX-512
     bf16, a CUDA GPU that supports bf16), else fp32; the learner logs which. Not the default: bf16 fails the
     4-vehicle learning test (tests/test_learning.py: 0-17.5 % arrivals against 87.5 % in fp32, several seeds).
-    `optima bench learner` measures both on this machine"""
+    On a CPU without those units torch emulates bf16 products, 20-60x slower than fp32 (an AVX2-only EPYC), and
+    the learner warns. `optima bench learner` measures both on this machine"""
     dist_host: str = "127.0.0.1"
     """host of learner rank 0, where the torch.distributed rendezvous listens (compose: learner-0;
     Kubernetes: learner-0.learner)"""

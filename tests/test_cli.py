@@ -75,9 +75,24 @@ def test_serve_router_carries_traffic_and_stops_on_sigterm(tmp_path):
 
 
 def test_bench_learner_compares_fp32_and_bf16_in_one_run():
-    proc = run("bench", "learner", "--json", "--set", "scenario.num_vehicles=4", "--set", "algo.hidden=[16, 16]",
-               "--set", "buffer.batch_sequences=8", "--set", "actor.segment_horizon=16", "--set", "ppo.epochs=1")
+    proc = run("bench", "learner", "--json", "--bf16", "--set", "scenario.num_vehicles=4", "--set",
+               "algo.hidden=[16, 16]", "--set", "buffer.batch_sequences=8", "--set", "actor.segment_horizon=16",
+               "--set", "ppo.epochs=1")
     assert proc.returncode == 0, proc.stderr
     result = json.loads(proc.stdout.strip().splitlines()[-1])
-    assert len(result["rounds"]["fp32"]) == len(result["rounds"]["bf16"]) == 3
+    assert len(result["rounds"]["fp32"]) == len(result["rounds"]["bf16"]) == 3 and result["bf16_skipped"] is None
     assert result["bf16_speedup"] == result["bf16_samples_per_s"] / result["fp32_samples_per_s"] > 0
+
+
+def test_bench_learner_leaves_bf16_out_where_the_cpu_would_emulate_it(monkeypatch):
+    from optima.app import bench_pipeline
+    from optima.config import OptimaConfig, from_dict
+
+    monkeypatch.setattr(bench_pipeline, "cpu_has_bf16_units", lambda: False)
+    config = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 4}, "algo": {"hidden": [16, 16]},
+                                      "buffer": {"batch_sequences": 8}, "actor": {"segment_horizon": 16},
+                                      "ppo": {"epochs": 1}})
+    result = bench_pipeline.bench_learner(config, rounds=1)
+    assert result["bf16_samples_per_s"] is None and result["bf16_speedup"] is None
+    assert "no bf16 matrix units" in result["bf16_skipped"] and list(result["rounds"]) == ["fp32"]
+    assert result["fp32_samples_per_s"] > 0

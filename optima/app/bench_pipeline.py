@@ -18,7 +18,7 @@ from optima.app.launcher import LocalDeployment, Monitor, free_port
 from optima.algos import batch_schema, make_learner, make_policy
 from optima.algos.common import batch_from_arrays
 from optima.algos.schema import Dims
-from optima.rl.nets import act_on_arrays
+from optima.rl.nets import act_on_arrays, cpu_has_bf16_units
 from optima.runtime import keep_freed_memory
 from optima.sim.core import IntersectionVecEnv
 
@@ -77,21 +77,30 @@ def learner_alone(config: OptimaConfig, updates: int = 3) -> float:
     return updates * m * config.learner.instances / (time.perf_counter() - start)
 
 
-def bench_learner(config: OptimaConfig, rounds: int = 3, console: Console | None = None) -> dict:
+def bench_learner(config: OptimaConfig, rounds: int = 3, console: Console | None = None,
+                  force_bf16: bool = False) -> dict:
     """The update alone in fp32 and in bf16 (learner.precision), alternating `rounds` times on the same
-    synthetic batch so that the machine's other load hits both alike; medians and their ratio."""
+    synthetic batch so that the machine's other load hits both alike; medians and their ratio.
+
+    bf16 is left out on a CPU without bf16 matrix units unless `force_bf16`: there torch emulates bf16 products
+    (a 2,048 x 256 x 256 product took 213 ms against 3.5 ms in fp32 on an AVX2-only EPYC), and the rounds
+    would take many minutes to say only that."""
     import statistics
 
     console = console or Console(stderr=True)
-    rates: dict[str, list[float]] = {"fp32": [], "bf16": []}
+    skipped = None
+    if not (force_bf16 or cpu_has_bf16_units()):
+        skipped = "this CPU has no bf16 matrix units (AMX or AVX-512 bf16): bf16 would be emulated; --bf16 runs it"
+    rates: dict[str, list[float]] = {"fp32": []} if skipped else {"fp32": [], "bf16": []}
     for _ in range(rounds):
         for precision in rates:
             cfg = dataclasses.replace(config, learner=dataclasses.replace(config.learner, precision=precision))
             rates[precision].append(learner_alone(cfg))
     median = {k: statistics.median(v) for k, v in rates.items()}
-    result = {"fp32_samples_per_s": median["fp32"], "bf16_samples_per_s": median["bf16"],
-              "bf16_speedup": median["bf16"] / median["fp32"], "rounds": {k: [round(r) for r in v]
-                                                                          for k, v in rates.items()},
+    bf16 = median.get("bf16")
+    result = {"fp32_samples_per_s": median["fp32"], "bf16_samples_per_s": bf16,
+              "bf16_speedup": None if bf16 is None else bf16 / median["fp32"], "bf16_skipped": skipped,
+              "rounds": {k: [round(r) for r in v] for k, v in rates.items()},
               "config": {"algo": config.algo.name, "policy": config.algo.policy, "hidden": list(config.algo.hidden),
                          "batch_agent_steps": config.batch_agent_steps // config.learner.instances,
                          "epochs": config.ppo.epochs, "minibatches": config.ppo.minibatches, "threads": 1}}
@@ -100,7 +109,11 @@ def bench_learner(config: OptimaConfig, rounds: int = 3, console: Console | None
         table.add_column(column, justify="right")
     for precision, values in rates.items():
         table.add_row(precision, f"{median[precision]:,.0f}", " ".join(f"{v:,.0f}" for v in values))
-    table.add_row("bf16 / fp32", f"{result['bf16_speedup']:.2f}x", "")
+    if skipped:
+        table.add_row("bf16", "not measured", "")
+        table.caption = skipped
+    else:
+        table.add_row("bf16 / fp32", f"{result['bf16_speedup']:.2f}x", "")
     console.print(table)
     return result
 

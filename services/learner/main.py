@@ -24,7 +24,7 @@ from optima.algos.schema import Dims, parse_batch
 from optima.config import OptimaConfig, dump_config, parse_duration
 from optima.rl.checkpoint import (CheckpointError, latest_checkpoint, read_published, record_published, restore,
                                   save_checkpoint)
-from optima.rl.nets import resolve_device
+from optima.rl.nets import cpu_has_bf16_units, resolve_device
 from optima.runtime import Backoff, ServiceContext
 from optima.weights import weights_messages
 from optima.wire.codec import WireError, decode, encode, messages_pb2
@@ -172,6 +172,9 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
     budget, started = parse_duration(config.run.budget), time.monotonic()
     log.info("%s-%s rank %d/%d on %s (%s matrix products), version %d", config.algo.name, config.algo.policy, rank,
              world, device, getattr(learner, "precision", "fp32"), version)
+    if getattr(learner, "precision", "fp32") == "bf16" and device.type == "cpu" and not cpu_has_bf16_units():
+        log.warning("learner.precision bf16 on a CPU without bf16 matrix units (AMX or AVX-512 bf16): torch "
+                    "emulates the products, many times slower than fp32; auto picks fp32 here")
     retry = Backoff(ctx.stop)
     # the next batch is asked for as soon as one is taken: the buffer assembles and sends it, and a thread here
     # decodes it, while this one trains (one batch ahead, so one more version of gap)
