@@ -400,3 +400,18 @@ def test_the_factored_critic_equals_its_concatenated_reference(with_action):
         out.square().sum().backward()
         grads.append(torch.cat([p.grad.flatten() for p in critic.parameters()]))
     torch.testing.assert_close(grads[0], grads[1], rtol=1e-6, atol=1e-6)
+
+
+def test_a_batch_from_read_only_arrays_owns_its_memory_and_warns_nothing():
+    """Decoded batches view a message's read-only bytes: the tensors must be copies, not views torch warns about."""
+    import warnings
+
+    from optima.algos.common import batch_from_arrays
+
+    data = np.frombuffer(np.arange(6, dtype=np.float32).tobytes(), dtype=np.float32)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        batch = batch_from_arrays({"x": data}, {"g": data.reshape(2, 3)}, "cpu")
+    batch.agent["x"][0] = 9.0
+    batch.env["g"][1, 2] = 7.0
+    assert data[0] == 0.0 and data[5] == 5.0

@@ -39,7 +39,8 @@ class TensorBatch:
 
 def batch_from_arrays(agent: dict[str, np.ndarray], env: dict[str, np.ndarray], device) -> TensorBatch:
     def t(a: np.ndarray) -> torch.Tensor:
-        x = torch.as_tensor(np.ascontiguousarray(a), device=device)
+        # arrays decoded from a message view its read-only bytes; a tensor must own memory it may write
+        x = torch.as_tensor(np.ascontiguousarray(a) if a.flags.writeable else np.array(a), device=device)
         return x.float() if x.is_floating_point() else x
 
     return TensorBatch({k: t(v) for k, v in agent.items()}, {k: t(v) for k, v in env.items()})
