@@ -45,6 +45,7 @@ train: install
 bench: install
 	$(PY) -m optima.cli bench sim --json
 	$(PY) -m optima.cli bench learner --json
+	$(PY) -m optima.cli bench inference --json
 	$(PY) -m optima.cli bench pipeline --json
 
 clean:

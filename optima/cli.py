@@ -211,6 +211,10 @@ def cmd_bench(args) -> int:
         from optima.app.bench_pipeline import bench_pipeline
 
         result = bench_pipeline(_config(args), seconds=args.seconds or 60.0, split=not args.no_split)
+    elif args.target == "inference":
+        from optima.app.bench_inference import bench_inference
+
+        result = bench_inference(_config(args), seconds=args.seconds or 10.0)
     elif args.target == "learner":
         from optima.app.bench_pipeline import bench_learner
 
@@ -350,12 +354,13 @@ def build_parser() -> argparse.ArgumentParser:
                             help="your declarations (<name>.yaml) and the runs' output (<name>/<timestamp>/)")
     experiment.set_defaults(func=cmd_experiment)
     bench = sub.add_parser("bench", help="benchmarks (JSON on the last line with --json)")
-    bench.add_argument("target", choices=("sim", "pipeline", "learner"))
+    bench.add_argument("target", choices=("sim", "pipeline", "learner", "inference"))
     config_args(bench)
     bench.add_argument("--json", action="store_true")
     bench.add_argument("--algo", choices=("ppo", "sac", "ddpg"), default=None, help="algorithm (algo.name)")
     bench.add_argument("--policy", choices=("ctde", "ctce"), default=None, help="policy kind (algo.policy)")
-    bench.add_argument("--seconds", type=float, default=None, help="timed seconds per run (sim: 5, pipeline: 60)")
+    bench.add_argument("--seconds", type=float, default=None,
+                       help="timed seconds per run (sim: 5, pipeline: 60, inference: 10)")
     bench.add_argument("--reference-seconds", type=float, default=10.0, help="timed seconds for highway-env")
     bench.add_argument("--no-split", action="store_true",
                        help="pipeline: only the configured deployment, not also the paper's split (2 actors, 2 "

@@ -96,3 +96,16 @@ def test_bench_learner_leaves_bf16_out_where_the_cpu_would_emulate_it(monkeypatc
     assert result["bf16_samples_per_s"] is None and result["bf16_speedup"] is None
     assert "no bf16 matrix units" in result["bf16_skipped"] and list(result["rounds"]) == ["fp32"]
     assert result["fp32_samples_per_s"] > 0
+
+
+def test_bench_inference_times_the_parts_and_the_round_trip_through_real_processes():
+    proc = run("bench", "inference", "--json", "--seconds", "1", "--set", "scenario.num_vehicles=4", "--set",
+               "actor.num_envs=2", "--set", "algo.hidden=[16, 16]")
+    assert proc.returncode == 0, proc.stderr
+    result = json.loads(proc.stdout.strip().splitlines()[-1])
+    parts = [result[f"{p}_ms"] for p in ("encode_request", "check_request", "forward", "encode_reply", "check_reply")]
+    assert all(p > 0 for p in parts) and result["in_process_ms"] == sum(parts)
+    assert result["round_trips"] >= 10 and 0 < result["round_trip_p50_ms"] <= result["round_trip_p99_ms"]
+    assert result["transport_and_scheduling_p50_ms"] == result["round_trip_p50_ms"] - result["in_process_ms"]
+    assert result["config"]["envs"] == 2 and result["config"]["vehicles"] == 4
+    assert "round trip p50" in proc.stderr
