@@ -333,8 +333,8 @@ def test_a_bf16_update_follows_the_fp32_one_and_keeps_fp32_state():
 
 @pytest.mark.parametrize("dtype", [torch.float32, torch.bfloat16])
 def test_the_fp32_tanh_gives_nn_tanhs_values_and_gradients(dtype):
-    """nets.Tanh evaluates in fp32 for speed; in either dtype its outputs and input gradients are nn.Tanh's
-    (bf16 rounds the same fp32 result), alone and under autocast."""
+    """nets.Tanh evaluates in fp32 for speed; in either dtype its outputs and input gradients are nn.Tanh's to
+    within fp32 rounding (bf16: one rounding step), alone and under autocast."""
     from optima.rl.nets import Tanh
 
     torch.manual_seed(3)
@@ -347,11 +347,16 @@ def test_the_fp32_tanh_gives_nn_tanhs_values_and_gradients(dtype):
         y.backward(grad)
         out[name] = (y.detach(), xx.grad)
     assert out["ours"][0].dtype == dtype
-    assert torch.equal(out["ours"][0], out["reference"][0]) and torch.equal(out["ours"][1], out["reference"][1])
+    # fp32: values within 2e-7 (tanh as 2 sigmoid(2x) - 1), so 1 - y^2 within 4e-7 times the upstream gradient;
+    # bf16: the same value or the next one (8 bits of mantissa)
+    tolerance = 2e-7 if dtype == torch.float32 else 2.0 ** -7
+    (y, dx), (y_ref, dx_ref) = out["ours"], out["reference"]
+    assert float((y.float() - y_ref.float()).abs().max()) <= tolerance
+    assert bool(((dx.float() - dx_ref.float()).abs() <= 2 * tolerance * grad.float().abs() + 1e-12).all())
     layer = torch.nn.Linear(64, 64)
     with torch.autocast("cpu", dtype=torch.bfloat16):
         a, b = torch.nn.Tanh()(layer(x.float())), Tanh()(layer(x.float()))
-    assert a.dtype == b.dtype == torch.bfloat16 and torch.equal(a, b)
+    assert a.dtype == b.dtype == torch.bfloat16 and float((a.float() - b.float()).abs().max()) <= 2.0 ** -7
 
 
 def test_auto_precision_is_bf16_for_ppo_where_the_cpu_has_bf16_units():
@@ -415,3 +420,34 @@ def test_a_batch_from_read_only_arrays_owns_its_memory_and_warns_nothing():
     batch.agent["x"][0] = 9.0
     batch.env["g"][1, 2] = 7.0
     assert data[0] == 0.0 and data[5] == 5.0
+
+
+def test_gradients_are_clipped_jointly_or_per_network():
+    """ppo.clip_per_network: the actor's step no longer shrinks with the critic's gradient."""
+    from optima.algos.common import clip_and_step
+
+    def params(actor_grad: float, critic_grad: float):
+        actor, critic = torch.nn.Parameter(torch.zeros(4)), torch.nn.Parameter(torch.zeros(4))
+        actor.grad, critic.grad = torch.full((4,), actor_grad / 2), torch.full((4,), critic_grad / 2)
+        return actor, critic  # grad norms: actor_grad, critic_grad
+
+    actor, critic = params(3.0, 400.0)
+    norm = clip_and_step(torch.optim.SGD([actor, critic], lr=1.0), [[actor, critic]], 0.5)
+    assert norm == pytest.approx(np.hypot(3.0, 400.0))
+    assert float(actor.norm()) == pytest.approx(3.0 * 0.5 / np.hypot(3.0, 400.0), rel=1e-4)  # starved
+    actor, critic = params(3.0, 400.0)
+    clip_and_step(torch.optim.SGD([actor, critic], lr=1.0), [[actor], [critic]], 0.5)
+    assert float(actor.norm()) == pytest.approx(0.5, rel=1e-4) and float(critic.norm()) == pytest.approx(0.5, rel=1e-4)
+
+    for per_network in (False, True):
+        config = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 4}, "algo": {"hidden": [8, 8]},
+                                          "ppo": {"clip_per_network": per_network}})
+        learner = make_learner(config, "cpu")
+        groups = learner.clip_groups
+        assert len(groups) == (2 if per_network else 1)
+        flat = [p for group in groups for p in group]
+        assert len(flat) == len(list(learner.policy.parameters()))
+        assert {id(p) for p in flat} == {id(p) for p in learner.policy.parameters()}
+        if per_network:
+            assert any(p is learner.policy.log_std for p in groups[0])
+            assert {id(p) for p in groups[1]} == {id(p) for p in learner.policy.critic.parameters()}

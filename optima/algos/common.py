@@ -97,11 +97,12 @@ def minibatches(batch: TensorBatch, count: int, generator: torch.Generator, grou
     return [torch.nonzero(part == i).squeeze(1) for i in range(count)]
 
 
-def clip_and_step(optimizer: torch.optim.Optimizer, parameters, max_norm: float) -> float:
-    """Clip the gradient norm to max_norm (> 0, as PPO's config requires), step; returns the norm before."""
-    norm = torch.nn.utils.clip_grad_norm_(list(parameters), max_norm)
+def clip_and_step(optimizer: torch.optim.Optimizer, groups: list[list[torch.Tensor]], max_norm: float) -> float:
+    """Clip the gradient norm of each group of parameters to max_norm (> 0, as PPO's config requires), step;
+    returns the joint norm before clipping."""
+    norms = [torch.nn.utils.clip_grad_norm_(group, max_norm) for group in groups]
     optimizer.step()
-    return float(norm)
+    return float(torch.stack(norms).square().sum().sqrt())
 
 
 def set_gradients(modules: dict, losses: dict[str, torch.Tensor]) -> None:

@@ -27,6 +27,10 @@ class PPOConfig:
     """entropy bonus coefficient"""
     max_grad_norm: float = 0.5
     """gradient-norm clip"""
+    clip_per_network: bool = False
+    """clip the actor's (with the log-std) and the critic's gradient norms each to max_grad_norm, instead of their
+    joint norm: with unnormalized returns the critic's gradient is hundreds of times the actor's, so a joint clip
+    shrinks the actor's step to where Adam's epsilon swallows it"""
     target_kl: float = 0.02
     """stop a batch's epochs early once an epoch's mean approximate KL exceeds this (0 disables)"""
     anneal_lr: bool = True

@@ -41,6 +41,10 @@ class PPOLearner:
         self.modules = {"policy": self.policy}
         self.optimizers = {"policy": self.optimizer}
         self.generator = torch.Generator().manual_seed(seed)
+        critic = list(self.policy.critic.parameters())
+        actor = [p for p in self.policy.parameters() if all(p is not c for c in critic)]
+        self.clip_groups = [actor, critic] if self.cfg.clip_per_network else [actor + critic]
+        """the parameter groups whose gradient norms are clipped, each to max_grad_norm"""
 
     def compute_gradients(self, batch: TensorBatch) -> dict[str, float]:
         """Backward pass of one minibatch, gradients summed over ranks (no optimizer step)."""
@@ -67,7 +71,7 @@ class PPOLearner:
             epoch_kl = 0.0
             for index in minibatches(batch, cfg.minibatches, self.generator, self.grouped):
                 parts = self.compute_gradients(batch.take(index))
-                parts["grad_norm"] = clip_and_step(self.optimizer, self.policy.parameters(), cfg.max_grad_norm)
+                parts["grad_norm"] = clip_and_step(self.optimizer, self.clip_groups, cfg.max_grad_norm)
                 for k, v in parts.items():
                     totals[k] = totals.get(k, 0.0) + v
                 count += 1
