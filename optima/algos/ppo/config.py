@@ -31,8 +31,8 @@ class PPOConfig:
     """clip the actor's (with the log-std) and the critic's gradient norms each to max_grad_norm, instead of their
     joint norm: with unnormalized returns the critic's gradient is hundreds of times the actor's, so a joint clip
     shrinks the actor's step to where Adam's epsilon swallows it. Off: on the 40-vehicle default it learned to
-    stand still sooner (training success 3.4 % falling to 0.9 % in 20 minutes, against a 11.5 % peak jointly;
-    docs/training.md, Learners)"""
+    stand still sooner (training success peaked at 3.8 % and ended at 0.2 % in 20 minutes, against a 12.2 % peak
+    jointly; docs/training.md, Learners)"""
     target_kl: float = 0.02
     """stop a batch's epochs early once an epoch's mean approximate KL exceeds this (0 disables)"""
     anneal_lr: bool = True
