@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import signal
 import sys
 from pathlib import Path
 
@@ -384,6 +385,10 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if argv[:1] == ["bench"]:
         _single_thread()
+    if argv[:1] in (["train"], ["experiment"]) and signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        # a shell starts background jobs with SIGINT ignored, and Python then installs no handler: a run must
+        # still stop cleanly on `kill -INT`, as on Ctrl-C and SIGTERM
+        signal.signal(signal.SIGINT, signal.default_int_handler)
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)

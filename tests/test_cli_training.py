@@ -96,8 +96,10 @@ def test_ctrl_c_stops_cleanly_with_a_final_checkpoint(tmp_path):
     run = tmp_path / "interrupted"
     args = ["train", "--budget", "10m", "--name", "interrupted", "--set", f"run.runs_dir={tmp_path}",
             "--set", "run.eval_episodes=4", *TINY]
+    # started as a shell starts a background job, with SIGINT ignored: `kill -INT` must still stop it cleanly
     proc = subprocess.Popen([sys.executable, "-m", "optima.cli", *args], stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True)
+                            stderr=subprocess.STDOUT, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
     try:
         assert "OPTIMA run" in proc.stdout.readline()  # printed once the run folder and its config exist
         monitor = Monitor(load_config(str(run / "config.yaml")))

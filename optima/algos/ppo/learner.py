@@ -43,7 +43,7 @@ class PPOLearner:
         self.generator = torch.Generator().manual_seed(seed)
         critic = list(self.policy.critic.parameters())
         actor = [p for p in self.policy.parameters() if all(p is not c for c in critic)]
-        self.clip_groups = [actor, critic] if self.cfg.clip_per_network else [actor + critic]
+        self.clip_groups = [actor, critic] if self.cfg.clip_per_network else [list(self.policy.parameters())]
         """the parameter groups whose gradient norms are clipped, each to max_grad_norm"""
 
     def compute_gradients(self, batch: TensorBatch) -> dict[str, float]:
