@@ -21,9 +21,12 @@ RUN --mount=type=bind,source=deploy/wheelhouse,target=/wheelhouse \
     python -m venv /opt/optima \
  && /opt/optima/bin/pip install --find-links /wheelhouse ${TORCH_INDEX:+--extra-index-url "$TORCH_INDEX"} "$TORCH"
 # then the package with the dependencies it declares (pyproject.toml), nothing else; the sources are copied to a
-# scratch folder inside this step because the build writes beside them
+# scratch folder inside this step because the build writes beside them. podman keys a step's cache on its text,
+# not on what a bind mount holds: SOURCES (a digest of them; make image and the compose test pass it) is in the
+# step so that changed sources rebuild it
+ARG SOURCES=unknown
 RUN --mount=type=bind,target=/context \
-    mkdir /tmp/src && cp -r /context/pyproject.toml /context/README.md /context/optima /context/services /tmp/src/ \
+    echo "sources $SOURCES" && mkdir /tmp/src && cp -r /context/pyproject.toml /context/README.md /context/optima /context/services /tmp/src/ \
  && find /tmp/src -name __pycache__ -prune -exec rm -rf {} + \
  && /opt/optima/bin/pip install /tmp/src && rm -rf /tmp/src \
  && /opt/optima/bin/optima serve --help >/dev/null \
