@@ -23,14 +23,14 @@ from rich.console import Console
 from rich.table import Table
 
 from optima.algos import make_policy, policy_outputs
-from optima.algos.schema import Dims, encode_fields
+from optima.algos.schema import Dims
 from optima.app.launcher import LocalDeployment, free_port
 from optima.config import OptimaConfig
-from optima.services.actor.main import parse_reply
-from optima.services.inference.main import batch_rows, parse_request
+from optima.services.actor.main import expected_outputs, observation_request, parse_reply
+from optima.services.inference.main import batch_rows, forward, parse_request, replies
 from optima.sim.core import IntersectionVecEnv
 from optima.weights import weights_messages
-from optima.wire.codec import Sender, VersionGate, encode, messages_pb2, tensor
+from optima.wire.codec import Sender, VersionGate, encode
 from optima.wire.keys import KeySpace, every_reply
 from optima.wire.session import open_session
 
@@ -51,41 +51,27 @@ class Scenes:
         return res
 
 
-def request_payload(config: OptimaConfig, sender: Sender, res) -> bytes:
-    message = messages_pb2.ObservationBatch(
-        header=sender.header(), observation=tensor(res.observation), neighbours=tensor(res.neighbours),
-        global_state=tensor(res.global_state), active=tensor(res.active))
-    return encode(message, config.transport.max_message_bytes)
-
-
-def expected_outputs(config: OptimaConfig, res) -> dict[str, tuple[int, ...]]:
-    return {"action": (*res.active.shape, 2), **{name: res.active.shape for name in policy_outputs(config)}}
-
-
 def in_process_parts(config: OptimaConfig, requests: int = 200) -> dict[str, float]:
     """Median milliseconds of each part of one request's life outside the transport."""
     torch.set_num_threads(1)
     policy = make_policy(config).eval()
     dims, limit, run = Dims.of(config.scenario), config.transport.max_message_bytes, config.run.name
     actor, inference = Sender("actor", run), Sender("inference", run)
-    scenes, times = Scenes(config), {part: [] for part in PARTS}
+    scenes, times, outputs = Scenes(config), {part: [] for part in PARTS}, policy_outputs(config)
     for _ in range(requests):
         res = scenes.next()
         t0 = time.perf_counter()
-        payload = request_payload(config, actor, res)
+        payload = observation_request(actor.header(), res, limit)
         t1 = time.perf_counter()
         request = parse_request(payload, dims, limit, run)
         t2 = time.perf_counter()
-        rows, _ = batch_rows([request.arrays], "cpu")
-        with torch.no_grad():
-            outputs = {k: v.float().numpy() for k, v in policy.act(rows).items()}
+        rows, sizes = batch_rows([request.arrays], "cpu")
+        computed = forward(policy, rows)
         t3 = time.perf_counter()
-        reply = messages_pb2.ActionReply(header=inference.header(), policy_version=0)
-        encode_fields(reply.outputs, {k: v.reshape(*res.active.shape, *v.shape[1:]) for k, v in outputs.items()})
-        answer = encode(reply, limit)
+        (answer,) = replies(inference, 0, computed, sizes, limit)
         t4 = time.perf_counter()
-        parse_reply(config, answer, expected_outputs(config, res), VersionGate(config.transport.max_version_jump,
-                                                                                "reply"))
+        parse_reply(config, answer, expected_outputs(res, outputs), VersionGate(config.transport.max_version_jump,
+                                                                                 "reply"))
         t5 = time.perf_counter()
         for part, seconds in zip(PARTS, (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4)):
             times[part].append(seconds)
@@ -110,15 +96,15 @@ def round_trips(config: OptimaConfig, seconds: float, console: Console) -> dict[
         served = learner.declare_queryable(keys.key("weights_latest"), lambda q: (q.reply(q.key_expr, weights),
                                                                                   q.drop()))
         deployment.spawn("inference", 0)
-        sender, scenes = Sender("actor", "bench"), Scenes(config)
+        sender, scenes, outputs = Sender("actor", "bench"), Scenes(config), policy_outputs(config)
         versions = VersionGate(config.transport.max_version_jump, "reply")
 
         def ask(res) -> bool:
-            payload = request_payload(config, sender, res)
+            payload = observation_request(sender.header(), res, config.transport.max_message_bytes)
             for reply in actor.get(keys.infer(0), payload=payload, timeout=config.transport.query_timeout_s,
                                    consolidation=every_reply()):
                 if reply.ok is not None:
-                    parse_reply(config, reply.ok.payload.to_bytes(), expected_outputs(config, res), versions)
+                    parse_reply(config, reply.ok.payload.to_bytes(), expected_outputs(res, outputs), versions)
                     return True
             return False
 

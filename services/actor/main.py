@@ -101,14 +101,23 @@ def parse_reply(config: OptimaConfig, payload: bytes, expected: dict[str, tuple[
     return {"outputs": arrays, "version": answer.policy_version}
 
 
+def observation_request(header, res: StepResult, max_bytes: int) -> bytes:
+    """The ObservationBatch of one step of the actor's environments, encoded."""
+    return encode(messages_pb2.ObservationBatch(
+        header=header, observation=tensor(res.observation), neighbours=tensor(res.neighbours),
+        global_state=tensor(res.global_state), active=tensor(res.active)), max_bytes)
+
+
+def expected_outputs(res: StepResult, outputs: tuple[str, ...]) -> dict[str, tuple[int, ...]]:
+    """The shape of each output a reply to that request must carry: the action and the algorithm's others."""
+    return {"action": (*res.active.shape, 2), **{name: res.active.shape for name in outputs}}
+
+
 def request_actions(ctx: ServiceContext, replicas: Replicas, res: StepResult, outputs: tuple[str, ...],
                     counters: dict, versions: VersionGate) -> dict | None:
     """One ObservationBatch to a live replica, failing over to the others; None if stopping."""
-    message = messages_pb2.ObservationBatch(
-        header=ctx.sender.header(), observation=tensor(res.observation), neighbours=tensor(res.neighbours),
-        global_state=tensor(res.global_state), active=tensor(res.active))
-    payload = encode(message, ctx.max_bytes)
-    expected = {"action": (*res.active.shape, 2), **{name: res.active.shape for name in outputs}}
+    payload = observation_request(ctx.sender.header(), res, ctx.max_bytes)
+    expected = expected_outputs(res, outputs)
     retry, failed_rounds = Backoff(ctx.stop), 0
     while not ctx.stop.is_set():
         ctx.health.beat()

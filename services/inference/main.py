@@ -212,16 +212,29 @@ def batch_rows(requests: list[dict[str, np.ndarray]], device) -> tuple[Rows, lis
     return Rows(t(obs), t(nbr), t(env_row), t(active), t(glob)), sizes
 
 
+def forward(policy: torch.nn.Module, rows: Rows) -> dict[str, np.ndarray]:
+    """The policy's outputs for the rows of one pass, as numpy [M, ...]."""
+    return {k: v.float().cpu().numpy() for k, v in policy.act(rows).items()}
+
+
+def replies(sender, version: int, outputs: dict[str, np.ndarray], sizes: list[tuple[int, int]],
+            max_bytes: int) -> list[bytes]:
+    """One encoded ActionReply per request of a pass: request i's (envs, agents) slice of every output."""
+    encoded, start = [], 0
+    for envs, agents in sizes:
+        stop = start + envs * agents
+        reply = messages_pb2.ActionReply(header=sender.header(), policy_version=version)
+        encode_fields(reply.outputs, {k: v[start:stop].reshape(envs, agents, *v.shape[1:])
+                                      for k, v in outputs.items()})
+        encoded.append(encode(reply, max_bytes))
+        start = stop
+    return encoded
+
+
 def answer(ctx: ServiceContext, slot: PolicySlot, batch: list[tuple], device: torch.device) -> None:
     """One forward pass over the (query, Request) pairs of a batch, one reply each."""
     rows, sizes = batch_rows([request.arrays for _, request in batch], device)
-    outputs = {k: v.float().cpu().numpy() for k, v in slot.policy.act(rows).items()}
-    start = 0
-    for (query, _), (envs, agents) in zip(batch, sizes):
-        stop = start + envs * agents
-        reply = messages_pb2.ActionReply(header=ctx.sender.header(), policy_version=slot.version)
-        encode_fields(reply.outputs, {k: v[start:stop].reshape(envs, agents, *v.shape[1:])
-                                      for k, v in outputs.items()})
-        query.reply(query.key_expr, encode(reply, ctx.max_bytes))
+    payloads = replies(ctx.sender, slot.version, forward(slot.policy, rows), sizes, ctx.max_bytes)
+    for (query, _), payload in zip(batch, payloads):
+        query.reply(query.key_expr, payload)
         query.drop()
-        start = stop

@@ -170,9 +170,10 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
             checkpoint()  # the resumed weights under their new version, so a second fault counts from here
         publish_weights()
     budget, started = parse_duration(config.run.budget), time.monotonic()
+    precision = getattr(learner, "precision", "fp32")
     log.info("%s-%s rank %d/%d on %s (%s matrix products), version %d", config.algo.name, config.algo.policy, rank,
-             world, device, getattr(learner, "precision", "fp32"), version)
-    if getattr(learner, "precision", "fp32") == "bf16" and device.type == "cpu" and not cpu_has_bf16_units():
+             world, device, precision, version)
+    if precision == "bf16" and device.type == "cpu" and not cpu_has_bf16_units():
         log.warning("learner.precision bf16 on a CPU without bf16 matrix units (AMX or AVX-512 bf16): torch "
                     "emulates the products, many times slower than fp32; auto picks fp32 here")
     retry = Backoff(ctx.stop)
