@@ -22,7 +22,7 @@ RUN --mount=type=bind,source=deploy/wheelhouse,target=/wheelhouse \
  && /opt/optima/bin/pip install --find-links /wheelhouse ${TORCH_INDEX:+--extra-index-url "$TORCH_INDEX"} "$TORCH"
 # then the package with the dependencies it declares (pyproject.toml), nothing else; the sources are copied to a
 # scratch folder inside this step because the build writes beside them. podman keys a step's cache on its text,
-# not on what a bind mount holds: SOURCES (a digest of them; make image and the compose test pass it) is in the
+# not on what a bind mount holds: SOURCES (tools/sources_digest.sh; make image and the compose test pass it) is in the
 # step so that changed sources rebuild it
 ARG SOURCES=unknown
 RUN --mount=type=bind,target=/context \

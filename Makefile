@@ -32,8 +32,7 @@ test-experiments: install
 image:
 	@ls deploy/wheelhouse/torch-*.whl >/dev/null 2>&1 || $(PYTHON) -m pip download --quiet --no-deps \
 	  -d deploy/wheelhouse "torch==2.13.0+cpu"
-	$(ENGINE) build --build-arg SOURCES=$$(find optima services pyproject.toml README.md -type f \
-	  ! -name '*.pyc' ! -path '*/__pycache__/*' | sort | xargs sha256sum | sha256sum | cut -c1-16) -t $(IMAGE) .
+	$(ENGINE) build --build-arg SOURCES=$$(tools/sources_digest.sh) -t $(IMAGE) .
 
 # The image, `compose up` of the local profile and the fault drills in it (tests/compose/; needs a container
 # engine: ../shared/tools/container-engine.sh sets up podman here).

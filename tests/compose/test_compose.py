@@ -35,19 +35,6 @@ def _setup_script() -> Path | None:
     return None
 
 
-def sources_digest() -> str:
-    """A digest of what the image's package step is built from (make image makes its own): a change rebuilds it."""
-    import hashlib
-
-    files = sorted(p for root in ("optima", "services") for p in (ROOT / root).rglob("*")
-                   if p.is_file() and p.suffix != ".pyc" and "__pycache__" not in p.parts)
-    files += [ROOT / "pyproject.toml", ROOT / "README.md"]
-    digest = hashlib.sha256()
-    for path in files:
-        digest.update(str(path.relative_to(ROOT)).encode() + b"\0" + path.read_bytes())
-    return digest.hexdigest()[:16]
-
-
 def _unavailable(why: str):
     message = f"NO CONTAINER ENGINE: {why}; the compose deployment was NOT tested"
     if os.environ.get("OPTIMA_REQUIRE_CONTAINERS") == "1":
@@ -154,7 +141,9 @@ def engine():
         pytest.fail(f"the image build needs about {BUILD_DISK_BYTES / 2**30:.0f} GiB free where the engine keeps "
                     f"images ({storage}) and has {free / 2**30:.1f} GiB", pytrace=False)
     started = time.monotonic()
-    engine.run(*engine.cli, "build", "--build-arg", f"SOURCES={sources_digest()}", "-t", IMAGE, ".", timeout=1800)
+    sources = subprocess.run([str(ROOT / "tools" / "sources_digest.sh")], capture_output=True, text=True,
+                             check=True).stdout.strip()
+    engine.run(*engine.cli, "build", "--build-arg", f"SOURCES={sources}", "-t", IMAGE, ".", timeout=1800)
     engine.build_s = time.monotonic() - started
     yield engine
     engine.run(*engine.compose, "-p", PROJECT, "-f", str(COMPOSE), "--profile", "local", "down", "-v",
