@@ -407,10 +407,11 @@ class LearnerConfig:
     precision: Literal["auto", "fp32", "bf16"] = "fp32"
     """matrix products of the update: fp32, or bf16 (torch.autocast; weights, Adam state and losses stay fp32;
     PPO only). auto: bf16 for PPO where the learner's device has bf16 matrix units (a CPU with AMX or AVX-512
-    bf16, a CUDA GPU that supports bf16), else fp32; the learner logs which. Not the default: bf16 fails the
-    4-vehicle learning test (tests/test_learning.py: 0-17.5 % arrivals against 87.5 % in fp32, several seeds).
-    On a CPU without those units torch emulates bf16 products, 20-60x slower than fp32 (an AVX2-only EPYC), and
-    the learner warns. `optima bench learner` measures both on this machine"""
+    bf16, a CUDA GPU that supports bf16), else fp32; the learner logs which. Not the default until the
+    40-vehicle default's curve is compared on hardware with those units. On the 4-vehicle learning test's
+    setting, seeds 0-5, bf16 evaluated 0-61 % arrivals against fp32's 0-100 % (docs/training.md, Learners):
+    within the seeds' spread. On a CPU without those units torch emulates bf16 products, 20-60x slower than
+    fp32 (an AVX2-only EPYC), and the learner warns. `optima bench learner` measures both on this machine"""
     dist_host: str = "127.0.0.1"
     """host of learner rank 0, where the torch.distributed rendezvous listens (compose: learner-0;
     Kubernetes: learner-0.learner)"""
