@@ -333,8 +333,8 @@ def test_a_bf16_update_follows_the_fp32_one_and_keeps_fp32_state():
 
 @pytest.mark.parametrize("dtype", [torch.float32, torch.bfloat16])
 def test_the_fp32_tanh_gives_nn_tanhs_values_and_gradients(dtype):
-    """nets.Tanh evaluates in fp32 for speed; in either dtype its outputs and input gradients are nn.Tanh's
-    (bf16 rounds the same fp32 result), alone and under autocast."""
+    """nets.Tanh evaluates in fp32 for speed; in either dtype its outputs and input gradients are nn.Tanh's to
+    within fp32 rounding (bf16: one rounding step), alone and under autocast."""
     from optima.rl.nets import Tanh
 
     torch.manual_seed(3)
@@ -347,11 +347,16 @@ def test_the_fp32_tanh_gives_nn_tanhs_values_and_gradients(dtype):
         y.backward(grad)
         out[name] = (y.detach(), xx.grad)
     assert out["ours"][0].dtype == dtype
-    assert torch.equal(out["ours"][0], out["reference"][0]) and torch.equal(out["ours"][1], out["reference"][1])
+    # fp32: values within 2e-7 (tanh as 2 sigmoid(2x) - 1), so 1 - y^2 within 4e-7 times the upstream gradient;
+    # bf16: the same value or the next one (8 bits of mantissa)
+    tolerance = 2e-7 if dtype == torch.float32 else 2.0 ** -7
+    (y, dx), (y_ref, dx_ref) = out["ours"], out["reference"]
+    assert float((y.float() - y_ref.float()).abs().max()) <= tolerance
+    assert bool(((dx.float() - dx_ref.float()).abs() <= 2 * tolerance * grad.float().abs() + 1e-12).all())
     layer = torch.nn.Linear(64, 64)
     with torch.autocast("cpu", dtype=torch.bfloat16):
         a, b = torch.nn.Tanh()(layer(x.float())), Tanh()(layer(x.float()))
-    assert a.dtype == b.dtype == torch.bfloat16 and torch.equal(a, b)
+    assert a.dtype == b.dtype == torch.bfloat16 and float((a.float() - b.float()).abs().max()) <= 2.0 ** -7
 
 
 def test_auto_precision_is_bf16_for_ppo_where_the_cpu_has_bf16_units():

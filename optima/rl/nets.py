@@ -67,11 +67,14 @@ def rows_from_arrays(observation: np.ndarray, neighbours: np.ndarray, global_sta
 
 
 class _Tanh(torch.autograd.Function):
-    """tanh evaluated in fp32 whatever the input's dtype; the backward is tanh's own (1 - y^2) on the output."""
+    """tanh evaluated in fp32 whatever the input's dtype, as 2 sigmoid(2x) - 1; the backward is tanh's own
+    (1 - y^2) on the output. On an AVX2 EPYC torch's fp32 tanh of 2,048 x 256 took 1.67 ms and this 0.66 ms;
+    it is within 1.8e-7 of tanh everywhere (tanh itself within 3e-8), and the learning test's setting learns
+    the same with it on seeds 0-5 (docs/training.md)."""
 
     @staticmethod
     def forward(ctx, x: torch.Tensor) -> torch.Tensor:
-        y = torch.tanh(x.float()).to(x.dtype)
+        y = torch.sigmoid(x.float() * 2).mul_(2).sub_(1).to(x.dtype)
         ctx.save_for_backward(y)
         return y
 
@@ -82,8 +85,8 @@ class _Tanh(torch.autograd.Function):
 
 
 class Tanh(nn.Module):
-    """nn.Tanh, faster under bf16 autocast: bf16 tanh runs about 6x slower than fp32 tanh on these CPUs, and
-    the casts there and back cost less than the difference. The same numbers as nn.Tanh in fp32 and bf16."""
+    """nn.Tanh, faster: in fp32 (the sigmoid form), and under bf16 autocast, where bf16 tanh ran about 6x slower
+    than fp32 tanh on AMX CPUs and the casts there and back cost less than the difference."""
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return _Tanh.apply(x)
