@@ -409,9 +409,10 @@ class LearnerConfig:
     PPO only). auto: bf16 for PPO where the learner's device has bf16 matrix units (a CPU with AMX or AVX-512
     bf16, a CUDA GPU that supports bf16), else fp32; the learner logs which. Not the default until the
     40-vehicle default's curve is compared on hardware with those units. On the 4-vehicle learning test's
-    setting, seeds 0-5, bf16 evaluated 0-61 % arrivals against fp32's 0-100 % (docs/training.md, Learners):
-    within the seeds' spread. On a CPU without those units torch emulates bf16 products, 20-60x slower than
-    fp32 (an AVX2-only EPYC), and the learner warns. `optima bench learner` measures both on this machine"""
+    setting, seeds 0-5, bf16 and fp32 both reach 100 % arrivals (on the test's earlier setting 0-61 % against
+    0-100 %; docs/training.md, "How reliably PPO learns the small scenario"). On a CPU without those units
+    torch emulates bf16 products, 20-60x slower than fp32 (an AVX2-only EPYC), and the learner warns. `optima
+    bench learner` measures both on this machine"""
     dist_host: str = "127.0.0.1"
     """host of learner rank 0, where the torch.distributed rendezvous listens (compose: learner-0;
     Kubernetes: learner-0.learner)"""

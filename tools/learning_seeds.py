@@ -39,7 +39,7 @@ def main() -> None:
     from optima.configtools import apply_overrides
 
     test = learning_test()
-    setting = apply_overrides(json.loads(json.dumps(test.SETTING)), args.overrides)
+    setting = apply_overrides(test.SETTING, args.overrides)  # a copy: SETTING itself is left as it is
     if args.one is not None:
         print(json.dumps({"seed": args.one, "arrivals": test.arrivals_after_training(setting, args.one)}))
         return
