@@ -103,7 +103,9 @@ class ScenarioConfig:
     contact_iterations: int = 8
     """rigid contacts: separation passes per sub-step (chains of pushed vehicles need several)"""
     out_of_road_terminal: bool = False
-    """whether leaving the road ends the vehicle's episode (it then leaves the scene)"""
+    """whether leaving the road ends the vehicle's episode (penalty_out_of_road once; it then leaves the scene).
+    Off here, as the paper's authors ran it; the embedded training default (configs/local.yaml) turns it on, as
+    MetaDrive's multi-agent environments do, because PPO learns far more reliably with it (docs/training.md)"""
     lidar_beams: int = 72
     """lidar beams, evenly spaced, beam 0 straight ahead, counter-clockwise"""
     lidar_range: float = 50.0
@@ -344,9 +346,10 @@ class BufferConfig:
     """agent-sequences (of segment_horizon steps) per training batch, split over the learners"""
     capacity_batches: float = 2.0
     """queue capacity in batches; actors are held back (backpressure) while it is full"""
-    normalization: Literal["off", "reward", "advantage", "reward_and_advantage"] = "advantage"
+    normalization: Literal["off", "reward", "advantage", "reward_and_advantage"] = "reward_and_advantage"
     """on-policy: off; reward: divide rewards by the running std of discounted returns (per agent stream);
-    advantage: subtract the running mean and divide by the running std of advantages; reward_and_advantage"""
+    advantage: subtract the running mean and divide by the running std of advantages; reward_and_advantage:
+    both, the paper's (without reward normalization the critic learns nothing: docs/training.md)"""
     replay_capacity: int = 1_000_000
     """off-policy replay: agent-steps kept; the oldest segments are evicted beyond it"""
     replay_min: int = 20_000

@@ -3,6 +3,7 @@
 # `--set section.key=value`, e.g. `optima train --set ppo.lr=3e-4`.
 scenario:
   num_vehicles: 40
+  out_of_road_terminal: true   # MetaDrive's multi-agent default; the paper's authors keep such vehicles (docs/training.md)
 transport:
   router: tcp/127.0.0.1:0    # port 0: optima train picks a free one and writes it to the run's config.yaml
 actor:
@@ -17,7 +18,7 @@ buffer:
   max_version_gap: 8.0
   batch_sequences: 64        # 64 agent-sequences x 128 steps = 8192 agent-steps per update
   capacity_batches: 2.0
-  normalization: advantage
+  normalization: reward_and_advantage   # the paper's central reward and advantage normalization
 learner:
   instances: 1
 algo:
