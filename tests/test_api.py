@@ -135,6 +135,22 @@ def test_neighbour_kernel_matches_numpy_reference(rng):
     np.testing.assert_allclose(out, obs.build_neighbours(cfg, index, x, y, heading, speed), atol=1e-5)
 
 
+def test_nearest_neighbours_kernel_matches_a_stable_sort(rng):
+    """Nearest first, ties in index order (rounded distances make many), only within the radius, -1 padded."""
+    from optima.sim import kernels
+
+    e, n, k, radius = 4, 40, 6, 20.0
+    distance = np.round(rng.uniform(0.0, 30.0, (e, n, n)))
+    distance[:, np.arange(n), np.arange(n)] = np.inf
+    distance[0, 3] = np.inf  # an agent with no one in reach
+    out = np.empty((e, n, k), dtype=np.int64)
+    kernels.nearest_neighbours(distance, radius, out)
+    for env in range(e):
+        for i in range(n):
+            order = [j for j in np.argsort(distance[env, i], kind="stable") if distance[env, i, j] <= radius][:k]
+            assert out[env, i].tolist() == order + [-1] * (k - len(order))
+
+
 def test_fewer_vehicles_spawn_in_the_nearest_slots_and_count_as_the_episode():
     """spawn_vehicles (the vehicle-count curriculum) fills the nearest slots of every lane, leaves the rest
     empty, and success_rate is over the vehicles the episode had; a change applies from the next reset."""

@@ -53,6 +53,62 @@ def test_no_two_vehicles_overlap_after_any_step_in_dense_random_traffic(seed):
     assert contacts > 50  # the scene was dense enough to test something
 
 
+def full_passes(x, y, heading, speed, solid, cfg, skin, touched):
+    """resolve_contacts' slow reference: every pass tests every pair (i < j), in plain Python."""
+    half_length, half_width = cfg.vehicle_length / 2, cfg.vehicle_width / 2
+    num_envs, n = x.shape
+    for e in range(num_envs):
+        for _ in range(cfg.contact_iterations):
+            moved = False
+            for i in range(n):
+                for j in range(i + 1, n):
+                    if not (solid[e, i] and solid[e, j]):
+                        continue
+                    if (x[e, j] - x[e, i]) ** 2 + (y[e, j] - y[e, i]) ** 2 > cfg.vehicle_length ** 2 + cfg.vehicle_width ** 2:
+                        continue
+                    depth, nx, ny = kernels._penetration(x[e, i], y[e, i], heading[e, i], x[e, j], y[e, j],
+                                                         heading[e, j], half_length, half_width)
+                    if depth < 0.0:
+                        continue
+                    touched[e, i, j] = touched[e, j, i] = moved = True
+                    push = 0.5 * (depth + skin)
+                    x[e, i], y[e, i] = x[e, i] - nx * push, y[e, i] - ny * push
+                    x[e, j], y[e, j] = x[e, j] + nx * push, y[e, j] + ny * push
+                    ci, si, cj, sj = math.cos(heading[e, i]), math.sin(heading[e, i]), math.cos(heading[e, j]), math.sin(heading[e, j])
+                    vix, viy, vjx, vjy = speed[e, i] * ci, speed[e, i] * si, speed[e, j] * cj, speed[e, j] * sj
+                    vn = (vjx - vix) * nx + (vjy - viy) * ny
+                    if vn >= 0.0:
+                        continue
+                    jn = -(1.0 + cfg.contact_restitution) * vn * 0.5
+                    jt = -0.5 * ((vjx - vix) * -ny + (vjy - viy) * nx)
+                    jt = min(max(jt, -cfg.contact_friction * jn), cfg.contact_friction * jn)
+                    px, py = jn * nx - jt * ny, jn * ny + jt * nx
+                    speed[e, i] = (vix - px) * ci + (viy - py) * si
+                    speed[e, j] = (vjx + px) * cj + (vjy + py) * sj
+            if not moved:
+                break
+
+
+@pytest.mark.parametrize("spread", [6.0, 15.0, 40.0])
+def test_contact_kernel_equals_full_passes_bit_for_bit(spread):
+    """The kernel retests only listed pairs after a full pass (kernels.CONTACT_LIST_SLACK); the result must be
+    that of testing every pair in every pass. A 6 m square of 40 boxes pushes far enough to end the list."""
+    cfg = ScenarioConfig()
+    rng = np.random.default_rng(int(spread))
+    shape = (4, 40)
+    x, y = rng.uniform(-spread, spread, shape), rng.uniform(-spread, spread, shape)
+    heading, speed = rng.uniform(-np.pi, np.pi, shape), rng.uniform(0.0, 10.0, shape)
+    solid = rng.random(shape) < 0.9
+    ours = [a.copy() for a in (x, y, speed)] + [np.zeros(shape + (40,), dtype=bool)]
+    kernels.resolve_contacts(ours[0], ours[1], heading, ours[2], solid, cfg.vehicle_length, cfg.vehicle_width,
+                             cfg.contact_restitution, cfg.contact_friction, cfg.contact_iterations, 1e-3, ours[3])
+    ref = [a.copy() for a in (x, y, speed)] + [np.zeros(shape + (40,), dtype=bool)]
+    full_passes(ref[0], ref[1], heading, ref[2], solid, cfg, 1e-3, ref[3])
+    assert ref[3].any()
+    for a, b in zip(ours, ref):
+        assert np.array_equal(a, b)
+
+
 def test_full_throttle_into_a_stopped_vehicle_ends_behind_it():
     env = lane_scene(2, [5.25, 5.25], [-60.0, -48.0], NORTH, [10.0, 0.0])
     for _ in range(40):

@@ -80,27 +80,6 @@ def route_points(route, s_query, segments, route_length, out_x, out_y):
                 out_y[m, j] = seg[2] + local * seg[4]
 
 
-@njit(cache=True, inline="always")
-def _slab(px, py, dx, dy, half_length, half_width):
-    """Entry distance of the ray p + t d (box frame, |d| = 1) into the centred box, inf if missed."""
-    t_min, t_max = -1e300, 1e300
-    if abs(dx) < 1e-12:
-        if abs(px) > half_length:
-            return math.inf
-    else:
-        t1, t2 = (-half_length - px) / dx, (half_length - px) / dx
-        t_min, t_max = min(t1, t2), max(t1, t2)
-    if abs(dy) < 1e-12:
-        if abs(py) > half_width:
-            return math.inf
-    else:
-        t1, t2 = (-half_width - py) / dy, (half_width - py) / dy
-        t_min, t_max = max(t_min, min(t1, t2)), min(t_max, max(t1, t2))
-    if t_min > t_max or t_max < 0.0:
-        return math.inf
-    return max(t_min, 0.0)
-
-
 ATAN2_ERROR = 2.5e-4
 """Bound on |atan2_approx - atan2| [rad] (tests/test_lidar.py checks it); the lidar's sectors are widened by
 more than this, so the approximation only decides which beams are cast, never a distance."""
@@ -108,42 +87,42 @@ more than this, so the approximation only decides which beams are cast, never a 
 
 @njit(cache=True, inline="always")
 def atan2_approx(y, x):
-    """atan2 from a cubic-in-a^2 minimax fit of atan on [0, 1] and octant symmetry (within ATAN2_ERROR)."""
+    """atan2 from a cubic-in-a^2 minimax fit of atan on [0, 1] and octant symmetry (within ATAN2_ERROR).
+    Selects rather than branches, so that a loop calling it vectorizes; atan2_approx(0, 0) = 0."""
     ax, ay = abs(x), abs(y)
-    big = max(ax, ay)
-    if big == 0.0:
-        return 0.0
-    a = min(ax, ay) / big
+    a = min(ax, ay) / max(max(ax, ay), 1e-300)
     s = a * a
     r = ((-0.0464964749 * s + 0.15931422) * s - 0.327622764) * s * a + a
-    if ay > ax:
-        r = 0.5 * math.pi - r
-    if x < 0.0:
-        r = math.pi - r
+    r = 0.5 * math.pi - r if ay > ax else r
+    r = math.pi - r if x < 0.0 else r
     return -r if y < 0.0 else r
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def lidar(x, y, heading, solid, observe, length, width, beams, max_range, out):
     """Exact ray casts: out[e, i, k] = distance to the nearest solid other box along beam k, else max_range.
 
     Beam k points at heading + k * 2 pi / beams; a beam starting inside a box reads 0. Only the beams within
     each box's bounding-circle sector are cast (slab method in the box's frame). The sector is bounded from
-    outside, cheaply (tan(asin z) >= asin z, atan2_approx, a margin): an extra beam cast misses the box. A beam
-    that already reads no more than the box's nearest possible distance is not cast (occluded: in queues and
-    jams most beams are).
+    outside, cheaply (tan(asin z) >= asin z, atan2_approx, a margin): an extra beam cast misses the box.
+    Both loops are branch-free so that they vectorize: the sectors of all boxes first, then the casts of each
+    box's sector (the numpy error model: a beam parallel to a face divides by zero into an infinite slab).
     """
     num_envs, num_vehicles = x.shape
     step = 2.0 * math.pi / beams
+    inv_step = beams / (2.0 * math.pi)
     half_length, half_width = 0.5 * length, 0.5 * width
     half_diag2 = half_length * half_length + half_width * half_width
     half_diag = math.sqrt(half_diag2)
-    reach = max_range + half_diag
+    reach2 = (max_range + half_diag) ** 2
     margin = 4.0 * ATAN2_ERROR
     beam_cos = np.cos(np.arange(beams) * step)
     beam_sin = np.sin(np.arange(beams) * step)
     cos_h, sin_h = np.empty(num_vehicles), np.empty(num_vehicles)
     ux, uy = np.empty(beams), np.empty(beams)
+    box_px, box_py = np.empty(num_vehicles), np.empty(num_vehicles)  # the observer in each box's frame
+    first_beam, last_beam = np.empty(num_vehicles, np.int64), np.empty(num_vehicles, np.int64)
+    inside = np.empty(num_vehicles, np.bool_)
     for e in range(num_envs):
         for j in range(num_vehicles):
             cos_h[j], sin_h[j] = math.cos(heading[e, j]), math.sin(heading[e, j])
@@ -159,42 +138,57 @@ def lidar(x, y, heading, solid, observe, length, width, beams, max_range, out):
                 ux[k] = co * beam_cos[k] - so * beam_sin[k]
                 uy[k] = so * beam_cos[k] + co * beam_sin[k]
             for j in range(num_vehicles):
-                if j == i or not solid[e, j]:
-                    continue
                 dx, dy = x[e, j] - ox, y[e, j] - oy
                 dist2 = dx * dx + dy * dy
-                if dist2 > reach * reach:
-                    continue
                 c, s = cos_h[j], sin_h[j]
-                px, py = -(c * dx + s * dy), -(-s * dx + c * dy)  # the observer in the box's frame
-                if abs(px) <= half_length and abs(py) <= half_width:
-                    for k in range(beams):
-                        row[k] = 0.0
-                    break
+                px, py = -(c * dx + s * dy), -(-s * dx + c * dy)
+                box_px[j], box_py[j] = px, py
+                cast = (j != i) & solid[e, j] & (dist2 <= reach2)
+                inside[j] = cast & (abs(px) <= half_length) & (abs(py) <= half_width)
                 # a box whose bounding circle holds the observer can span more than 180 degrees: cast all
-                spread, near = math.pi, 0.0  # near: no point of the box is closer than this
-                if dist2 > 1.0001 * half_diag2:
-                    near = math.sqrt(dist2) - half_diag
-                    z2 = half_diag2 / dist2
-                    spread = min(math.sqrt(z2 / (1.0 - z2)) + margin, math.pi)
+                spread = min(half_diag / math.sqrt(max(dist2 - half_diag2, 1e-300)) + margin, math.pi)
+                spread = spread if dist2 > 1.0001 * half_diag2 else math.pi
                 centre = atan2_approx(-so * dx + co * dy, co * dx + so * dy)  # in the observer's frame
-                first = int(math.ceil((centre - spread) / step))
-                last = int(math.floor((centre + spread) / step))
-                for b in range(first, last + 1):
-                    k = b + beams if b < 0 else (b - beams if b >= beams else b)
-                    if near >= row[k]:  # this beam already hits something no farther than the box could be
-                        continue
-                    d = _slab(px, py, c * ux[k] + s * uy[k], -s * ux[k] + c * uy[k], half_length, half_width)
-                    if d < row[k]:
-                        row[k] = d
+                first_beam[j] = int(math.ceil((centre - spread) * inv_step)) if cast else 1
+                last_beam[j] = int(math.floor((centre + spread) * inv_step)) if cast else 0
+            if inside.any():
+                for k in range(beams):
+                    row[k] = 0.0
+                continue
+            for j in range(num_vehicles):
+                first, last = first_beam[j], last_beam[j]
+                if first > last:
+                    continue
+                if first < 0:
+                    first += beams
+                    last += beams
+                c, s = cos_h[j], sin_h[j]
+                px, py = box_px[j], box_py[j]
+                x_low, x_high = -half_length - px, half_length - px
+                y_low, y_high = -half_width - py, half_width - py
+                for part in range(2):  # the sector's beams up to the last, then those past it (wrapped)
+                    lo, hi = (first, min(last, beams - 1)) if part == 0 else (0, last - beams)
+                    for k in range(lo, hi + 1):
+                        rx, ry = c * ux[k] + s * uy[k], -s * ux[k] + c * uy[k]  # the beam in the box's frame
+                        t1, t2 = x_low / rx, x_high / rx
+                        t3, t4 = y_low / ry, y_high / ry
+                        t_in = max(min(t1, t2), min(t3, t4))
+                        t_out = min(max(t1, t2), max(t3, t4))
+                        row[k] = min(row[k], t_in if t_in <= t_out and t_out >= 0.0 else math.inf)
 
 
 @njit(cache=True, inline="always")
 def _penetration(ax, ay, ah, bx, by, bh, half_length, half_width):
     """Depth and unit normal (pointing from a to b) of the minimum translation vector of two equal oriented
     boxes (separating-axis test); depth < 0 when they are apart (touching is depth 0)."""
+    return _penetration_cs(ax, ay, math.cos(ah), math.sin(ah), bx, by, math.cos(bh), math.sin(bh), half_length,
+                           half_width)
+
+
+@njit(cache=True, inline="always")
+def _penetration_cs(ax, ay, ca, sa, bx, by, cb, sb, half_length, half_width):
+    """_penetration from the headings' cosines and sines (the kernels compute them once per vehicle)."""
     dx, dy = bx - ax, by - ay
-    ca, sa, cb, sb = math.cos(ah), math.sin(ah), math.cos(bh), math.sin(bh)
     best, nx, ny = math.inf, 0.0, 0.0
     for axis in range(4):
         if axis == 0:
@@ -229,7 +223,10 @@ def pairwise(x, y, heading, solid, length, width, out_contact, out_distance):
     num_envs, num_vehicles = x.shape
     half_length, half_width = 0.5 * length, 0.5 * width
     reach = math.sqrt(length * length + width * width)
+    cos_h, sin_h = np.empty(num_vehicles), np.empty(num_vehicles)
     for e in range(num_envs):
+        for j in range(num_vehicles):
+            cos_h[j], sin_h[j] = math.cos(heading[e, j]), math.sin(heading[e, j])
         for i in range(num_vehicles):
             out_distance[e, i, i] = math.inf
             out_contact[e, i, i] = False
@@ -240,35 +237,34 @@ def pairwise(x, y, heading, solid, length, width, out_contact, out_distance):
                     dx, dy = x[e, j] - x[e, i], y[e, j] - y[e, i]
                     dist = math.sqrt(dx * dx + dy * dy)
                     if dist <= reach:
-                        touching = boxes_overlap(x[e, i], y[e, i], heading[e, i], x[e, j], y[e, j],
-                                                 heading[e, j], half_length, half_width)
+                        touching = _penetration_cs(x[e, i], y[e, i], cos_h[i], sin_h[i], x[e, j], y[e, j],
+                                                   cos_h[j], sin_h[j], half_length, half_width)[0] >= 0.0
                 out_distance[e, i, j] = out_distance[e, j, i] = dist
                 out_contact[e, i, j] = out_contact[e, j, i] = touching
 
 
 @njit(cache=True)
 def nearest_neighbours(distance, radius, out_index):
-    """Indices of the k nearest others within radius, nearest first, -1 padded."""
+    """Indices of the k nearest others within radius, nearest first (ties in index order), -1 padded."""
     num_envs, num_vehicles, k_max = out_index.shape
+    best_d, best_j = np.empty(k_max), np.empty(k_max, np.int64)  # the k best so far, sorted
     for e in range(num_envs):
         for i in range(num_vehicles):
             row = distance[e, i]
             count = 0
-            for k in range(k_max):
-                out_index[e, i, k] = -1
             for j in range(num_vehicles):
                 d = row[j]
-                if d > radius:
+                if d > radius or (count == k_max and d >= best_d[k_max - 1]):
                     continue
-                pos = count if count < k_max else k_max
-                while pos > 0 and row[out_index[e, i, pos - 1]] > d:
-                    if pos < k_max:
-                        out_index[e, i, pos] = out_index[e, i, pos - 1]
+                pos = count if count < k_max else k_max - 1  # a full list drops its last
+                while pos > 0 and best_d[pos - 1] > d:
+                    best_d[pos], best_j[pos] = best_d[pos - 1], best_j[pos - 1]
                     pos -= 1
-                if pos < k_max:
-                    out_index[e, i, pos] = j
+                best_d[pos], best_j[pos] = d, j
                 if count < k_max:
                     count += 1
+            for k in range(k_max):
+                out_index[e, i, k] = best_j[k] if k < count else -1
 
 
 @njit(cache=True)
@@ -278,9 +274,12 @@ def neighbour_features(index, x, y, heading, speed, radius, max_speed, out):
     Same layout as optima.sim.obs.build_neighbours (the numpy reference it is tested against).
     """
     num_envs, num_vehicles, k_max = index.shape
+    cos_h, sin_h = np.empty(num_vehicles), np.empty(num_vehicles)
     for e in range(num_envs):
+        for j in range(num_vehicles):
+            cos_h[j], sin_h[j] = math.cos(heading[e, j]), math.sin(heading[e, j])
         for i in range(num_vehicles):
-            c, s = math.cos(heading[e, i]), math.sin(heading[e, i])
+            c, s = cos_h[i], sin_h[i]
             vx, vy = speed[e, i] * c, speed[e, i] * s
             for k in range(k_max):
                 j = index[e, i, k]
@@ -290,7 +289,7 @@ def neighbour_features(index, x, y, heading, speed, radius, max_speed, out):
                         row[f] = 0.0
                     continue
                 dx, dy = x[e, j] - x[e, i], y[e, j] - y[e, i]
-                cj, sj = math.cos(heading[e, j]), math.sin(heading[e, j])
+                cj, sj = cos_h[j], sin_h[j]
                 dvx, dvy = speed[e, j] * cj - vx, speed[e, j] * sj - vy
                 row[0] = (c * dx + s * dy) / radius
                 row[1] = (-s * dx + c * dy) / radius
@@ -329,6 +328,46 @@ def off_road(x, y, heading, present, length, width, params, out):
                     break
 
 
+CONTACT_LIST_SLACK = 1.0
+"""[m] resolve_contacts lists the pairs within reach plus this in a full pass and tests only those in the next
+passes while no two vehicles can have closed the slack (each moved less than half of it since the list)."""
+
+
+@njit(cache=True, inline="always")
+def _contact(xi, yi, ci, si, vi, xj, yj, cj, sj, vj, half_length, half_width, restitution, friction, skin):
+    """One pair's contact: (push, normal x, normal y, new speed i, new speed j), push < 0 when apart. Scalars
+    only, so that it inlines into the passes of resolve_contacts."""
+    depth, nx, ny = _penetration_cs(xi, yi, ci, si, xj, yj, cj, sj, half_length, half_width)
+    if depth < 0.0:
+        return -1.0, 0.0, 0.0, vi, vj
+    vix, viy = vi * ci, vi * si
+    vjx, vjy = vj * cj, vj * sj
+    vn = (vjx - vix) * nx + (vjy - viy) * ny
+    if vn < 0.0:  # approaching (a separating pair keeps its speeds)
+        jn = -(1.0 + restitution) * vn * 0.5
+        tx, ty = -ny, nx
+        jt = -0.5 * ((vjx - vix) * tx + (vjy - viy) * ty)
+        limit = friction * jn
+        jt = min(max(jt, -limit), limit)
+        px, py = jn * nx + jt * tx, jn * ny + jt * ty
+        vi = (vix - px) * ci + (viy - py) * si
+        vj = (vjx + px) * cj + (vjy + py) * sj
+    return 0.5 * (depth + skin), nx, ny, vi, vj
+
+
+@njit(cache=True, inline="always")
+def _apply_contact(x, y, speed, touched, e, i, j, push, nx, ny, vi, vj):
+    """Write one resolved contact (from _contact) into the state."""
+    touched[e, i, j] = True
+    touched[e, j, i] = True
+    x[e, i] -= nx * push
+    y[e, i] -= ny * push
+    x[e, j] += nx * push
+    y[e, j] += ny * push
+    speed[e, i] = vi
+    speed[e, j] = vj
+
+
 @njit(cache=True)
 def resolve_contacts(x, y, heading, speed, solid, length, width, restitution, friction, iterations, skin,
                      touched):
@@ -337,48 +376,75 @@ def resolve_contacts(x, y, heading, speed, solid, length, width, restitution, fr
     normal (restitution) and a Coulomb-limited one along the tangent (friction), equal masses; each vehicle
     keeps the part of its new velocity along its heading (the bicycle model's longitudinal speed). Passes
     repeat until no pair overlaps or `iterations` is reached, so a push cannot leave a vehicle inside a third.
-    `touched[e, i, j]` is set for every pair found overlapping."""
+    `touched[e, i, j]` is set for every pair found overlapping.
+
+    Every pass visits the pairs in the same order (i < j); one that tests only the listed pairs (see
+    CONTACT_LIST_SLACK) skips only pairs a full pass would find out of reach, so the result is the same."""
     num_envs, num_vehicles = x.shape
     half_length, half_width = 0.5 * length, 0.5 * width
     reach2 = length * length + width * width
+    list2 = (math.sqrt(reach2) + CONTACT_LIST_SLACK) ** 2
+    cos_h, sin_h = np.empty(num_vehicles), np.empty(num_vehicles)  # headings do not change here
+    shift = np.empty(num_vehicles)  # how far each vehicle was pushed since the list was made
+    pair_i = np.empty(num_vehicles * num_vehicles, np.int64)
+    pair_j = np.empty(num_vehicles * num_vehicles, np.int64)
     for e in range(num_envs):
+        for j in range(num_vehicles):
+            cos_h[j], sin_h[j] = math.cos(heading[e, j]), math.sin(heading[e, j])
+        listed = False  # pair_i/pair_j hold every pair a full pass could find in reach
+        count = 0
         for _ in range(iterations):
-            moved = False
-            for i in range(num_vehicles):
-                if not solid[e, i]:
-                    continue
-                for j in range(i + 1, num_vehicles):
-                    if not solid[e, j]:
-                        continue
+            moved = building = False
+            resume_i, resume_j = num_vehicles, num_vehicles  # the rest of the pass, as a full scan
+            if listed:
+                for p in range(count):
+                    i, j = pair_i[p], pair_j[p]
                     dx, dy = x[e, j] - x[e, i], y[e, j] - y[e, i]
                     if dx * dx + dy * dy > reach2:
                         continue
-                    depth, nx, ny = _penetration(x[e, i], y[e, i], heading[e, i], x[e, j], y[e, j],
-                                                 heading[e, j], half_length, half_width)
-                    if depth < 0.0:
+                    push, nx, ny, vi, vj = _contact(x[e, i], y[e, i], cos_h[i], sin_h[i], speed[e, i], x[e, j],
+                                                    y[e, j], cos_h[j], sin_h[j], speed[e, j], half_length,
+                                                    half_width, restitution, friction, skin)
+                    if push < 0.0:
                         continue
-                    touched[e, i, j] = True
-                    touched[e, j, i] = True
+                    _apply_contact(x, y, speed, touched, e, i, j, push, nx, ny, vi, vj)
                     moved = True
-                    push = 0.5 * (depth + skin)
-                    x[e, i] -= nx * push
-                    y[e, i] -= ny * push
-                    x[e, j] += nx * push
-                    y[e, j] += ny * push
-                    ci, si = math.cos(heading[e, i]), math.sin(heading[e, i])
-                    cj, sj = math.cos(heading[e, j]), math.sin(heading[e, j])
-                    vix, viy = speed[e, i] * ci, speed[e, i] * si
-                    vjx, vjy = speed[e, j] * cj, speed[e, j] * sj
-                    vn = (vjx - vix) * nx + (vjy - viy) * ny
-                    if vn >= 0.0:
-                        continue  # already separating
-                    jn = -(1.0 + restitution) * vn * 0.5
-                    tx, ty = -ny, nx
-                    jt = -0.5 * ((vjx - vix) * tx + (vjy - viy) * ty)
-                    limit = friction * jn
-                    jt = min(max(jt, -limit), limit)
-                    px, py = jn * nx + jt * tx, jn * ny + jt * ty
-                    speed[e, i] = (vix - px) * ci + (viy - py) * si
-                    speed[e, j] = (vjx + px) * cj + (vjy + py) * sj
+                    shift[i] += push
+                    shift[j] += push
+                    if 2.0 * max(shift[i], shift[j]) > CONTACT_LIST_SLACK:
+                        listed = False
+                        resume_i, resume_j = i, j + 1
+                        break
+            else:
+                building = listed = True
+                resume_i, resume_j = 0, 1
+                count = 0
+                for k in range(num_vehicles):
+                    shift[k] = 0.0
+            for i in range(resume_i, num_vehicles):
+                if not solid[e, i]:
+                    continue
+                for j in range(resume_j if i == resume_i else i + 1, num_vehicles):
+                    if not solid[e, j]:
+                        continue
+                    dx, dy = x[e, j] - x[e, i], y[e, j] - y[e, i]
+                    dist2 = dx * dx + dy * dy
+                    if building and dist2 <= list2:
+                        pair_i[count], pair_j[count] = i, j
+                        count += 1
+                    if dist2 > reach2:
+                        continue
+                    push, nx, ny, vi, vj = _contact(x[e, i], y[e, i], cos_h[i], sin_h[i], speed[e, i], x[e, j],
+                                                    y[e, j], cos_h[j], sin_h[j], speed[e, j], half_length,
+                                                    half_width, restitution, friction, skin)
+                    if push < 0.0:
+                        continue
+                    _apply_contact(x, y, speed, touched, e, i, j, push, nx, ny, vi, vj)
+                    moved = True
+                    if building:
+                        shift[i] += push
+                        shift[j] += push
+                        if 2.0 * max(shift[i], shift[j]) > CONTACT_LIST_SLACK:
+                            listed = False
             if not moved:
                 break
