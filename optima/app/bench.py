@@ -33,34 +33,40 @@ WORKLOADS = ("random", "route_follower")
 drives its routes and queues as a trained policy does (rigid contacts cost what they cost in such traffic)."""
 
 
-def time_sim(backend: str, num_envs: int, seconds: float, config: ScenarioConfig, seed: int = 0,
-             max_steps: int = 100_000, on_step=None, workload: str = "random") -> SimRun:
-    """`workload` actions for about `seconds` of simulator time (after one warm-up step; choosing the actions is
-    not counted); counts agent-steps of acting agents."""
-    env = IntersectionVecEnv(config, num_envs=num_envs, backend=backend)
-    result = env.reset(seed=seed)
-    rng = np.random.default_rng(seed)
-    if workload == "random":
-        def act(_):
-            return random_policy(env, rng)
-    elif workload == "route_follower":
-        def act(result):
-            return route_follower(env, result)
-    else:
-        raise ValueError(f"unknown workload {workload!r} (expected one of {WORKLOADS})")
-    result = env.step(act(result))
-    agent_steps = steps = 0
-    seconds_in_sim = 0.0
-    while steps < max_steps and seconds_in_sim < seconds:
-        agent_steps += int(env.state.alive.sum())
-        actions = act(result)
-        start = time.perf_counter()
-        result = env.step(actions)
-        seconds_in_sim += time.perf_counter() - start
+def time_sims(entries: list[tuple[str, int, ScenarioConfig, str]], seconds: float, seed: int = 0,
+              max_steps: int = 100_000, on_step=None) -> list[SimRun]:
+    """Runs (backend, num_envs, config, workload) in lockstep, alternating which steps first, until together
+    they have had about `seconds` of simulator time each (after one warm-up step; choosing the actions is not
+    counted); counts agent-steps of acting agents. Side by side, a slower or faster spell of a shared machine
+    falls on all of them alike, so their ratios hold where back-to-back runs drift."""
+    runs = []
+    for backend, num_envs, config, workload in entries:
+        if workload not in WORKLOADS:
+            raise ValueError(f"unknown workload {workload!r} (expected one of {WORKLOADS})")
+        env = IntersectionVecEnv(config, num_envs=num_envs, backend=backend)
+        runs.append({"env": env, "rng": np.random.default_rng(seed), "result": env.reset(seed=seed),
+                     "workload": workload, "agent_steps": 0, "seconds": 0.0})
+
+    def act(run):
+        if run["workload"] == "random":
+            return random_policy(run["env"], run["rng"])
+        return route_follower(run["env"], run["result"])
+
+    for run in runs:
+        run["result"] = run["env"].step(act(run))
+    steps = 0
+    while steps < max_steps and sum(run["seconds"] for run in runs) < seconds * len(runs):
+        for run in (runs if steps % 2 == 0 else runs[::-1]):
+            run["agent_steps"] += int(run["env"].state.alive.sum())
+            actions = act(run)
+            start = time.perf_counter()
+            run["result"] = run["env"].step(actions)
+            run["seconds"] += time.perf_counter() - start
         steps += 1
         if on_step is not None:
             on_step()
-    return SimRun(backend, num_envs, steps, agent_steps, seconds_in_sim)
+    return [SimRun(backend, num_envs, steps, run["agent_steps"], run["seconds"])
+            for (backend, num_envs, _, _), run in zip(entries, runs)]
 
 
 def bench_sim(seconds: float = 5.0, reference_seconds: float = 10.0, env_counts: tuple[int, ...] = (1, 64),
@@ -69,21 +75,23 @@ def bench_sim(seconds: float = 5.0, reference_seconds: float = 10.0, env_counts:
     config = ScenarioConfig()
     plan = [("optima", e, seconds, config, "random") for e in env_counts]
     plan.append(("highway", 1, reference_seconds, config, "random"))
-    # the two contact modes in each workload, in the same run (the default's own random run is the headline's)
-    contact_plan = [("optima", max(env_counts), seconds, config.replace(crash_mode=mode), workload)
-                    for workload in WORKLOADS for mode in ("rigid", "continue")
-                    if (workload, mode) != ("random", config.crash_mode)]
+    modes = ("rigid", "continue")
     with Progress(TextColumn("{task.description}"), BarColumn(), TimeElapsedColumn(), console=console,
                   transient=True) as progress:
-        def timed(backend, envs, budget, cfg, workload):
-            task = progress.add_task(f"{backend} E={envs} {cfg.crash_mode} {workload}", total=None)
-            run = time_sim(backend, envs, budget, cfg, workload=workload, on_step=lambda: progress.advance(task))
+        def timed(label, entries, budget):
+            task = progress.add_task(label, total=None)
+            result = time_sims(entries, budget, on_step=lambda: progress.advance(task))
             progress.remove_task(task)
-            return run
+            return result
 
-        runs = [timed(*entry) for entry in plan]
-        contact_runs = {(entry[4], entry[3].crash_mode): timed(*entry) for entry in contact_plan}
-    contact_runs["random", config.crash_mode] = runs[env_counts.index(max(env_counts))]
+        runs = [timed(f"{backend} E={envs} {cfg.crash_mode} {workload}", [(backend, envs, cfg, workload)], budget)[0]
+                for backend, envs, budget, cfg, workload in plan]
+        # the two contact modes of each workload side by side, so that their ratio is one of the same spell
+        contact_runs = {}
+        for workload in WORKLOADS:
+            pair = timed(f"optima E={max(env_counts)} rigid | continue {workload}",
+                         [("optima", max(env_counts), config.replace(crash_mode=m), workload) for m in modes], seconds)
+            contact_runs.update({(workload, m): run for m, run in zip(modes, pair)})
     ours = [r for r in runs if r.backend == "optima"]
     best = max(ours, key=lambda r: r.agent_steps_per_s)
     reference = runs[-1]
@@ -97,7 +105,7 @@ def bench_sim(seconds: float = 5.0, reference_seconds: float = 10.0, env_counts:
     console.print(table)
     by_workload = {}
     for workload in WORKLOADS:
-        rate = {mode: contact_runs[workload, mode].agent_steps_per_s for mode in ("rigid", "continue")}
+        rate = {mode: contact_runs[workload, mode].agent_steps_per_s for mode in modes}
         by_workload[workload] = {"agent_steps_per_s": rate, "rigid_over_continue": rate["rigid"] / rate["continue"]}
         console.print(f"E={max(env_counts)} {workload}: rigid {rate['rigid']:,.0f} agent-steps/s, continue "
                       f"(pass through) {rate['continue']:,.0f} ({rate['rigid'] / rate['continue']:.2f}x)")
