@@ -129,6 +129,14 @@ class ScenarioConfig:
     per-step crash flag, the unit of crash_vehicle); pair: once per other vehicle in contact per step"""
     penalty_out_of_road: float = 10.0
     """penalty per out-of-road step"""
+    penalty_action_change: float = 0.0
+    """smoothness: this x the squared change of the action ([steering, throttle], each in [-1, 1]) since the
+    vehicle's previous step, per step (0: off). A jerky policy brakes and accelerates in turn: the paper's
+    policies accelerate at 0.6 m/s^2 on average"""
+    cost_out_of_road: float = 1.0
+    """safety cost of an out-of-road step, beside 1 per vehicle-step in contact (the crash_vehicle unit): what a
+    constrained learner (ppo.constraint) bounds. Leaving the road must cost something there, or it becomes the
+    way out of a contact"""
     safe_distance: bool = False
     """enable the safe-distance term over the front lidar beams"""
     safe_distance_beams: int = 10
@@ -175,6 +183,11 @@ class ScenarioConfig:
             raise ConfigError("scenario: contact_restitution must be in [0, 1] and contact_friction >= 0")
         if self.min_speed > 0:
             raise ConfigError(f"scenario.min_speed must be <= 0, got {self.min_speed}")
+        if not 0 <= self.penalty_action_change < math.inf:
+            raise ConfigError(f"scenario.penalty_action_change must be >= 0 and finite, got "
+                              f"{self.penalty_action_change}")
+        if not 0 <= self.cost_out_of_road < math.inf:
+            raise ConfigError(f"scenario.cost_out_of_road must be >= 0 and finite, got {self.cost_out_of_road}")
         capacity = self.num_entry_lanes * self.vehicles_per_lane
         if self.num_vehicles > capacity:
             raise ConfigError(
@@ -356,9 +369,14 @@ class BufferConfig:
     """off-policy replay: agent-steps collected before the first batch is served"""
     state_every_s: float = 30.0
     """the buffer saves its own state (normalizer statistics, counters) this often, and on stop"""
+    cost_window_episodes: int = 16
+    """on-policy: the episode cost sent with every batch (what ppo.constraint's multiplier follows) is the mean
+    over the most recent this many scene-episodes' worth of finished vehicle-episodes"""
 
     def __post_init__(self) -> None:
         check_types(self)
+        if self.cost_window_episodes < 1:
+            raise ConfigError(f"buffer.cost_window_episodes must be >= 1, got {self.cost_window_episodes}")
         if self.max_version_gap < 0 or self.batch_sequences < 1 or self.capacity_batches < 1:
             raise ConfigError("buffer: max_version_gap >= 0, batch_sequences >= 1, capacity_batches >= 1")
         if self.replay_capacity < 1 or not 0 <= self.replay_min <= self.replay_capacity:
@@ -444,7 +462,8 @@ class RunConfig:
     runs_dir: str = "runs"
     """where runs are written"""
     budget: str = "60m"
-    """wall-clock training budget: 90s, 2m, 1h"""
+    """training budget: wall-clock (90s, 20m, 1h) or samples consumed by the learners (500K, 8M; upper-case
+    K/M/G), which makes runs comparable whatever the machine's load"""
     seed: int = 0
     """seed of model initialization and evaluation"""
     eval_episodes: int = 100
@@ -461,7 +480,7 @@ class RunConfig:
 
     def __post_init__(self) -> None:
         check_types(self)
-        parse_duration(self.budget)
+        parse_budget(self.budget)
         if self.max_restarts < 0 or self.restart_backoff_s < 0:
             raise ConfigError("run: max_restarts and restart_backoff_s must be >= 0")
         if not _RUN_NAME.match(self.name):
@@ -533,15 +552,63 @@ class OptimaConfig:
 
 def parse_duration(text: str) -> float:
     """'90s', '2m', '1.5h', '3600' -> seconds."""
+    value = _duration(text)
+    if value is None:
+        raise ConfigError(f"budget {text!r} is not a duration like 90s, 2m or 1h")
+    return _positive(text, value)
+
+
+def _duration(text: str) -> float | None:
     units = {"s": 1.0, "m": 60.0, "h": 3600.0}
-    t = text.strip().lower()
+    t = str(text).strip().lower()
     try:
-        value = float(t[:-1]) * units[t[-1]] if t and t[-1] in units else float(t)
+        return float(t[:-1]) * units[t[-1]] if t and t[-1] in units else float(t)
     except ValueError:
-        raise ConfigError(f"budget {text!r} is not a duration like 90s, 2m or 1h") from None
+        return None
+
+
+def _positive(text: str, value: float) -> float:
     if not 0 < value < math.inf:
         raise ConfigError(f"budget {text!r} must be positive and finite")
     return value
+
+
+_SAMPLES = re.compile(r"^\s*([0-9]*\.?[0-9]+(?:e[0-9]+)?)\s*([KMG])\s*(?:samples)?\s*$")
+_SAMPLE_UNITS = {"K": 1e3, "M": 1e6, "G": 1e9}
+
+
+@dataclass(frozen=True)
+class Budget:
+    """A training budget: wall-clock seconds (`90s`, `20m`, `1h`) or samples consumed by the learners
+    (`500K`, `8M`, `1.5G`: upper-case K/M/G, optionally followed by `samples`). Samples make runs comparable
+    on a shared machine whose speed drifts; time is what a person plans a day by."""
+
+    seconds: float = math.inf
+    samples: float = math.inf
+
+    @property
+    def in_samples(self) -> bool:
+        return self.samples < math.inf
+
+    def fraction(self, elapsed_s: float, samples: float) -> float:
+        """How much of the budget is spent, in [0, 1] (the learning-rate schedule and the display use it)."""
+        spent = samples / self.samples if self.in_samples else elapsed_s / self.seconds
+        return min(1.0, max(0.0, spent))
+
+    def describe(self) -> str:
+        return f"{self.samples:,.0f} samples" if self.in_samples else f"{self.seconds / 60:g} minutes"
+
+
+def parse_budget(text: str) -> Budget:
+    """'8M' / '500K samples' -> a sample budget; anything parse_duration takes -> a time budget."""
+    match = _SAMPLES.match(str(text))
+    if match:
+        return Budget(samples=_positive(text, float(match.group(1)) * _SAMPLE_UNITS[match.group(2)]))
+    seconds = _duration(text)
+    if seconds is None:
+        raise ConfigError(f"budget {text!r} is neither a duration (90s, 20m, 1h) nor a number of samples "
+                          "(500K, 8M: upper-case K, M or G)")
+    return Budget(seconds=_positive(text, seconds))
 
 
 def load_config(path: str | list[str] | tuple[str, ...] | None = None,
@@ -597,4 +664,4 @@ def dump_config(config: OptimaConfig) -> str:
 
 __all__ = ["ConfigError", "ScenarioConfig", "TransportConfig", "ActorConfig", "InferenceConfig", "BufferConfig",
            "LearnerConfig", "MetricsConfig", "AlgoConfig", "PPOConfig", "SACConfig", "DDPGConfig", "RunConfig", "OptimaConfig", "from_dict", "to_dict", "load_config", "dump_config",
-           "parse_duration", "apply_overrides", "parse_value", "CRASH_MODES", "ALGORITHMS", "POLICIES"]
+           "parse_duration", "parse_budget", "Budget", "apply_overrides", "parse_value", "CRASH_MODES", "ALGORITHMS", "POLICIES"]

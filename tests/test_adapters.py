@@ -18,13 +18,16 @@ def test_pettingzoo_episode_runs_to_the_end_and_reports_metrics():
     assert set(obs) == set(env.possible_agents) and env.state().shape == (80,)
     frame = env.render()
     assert frame.shape == (640, 640, 3) and frame.dtype == np.uint8
-    last_infos = {}
+    last_infos, cost = {}, 0.0
     while env.agents:
         actions = {a: env.action_space(a).sample() for a in env.agents}
         obs, rewards, terms, truncs, last_infos = env.step(actions)
         assert set(obs) == set(rewards) == set(terms) == set(truncs) == set(actions)
+        cost += sum(i["cost"] for i in last_infos.values())
     some = next(iter(last_infos.values()))
     assert "episode_metrics" in some and some["episode_metrics"]["episode_steps"] <= 30
+    metrics = some["episode_metrics"]  # the Safety-Gymnasium cost: contacts plus exits, summed
+    assert cost == pytest.approx(metrics["crash_vehicle"] + metrics["out_of_road"], abs=1e-6)
 
 
 def test_gymnasium_vector_env_slots_pad_and_autoreset():

@@ -179,3 +179,18 @@ def test_determinism_by_seed():
 
     np.testing.assert_array_equal(rollout(5), rollout(5))
     assert not np.array_equal(rollout(5), rollout(6))
+
+
+def test_smoothness_costs_the_squared_change_of_the_clipped_action(geo):
+    env = scene(geo, n=1, penalty_action_change=0.5)
+    r = route_id(env.geo, 0, 1, "straight")
+    env.place(0, x=[5.25], y=[-50.0], heading=[NORTH], speed=[10.0], route=[r])
+    first = env.step(np.array([[[0.2, 3.0]]]))  # throttle clipped to 1; the previous action of a fresh vehicle is 0
+    assert first.reward_terms["smoothness"][0, 0] == pytest.approx(-0.5 * (0.2 ** 2 + 1.0 ** 2), abs=1e-6)
+    same = env.step(np.array([[[0.2, 1.0]]]))
+    assert same.reward_terms["smoothness"][0, 0] == 0.0
+    turn = env.step(np.array([[[-0.3, -1.0]]]))
+    assert turn.reward_terms["smoothness"][0, 0] == pytest.approx(-0.5 * (0.5 ** 2 + 2.0 ** 2), abs=1e-6)
+    off = scene(geo, n=1)
+    off.place(0, x=[5.25], y=[-50.0], heading=[NORTH], speed=[10.0], route=[r])
+    assert off.step(np.array([[[1.0, -1.0]]])).reward_terms["smoothness"][0, 0] == 0.0

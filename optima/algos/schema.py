@@ -33,15 +33,17 @@ class Dims:
     A: int = 2  # action size
     feature_bound: float = math.inf  # largest |value| of an observation, neighbour or global-state feature
     reward_bound: float = math.inf  # largest |reward| of one vehicle-step
+    cost_bound: float = math.inf  # largest |cost| of one vehicle-step
 
     @classmethod
     def of(cls, scenario) -> "Dims":
         from optima.sim import obs as sim_obs
-        from optima.sim.core import reward_bound
+        from optima.sim.core import cost_bound, reward_bound
 
         return cls(N=scenario.num_vehicles, O=sim_obs.ObservationLayout.of(scenario).size, K=scenario.neighbours,
                    F=len(sim_obs.NEIGHBOUR_FEATURES), G=scenario.num_vehicles * len(sim_obs.GLOBAL_FEATURES),
-                   feature_bound=sim_obs.feature_bound(scenario), reward_bound=reward_bound(scenario))
+                   feature_bound=sim_obs.feature_bound(scenario), reward_bound=reward_bound(scenario),
+                   cost_bound=cost_bound(scenario))
 
     def resolve(self, shape: tuple) -> tuple[int, ...]:
         return tuple(getattr(self, s) if isinstance(s, str) else int(s) for s in shape)
@@ -90,6 +92,7 @@ OBSERVATION = Field("observation", "float32", ("O",), bound="feature_bound")
 NEIGHBOURS = Field("neighbours", "float32", ("K", "F"), bound="feature_bound")
 GLOBAL_STATE = Field("global_state", "float32", ("G",), per="env", bound="feature_bound")
 REWARD = Field("reward", "float32", bound="reward_bound")
+COST = Field("cost", "float32", bound="cost_bound")
 
 
 def check_array(field: Field, a: np.ndarray, expected_shape: tuple[int, ...], where: str,
@@ -138,7 +141,7 @@ def step_values(before, outputs: dict, version: int, after=None) -> dict:
               "global_state": before.global_state,
               "policy_version": np.full(before.active.shape[0], version, np.int64), **outputs}
     if after is not None:
-        values.update(reward=after.reward, done=after.terminated | after.truncated, terminated=after.terminated,
+        values.update(reward=after.reward, cost=after.cost, done=after.terminated | after.truncated, terminated=after.terminated,
                       truncated=after.truncated)
     return values
 
@@ -206,7 +209,8 @@ def parse_segment(msg, schema: RecordSchema, dims: Dims, horizon: int, algo: str
 
 def batch_message(messages_pb2, header, algo: str, agent: dict, env: dict, info: dict):
     msg = messages_pb2.TrainingBatch(header=header, algo=algo, learner_version=int(info["learner_version"]),
-                                     mean_version_gap=float(info["mean_version_gap"]))
+                                     mean_version_gap=float(info["mean_version_gap"]),
+                                     episode_cost=float(info.get("episode_cost", math.nan)))
     encode_fields(msg.agent, agent)
     encode_fields(msg.env, env)
     return msg

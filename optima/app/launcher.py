@@ -285,7 +285,9 @@ class Monitor:
         nan = float("nan")
         return {"policy_loss": c.get("loss_policy_loss", nan),
                 "critic_loss": c.get("loss_value_loss", c.get("loss_critic_loss", nan)),
-                "entropy": c.get("loss_entropy", nan)}
+                "entropy": c.get("loss_entropy", nan),
+                "cost_multiplier": c.get("loss_cost_multiplier", nan), "episode_cost": c.get("loss_episode_cost", nan),
+                "cost_limit": c.get("loss_cost_limit", nan)}
 
     def close(self) -> None:
         for sub in self._subs:
@@ -297,7 +299,8 @@ class CurveLog:
     """curves.csv: one row per progress tick, the source of the learning-curve plot."""
 
     COLUMNS = ("seconds", "samples", "generated", "updates", "version", "version_gap", "discarded", "success_rate",
-               "crash_vehicle", "episode_return", "episodes", "policy_loss", "critic_loss", "entropy")
+               "crash_vehicle", "episode_return", "episodes", "policy_loss", "critic_loss", "entropy", "episode_cost",
+               "cost_limit", "cost_multiplier")
 
     def __init__(self, path: Path):
         self.path = path
@@ -322,7 +325,9 @@ def smooth(values: np.ndarray, weight: float = 0.9) -> np.ndarray:
 PANELS = (("success_rate", "success rate (last 50 episodes)"),
           ("crash_vehicle", "crash vehicle-steps per episode"),
           ("episode_return", "episode return per vehicle"),
-          ("policy_loss", "policy loss"), ("critic_loss", "value / critic loss"), ("entropy", "policy entropy"))
+          ("episode_cost", "episode cost (limit dashed)"), ("policy_loss", "policy loss"),
+          ("critic_loss", "value / critic loss"), ("entropy", "policy entropy"),
+          ("cost_multiplier", "cost multiplier (constraint)"))
 
 
 def plot_curves(csv_path: Path, png_path: Path, title: str = "") -> None:
@@ -339,7 +344,7 @@ def plot_curves(csv_path: Path, png_path: Path, title: str = "") -> None:
         return
     col = lambda name: np.array([float(r.get(name) or "nan") for r in rows])
     samples = col("samples")
-    fig, axes = plt.subplots(2, 3, figsize=(13, 6.5))
+    fig, axes = plt.subplots(2, 4, figsize=(17, 6.5))
     for ax, (name, label) in zip(axes.ravel(), PANELS):
         values = col(name)
         if not np.isfinite(values).any():  # e.g. DDPG has no entropy
@@ -348,6 +353,8 @@ def plot_curves(csv_path: Path, png_path: Path, title: str = "") -> None:
             ax.set_yticks([])
         ax.plot(samples, values, color="tab:blue", alpha=0.25, linewidth=0.8)
         ax.plot(samples, smooth(values), color="tab:blue", linewidth=1.8)
+        if name == "episode_cost" and np.isfinite(col("cost_limit")).any():
+            ax.plot(samples, col("cost_limit"), color="tab:red", linestyle="--", linewidth=1.2)
         ax.set_title(label, fontsize=10)
         ax.xaxis.set_major_formatter(EngFormatter())
         ax.xaxis.set_major_locator(plt.MaxNLocator(5))

@@ -16,7 +16,7 @@ from rich.live import Live
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.text import Text
 
-from optima.config import ConfigError, OptimaConfig, load_config, parse_duration
+from optima.config import ConfigError, OptimaConfig, load_config, parse_budget
 from optima.app.evaluate import evaluate, policy_actions, summarize, write_reports
 from optima.app.launcher import CurveLog, LocalDeployment, Monitor, ServiceFailed, free_port, plot_curves
 from optima.algos import load_policy
@@ -70,12 +70,12 @@ def resumed_config(config: OptimaConfig) -> OptimaConfig:
 def train(config: OptimaConfig, resume: bool = False, console: Console | None = None) -> Path:
     console = console or Console()
     config, run_dir = prepare(config, resume)
-    budget = parse_duration(config.run.budget)
+    budget = parse_budget(config.run.budget)
     deployment = LocalDeployment(config, run_dir)  # writes run_dir/config.yaml before anything is printed
     config = deployment.config  # with the run's generated credentials
     console.print(f"[bold]OPTIMA[/bold] run [cyan]{config.run.name}[/cyan] ({config.algo.name}-{config.algo.policy})"
                   f" -> {run_dir}")
-    console.print(f"  {config.run.budget} of training, then a {config.run.eval_episodes}-episode evaluation")
+    console.print(f"  {budget.describe()} of training, then a {config.run.eval_episodes}-episode evaluation")
     monitor = Monitor(config)
     curves = CurveLog(run_dir / "curves.csv")
     from torch.utils.tensorboard import SummaryWriter
@@ -90,10 +90,9 @@ def train(config: OptimaConfig, resume: bool = False, console: Console | None = 
         # the budget is training time: its clock starts once a learner reports, not while processes import
         monitor.wait_for(lambda m: bool(m.of("learner")) or deployment.exited.is_set(), STARTUP_WAIT_S)
         start = time.monotonic()
-        progress = Progress(TextColumn("[bold]train"), BarColumn(bar_width=None), TimeElapsedColumn(),
-                            TextColumn("of {task.fields[budget]}, left"), TimeRemainingColumn(compact=True),
-                            console=console, expand=True)
-        task = progress.add_task("train", total=budget, budget=config.run.budget)
+        progress = budget_progress(console, budget)
+        task = progress.add_task("train", total=budget.samples if budget.in_samples else budget.seconds,
+                                 budget=config.run.budget)
         stats, faults = Text("starting services"), Text("")
         say = lambda line: console.print(f"[yellow]{line}[/yellow]")
         if config.metrics.port and monitor.wait_for(lambda m: metrics_ports(m, deployment), 120):
@@ -101,10 +100,10 @@ def train(config: OptimaConfig, resume: bool = False, console: Console | None = 
                           f"{metrics_ports(monitor, deployment)}")
         with live_display(console, Group(progress, stats, faults)):
             recent = deque([(start, monitor.summary()["samples"])])  # (time, samples) within RATE_WINDOW_S
-            while (elapsed := time.monotonic() - start) < budget:
+            while (elapsed := time.monotonic() - start) < budget.seconds and s["samples"] < budget.samples:
                 # the display's refresh tick, cut short when a service exits or a restart is due
                 due = deployment.next_restart_in()
-                deployment.exited.wait(min(2.0, budget - elapsed, due if due is not None else 2.0))
+                deployment.exited.wait(min(2.0, budget.seconds - elapsed, due if due is not None else 2.0))
                 deployment.supervise(say)
                 s = monitor.summary()
                 now = time.monotonic()
@@ -113,9 +112,9 @@ def train(config: OptimaConfig, resume: bool = False, console: Console | None = 
                 rate = (s["samples"] - recent[0][1]) / max(now - recent[0][0], 1e-9)
                 recent.append((now, s["samples"]))
                 curves.append(now - start, s)
-                log_progress(board, s, rate)
-                progress.update(task, completed=now - start)
-                stats.plain = stats_line(s, rate)
+                log_progress(board, s, rate, config)
+                progress.update(task, completed=s["samples"] if budget.in_samples else now - start)
+                stats.plain = stats_line(s, rate, config)
                 faults.plain = fault_line(deployment.restarts, s)
     except KeyboardInterrupt:
         interrupted = True
@@ -158,6 +157,18 @@ def train(config: OptimaConfig, resume: bool = False, console: Console | None = 
     return run_dir
 
 
+def budget_progress(console: Console, budget) -> Progress:
+    """The display's first line: time spent, and what is left of a time budget or how many samples of a sample
+    budget are consumed."""
+    if budget.in_samples:
+        columns = (TextColumn("[bold]train"), BarColumn(bar_width=None), TimeElapsedColumn(),
+                   TextColumn("{task.completed:,.0f} of {task.total:,.0f} samples"))
+    else:
+        columns = (TextColumn("[bold]train"), BarColumn(bar_width=None), TimeElapsedColumn(),
+                   TextColumn("of {task.fields[budget]}, left"), TimeRemainingColumn(compact=True))
+    return Progress(*columns, console=console, expand=True)
+
+
 @contextmanager
 def live_display(console: Console, renderable):
     """rich's Live, whose last line is closed when the output is piped (rich leaves it open)."""
@@ -192,23 +203,39 @@ def metrics_ports(monitor: Monitor, deployment: LocalDeployment) -> str:
     return ", ".join(f"{name} :{port}" for name, port in sorted(ports.items()))
 
 
-def log_progress(board, s: dict, rate: float) -> None:
-    """Episode metrics and throughput in TensorBoard against samples consumed, so it alone shows learning."""
+def constrained(config: OptimaConfig) -> bool:
+    return config.algo.name == "ppo" and config.ppo.constraint != "off"
+
+
+def log_progress(board, s: dict, rate: float, config: OptimaConfig) -> None:
+    """Episode metrics and throughput in TensorBoard against samples consumed, so it alone shows learning;
+    with a constraint, its episode cost against the limit and the multiplier."""
     step = int(s["samples"])
-    for key, tag in (("success_rate", "episode/success_rate"), ("crash_vehicle", "episode/crash_vehicle"),
-                     ("episode_return", "episode/return"), ("discarded", "buffer/discarded_fraction"),
-                     ("version_gap", "buffer/version_gap")):
+    tags = [("success_rate", "episode/success_rate"), ("crash_vehicle", "episode/crash_vehicle"),
+            ("episode_return", "episode/return"), ("discarded", "buffer/discarded_fraction"),
+            ("version_gap", "buffer/version_gap")]
+    if constrained(config):
+        tags += [("episode_cost", "constraint/episode_cost"), ("cost_limit", "constraint/cost_limit"),
+                 ("cost_multiplier", "constraint/multiplier")]
+    for key, tag in tags:
         if s[key] == s[key]:  # NaN until the first episode ends
             board.add_scalar(tag, s[key], step)
     board.add_scalar("throughput/samples_per_s", rate, step)
 
 
-def stats_line(s: dict, rate: float) -> str:
-    """The training display's second line; fits 80 columns."""
+def stats_line(s: dict, rate: float, config: OptimaConfig) -> str:
+    """The training display's second line (and with a constraint a third: cost against limit, multiplier);
+    each fits 80 columns."""
     success = "-" if s["success_rate"] != s["success_rate"] else f"{100 * s['success_rate']:.0f}%"
     crash = "-" if s["crash_vehicle"] != s["crash_vehicle"] else f"{s['crash_vehicle']:.1f}"
-    return (f"{rate:,.0f} samples/s  {s['updates']:.0f} upd  success {success}  crash/ep {crash}  "
+    line = (f"{rate:,.0f} samples/s  {s['updates']:.0f} upd  success {success}  crash/ep {crash}  "
             f"gap {s['version_gap']:.1f}  disc {100 * s['discarded']:.0f}%")
+    if constrained(config):
+        cost = "-" if s["episode_cost"] != s["episode_cost"] else f"{s['episode_cost']:.1f}"
+        limit = config.ppo.cost_limit if s["cost_limit"] != s["cost_limit"] else s["cost_limit"]
+        line += (f"\n{config.ppo.constraint} constraint: episode cost {cost}, limit {limit:.1f}, "
+                 f"multiplier {s['cost_multiplier']:.3f}")
+    return line
 
 
 def finish(config: OptimaConfig, run_dir: Path, console: Console, run_summary: dict, episodes: int) -> None:

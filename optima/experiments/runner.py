@@ -27,7 +27,7 @@ from rich.live import Live
 from rich.table import Table
 from rich.text import Text
 
-from optima.config import ConfigError, OptimaConfig, dump_config, parse_duration
+from optima.config import ConfigError, OptimaConfig, dump_config, parse_budget
 from optima.experiments import report
 from optima.experiments.job import write_json
 from optima.experiments.spec import Experiment, paper_table, resolve
@@ -53,7 +53,7 @@ class Settings:
     """checkpoints (evenly spaced, the last always among them) that compete for best"""
 
     def __post_init__(self) -> None:
-        parse_duration(self.budget)
+        parse_budget(self.budget)
         for name in ("seeds", "eval_episodes", "selection_episodes", "candidates"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(self, name)}")
@@ -165,7 +165,7 @@ def supervise(jobs: list[Job], todo: list[Job], settings: Settings, parallel: in
     """Run the queue `parallel` at a time; returns True when interrupted (Ctrl-C, SIGTERM)."""
     changed = threading.Event()
     queue = list(todo)
-    budget = parse_duration(settings.budget)
+    budget = parse_budget(settings.budget)
     previous_term = signal.signal(signal.SIGTERM, _as_interrupt)
     interrupted = False
     try:
@@ -232,7 +232,7 @@ def progress(job: Job) -> dict[str, float]:
     return {k: float(v) for k, v in rows[-1].items() if v not in ("", None)} if rows else {}
 
 
-def view(jobs: list[Job], budget: float) -> Table:
+def view(jobs: list[Job], budget) -> Table:
     """One row per variant x seed: state, training time left, its training episodes' success and crashes, then
     the evaluation of its best checkpoint once finished; fits 80 columns."""
     table = Table(box=None, padding=(0, 1), header_style="bold")
@@ -244,8 +244,11 @@ def view(jobs: list[Job], budget: float) -> Table:
         train_ok = train_crash = eval_ok = eval_crash = ""
         if job.state == "training" and job.process is not None:
             p = progress(job)
-            left = max(budget - p.get("seconds", 0.0), 0.0)
-            state = f"training {int(left // 60)}:{int(left % 60):02d} left"
+            if budget.in_samples:
+                state = f"training {100 * budget.fraction(0.0, p.get('samples', 0.0)):.0f}%"
+            else:
+                left = max(budget.seconds - p.get("seconds", 0.0), 0.0)
+                state = f"training {int(left // 60)}:{int(left % 60):02d} left"
             train_ok = _percent(p.get("success_rate"))
             train_crash = _number(p.get("crash_vehicle"))
         if job.state in ("done", "done before"):

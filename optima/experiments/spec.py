@@ -23,7 +23,7 @@ from pathlib import Path
 
 import yaml
 
-from optima.config import ConfigError, OptimaConfig, load_config, parse_duration
+from optima.config import ConfigError, OptimaConfig, load_config, parse_budget
 
 PAPER_FILE = "paper.yaml"
 KEYS = {"title", "paper", "description", "budget", "set", "variants"}
@@ -100,7 +100,7 @@ def parse(path: Path) -> Experiment:
         raise ConfigError(f"experiment {where}: variants must be a non-empty mapping of name -> overrides")
     budget = str(data.get("budget", "20m"))
     try:
-        parse_duration(budget)
+        parse_budget(budget)
     except ConfigError as exc:
         raise ConfigError(f"experiment {where}: budget: {exc}") from None
     experiment = Experiment(

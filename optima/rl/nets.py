@@ -156,16 +156,16 @@ class ActorBody(nn.Module):
 
 class Critic(nn.Module):
     """Centralized critic: the row's observation, neighbours and its environment's global state (and an
-    action for Q functions) -> one value per row.
+    action for Q functions) -> one value per row ([M]), or `outputs` values per row ([M, outputs]) from one trunk.
 
     The first layer is one Linear over [own features, global state, action], computed in parts: the global
     state's share once per environment row, then given to each of that environment's agent rows (up to 40
     share one), which removes most of the layer's work. `reference` is the plain concatenated form."""
 
-    def __init__(self, spec: PolicySpec, with_action: bool = False):
+    def __init__(self, spec: PolicySpec, with_action: bool = False, outputs: int = 1):
         super().__init__()
-        self.spec, self.with_action = spec, with_action
-        self.net = mlp(spec.critic_input + (spec.action_size if with_action else 0), spec.hidden, 1, 1.0)
+        self.spec, self.with_action, self.outputs = spec, with_action, outputs
+        self.net = mlp(spec.critic_input + (spec.action_size if with_action else 0), spec.hidden, outputs, 1.0)
 
     def forward(self, rows: Rows, action: torch.Tensor | None = None) -> torch.Tensor:
         first, own, glob = self.net[0], self.spec.actor_input, self.spec.global_size
@@ -175,13 +175,15 @@ class Critic(nn.Module):
         h = h + nn.functional.linear(rows.global_state, w[:, own:own + glob]).index_select(0, rows.env_row)
         if self.with_action:
             h = h + nn.functional.linear(action, w[:, own + glob:])
-        return self.net[1:](h).squeeze(-1).float()
+        out = self.net[1:](h).float()
+        return out.squeeze(-1) if self.outputs == 1 else out
 
     def reference(self, rows: Rows, action: torch.Tensor | None = None) -> torch.Tensor:
         x = rows.critic_input
         if self.with_action:
             x = torch.cat([x, action], dim=-1)
-        return self.net(x).squeeze(-1).float()
+        out = self.net(x).float()
+        return out.squeeze(-1) if self.outputs == 1 else out
 
 
 def cpu_has_bf16_units() -> bool:

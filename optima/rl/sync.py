@@ -8,6 +8,7 @@ between. Deterministic for a seed; used for laptops, debugging and the learning 
 from __future__ import annotations
 
 import copy
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -55,8 +56,9 @@ def train_sync(config: OptimaConfig, max_samples: int, on_update=None):
                       {f.name: steps[f.name] for f in schema.of("env")}, tail_e)
         store.learner_version = version
         while (taken := store.take_batch()) is not None:
-            agent, env_rows, _ = taken
-            learner.update(batch_from_arrays(agent, env_rows, torch.device("cpu")))
+            agent, env_rows, info = taken
+            learner.update(batch_from_arrays(agent, env_rows, torch.device("cpu")),
+                           episode_cost=info.get("episode_cost", math.nan))
             samples += len(agent["env_row"])
             version += 1
             store.learner_version = version

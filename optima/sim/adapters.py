@@ -78,7 +78,7 @@ class IntersectionParallelEnv(ParallelEnv):
             terms[agent] = bool(res.terminated[0, i])
             truncs[agent] = bool(res.truncated[0, i])
             infos[agent] = {"reward_terms": {k: float(v[0, i]) for k, v in res.reward_terms.items()},
-                            **{k: v[0, i].item() for k, v in res.events.items()}}
+                            "cost": float(res.cost[0, i]), **{k: v[0, i].item() for k, v in res.events.items()}}
             if done_env:
                 infos[agent]["episode_metrics"] = res.episode_metrics[0]
         self.agents = [] if done_env else [a for a in acting if res.active[0, self._index[a]]]
@@ -105,7 +105,8 @@ class VehicleSlotVectorEnv(VectorEnv):
 
     Same-step autoreset. A slot whose vehicle finishes reports terminated (its last observation in
     infos['final_obs']), then pads with zero observations and zero reward (infos['active'] False) until its
-    environment resets; that padding episode ends with truncated=True at the reset.
+    environment resets; that padding episode ends with truncated=True at the reset. infos['cost'] is each
+    slot's safety cost of the step.
     """
 
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
@@ -134,7 +135,8 @@ class VehicleSlotVectorEnv(VectorEnv):
         env_done = np.repeat(res.env_done, self.core.num_vehicles)
         terminated = res.terminated.reshape(-1)
         truncated = res.truncated.reshape(-1) | (env_done & ~was_active)
-        infos: dict = {"active": res.active.reshape(-1).copy(), "acted": was_active.copy()}
+        infos: dict = {"active": res.active.reshape(-1).copy(), "acted": was_active.copy(),
+                       "cost": res.cost.reshape(-1).copy()}
         ended = terminated | truncated
         observation = res.observation.reshape(self.num_envs, -1).copy()
         if ended.any():
@@ -156,7 +158,8 @@ class VehicleSlotVectorEnv(VectorEnv):
 class IntersectionEnv(gymnasium.Env):
     """One `intersection-40` environment as one Gymnasium agent controlling every vehicle (the CTCE view):
     observation [N, O], action [N, 2] (rows of vehicles that are done are ignored), reward the sum of the
-    vehicles' rewards; per-vehicle rewards, the active mask and, at the end, the episode metrics in `info`.
+    vehicles' rewards; per-vehicle rewards, the active mask, the step's safety cost summed over the vehicles
+    (`cost`, the Safety-Gymnasium key) and, at the end, the episode metrics in `info`.
     What `gymnasium.make("optima/Intersection40-v0")` returns; `make_vec` gives the per-vehicle-slot vector env.
     """
 
@@ -184,7 +187,7 @@ class IntersectionEnv(gymnasium.Env):
         res = self.core.step(a[None])
         done = bool(res.env_done[0])
         observation = (res.final_observation if done else res.observation)[0]
-        info = {"rewards": res.reward[0].copy(), "active": res.active[0].copy()}
+        info = {"rewards": res.reward[0].copy(), "active": res.active[0].copy(), "cost": float(res.cost[0].sum())}
         if done:
             info["episode_metrics"] = res.episode_metrics[0]
         horizon = bool(res.truncated[0].any())

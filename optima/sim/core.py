@@ -21,7 +21,7 @@ from optima.sim.metrics import EpisodeMetrics
 from optima.sim.physics import FastPhysics, Geometry, VehicleState
 from optima.sim.rules import RULES, PairState, assign_fault
 
-REWARD_TERMS = ("progress", "speed", "arrival", "crash", "out_of_road", "safe_distance", "svo")
+REWARD_TERMS = ("progress", "speed", "arrival", "crash", "out_of_road", "safe_distance", "smoothness", "svo")
 EXIT_SEGMENT = 2
 CONTACT_SKIN = 1e-3  # metres left between separated vehicles, so a resolved contact does not read as touching
 
@@ -37,6 +37,7 @@ class StepResult:
     active: np.ndarray  # [E, N] bool
     reward: np.ndarray  # [E, N] float32, 0 for agents that did not act
     reward_terms: dict[str, np.ndarray]
+    cost: np.ndarray  # [E, N] float32: the safety cost of the step (cost_of), 0 for agents that did not act
     terminated: np.ndarray  # [E, N] bool: the agent finished this step (arrived, crashed-out, off-road-out)
     truncated: np.ndarray  # [E, N] bool: the horizon cut the agent off
     env_done: np.ndarray  # [E] bool: the environment finished this step and was reset
@@ -52,9 +53,20 @@ def reward_bound(cfg: ScenarioConfig) -> float:
     own = (abs(cfg.reward_progress) * (cfg.max_speed / cfg.policy_frequency + 1.0)
            + abs(cfg.reward_speed) * max(1.0, -cfg.min_speed / cfg.max_speed) + abs(cfg.reward_arrival)
            + 2.0 * abs(cfg.penalty_crash) * (cfg.num_vehicles - 1) + abs(cfg.penalty_out_of_road)
-           + abs(cfg.safe_distance_coef))
+           + abs(cfg.safe_distance_coef) + abs(cfg.penalty_action_change) * 8.0)
     gain = abs(math.cos(cfg.svo_phi)) + abs(math.sin(cfg.svo_phi)) if cfg.svo else 1.0
     return own * gain
+
+
+def cost_of(cfg: ScenarioConfig, in_contact: np.ndarray, off_road: np.ndarray) -> np.ndarray:
+    """The per-step safety cost a constrained learner bounds: 1 per vehicle-step in contact (so a scene's cost
+    summed over an episode is its crash_vehicle metric) plus cost_out_of_road per out-of-road step."""
+    return (in_contact.astype(np.float32) + np.float32(cfg.cost_out_of_road) * off_road).astype(np.float32)
+
+
+def cost_bound(cfg: ScenarioConfig) -> float:
+    """No vehicle's cost of one step can exceed this; a received cost beyond it (or below 0) is a forgery."""
+    return 1.0 + abs(cfg.cost_out_of_road)
 
 
 class IntersectionVecEnv:
@@ -130,6 +142,7 @@ class IntersectionVecEnv:
         action = self._validate(actions)
         acted = st.alive.copy()
         previous_s = self._s_route
+        change = np.square(action - st.last_action).sum(axis=-1)  # before last_action is overwritten
         st.last_action[acted] = action[acted]
         st.steering = np.where(acted, action[..., 0] * cfg.max_steering, st.steering)
         st.acceleration = np.where(acted, action[..., 1] * cfg.max_acceleration, 0.0)
@@ -182,9 +195,10 @@ class IntersectionVecEnv:
         result = self._observe(geo, acted, terminated=terminated, truncated=truncated, env_done=env_done)
         lidar_norm = self._lidar_normalized
         terms = self._rewards(geo, previous_s, acted, arrived, off_road, crash_penalty,
-                             lidar_norm * cfg.lidar_range)
+                             lidar_norm * cfg.lidar_range, change)
         result.reward_terms = {k: v.astype(np.float32) for k, v in terms.items()}
         result.reward = sum(terms.values()).astype(np.float32)
+        result.cost = cost_of(cfg, acted & (crash_events > 0), off_road)
         self.metrics.record_step(
             acted=acted, speed=st.speed, acceleration=st.acceleration, in_zone=in_zone, present=st.present | leaving,
             front=lidar_norm[..., self._front].min(axis=-1), limited=(lidar_norm >= 1.0).mean(axis=-1),
@@ -289,7 +303,8 @@ class IntersectionVecEnv:
                 np.add.at(penalty, (e, j), weight_j * cfg.penalty_crash)
         return np.where(acted, events, 0), pair_count, np.where(acted, penalty, 0.0), rule_counts
 
-    def _rewards(self, geo: Geometry, previous_s, acted, arrived, off_road, crash_penalty, lidar) -> dict[str, np.ndarray]:
+    def _rewards(self, geo: Geometry, previous_s, acted, arrived, off_road, crash_penalty, lidar,
+                 action_change) -> dict[str, np.ndarray]:
         cfg, st = self.config, self.state
         limit = cfg.max_speed / cfg.policy_frequency + 1.0  # a jump between route segments is not progress
         progress = np.clip(geo.s_route - previous_s, -limit, limit)
@@ -300,6 +315,7 @@ class IntersectionVecEnv:
             "crash": -crash_penalty,
             "out_of_road": -cfg.penalty_out_of_road * off_road,
             "safe_distance": np.zeros_like(progress),
+            "smoothness": -cfg.penalty_action_change * action_change,
             "svo": np.zeros_like(progress),
         }
         if cfg.safe_distance:
@@ -344,7 +360,7 @@ class IntersectionVecEnv:
         zero = np.zeros((self.num_envs, self.num_vehicles), dtype=np.float32)
         return StepResult(observation=observation, neighbours=neighbours, neighbour_index=index,
                           global_state=global_state, active=st.alive.copy(), reward=zero,
-                          reward_terms={t: zero for t in REWARD_TERMS}, terminated=terminated, truncated=truncated,
+                          reward_terms={t: zero for t in REWARD_TERMS}, cost=zero, terminated=terminated, truncated=truncated,
                           env_done=env_done)
 
 

@@ -76,7 +76,7 @@ class TrajectorySegment(_message.Message):
     def __init__(self, header: _Optional[_Union[_common_pb2.Header, _Mapping]] = ..., env_index: _Optional[int] = ..., algo: _Optional[str] = ..., agent: _Optional[_Mapping[str, _common_pb2.Tensor]] = ..., env: _Optional[_Mapping[str, _common_pb2.Tensor]] = ..., tail: _Optional[_Mapping[str, _common_pb2.Tensor]] = ...) -> None: ...
 
 class TrainingBatch(_message.Message):
-    __slots__ = ("header", "algo", "agent", "env", "learner_version", "mean_version_gap")
+    __slots__ = ("header", "algo", "agent", "env", "learner_version", "mean_version_gap", "episode_cost")
     class AgentEntry(_message.Message):
         __slots__ = ("key", "value")
         KEY_FIELD_NUMBER: _ClassVar[int]
@@ -97,13 +97,15 @@ class TrainingBatch(_message.Message):
     ENV_FIELD_NUMBER: _ClassVar[int]
     LEARNER_VERSION_FIELD_NUMBER: _ClassVar[int]
     MEAN_VERSION_GAP_FIELD_NUMBER: _ClassVar[int]
+    EPISODE_COST_FIELD_NUMBER: _ClassVar[int]
     header: _common_pb2.Header
     algo: str
     agent: _containers.MessageMap[str, _common_pb2.Tensor]
     env: _containers.MessageMap[str, _common_pb2.Tensor]
     learner_version: int
     mean_version_gap: float
-    def __init__(self, header: _Optional[_Union[_common_pb2.Header, _Mapping]] = ..., algo: _Optional[str] = ..., agent: _Optional[_Mapping[str, _common_pb2.Tensor]] = ..., env: _Optional[_Mapping[str, _common_pb2.Tensor]] = ..., learner_version: _Optional[int] = ..., mean_version_gap: _Optional[float] = ...) -> None: ...
+    episode_cost: float
+    def __init__(self, header: _Optional[_Union[_common_pb2.Header, _Mapping]] = ..., algo: _Optional[str] = ..., agent: _Optional[_Mapping[str, _common_pb2.Tensor]] = ..., env: _Optional[_Mapping[str, _common_pb2.Tensor]] = ..., learner_version: _Optional[int] = ..., mean_version_gap: _Optional[float] = ..., episode_cost: _Optional[float] = ...) -> None: ...
 
 class WeightsAnnouncement(_message.Message):
     __slots__ = ("header", "version")

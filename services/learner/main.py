@@ -9,6 +9,7 @@ nothing but batches and announcements of its own: the buffer's statistics are th
 from __future__ import annotations
 
 import logging
+import math
 import threading
 import time
 from concurrent.futures import Future
@@ -21,7 +22,7 @@ import torch.distributed as dist
 from optima.algos import batch_schema, make_learner, spec_for
 from optima.algos.common import batch_from_arrays, broadcast_parameters
 from optima.algos.schema import Dims, parse_batch
-from optima.config import OptimaConfig, dump_config, parse_duration
+from optima.config import OptimaConfig, dump_config, parse_budget
 from optima.rl.checkpoint import (CheckpointError, latest_checkpoint, read_published, record_published, restore,
                                   save_checkpoint)
 from optima.rl.nets import cpu_has_bf16_units, resolve_device
@@ -37,8 +38,9 @@ def run_dir(config: OptimaConfig) -> Path:
     return Path(config.run.runs_dir) / config.run.name
 
 
-def fetch_batch(ctx: ServiceContext, rank: int, schema, dims: Dims) -> tuple[dict, dict, float] | None:
-    """Ask the buffer for this rank's share; waits (bounded by the query timeout) until it is ready."""
+def fetch_batch(ctx: ServiceContext, rank: int, schema, dims: Dims) -> tuple[dict, dict, float, float] | None:
+    """Ask the buffer for this rank's share; waits (bounded by the query timeout) until it is ready. Returns
+    (agent rows, env rows, mean version gap, episode cost)."""
     for reply in ctx.session.get(ctx.keys.batch(rank), timeout=ctx.config.transport.query_timeout_s,
                                  consolidation=every_reply()):
         if reply.ok is None:
@@ -46,10 +48,28 @@ def fetch_batch(ctx: ServiceContext, rank: int, schema, dims: Dims) -> tuple[dic
         try:
             msg = decode(messages_pb2.TrainingBatch, reply.ok.payload.to_bytes(), ctx.max_bytes, ctx.keys.run)
             agent, env = parse_batch(msg, schema, dims, ctx.config.algo.name)
-            return agent, env, msg.mean_version_gap
+            return agent, env, msg.mean_version_gap, checked_episode_cost(msg.episode_cost, ctx.config, dims)
         except WireError as exc:
             ctx.rejections.record("TrainingBatch", exc)
     return None
+
+
+def checked_episode_cost(cost: float, config: OptimaConfig, dims: Dims) -> float:
+    """The batch's episode cost, NaN (none measured yet) or within what a scene-episode can cost."""
+    largest = dims.N * config.scenario.horizon * dims.cost_bound
+    if not (math.isnan(cost) or 0.0 <= cost <= largest):
+        raise WireError("out_of_range", f"batch.episode_cost {cost:.3g} is outside [0, {largest:.3g}]")
+    return cost
+
+
+def shared_episode_cost(cost: float, world: int) -> float:
+    """The mean of the ranks' episode costs (NaN where none has one), so every rank's multiplier takes the
+    same step."""
+    if world == 1:
+        return cost
+    t = torch.tensor([0.0 if math.isnan(cost) else cost, 0.0 if math.isnan(cost) else 1.0], dtype=torch.float64)
+    dist.all_reduce(t)
+    return float(t[0] / t[1]) if t[1] > 0 else math.nan
 
 
 def in_background(function, *args) -> Future:
@@ -169,7 +189,7 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
         if renumbered:
             checkpoint()  # the resumed weights under their new version, so a second fault counts from here
         publish_weights()
-    budget, started = parse_duration(config.run.budget), time.monotonic()
+    budget, started = parse_budget(config.run.budget), time.monotonic()
     precision = getattr(learner, "precision", "fp32")
     log.info("%s-%s rank %d/%d on %s (%s matrix products), version %d", config.algo.name, config.algo.policy, rank,
              world, device, precision, version)
@@ -191,12 +211,14 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
             retry.wait()  # a get with no route returns at once: never a busy loop while the buffer is away
             continue
         retry.reset()
-        agent, env, gap = fetched
-        progress = torch.tensor([min(1.0, (time.monotonic() - started) / budget)])
+        agent, env, gap, episode_cost = fetched
+        episode_cost = shared_episode_cost(episode_cost, world)
+        # the learning-rate schedule follows the budget: wall-clock, or the samples all ranks consumed
+        progress = torch.tensor([budget.fraction(time.monotonic() - started, counters["samples"] * world)])
         if world > 1:
             dist.broadcast(progress, src=0)  # rank 0's clock, so the ranks stay identical
         updating = time.monotonic()
-        stats = learner.update(batch_from_arrays(agent, env, device), float(progress))
+        stats = learner.update(batch_from_arrays(agent, env, device), float(progress), episode_cost=episode_cost)
         updating = time.monotonic() - updating
         with lock:
             counters["batch_wait_s"] += waited

@@ -24,11 +24,6 @@ learner:
 algo:
   name: ppo          # ppo | sac | ddpg  (optima train --algo)
   policy: ctde       # ctde | ctce       (optima train --policy)
-ppo:
-  epochs: 4
-  minibatches: 4
-  lr: 3.0e-4
-  vf_coef: 0.5
 run:
   name: intersection-40
   budget: 60m

@@ -8,6 +8,7 @@ the whole (given the same target noise).
 from __future__ import annotations
 
 import copy
+import math
 
 import torch
 
@@ -73,7 +74,8 @@ class DDPGLearner:
             parts["policy_advantage"] = (q_policy.detach() - q.detach()).sum() / normalizer
         return sum_scalars(parts)
 
-    def update(self, batch: TensorBatch, progress: float = 0.0) -> dict[str, float]:
+    def update(self, batch: TensorBatch, progress: float = 0.0, episode_cost: float = math.nan) -> dict[str, float]:
+        """One batch's gradient steps; `episode_cost` is unused (only PPO has a constraint)."""
         cfg = self.cfg
         means = Means()
         for index in minibatches(batch, cfg.updates_per_batch, self.generator, self.grouped):

@@ -1,32 +1,47 @@
 """PPO's update, CleanRL style: `ppo_loss` is the math (tested against hand-computed values), `PPOLearner.update`
-runs epochs of minibatches over one batch with per-epoch KL early stopping and LR annealing."""
+runs epochs of minibatches over one batch with per-epoch KL early stopping and LR annealing, after one step of
+the constraint's multiplier (constraint.py) on the episode cost the buffer measured."""
 
 from __future__ import annotations
+
+import math
 
 import torch
 
 from optima.algos.common import TensorBatch, clip_and_step, global_count, minibatches, sum_gradients, sum_scalars
 from optima.algos.ppo.config import PPOConfig
+from optima.algos.ppo.constraint import Multiplier
 from optima.algos.ppo.policy import make_policy
 from optima.rl.nets import matmul_precision, resolve_precision
 
 
+def clipped_value_loss(new_value, old_value, returns, value_clip: float):
+    """Per-sample 0.5 max((V - R)^2, (V_clipped - R)^2), V clipped to old_value +- value_clip."""
+    clipped = old_value + (new_value - old_value).clamp(-value_clip, value_clip)
+    return 0.5 * torch.max((new_value - returns) ** 2, (clipped - returns) ** 2)
+
+
 def ppo_loss(new_log_prob, entropy, new_value, old_log_prob, old_value, advantage, returns, cfg: PPOConfig,
-             normalizer: float):
-    """Total loss and its parts; each part is a sum over samples divided by `normalizer`."""
+             normalizer: float, cost_value=None, old_cost_value=None, cost_returns=None):
+    """Total loss and its parts; each part is a sum over samples divided by `normalizer`. `advantage` is the
+    one the policy follows (the constraint's combination, when on); the cost head's clipped value loss is
+    added with vf_coef when given."""
     ratio = (new_log_prob - old_log_prob).exp()
     surrogate = torch.max(-advantage * ratio, -advantage * ratio.clamp(1 - cfg.clip, 1 + cfg.clip))
-    clipped_value = old_value + (new_value - old_value).clamp(-cfg.value_clip, cfg.value_clip)
-    value_loss = 0.5 * torch.max((new_value - returns) ** 2, (clipped_value - returns) ** 2)
+    value_loss = clipped_value_loss(new_value, old_value, returns, cfg.value_clip)
     policy = surrogate.sum() / normalizer
     value = value_loss.sum() / normalizer
     ent = entropy.sum() / normalizer
     total = policy - cfg.ent_coef * ent + cfg.vf_coef * value
+    parts = {"policy_loss": policy.detach(), "value_loss": value.detach(), "entropy": ent.detach()}
+    if cost_value is not None:
+        cost = clipped_value_loss(cost_value, old_cost_value, cost_returns, cfg.value_clip).sum() / normalizer
+        total = total + cfg.vf_coef * cost
+        parts["cost_value_loss"] = cost.detach()
     with torch.no_grad():
-        approx_kl = ((ratio - 1) - (new_log_prob - old_log_prob)).sum() / normalizer
-        clip_fraction = ((ratio - 1).abs() > cfg.clip).float().sum() / normalizer
-    return total, {"policy_loss": policy.detach(), "value_loss": value.detach(), "entropy": ent.detach(),
-                   "approx_kl": approx_kl, "clip_fraction": clip_fraction}
+        parts["approx_kl"] = ((ratio - 1) - (new_log_prob - old_log_prob)).sum() / normalizer
+        parts["clip_fraction"] = ((ratio - 1).abs() > cfg.clip).float().sum() / normalizer
+    return total, parts
 
 
 class PPOLearner:
@@ -38,7 +53,8 @@ class PPOLearner:
         self.precision = resolve_precision(config.learner.precision, torch.device(device), "ppo")
         self.policy = make_policy(config, spec).to(device)
         self.optimizer = torch.optim.Adam(self.policy.parameters(), lr=self.cfg.lr, eps=1e-5)
-        self.modules = {"policy": self.policy}
+        self.multiplier = Multiplier(self.cfg)
+        self.modules = {"policy": self.policy, "constraint": self.multiplier}
         self.optimizers = {"policy": self.optimizer}
         self.generator = torch.Generator().manual_seed(seed)
         critic = list(self.policy.critic.parameters())
@@ -51,17 +67,22 @@ class PPOLearner:
         a = batch.agent
         normalizer = global_count(len(batch), a["log_prob"].device)
         with matmul_precision(self.precision, a["log_prob"].device):
-            new_log_prob, entropy, new_value = self.policy.evaluate(batch.rows(), a["action"])
-        loss, parts = ppo_loss(new_log_prob, entropy, new_value, a["log_prob"], a["value"], a["advantage"],
-                               a["returns"], self.cfg, normalizer)
+            new_log_prob, entropy, new_value, new_cost_value = self.policy.evaluate(batch.rows(), a["action"])
+        advantage = self.multiplier.combine(a["advantage"], a["cost_advantage"])
+        loss, parts = ppo_loss(new_log_prob, entropy, new_value, a["log_prob"], a["value"], advantage,
+                               a["returns"], self.cfg, normalizer, new_cost_value, a["cost_value"],
+                               a["cost_returns"])
         self.policy.zero_grad(set_to_none=False)
         loss.backward()
         sum_gradients(self.policy.parameters())
         return sum_scalars(parts)
 
-    def update(self, batch: TensorBatch, progress: float = 0.0) -> dict[str, float]:
-        """Epochs x minibatches over this rank's batch; `progress` in [0, 1] anneals the learning rate."""
+    def update(self, batch: TensorBatch, progress: float = 0.0, episode_cost: float = math.nan) -> dict[str, float]:
+        """Epochs x minibatches over this rank's batch; `progress` in [0, 1] anneals the learning rate;
+        `episode_cost` (the buffer's measure on recent training episodes, the same on every rank) moves the
+        constraint's multiplier first."""
         cfg = self.cfg
+        multiplier = self.multiplier.update(episode_cost, progress)
         if cfg.anneal_lr:
             for group in self.optimizer.param_groups:
                 group["lr"] = cfg.lr * max(0.1, 1.0 - progress)
@@ -89,6 +110,10 @@ class PPOLearner:
                 if var_returns > 0 else float("nan")
             out["log_std"] = float(self.policy.log_std.mean())
         out["lr"] = self.optimizer.param_groups[0]["lr"]
+        out["cost_multiplier"] = multiplier
+        out["cost_limit"] = self.multiplier.limit(progress)
+        if math.isfinite(episode_cost):
+            out["episode_cost"] = float(episode_cost)
         return out
 
 

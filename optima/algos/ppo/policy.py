@@ -1,7 +1,9 @@
-"""PPO's policy: a Gaussian actor with learned log-std and a centralized value function.
+"""PPO's policy: a Gaussian actor with learned log-std and a centralized critic with two heads on one trunk:
+the value of the reward and the value of the safety cost.
 
-Inference loads both: the value of every step at acting time is what GAE in the buffer and the clipped value
-loss need, and computing it where the observation already is saves a second pass over the data.
+Inference loads both: the values of every step at acting time are what GAE in the buffer and the clipped
+value losses need, and computing them where the observation already is saves a second pass over the data.
+The cost head is what a constrained update (ppo.constraint) needs; one trunk keeps it nearly free.
 """
 
 from __future__ import annotations
@@ -17,24 +19,32 @@ class PPOPolicy(nn.Module):
         super().__init__()
         self.spec = spec
         self.actor = ActorBody(spec, spec.action_size, last_gain=0.01)
-        self.critic = Critic(spec)
+        self.critic = Critic(spec, outputs=2)
         self.log_std = nn.Parameter(torch.full((spec.action_size,), float(log_std_init)))
 
     def distribution(self, rows: Rows) -> torch.distributions.Normal:
         mean = self.actor(rows)
         return torch.distributions.Normal(mean, self.log_std.exp().expand_as(mean))
 
+    def values(self, rows: Rows) -> tuple[torch.Tensor, torch.Tensor]:
+        """(reward value, cost value) per row."""
+        both = self.critic(rows)
+        return both[:, 0], both[:, 1]
+
     def evaluate(self, rows: Rows, action: torch.Tensor):
-        """(log_prob, entropy, value) of given actions, for the PPO loss."""
+        """(log_prob, entropy, value, cost value) of given actions, for the PPO loss."""
         dist = self.distribution(rows)
-        return dist.log_prob(action).sum(-1), dist.entropy().sum(-1), self.critic(rows)
+        value, cost_value = self.values(rows)
+        return dist.log_prob(action).sum(-1), dist.entropy().sum(-1), value, cost_value
 
     @torch.no_grad()
     def act(self, rows: Rows, deterministic: bool = False) -> dict[str, torch.Tensor]:
-        """The raw Gaussian sample (the environment clips it), its log-probability and the value."""
+        """The raw Gaussian sample (the environment clips it), its log-probability and both values."""
         dist = self.distribution(rows)
         action = dist.mean if deterministic else dist.sample()
-        return {"action": action, "log_prob": dist.log_prob(action).sum(-1), "value": self.critic(rows)}
+        value, cost_value = self.values(rows)
+        return {"action": action, "log_prob": dist.log_prob(action).sum(-1), "value": value,
+                "cost_value": cost_value}
 
 
 def make_policy(config, spec: PolicySpec) -> PPOPolicy:

@@ -1,7 +1,9 @@
 """PPO's record: the behaviour policy's log-probability and value travel with every step (GAE and the
-importance ratio need them), the value once more after the segment's last step (the bootstrap)."""
+importance ratio need them), the value once more after the segment's last step (the bootstrap). The safety
+cost and the cost critic's value travel the same way, for the cost advantage a constrained update
+(ppo.constraint) weighs against the reward's."""
 
-from optima.algos.schema import GLOBAL_STATE, NEIGHBOURS, OBSERVATION, REWARD, Field, RecordSchema
+from optima.algos.schema import COST, GLOBAL_STATE, NEIGHBOURS, OBSERVATION, REWARD, Field, RecordSchema
 
 RECORD = RecordSchema((
     OBSERVATION,
@@ -9,7 +11,9 @@ RECORD = RecordSchema((
     Field("action", "float32", ("A",)),
     Field("log_prob", "float32"),
     Field("value", "float32", tail=True),
+    Field("cost_value", "float32", tail=True),
     REWARD,
+    COST,
     Field("done", "bool"),
     Field("mask", "bool"),
     GLOBAL_STATE,
@@ -17,7 +21,8 @@ RECORD = RecordSchema((
 ))
 
 # consumed by the buffer (GAE, selection of active steps), not sent to the learner
-CONSUMED = ("reward", "done", "mask")
-DERIVED = (Field("advantage", "float32"), Field("returns", "float32"))
+CONSUMED = ("reward", "cost", "done", "mask")
+DERIVED = (Field("advantage", "float32"), Field("returns", "float32"), Field("cost_advantage", "float32"),
+           Field("cost_returns", "float32"))
 # the policy's outputs the actor records besides the action
-POLICY_OUTPUTS = ("log_prob", "value")
+POLICY_OUTPUTS = ("log_prob", "value", "cost_value")

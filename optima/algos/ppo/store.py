@@ -56,6 +56,10 @@ class OnPolicyStore:
     def __post_init__(self) -> None:
         self.advantage_stats = RunningMeanStd()
         self.reward_scaler = RewardScaler(self.config.ppo.gamma)
+        self.cost_advantage_stats = RunningMeanStd()
+        self.cost_scaler = RewardScaler(self.config.ppo.gamma)
+        self.episode_costs = EpisodeCosts(self.config.scenario.num_vehicles,
+                                          self.config.buffer.cost_window_episodes)
         self.grouped = self.config.algo.policy == "ctce"
 
     @property
@@ -77,14 +81,19 @@ class OnPolicyStore:
 
     def add(self, source: tuple, agent: dict, env: dict, tail: dict) -> None:
         cfg, ppo = self.config.buffer, self.config.ppo
-        mask, reward, done = agent["mask"], agent["reward"], agent["done"]
+        mask, reward, cost, done = agent["mask"], agent["reward"], agent["cost"], agent["done"]
+        self.episode_costs.add(source, cost, done, mask)
         if cfg.normalization in ("reward", "reward_and_advantage"):
             reward = self.reward_scaler.scale(source, reward, done, mask)
+            cost = self.cost_scaler.scale(source, cost, done, mask)
         advantage, returns = gae(reward, agent["value"], done, mask, tail["value"], ppo.gamma, ppo.gae_lambda)
+        cost_advantage, cost_returns = gae(cost, agent["cost_value"], done, mask, tail["cost_value"], ppo.gamma,
+                                           ppo.gae_lambda)
         if cfg.normalization in ("advantage", "reward_and_advantage"):
-            self.advantage_stats.update(advantage[mask])
-            advantage = ((advantage - self.advantage_stats.mean) / self.advantage_stats.std).astype(np.float32)
-        segment = {"agent": {**agent, "advantage": advantage, "returns": returns}, "env": env}
+            advantage = standardize(self.advantage_stats, advantage, mask)
+            cost_advantage = standardize(self.cost_advantage_stats, cost_advantage, mask)
+        segment = {"agent": {**agent, "advantage": advantage, "returns": returns, "cost_advantage": cost_advantage,
+                             "cost_returns": cost_returns}, "env": env}
         self.counters["segments_received"] += 1
         active = np.flatnonzero(mask.any(axis=0))
         groups = [active] if self.grouped and active.size else [np.array([n]) for n in active]
@@ -134,15 +143,19 @@ class OnPolicyStore:
         self.counters["agent_steps_served"] += len(gaps)
         self.counters["env_rows_served"] += len(env["policy_version"])
         self.counters["batches_served"] += 1
-        return agent, env, {"learner_version": learner_version, "mean_version_gap": float(gaps.mean())}
+        return agent, env, {"learner_version": learner_version, "mean_version_gap": float(gaps.mean()),
+                            "episode_cost": self.episode_costs.mean()}
 
     def state(self) -> dict:
         """What a restarted buffer continues from (saved by the buffer itself)."""
-        return {"advantage": self.advantage_stats.state(), "return": self.reward_scaler.stats.state()}
+        return {"advantage": self.advantage_stats.state(), "return": self.reward_scaler.stats.state(),
+                "cost_advantage": self.cost_advantage_stats.state(), "cost_return": self.cost_scaler.stats.state()}
 
     def load_state(self, state: dict) -> None:
         self.advantage_stats.load(state["advantage"])
         self.reward_scaler.stats.load(state["return"])
+        self.cost_advantage_stats.load(state["cost_advantage"])
+        self.cost_scaler.stats.load(state["cost_return"])
 
     def held(self) -> tuple[int, int]:
         """(sequences, agent-steps) queued now: what a buffer fault would lose."""
@@ -154,6 +167,39 @@ class OnPolicyStore:
     def discarded_fraction(self) -> float:
         total = self.counters["agent_steps_received"]
         return self.counters["agent_steps_discarded"] / total if total else 0.0
+
+
+def standardize(stats: RunningMeanStd, advantage: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """Advantages centred and scaled by running statistics over every actor's active steps."""
+    stats.update(advantage[mask])
+    return ((advantage - stats.mean) / stats.std).astype(np.float32)
+
+
+class EpisodeCosts:
+    """The safety cost per scene-episode on recent training episodes: each vehicle's cost summed until its
+    episode ends (one running sum per agent slot of each actor environment), and the mean over the last
+    `window` scene-episodes' worth of finished vehicle-episodes, times the vehicles per scene. A scene's
+    vehicles each finish one vehicle-episode per scene-episode, so this is the scene's expected cost, in the
+    unit ppo.cost_limit is stated in."""
+
+    def __init__(self, vehicles: int, window: int):
+        self.vehicles = vehicles
+        self.finished: deque = deque(maxlen=vehicles * window)
+        self._running: dict[tuple, np.ndarray] = {}
+
+    def add(self, stream: tuple, cost: np.ndarray, done: np.ndarray, mask: np.ndarray) -> None:
+        """cost, done, mask [T, N] of one stream of segments, in order."""
+        running = self._running.get(stream, np.zeros(cost.shape[1]))
+        for t in range(cost.shape[0]):
+            running = running + np.where(mask[t], cost[t], 0.0)
+            ended = done[t] & mask[t]
+            self.finished.extend(running[ended].tolist())
+            running = np.where(ended, 0.0, running)
+        self._running[stream] = running
+
+    def mean(self) -> float:
+        """NaN until a vehicle-episode has ended."""
+        return float(np.mean(self.finished)) * self.vehicles if self.finished else float("nan")
 
 
 def assemble(units: list[Unit]) -> tuple[dict, dict]:

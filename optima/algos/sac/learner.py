@@ -101,7 +101,8 @@ class SACLearner:
             parts["entropy"] = -log_prob.detach().sum() / normalizer
         return sum_scalars(parts)
 
-    def update(self, batch: TensorBatch, progress: float = 0.0) -> dict[str, float]:
+    def update(self, batch: TensorBatch, progress: float = 0.0, episode_cost: float = math.nan) -> dict[str, float]:
+        """One batch's gradient steps; `episode_cost` is unused (only PPO has a constraint)."""
         cfg = self.cfg
         means = Means()
         for index in minibatches(batch, cfg.updates_per_batch, self.generator, self.grouped):

@@ -1,0 +1,170 @@
+"""Safety as a constraint: the per-step cost, the buffer's episode cost, the Lagrange multiplier and the
+constrained advantage, each against a plain reference or a property it must have; sample budgets."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from optima.algos.ppo.config import PPOConfig
+from optima.algos.ppo.constraint import Multiplier
+from optima.algos.ppo.store import EpisodeCosts
+from optima.config import ConfigError, OptimaConfig, from_dict, parse_budget
+from optima.sim.core import IntersectionVecEnv, cost_bound
+
+
+def test_a_scenes_cost_summed_over_an_episode_is_its_crash_vehicle_plus_its_weighted_exits():
+    cfg = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 16, "horizon": 120, "cost_out_of_road": 2.5,
+                                                "out_of_road_terminal": False}}).scenario
+    env = IntersectionVecEnv(cfg, num_envs=4)
+    res = env.reset(seed=3)
+    rng = np.random.default_rng(0)
+    totals, finished = np.zeros(4), {}
+    while len(finished) < 4:
+        res = env.step(rng.uniform(-1, 1, size=(4, 16, 2)))
+        assert res.cost.dtype == np.float32 and res.cost.min() >= 0 and res.cost.max() <= cost_bound(cfg)
+        totals += res.cost.sum(axis=1)
+        for e, metrics in res.episode_metrics.items():
+            finished.setdefault(e, (totals[e], metrics))
+            totals[e] = 0.0
+    checked = 0
+    for total, metrics in finished.values():
+        expected = metrics["crash_vehicle"] + 2.5 * metrics["out_of_road"]
+        assert total == pytest.approx(expected, abs=1e-3)
+        checked += expected > 0
+    assert checked  # random drivers touch and leave the road: the check is not vacuous
+
+
+def episode_costs_reference(streams, vehicles):
+    """Every vehicle-episode's summed cost, one agent slot and one step at a time, in the order they end."""
+    finished = []
+    for stream in streams:
+        running = {}
+        for cost, done, mask in stream:
+            for t in range(cost.shape[0]):
+                for n in range(cost.shape[1]):
+                    if mask[t, n]:
+                        running[n] = running.get(n, 0.0) + float(cost[t, n])
+                        if done[t, n]:
+                            finished.append((running.pop(n), t))
+    return [c for c, _ in finished]
+
+
+def test_episode_costs_sum_each_vehicle_episode_across_segments():
+    rng = np.random.default_rng(1)
+    vehicles, horizon = 5, 7
+    stream = []
+    for _ in range(6):  # one stream of consecutive segments; episodes span segment boundaries
+        mask = rng.random((horizon, vehicles)) < 0.9
+        stream.append((rng.integers(0, 3, (horizon, vehicles)).astype(np.float32),
+                       mask & (rng.random((horizon, vehicles)) < 0.15), mask))
+    costs = EpisodeCosts(vehicles, window=1000)
+    for cost, done, mask in stream:
+        costs.add(("a", 0), cost, done, mask)
+    expected = episode_costs_reference([stream], vehicles)
+    assert len(expected) > 5
+    assert sorted(costs.finished) == pytest.approx(sorted(expected))
+    assert costs.mean() == pytest.approx(np.mean(expected) * vehicles)
+
+
+def test_episode_costs_keep_streams_apart_and_forget_beyond_the_window():
+    costs = EpisodeCosts(vehicles=2, window=2)  # the last 4 vehicle-episodes
+    ones, done = np.ones((3, 2), np.float32), np.zeros((3, 2), bool)
+    ended = done.copy()
+    ended[2] = True
+    costs.add(("a", 0), ones, done, ~done)  # stream a: 3 steps so far
+    costs.add(("b", 0), 5 * ones, ended, ~done)  # stream b: ends at 15 each
+    assert sorted(costs.finished) == [15.0, 15.0]
+    costs.add(("a", 0), ones, ended, ~done)  # stream a ends at 6 each
+    assert sorted(costs.finished) == [6.0, 6.0, 15.0, 15.0] and costs.mean() == pytest.approx(2 * 10.5)
+    costs.add(("a", 0), ones, ended, ~done)  # two more: the two oldest (b's) are forgotten
+    assert sorted(costs.finished) == [3.0, 3.0, 6.0, 6.0]
+    assert math.isnan(EpisodeCosts(3, 4).mean())
+
+
+def closed_loop(cfg: PPOConfig, steps=3000, lag=0.99, start=300.0):
+    """A plant whose cost follows 300 / (1 + 2 lambda) with a first-order lag (a policy takes a while to react):
+    the limit 25 needs lambda = 5.5."""
+    m, cost, lams, costs = Multiplier(cfg), start, [], []
+    for _ in range(steps):
+        lam = m.update(cost)
+        cost = lag * cost + (1 - lag) * 300 / (1 + 2 * lam)
+        lams.append(lam)
+        costs.append(cost)
+    return np.array(lams), np.array(costs)
+
+
+@pytest.mark.parametrize("constraint", ["lagrangian", "pid"])
+def test_the_multiplier_settles_where_the_cost_meets_the_limit(constraint):
+    lams, costs = closed_loop(PPOConfig(constraint=constraint, cost_limit=25.0), steps=6000)
+    assert lams[-1] == pytest.approx(5.5, rel=0.05) and costs[-1] == pytest.approx(25.0, rel=0.05)
+    assert lams.min() >= 0 and lams.max() <= 100
+
+
+def test_the_pid_multiplier_overshoots_less_than_the_plain_one_on_a_slow_policy():
+    plain, plain_cost = closed_loop(PPOConfig(constraint="lagrangian"), lag=0.995)
+    pid, pid_cost = closed_loop(PPOConfig(constraint="pid"), lag=0.995)
+    assert pid.max() < plain.max()
+    assert pid_cost.min() > plain_cost.min()  # it drives the cost less far below the limit
+
+
+def test_the_multiplier_is_clipped_ignores_missing_costs_and_stays_zero_when_off():
+    m = Multiplier(PPOConfig(constraint="lagrangian", multiplier_lr=10.0, multiplier_max=3.0))
+    assert m.update(1e6) == 3.0 and m.update(math.nan) == 3.0
+    assert m.update(0.0) == 0.0 and m.update(0.0) == 0.0  # never below zero
+    off = Multiplier(PPOConfig(constraint="off", multiplier_init=2.0))
+    assert off.update(1e6) == 0.0
+    pid = Multiplier(PPOConfig(constraint="pid"))
+    for _ in range(50):
+        pid.update(0.0)
+    assert float(pid.integral) == 0.0 and pid.lam == 0.0  # the integral winds no lower than zero
+
+
+def test_the_constrained_advantage_weighs_cost_against_reward():
+    m = Multiplier(PPOConfig(constraint="lagrangian", multiplier_init=3.0))
+    a, c = torch.tensor([1.0, -2.0]), torch.tensor([0.5, 1.0])
+    torch.testing.assert_close(m.combine(a, c), (a - 3.0 * c) / 4.0)
+    assert m.combine(a, c) is not a
+    assert Multiplier(PPOConfig()).combine(a, c) is a
+
+
+def test_the_multiplier_travels_with_a_checkpoint(tmp_path):
+    from optima.algos import make_learner
+    from optima.rl.checkpoint import latest_checkpoint, restore, save_checkpoint
+
+    config = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 4}, "ppo": {"constraint": "pid"}})
+    learner = make_learner(config, "cpu")
+    for cost in (80.0, 60.0, 40.0):
+        learner.multiplier.update(cost)
+    state = {k: v.clone() for k, v in learner.multiplier.state_dict().items()}
+    save_checkpoint(tmp_path, learner.modules, learner.optimizers, 3, {"algo": "ppo"})
+    fresh = make_learner(config, "cpu")
+    assert fresh.multiplier.lam == 0.0
+    restore(latest_checkpoint(tmp_path), fresh.modules, fresh.optimizers, "cpu")
+    for key, value in state.items():
+        torch.testing.assert_close(fresh.multiplier.state_dict()[key], value, equal_nan=True)
+    assert fresh.multiplier.lam == learner.multiplier.lam > 0
+
+
+@pytest.mark.parametrize("text, seconds, samples", [("8M", math.inf, 8e6), ("500K samples", math.inf, 5e5),
+                                                    ("1.5G", math.inf, 1.5e9), ("8m", 480.0, math.inf),
+                                                    ("1h", 3600.0, math.inf), ("90", 90.0, math.inf)])
+def test_a_budget_is_time_or_samples(text, seconds, samples):
+    budget = parse_budget(text)
+    assert (budget.seconds, budget.samples) == (seconds, samples)
+    spent = 45.0 / seconds if seconds < math.inf else 4e5 / samples
+    assert budget.fraction(45.0, 4e5) == pytest.approx(min(1.0, spent))
+
+
+@pytest.mark.parametrize("text", ["soon", "0M", "-2M", "infm", "8X"])
+def test_a_bad_budget_is_named(text):
+    with pytest.raises(ConfigError, match="budget"):
+        from_dict(OptimaConfig, {"run": {"budget": text}})
+
+
+@pytest.mark.parametrize("key, value", [("cost_limit", 0.0), ("cost_limit", math.inf), ("pid_ema", 1.0),
+                                        ("multiplier_init", -1.0), ("pid_ki", -0.1), ("constraint", "soft")])
+def test_constraint_settings_are_checked(key, value):
+    with pytest.raises(ConfigError, match=key if key != "constraint" else "ppo"):
+        from_dict(OptimaConfig, {"ppo": {key: value}})
