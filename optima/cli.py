@@ -256,8 +256,14 @@ def cmd_experiment(args) -> int:
         console.print(f"declarations: {spec.builtin_dir()} and {args.dir}/<name>.yaml (yours shadow the catalog)")
         return 0
     if args.action == "report":
-        results = report.load(args.target)
-        report.write_all(results, args.target, console)
+        if args.merge and args.out is None:
+            raise spec.ConfigError("experiment report --with needs --out DIR for the merged table")
+        results = report.merge([report.load(folder) for folder in [args.target, *args.merge]])
+        out = args.out or Path(args.target)
+        out.mkdir(parents=True, exist_ok=True)
+        if args.merge:
+            (out / "results.json").write_text(json.dumps(results, indent=2))
+        report.write_all(results, out, console)
         return 0
     from optima.experiments.runner import Settings, run_experiment
 
@@ -298,7 +304,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     train = sub.add_parser("train", help="train on the embedded default: all services as local processes")
     config_args(train)
-    train.add_argument("--budget", default=None, help="wall-clock budget, e.g. 2m (run.budget)")
+    train.add_argument("--budget", default=None, help="training budget: wall-clock (20m, 1h) or samples (8M, 500K) (run.budget)")
     train.add_argument("--name", default=None, help="run name (run.name)")
     train.add_argument("--algo", choices=("ppo", "sac", "ddpg"), default=None, help="algorithm (algo.name)")
     train.add_argument("--policy", choices=("ctde", "ctce"), default=None, help="policy kind (algo.policy)")
@@ -347,6 +353,9 @@ def build_parser() -> argparse.ArgumentParser:
     experiment.add_argument("--seeds", type=int, default=3, help="seeds 0..N-1 per variant")
     experiment.add_argument("--parallel", type=int, default=1, help="variant x seed runs at a time")
     experiment.add_argument("--fresh", action="store_true", help="start over instead of resuming")
+    experiment.add_argument("--with", dest="merge", action="append", default=[], type=Path, metavar="DIR",
+                            help="report: merge this run folder's variants into the table (same settings)")
+    experiment.add_argument("--out", type=Path, default=None, help="report: where the table goes (default: DIR)")
     experiment.add_argument("--eval-episodes", type=int, default=100, help="evaluation episodes of each best model")
     experiment.add_argument("--selection-episodes", type=int, default=10,
                             help="episodes (seeds of their own) each candidate checkpoint drives to pick the best")

@@ -156,9 +156,9 @@ def test_bold_follows_each_metrics_declared_direction(tmp_path):
                          "B": {"success": [38, 40], "crash_vehicle": [30, 34], "episode_steps": [500, 500]}})
     table = report.markdown(results)
     assert BETTER["success"] == "higher" and BETTER["crash_vehicle"] == "lower"
-    assert row_of(table, "success")[3:] == ["32.00 ± 2.83", "**39.00 ± 1.41**"]
-    assert row_of(table, "crash_vehicle")[3:] == ["**12.00 ± 2.83**", "32.00 ± 2.83"]
-    assert row_of(table, "episode_steps")[3:] == ["500.0 ± 0.00", "500.0 ± 0.00"]  # a tie of all: no bold
+    assert row_of(table, "success")[3:] == ["32.00 [30.00, 34.00]", "**39.00 [38.00, 40.00]**"]
+    assert row_of(table, "crash_vehicle")[3:] == ["**12.00 [10.00, 14.00]**", "32.00 [30.00, 34.00]"]
+    assert row_of(table, "episode_steps")[3:] == ["500.0 [500.0, 500.0]", "500.0 [500.0, 500.0]"]  # a tie: no bold
     assert report.best_columns({"A": 1.0, "B": 1.0, "C": 2.0}, "lower") == {"A", "B"}
     assert report.best_columns({"A": 1.0, "B": math.nan}, "higher") == set()
     for direction in set(BETTER.values()):
@@ -240,3 +240,46 @@ def test_report_refuses_a_damaged_results_file(tmp_path, edit, expected, forked_
     proc = experiment(forked_cli, "report", str(tmp_path))
     assert proc.returncode == 2 and proc.stderr.startswith("error:") and "is not JSON" in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_intervals_and_differences_decide_over_seeds(tmp_path):
+    from optima.experiments.stats import difference, interval
+
+    low_crash = hand_made({"A": {"crash_vehicle": [150, 190, 160], "success": [31, 33, 32]},
+                           "B": {"crash_vehicle": [30, 45, 20], "success": [32, 31, 34]}})
+    compared = {c["metric"]: c for c in report.comparisons(low_crash)}
+    assert compared["crash_vehicle"]["verdict"] == "lower" and compared["crash_vehicle"]["difference"] == -135
+    assert compared["success"]["verdict"] == "no difference"  # the seeds overlap
+    assert "| B | crash_vehicle | lower | -135.0 |" in report.markdown(low_crash)
+    collapsed = {"curve": {"success_rate": [0.9] * 50 + [0.1] * 50}}  # learned, then lost it
+    assert report.stability(low_crash["runs"][0]) == 1.0 and report.stability(collapsed) < 0.9
+    report.write_all(low_crash, tmp_path)
+    assert "B,A,crash_vehicle,lower,-135.0" in (tmp_path / "comparisons.csv").read_text()
+    ci = interval([30.0, 45.0, 20.0])
+    assert 20.0 <= ci["low"] < ci["mean"] < ci["high"] <= 45.0 and ci["seeds"] == 3
+    assert math.isnan(interval([3.0])["low"]) and interval([])["seeds"] == 0
+    assert difference([1.0], [2.0, 3.0])["verdict"] == "too few seeds"
+    assert difference([1.0, 1.0], [2.0, 2.0])["verdict"] == "higher"
+
+
+def test_a_later_screening_round_merges_beside_the_first(tmp_path):
+    first = hand_made({"baseline": {"crash_vehicle": [150, 190, 160]}})
+    later = hand_made({"smooth": {"crash_vehicle": [30, 45, 20]}})
+    later["experiment"]["name"] = "later"
+    for name, part in (("first", first), ("later", later)):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "results.json").write_text(json.dumps(part))
+    out = tmp_path / "both"
+    proc = subprocess.run([sys.executable, "-m", "optima.cli", "experiment", "report", str(tmp_path / "first"),
+                           "--with", str(tmp_path / "later"), "--out", str(out)], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    merged = report.load(out)
+    assert report.variants(merged) == ["baseline", "smooth"] and len(merged["runs"]) == 6
+    assert "smooth,baseline,crash_vehicle,lower" in (out / "comparisons.csv").read_text()
+    later["settings"]["budget"] = "2m"
+    (tmp_path / "later" / "results.json").write_text(json.dumps(later))
+    proc = subprocess.run([sys.executable, "-m", "optima.cli", "experiment", "report", str(tmp_path / "first"),
+                           "--with", str(tmp_path / "later"), "--out", str(out)], capture_output=True, text=True)
+    assert proc.returncode != 0 and "settings.budget differs" in proc.stderr and "Traceback" not in proc.stderr
+    with pytest.raises(ConfigError, match="variant 'baseline' is in both"):
+        report.merge([first, first])

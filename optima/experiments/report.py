@@ -1,9 +1,11 @@
 """An experiment's table and figures, from its results.json alone (`optima experiment report DIR`).
 
-table.md / table.csv: rows are the paper's 17 metrics and our crash counts, columns the variants (mean +- std
-over seeds of each seed's 100-episode mean), the better value of each row in bold (the direction is
-optima.sim.metrics.BETTER), the paper's number beside ours where its table has one. metrics.png: bar charts of
-the key metrics with error bars, the paper's values as markers; curves-<variant>.png: learning curves per seed.
+table.md / table.csv: rows are the paper's 17 metrics and our crash counts, columns the variants (the mean over
+seeds of each seed's 100-episode mean, with its 95 % bootstrap interval over seeds: stats.py), the better value
+of each row in bold (the direction is optima.sim.metrics.BETTER), the paper's number beside ours where its
+table has one; then each variant against the first on the key metrics: the difference, its interval, and
+whether it is one. metrics.png: bar charts of the key metrics with the intervals, the paper's values as
+markers; curves-<variant>.png: learning curves per seed.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from rich.table import Table
 
 from optima.config import ConfigError
 from optima.experiments.spec import slug
+from optima.experiments.stats import difference, interval
 from optima.sim.metrics import BETTER, TABLE_METRICS, UNITS
 
 KEY_METRICS = ("success", "crash_vehicle", "out_of_road", "velocity_mean", "arrive_steps", "episode_steps")
@@ -78,24 +81,76 @@ def check(results) -> str:
     return ""
 
 
+MERGE_KEYS = ("budget", "eval_episodes", "selection_episodes", "candidates", "base", "user_set")
+"""Settings that must agree for two experiments' runs to stand in one table."""
+
+
+def merge(parts: list[dict]) -> dict:
+    """One results dict from experiments run with the same settings (a screen's later rounds beside its first):
+    their variants side by side, the first's first; a variant name in two of them, or a setting that differs,
+    is an error naming it."""
+    first = parts[0]
+    merged = {**first, "experiment": {**first["experiment"], "variants": dict(first["experiment"]["variants"])},
+              "paper": {"table": first["paper"].get("table", ""), "columns": dict(first["paper"]["columns"])},
+              "runs": list(first["runs"]), "unfinished": list(first.get("unfinished", []))}
+    for part in parts[1:]:
+        for key in MERGE_KEYS:
+            if part["settings"].get(key) != first["settings"].get(key):
+                raise ConfigError(f"cannot merge {part['experiment']['name']!r} into {first['experiment']['name']!r}: "
+                                  f"settings.{key} differs ({part['settings'].get(key)!r} against "
+                                  f"{first['settings'].get(key)!r})")
+        for name, overrides in part["experiment"]["variants"].items():
+            if name in merged["experiment"]["variants"]:
+                raise ConfigError(f"cannot merge {part['experiment']['name']!r}: variant {name!r} is in both")
+            merged["experiment"]["variants"][name] = overrides
+        merged["paper"]["columns"].update(part["paper"]["columns"])
+        merged["runs"] += part["runs"]
+        merged["unfinished"] += part.get("unfinished", [])
+        merged["experiment"]["name"] += f"+{part['experiment']['name']}"
+    return merged
+
+
 def variants(results: dict) -> list[str]:
     return list(results["experiment"]["variants"])
 
 
+def seed_values(results: dict, variant: str, metric: str) -> list[float]:
+    """Each finished seed's evaluation mean of one metric, in seed order."""
+    runs = sorted((r for r in results["runs"] if r["variant"] == variant), key=lambda r: r["seed"])
+    return [float(r["summary"][metric]["mean"]) for r in runs]
+
+
 def aggregate(results: dict) -> dict[str, dict[str, dict[str, float]]]:
-    """variant -> metric -> mean over seeds of the per-seed means, std over seeds (ddof 1; NaN for one seed),
-    seeds (how many seeds have a finite value)."""
+    """variant -> metric -> mean over seeds of the per-seed means, its 95 % bootstrap interval (low, high; NaN
+    for one seed), std over seeds (ddof 1; NaN for one seed), seeds (how many seeds have a finite value)."""
     out = {}
     for variant in variants(results):
-        runs = [r for r in results["runs"] if r["variant"] == variant]
         out[variant] = {}
         for metric in TABLE_METRICS:
-            values = np.array([r["summary"][metric]["mean"] for r in runs], dtype=float)
+            values = np.array(seed_values(results, variant, metric), dtype=float)
             values = values[np.isfinite(values)]
-            out[variant][metric] = {
-                "mean": float(values.mean()) if values.size else math.nan,
-                "std": float(values.std(ddof=1)) if values.size > 1 else math.nan, "seeds": int(values.size)}
+            out[variant][metric] = {**interval(values),
+                                    "std": float(values.std(ddof=1)) if values.size > 1 else math.nan}
     return out
+
+
+def comparisons(results: dict) -> list[dict]:
+    """Each variant after the first against the first, on the key metrics: difference of means over seeds, its
+    bootstrap interval and verdict (stats.difference)."""
+    names = variants(results)
+    return [{"variant": v, "against": names[0], "metric": metric, "better": BETTER[metric],
+             **difference(seed_values(results, names[0], metric), seed_values(results, v, metric))}
+            for v in names[1:] for metric in KEY_METRICS]
+
+
+def stability(run: dict) -> float:
+    """Training success at the end of a run over its peak (both of the smoothed curve; NaN before any success):
+    1 for a run still at its best, low for one that collapsed. The safe-policies issue asks >= 0.9."""
+    from optima.app.launcher import smooth
+
+    curve = smooth(np.array(run["curve"]["success_rate"], dtype=float))
+    curve = curve[np.isfinite(curve)]
+    return float(curve[-1] / curve.max()) if curve.size and curve.max() > 0 else math.nan
 
 
 def best_columns(row: dict[str, float], better: str) -> set[str]:
@@ -117,9 +172,11 @@ def fmt(value: float) -> str:
 
 
 def cell(stats: dict[str, float]) -> str:
+    """'mean [low, high]' (the 95 % interval over seeds), the mean alone for one seed."""
     if stats["mean"] != stats["mean"]:
         return "–"
-    return fmt(stats["mean"]) + (f" ± {fmt(stats['std'])}" if stats["std"] == stats["std"] else "")
+    return fmt(stats["mean"]) + (f" [{fmt(stats['low'])}, {fmt(stats['high'])}]" if stats["low"] == stats["low"]
+                                 else "")
 
 
 def rows(results: dict) -> list[dict]:
@@ -144,7 +201,7 @@ def headline(results: dict) -> str:
     return (f"{e['title']}{scenario}: {s['budget']} of training per run, seeds {seeds or 'none finished'}, "
             f"each run's best "
             f"of {s['candidates']} checkpoints (by success on {s['selection_episodes']} episodes of their own) "
-            f"evaluated on {s['eval_episodes']} episodes; mean ± std over seeds{paper}")
+            f"evaluated on {s['eval_episodes']} episodes; mean over seeds [95 % bootstrap interval]{paper}")
 
 
 def markdown(results: dict) -> str:
@@ -167,6 +224,19 @@ def markdown(results: dict) -> str:
                                                   for m in missing)]
     lines += ["", "crash_vehicle: vehicle-steps in contact (the paper's unit); crash_pairs: contacting pairs per "
               "step; crashed_vehicles: distinct vehicles with a contact. Bold: the better variant of the row."]
+    lines += ["", "Training stability (training success at the end over its peak, smoothed; >= 0.9 holds): " + "; ".join(
+        f"{v} " + ", ".join(f"seed {r['seed']} {stability(r):.2f}" for r in sorted(
+            (r for r in results["runs"] if r["variant"] == v), key=lambda r: r["seed"])) for v in names)]
+    compared = comparisons(results)
+    if compared:
+        lines += ["", f"## Against {compared[0]['against']}", "",
+                  "Difference of the means over seeds, its 95 % bootstrap interval, and whether the interval "
+                  "excludes zero (with 3 seeds a screen, to confirm on more).", "",
+                  "| variant | metric | better | difference | 95 % interval | verdict |", "|---|---|---|---:|---:|---|"]
+        for c in compared:
+            span = "–" if c["low"] != c["low"] else f"[{fmt(c['low'])}, {fmt(c['high'])}]"
+            lines.append(f"| {c['variant']} | {c['metric']} | {c['better']} | {fmt(c['difference'])} | {span} "
+                         f"| {c['verdict']} |")
     return "\n".join(lines) + "\n"
 
 
@@ -174,12 +244,11 @@ def write_csv(results: dict, path: Path) -> None:
     names = variants(results)
     with open(path, "w", newline="") as f:
         writer = csv.writer(f)
-        writer.writerow(["metric", "unit", "better"] + [f"{v} {k}" for v in names
-                                                        for k in ("mean", "std", "seeds", "paper")])
+        keys = ("mean", "low", "high", "std", "seeds")
+        writer.writerow(["metric", "unit", "better"] + [f"{v} {k}" for v in names for k in keys + ("paper",)])
         for row in rows(results):
             writer.writerow([row["metric"], row["unit"], row["better"]] + [
-                x for v in names for x in (row["stats"][v]["mean"], row["stats"][v]["std"],
-                                           row["stats"][v]["seeds"], row["paper"][v])])
+                x for v in names for x in [row["stats"][v][k] for k in keys] + [row["paper"][v]]])
 
 
 def console_table(results: dict) -> Table:
@@ -204,11 +273,10 @@ def plot_metrics(results: dict, path: Path) -> None:
     x = np.arange(len(names))
     for ax, metric in zip(axes.ravel(), KEY_METRICS):
         means = [agg[v][metric]["mean"] for v in names]
-        errors = np.array([agg[v][metric]["std"] if agg[v][metric]["std"] == agg[v][metric]["std"] else 0
-                           for v in names])
         bars = np.nan_to_num(np.array(means, dtype=float))
-        below = np.where(bars >= 0, np.minimum(errors, bars), errors)  # counts do not go below zero
-        ax.bar(x, bars, yerr=[below, errors], capsize=4, color="tab:blue", alpha=0.8, label="ours")
+        below = np.nan_to_num(bars - np.array([agg[v][metric]["low"] for v in names], dtype=float))
+        above = np.nan_to_num(np.array([agg[v][metric]["high"] for v in names], dtype=float) - bars)
+        ax.bar(x, bars, yerr=[below, above], capsize=4, color="tab:blue", alpha=0.8, label="ours")
         theirs = [paper.get(v, {}).get(metric, math.nan) for v in names]
         if any(t == t for t in theirs):
             ax.scatter(x, theirs, marker="D", color="black", zorder=3, label="paper")
@@ -219,7 +287,7 @@ def plot_metrics(results: dict, path: Path) -> None:
         ax.set_title(f"{metric} [{UNITS[metric]}], {BETTER[metric]} is better", fontsize=9)
         ax.set_xticks(x, [textwrap.fill(v, 16) for v in names], fontsize=8)
         ax.grid(axis="y", alpha=0.3)
-    fig.suptitle(f"{results['experiment']['name']}: mean ± std over seeds")
+    fig.suptitle(f"{results['experiment']['name']}: mean over seeds, 95 % bootstrap interval")
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
@@ -266,8 +334,13 @@ def write_all(results: dict, out: Path, console: Console | None = None) -> None:
     out = Path(out)
     (out / "table.md").write_text(markdown(results))
     write_csv(results, out / "table.csv")
+    with open(out / "comparisons.csv", "w", newline="") as f:
+        fields = ("variant", "against", "metric", "better", "difference", "low", "high", "verdict")
+        writer = csv.DictWriter(f, fieldnames=fields)
+        writer.writeheader()
+        writer.writerows(comparisons(results))
     plot_metrics(results, out / "metrics.png")
     plot_curves(results, out)
     if console is not None:
         console.print(console_table(results))
-        console.print(f"wrote {out}/table.md, table.csv, results.json, metrics.png, curves-*.png")
+        console.print(f"wrote {out}/table.md, table.csv, comparisons.csv, results.json, metrics.png, curves-*.png")
