@@ -193,15 +193,18 @@ def cmd_eval(args) -> int:
         recorder = McapRecorder(args.record)
     try:
         results = evaluate(model, config.scenario, args.episodes, num_envs=args.envs or args.episodes,
-                           seed=args.seed, recorder=recorder, progress=not args.json)
+                           seed=args.seed, recorder=recorder, progress=not args.json,
+                           deterministic=not args.stochastic)
     finally:
         if recorder is not None:
             recorder.close()
     summary = summarize(results)
     if args.json:
-        print(json.dumps({"checkpoint": str(path), "version": meta["version"], "summary": summary}))
+        print(json.dumps({"checkpoint": str(path), "version": meta["version"], "stochastic": args.stochastic,
+                          "summary": summary}))
     else:
-        Console().print(table(summary, f"{path} (version {meta['version']}), {args.episodes} episodes"))
+        kind = "stochastic" if args.stochastic else "deterministic"
+        Console().print(table(summary, f"{path} (version {meta['version']}), {args.episodes} {kind} episodes"))
     return 0
 
 
@@ -339,6 +342,8 @@ def build_parser() -> argparse.ArgumentParser:
                           help="environments stepped together (default: all episodes at once)")
     evaluate.add_argument("--json", action="store_true")
     evaluate.add_argument("--record", type=Path, default=None, help="write the first episode to this MCAP file")
+    evaluate.add_argument("--stochastic", action="store_true",
+                          help="sample the policy's actions (exploration noise) instead of its mean action")
     evaluate.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE")
     evaluate.set_defaults(func=cmd_eval)
     experiment = sub.add_parser("experiment", help="the paper's comparisons: list, run, report")

@@ -141,3 +141,14 @@ def test_two_runs_at_once_pick_their_own_ports(tmp_path):
     assert configs[0].transport.router != configs[1].transport.router
     ports = [re.search(r"metrics \(/metrics, /livez, /readyz\) on 127.0.0.1: (.*)", o).group(1) for o in outs]
     assert ports[0] != ports[1]  # every service of both runs serves metrics, on ports of its own
+
+
+def test_a_stochastic_evaluation_samples_and_repeats_with_its_seed(tmp_path):
+    from optima.app.evaluate import evaluate, summarize
+
+    config = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 4, "horizon": 40}})
+    learner = make_learner(config, torch.device("cpu"))
+    runs = [summarize(evaluate(learner.policy, config.scenario, 2, seed=5, progress=False, deterministic=d))
+            for d in (True, False, False)]
+    key = lambda s: (s["velocity_mean"]["mean"], s["acceleration"]["mean"])
+    assert key(runs[1]) == key(runs[2]) and key(runs[0]) != key(runs[1])

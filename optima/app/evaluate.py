@@ -7,6 +7,7 @@ import math
 from pathlib import Path
 
 import numpy as np
+import torch
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
@@ -24,14 +25,19 @@ def policy_actions(policy, res: StepResult, deterministic: bool = True) -> np.nd
 
 
 def evaluate(model, scenario: ScenarioConfig, episodes: int, num_envs: int = 10, seed: int = 1000,
-             recorder=None, progress: bool = True) -> list[dict[str, float]]:
+             recorder=None, progress: bool = True, deterministic: bool = True) -> list[dict[str, float]]:
     """Run until `episodes` episodes have finished; returns their metrics in order of completion.
+
+    Deterministic (the policy's mean action, the paper's evaluation) unless told otherwise: a policy that
+    moves only by its exploration noise stands still there, and the stochastic evaluation shows the gap.
 
     `num_envs` environments step together with one forward pass per step for all of them (the default
     evaluates every episode at once). The display counts finished episodes and steps: episodes end near the
     horizon or all at once, so the estimate is the time to the horizon, an upper bound.
     """
     model.eval()
+    if not deterministic:
+        torch.manual_seed(seed)  # the sampled actions, like the episodes, repeat with the seed
     env = IntersectionVecEnv(scenario, num_envs=min(num_envs, episodes))
     res = env.reset(seed=seed)
     results: list[dict[str, float]] = []
@@ -41,7 +47,7 @@ def evaluate(model, scenario: ScenarioConfig, episodes: int, num_envs: int = 10,
     with Progress(*columns, disable=not progress, expand=True) as bar:
         task = bar.add_task("eval", total=rounds * scenario.horizon, done=f"0/{episodes} episodes")
         while len(results) < episodes:
-            actions = policy_actions(model, res)
+            actions = policy_actions(model, res, deterministic)
             if recorder is not None:
                 recorder.before_step(env, actions)
             res = env.step(actions)
