@@ -10,7 +10,8 @@ import torch
 from optima.algos.ppo.config import PPOConfig
 from optima.algos.ppo.constraint import Multiplier
 from optima.algos.ppo.store import EpisodeCosts
-from optima.config import ConfigError, OptimaConfig, from_dict, parse_budget
+from optima.budget import parse_budget
+from optima.config import ConfigError, OptimaConfig, from_dict
 from optima.sim.core import IntersectionVecEnv, cost_bound
 
 

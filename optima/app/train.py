@@ -16,7 +16,8 @@ from rich.live import Live
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.text import Text
 
-from optima.config import ConfigError, OptimaConfig, load_config, parse_budget
+from optima.budget import parse_budget
+from optima.config import ConfigError, OptimaConfig, load_config
 from optima.app.evaluate import evaluate, policy_actions, summarize, write_reports
 from optima.app.launcher import CurveLog, LocalDeployment, Monitor, ServiceFailed, free_port, plot_curves
 from optima.algos import load_policy

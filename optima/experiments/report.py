@@ -274,9 +274,14 @@ def plot_metrics(results: dict, path: Path) -> None:
     for ax, metric in zip(axes.ravel(), KEY_METRICS):
         means = [agg[v][metric]["mean"] for v in names]
         bars = np.nan_to_num(np.array(means, dtype=float))
-        below = np.nan_to_num(bars - np.array([agg[v][metric]["low"] for v in names], dtype=float))
-        above = np.nan_to_num(np.array([agg[v][metric]["high"] for v in names], dtype=float) - bars)
-        ax.bar(x, bars, yerr=[below, above], capsize=4, color="tab:blue", alpha=0.8, label="ours")
+        low = np.array([agg[v][metric]["low"] for v in names], dtype=float)
+        high = np.array([agg[v][metric]["high"] for v in names], dtype=float)
+        ax.bar(x, bars, color="tab:blue", alpha=0.8, label="ours")
+        known = np.isfinite(low) & np.isfinite(high)  # one seed has no interval: no bar is drawn for it
+        ax.errorbar(x[known], bars[known], yerr=[bars[known] - low[known], high[known] - bars[known]], fmt="none",
+                    ecolor="black", capsize=4)
+        for i in np.flatnonzero(~known & (np.array([agg[v][metric]["seeds"] for v in names]) == 1)):
+            ax.annotate("1 seed", (x[i], bars[i]), ha="center", va="bottom", fontsize=7, color="dimgray")
         theirs = [paper.get(v, {}).get(metric, math.nan) for v in names]
         if any(t == t for t in theirs):
             ax.scatter(x, theirs, marker="D", color="black", zorder=3, label="paper")

@@ -27,7 +27,8 @@ from rich.live import Live
 from rich.table import Table
 from rich.text import Text
 
-from optima.config import ConfigError, OptimaConfig, dump_config, parse_budget
+from optima.budget import parse_budget
+from optima.config import ConfigError, OptimaConfig, dump_config
 from optima.experiments import report
 from optima.experiments.job import write_json
 from optima.experiments.spec import Experiment, paper_table, resolve

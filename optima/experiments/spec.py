@@ -23,7 +23,8 @@ from pathlib import Path
 
 import yaml
 
-from optima.config import ConfigError, OptimaConfig, load_config, parse_budget
+from optima.budget import parse_budget
+from optima.config import ConfigError, OptimaConfig, load_config
 
 PAPER_FILE = "paper.yaml"
 KEYS = {"title", "paper", "description", "budget", "set", "variants"}

@@ -22,7 +22,8 @@ import torch.distributed as dist
 from optima.algos import batch_schema, make_learner, spec_for
 from optima.algos.common import batch_from_arrays, broadcast_parameters
 from optima.algos.schema import Dims, parse_batch
-from optima.config import OptimaConfig, dump_config, parse_budget
+from optima.budget import parse_budget
+from optima.config import OptimaConfig, dump_config
 from optima.rl.checkpoint import (CheckpointError, latest_checkpoint, read_published, record_published, restore,
                                   save_checkpoint)
 from optima.rl.nets import cpu_has_bf16_units, resolve_device
