@@ -161,13 +161,10 @@ def train(config: OptimaConfig, resume: bool = False, console: Console | None = 
 def budget_progress(console: Console, budget) -> Progress:
     """The display's first line: time spent, and what is left of a time budget or how many samples of a sample
     budget are consumed."""
-    if budget.in_samples:
-        columns = (TextColumn("[bold]train"), BarColumn(bar_width=None), TimeElapsedColumn(),
-                   TextColumn("{task.completed:,.0f} of {task.total:,.0f} samples"))
-    else:
-        columns = (TextColumn("[bold]train"), BarColumn(bar_width=None), TimeElapsedColumn(),
-                   TextColumn("of {task.fields[budget]}, left"), TimeRemainingColumn(compact=True))
-    return Progress(*columns, console=console, expand=True)
+    left = ((TextColumn("{task.completed:,.0f} of {task.total:,.0f} samples"),) if budget.in_samples else
+            (TextColumn("of {task.fields[budget]}, left"), TimeRemainingColumn(compact=True)))
+    return Progress(TextColumn("[bold]train"), BarColumn(bar_width=None), TimeElapsedColumn(), *left,
+                    console=console, expand=True)
 
 
 @contextmanager

@@ -33,7 +33,6 @@ class Multiplier(nn.Module):
                                                    dtype=torch.float64))
         self.register_buffer("integral", torch.tensor(float(cfg.multiplier_init), dtype=torch.float64))
         self.register_buffer("smoothed", torch.tensor(math.nan, dtype=torch.float64))  # EMA of cost / limit
-        self.register_buffer("previous", torch.tensor(math.nan, dtype=torch.float64))  # its value one update ago
 
     @property
     def lam(self) -> float:
@@ -57,11 +56,10 @@ class Multiplier(nn.Module):
         if cfg.constraint == "lagrangian":
             lam = self.lam + cfg.multiplier_lr * (ratio - 1.0)
         else:
-            smoothed = ratio if math.isnan(float(self.smoothed)) else \
-                cfg.pid_ema * float(self.smoothed) + (1 - cfg.pid_ema) * ratio
-            previous = smoothed if math.isnan(float(self.smoothed)) else float(self.smoothed)
+            first = math.isnan(float(self.smoothed))
+            previous = ratio if first else float(self.smoothed)
+            smoothed = ratio if first else cfg.pid_ema * previous + (1 - cfg.pid_ema) * ratio
             self.integral.fill_(max(0.0, float(self.integral) + cfg.pid_ki * (ratio - 1.0)))
-            self.previous.fill_(previous)
             self.smoothed.fill_(smoothed)
             lam = (cfg.pid_kp * (smoothed - 1.0) + float(self.integral)
                    + cfg.pid_kd * max(0.0, smoothed - previous))
