@@ -220,7 +220,7 @@ def cmd_bench(args) -> int:
 
         result = bench_inference(_config(args), seconds=args.seconds or 10.0)
     elif args.target == "learner":
-        from optima.app.bench_pipeline import bench_learner
+        from optima.app.bench_parts import bench_learner
 
         config = _config(args)
         if config.algo.name != "ppo":

@@ -426,15 +426,14 @@ class LearnerConfig:
     """auto (CUDA when present, else CPU), cpu, cuda"""
     threads: int = 1
     """torch intra-op threads on CPU"""
-    precision: Literal["auto", "fp32", "bf16"] = "fp32"
+    precision: Literal["auto", "fp32", "bf16"] = "auto"
     """matrix products of the update: fp32, or bf16 (torch.autocast; weights, Adam state and losses stay fp32;
     PPO only). auto: bf16 for PPO where the learner's device has bf16 matrix units (a CPU with AMX or AVX-512
-    bf16, a CUDA GPU that supports bf16), else fp32; the learner logs which. Not the default until the
-    40-vehicle default's curve is compared on hardware with those units. On the 4-vehicle learning test's
-    setting, seeds 0-5, bf16 and fp32 both reach 100 % arrivals (on the test's earlier setting 0-61 % against
-    0-100 %; docs/training.md, "How reliably PPO learns the small scenario"). On a CPU without those units
-    torch emulates bf16 products, 20-60x slower than fp32 (an AVX2-only EPYC), and the learner warns. `optima
-    bench learner` measures both on this machine"""
+    bf16, a CUDA GPU that supports bf16), else fp32; the learner logs which. On the 4-vehicle learning test's
+    setting, seeds 0-5, bf16 and fp32 both reach 100 % arrivals (docs/training.md, "How reliably PPO learns
+    the small scenario"); the update ran 1.57x faster in bf16 on an AMX Xeon. On a CPU without those units
+    torch emulates bf16 products, 20-60x slower than fp32 (an AVX2-only EPYC), so auto keeps fp32 there and
+    an explicit bf16 makes the learner warn. `optima bench learner` measures both on this machine"""
     dist_host: str = "127.0.0.1"
     """host of learner rank 0, where the torch.distributed rendezvous listens (compose: learner-0;
     Kubernetes: learner-0.learner)"""

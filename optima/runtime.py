@@ -164,6 +164,28 @@ def start_http(config: OptimaConfig, name: str, registry: prom.CollectorRegistry
                          "set metrics.port to a free port, -1 for any, or 0 to disable") from None
 
 
+class PhaseClock:
+    """CPU-seconds of the calling thread per phase of a service loop, kept in its counters as cpu_s_<phase>
+    (what `optima bench pipeline` divides by the samples to say where a service's core-seconds go). The rest
+    of the process's CPU is its other threads: the transport's, callbacks."""
+
+    def __init__(self, counters: dict, *phases: str):
+        self.counters = counters
+        for phase in phases:
+            counters[f"cpu_s_{phase}"] = 0.0
+        self._phase, self._since = "", 0.0
+
+    def __call__(self, phase: str) -> "PhaseClock":
+        self._phase = phase
+        return self
+
+    def __enter__(self) -> None:
+        self._since = time.thread_time()
+
+    def __exit__(self, *_) -> None:
+        self.counters[f"cpu_s_{self._phase}"] += time.thread_time() - self._since
+
+
 class Backoff:
     """Waits on the stop event that double from `first` to `most` seconds: retries that fail at once (a Zenoh
     get with no route returns immediately) never become a busy loop."""

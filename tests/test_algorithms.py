@@ -1,23 +1,25 @@
 """SAC, DDPG, the replay store, CTCE pooling and the record schema, on tensors and arrays alone."""
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
 import torch
 
-from optima.algos import batch_schema, make_learner, make_store, record_schema
+from optima.algos import batch_schema, make_learner, make_store, policy_outputs, record_schema
 from optima.algos.ddpg.learner import actor_loss as dpg_loss
 from optima.algos.ddpg.learner import critic_target as ddpg_target
 from optima.algos.ddpg.learner import smoothed_target_action
 from optima.algos.sac.learner import actor_loss, critic_loss, critic_target, temperature_loss
-from optima.algos.schema import (Dims, Field, RecordSchema, SegmentRecorder, batch_message, parse_batch,
-                                 parse_segment, segment_message, staggered_groups, step_values)
+from optima.algos.schema import (Dims, Field, RecordSchema, SegmentRecorder, batch_message, carried_steps,
+                                 parse_batch, parse_segment, segment_message, staggered_groups, step_values)
 from optima.config import OptimaConfig, from_dict
-from optima.rl.nets import ActorBody, PolicySpec, Rows, polyak
+from optima.rl.nets import ActorBody, PolicySpec, Rows, act_active, polyak, rows_from_arrays
 from optima.sim.core import IntersectionVecEnv
-from optima.wire.codec import Sender, WireError, messages_pb2
-from optima.services.inference.main import batch_rows
+from optima.wire.codec import Sender, VersionGate, WireError, messages_pb2, tensor
+from optima.services.actor.main import expected_outputs, observation_request, parse_reply
+from optima.services.inference.main import batch_rows, parse_request, replies
 
 
 def test_sac_critic_target_by_hand():
@@ -160,6 +162,13 @@ def test_ctce_pool_ignores_inactive_vehicles_and_sees_active_ones():
     assert not torch.allclose(new[0], out[0]) and torch.allclose(new[5:], out[5:])
 
 
+def request_of(res, active=None):
+    """An actor's request for one step, as the inference replica decodes it."""
+    dims = Dims.of(from_dict(OptimaConfig, {"scenario": {"num_vehicles": res.active.shape[1]}}).scenario)
+    res = res if active is None else dataclasses.replace(res, active=active)
+    return parse_request(observation_request(Sender("actor", "r").header(), res, 1 << 24), dims, 1 << 24, "r").arrays
+
+
 def test_inference_batching_never_splits_or_mixes_environments():
     config = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 6}, "algo": {"policy": "ctce", "hidden": [16, 16]}})
     from optima.algos import make_policy
@@ -169,18 +178,72 @@ def test_inference_batching_never_splits_or_mixes_environments():
     requests = []
     for e, seed in ((2, 1), (3, 2), (1, 3)):  # three actors' requests of different sizes
         res = IntersectionVecEnv(config.scenario, num_envs=e).reset(seed=seed)
-        requests.append({"observation": res.observation, "neighbours": res.neighbours, "active": res.active,
-                         "global_state": res.global_state})
-    together, sizes = batch_rows(requests, "cpu")
-    assert sizes == [(2, 6), (3, 6), (1, 6)]
-    env_row = together.env_row.view(-1, 6)
-    assert (env_row == env_row[:, :1]).all() and len(set(env_row[:, 0].tolist())) == 6  # one row per env
+        active = res.active.copy()
+        active[0, 0] = False  # a slot out of the scene is not sent
+        requests.append(request_of(res, active))
+    together, layouts = batch_rows(requests, "cpu")
+    assert [a.shape for a in layouts] == [(2, 6), (3, 6), (1, 6)]
+    assert len(together) == sum(int(a.sum()) for a in layouts) == 6 * 6 - 3
+    assert together.env_row.tolist() == sorted(together.env_row.tolist())  # environment by environment
+    assert len(set(together.env_row.tolist())) == 6 == len(together.global_state)  # one row per environment
     joint = policy.act(together, deterministic=True)["action"]
     start = 0
-    for request, (e, n) in zip(requests, sizes):
+    for request in requests:
         alone = policy.act(batch_rows([request], "cpu")[0], deterministic=True)["action"]
-        torch.testing.assert_close(joint[start:start + e * n], alone)  # its neighbours in the batch do not matter
-        start += e * n
+        torch.testing.assert_close(joint[start:start + len(alone)], alone)  # its neighbours do not matter
+        start += len(alone)
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac", "ddpg"])
+@pytest.mark.parametrize("kind", ["ctde", "ctce"])
+def test_a_request_of_the_active_slots_gives_the_full_pass_outputs(algo, kind):
+    """The wire carries active vehicles only and inference computes only them: every active slot's outputs in
+    the reply are those of a pass over all slots, the others are zero."""
+    from optima.algos import make_policy
+
+    config = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 6},
+                                      "algo": {"name": algo, "policy": kind, "hidden": [16, 16]}})
+    torch.manual_seed(0)
+    policy = make_policy(config).eval()
+    res = IntersectionVecEnv(config.scenario, num_envs=3).reset(seed=4)
+    active = res.active.copy()
+    active[0, :2] = active[2, 5] = False
+    every_slot = rows_from_arrays(res.observation, res.neighbours, res.global_state, active)
+    full = {k: v.numpy().reshape(3, 6, *v.shape[1:]) for k, v in policy.act(every_slot, deterministic=True).items()}
+    rows, layouts = batch_rows([request_of(res, active)], "cpu")
+    passed = {k: v.float().numpy() for k, v in policy.act(rows, deterministic=True).items()}
+    (payload,) = replies(Sender("inference", config.run.name), 0, passed, layouts, 1 << 24)
+    reply = parse_reply(config, payload, expected_outputs(res, policy_outputs(config)), VersionGate(10, "reply"))
+    assert reply["outputs"].keys() == full.keys()
+    for name, value in reply["outputs"].items():
+        np.testing.assert_allclose(value[active], full[name][active], rtol=1e-6, atol=1e-6)
+        assert (value[~active] == 0).all()
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac", "ddpg"])
+@pytest.mark.parametrize("kind", ["ctde", "ctce"])
+def test_acting_on_active_rows_only_gives_the_full_pass_outputs(algo, kind):
+    """In-process acting (evaluation, the synchronous loop) skips inactive slots: every active row's outputs are
+    the full pass's, the others are zero."""
+    from optima.algos import make_policy
+
+    config = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 6},
+                                      "algo": {"name": algo, "policy": kind, "hidden": [16, 16]}})
+    torch.manual_seed(0)
+    policy = make_policy(config).eval()
+    res = IntersectionVecEnv(config.scenario, num_envs=3).reset(seed=4)
+    active = res.active.copy()
+    active[0, :2] = active[2, 5] = False  # some slots out of the scene, one environment whole
+    rows = rows_from_arrays(res.observation, res.neighbours, res.global_state, active)
+    full, skipped = policy.act(rows, deterministic=True), act_active(policy, rows, deterministic=True)
+    assert full.keys() == skipped.keys()
+    on = rows.active
+    assert on.sum() == active.sum() and not on.all()
+    for name in full:
+        torch.testing.assert_close(skipped[name][on], full[name][on])
+        assert (skipped[name][~on] == 0).all()
+    none = act_active(policy, dataclasses.replace(rows, active=torch.zeros_like(on)), deterministic=True)
+    assert all((v == 0).all() and v.shape == full[k].shape for k, v in none.items())
 
 
 def record_round_trip(config, schema):
@@ -209,6 +272,50 @@ def record_round_trip(config, schema):
     taken = store.take_batch()
     wire = batch_message(messages_pb2, sender.header(), "ppo", *taken).SerializeToString()
     return parse_batch(messages_pb2.TrainingBatch.FromString(wire), batch_schema(config, schema), dims, "ppo")
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+@pytest.mark.parametrize("kind", ["ctde", "ctce"])
+def test_the_learner_batch_is_the_same_from_sparse_segments_value_for_value(algo, kind):
+    """Segments of a real rollout (vehicles leaving and arriving, slots empty) into one store as the actor
+    recorded them, into another through the wire, which carries only the acting steps and their successors:
+    every batch the learners get is the same, array for array and value for value."""
+    config = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 6, "horizon": 40, "out_of_road_terminal": True},
+                                      "actor": {"segment_horizon": 16}, "buffer": {"batch_sequences": 4,
+                                                                                   "replay_min": 64},
+                                      "algo": {"name": algo, "policy": kind}, "sac": {"batch_size": 64}})
+    schema, dims, horizon = record_schema(config), Dims.of(config.scenario), config.actor.segment_horizon
+    env = IntersectionVecEnv(config.scenario, num_envs=3)
+    res, rng = env.reset(seed=5), np.random.default_rng(5)
+    outputs = {name: np.zeros(res.active.shape, np.float32) for name in policy_outputs(config)}
+    dense, wired = make_store(config), make_store(config)
+    sender, empty_slot_steps, batches = Sender("actor", "r"), 0, 0
+    for _ in range(8):
+        recorder = SegmentRecorder(schema)
+        for _ in range(horizon):
+            action = np.stack([rng.uniform(-1, 1, res.active.shape), rng.uniform(0, 1, res.active.shape)], -1)
+            values = {**outputs, **{k: rng.normal(size=v.shape).astype(np.float32) for k, v in outputs.items()},
+                      "action": action.astype(np.float32)}
+            after = env.step(action)
+            recorder.record(step_values(res, values, 0, after))
+            res = after
+        for e, steps, tail in recorder.segments(step_values(res, {**outputs, "action": None}, 0)):
+            empty_slot_steps += int((~steps["mask"]).sum())
+            dense.add(("a", e), {f.name: steps[f.name] for f in schema.of("agent")},
+                      {f.name: steps[f.name] for f in schema.of("env")}, tail)
+            msg = segment_message(messages_pb2, sender.header(), algo, e, steps, tail, schema)
+            wired.add(("a", e), *parse_segment(messages_pb2.TrajectorySegment.FromString(msg.SerializeToString()),
+                                               schema, dims, horizon, algo))
+        while (one := dense.take_batch()) is not None:
+            other = wired.take_batch()
+            assert other is not None
+            for part, same in zip(one[:2], other[:2]):
+                assert part.keys() == same.keys()
+                for name in part:
+                    assert part[name].dtype == same[name].dtype and np.array_equal(part[name], same[name]), name
+            batches += 1
+        assert wired.take_batch() is None
+    assert batches >= 2 and empty_slot_steps > 0.2 * 8 * 3 * horizon * 6  # the wire had slots to leave out
 
 
 def small_config():
@@ -265,32 +372,60 @@ def test_a_recorder_of_some_environments_slices_their_steps_and_names_them_by_ac
 def test_segments_that_do_not_match_the_schema_are_rejected():
     config = small_config()
     schema, dims = record_schema(config), Dims.of(config.scenario)
-    agent, env, tail = (np.zeros(1),) * 3
     sender = Sender("actor", "r")
     h, n = config.actor.segment_horizon, config.scenario.num_vehicles
     good = {f.name: np.zeros((h, *f.step_shape(dims)), f.dtype) for f in schema}
+    good["mask"][:, 1:3] = True  # two slots act the whole segment: 2 h agent-steps carried
     tail = {f.name: np.zeros(f.step_shape(dims), f.dtype) for f in schema.tail_fields}
+    carried = 2 * h
 
-    def reason(steps=good, algo="ppo", tail=tail):
+    def reason(steps=good, algo="ppo", tail=tail, **tampered):
         msg = segment_message(messages_pb2, sender.header(), algo, 0, steps, tail,
                               RecordSchema(tuple(f for f in schema if f.name in steps)))
+        for name, value in tampered.items():  # what a sender that is not the actor's code could put there
+            (msg.carried if name == "carried" else msg.agent[name]).CopyFrom(tensor(value))
         with pytest.raises(WireError) as err:
             parse_segment(msg, schema, dims, h, "ppo")
         return err.value.reason, str(err.value)
 
     assert reason(algo="sac")[0] == "wrong_algo"
     assert "missing fields ['log_prob']" in reason({k: v for k, v in good.items() if k != "log_prob"})[1]
-    assert reason({**good, "reward": np.zeros((h, n + 1), np.float32)})[0] == "schema"
-    assert reason({**good, "reward": np.zeros((h, n), np.float64)})[0] == "schema"
-    assert reason({**good, "reward": np.full((h, n), np.nan, np.float32)})[0] == "non_finite"
+    assert reason(reward=np.zeros(carried + 1, np.float32))[0] == "schema"  # more steps than carried
+    assert reason(reward=np.zeros(carried, np.float64))[0] == "schema"
+    assert reason(reward=np.full(carried, np.nan, np.float32))[0] == "non_finite"
+    assert reason(carried=np.ones((h, n + 1), bool))[0] == "schema"
+    assert reason(carried=np.ones((h, n), np.uint8))[0] == "schema"
     assert reason({**good, "policy_version": np.full(h, -1, np.int64)})[0] == "schema"
     assert reason(tail={})[0] == "schema"
+
+
+def test_a_segment_carries_the_acting_steps_and_their_successors_and_puts_them_back():
+    config = small_config()
+    schema, dims = record_schema(config), Dims.of(config.scenario)
+    h, n = config.actor.segment_horizon, config.scenario.num_vehicles
+    rng = np.random.default_rng(0)
+    steps = {f.name: rng.uniform(-1, 1, (h, *f.step_shape(dims))).astype(f.dtype) for f in schema}
+    mask = np.zeros((h, n), bool)
+    mask[2:5, 0] = mask[0, 1] = mask[h - 1, 3] = True  # a vehicle's run, a first step, a last step
+    steps["mask"], steps["policy_version"] = mask, np.zeros(h, np.int64)
+    tail = {f.name: np.zeros(f.step_shape(dims), f.dtype) for f in schema.tail_fields}
+    msg = segment_message(messages_pb2, Sender("actor", "r").header(), "ppo", 0, steps, tail, schema)
+    carried = np.zeros((h, n), bool)
+    carried[2:6, 0] = carried[0:2, 1] = carried[h - 1, 3] = True
+    assert np.array_equal(carried_steps(mask), carried)
+    assert len(msg.agent["reward"].data) == 4 * int(carried.sum())  # [C] float32: nothing else travels
+    agent, _, _ = parse_segment(messages_pb2.TrajectorySegment.FromString(msg.SerializeToString()), schema, dims,
+                                h, "ppo")
+    for f in schema.of("agent"):
+        assert np.array_equal(agent[f.name][carried], steps[f.name][carried])
+        assert not agent[f.name][~carried].any()
+    assert np.array_equal(agent["mask"], mask)
 
 
 @pytest.mark.parametrize("algo", ["ppo", "sac", "ddpg"])
 def test_each_algorithm_updates_on_its_batch_schema(algo):
     from optima.algos.common import batch_from_arrays
-    from optima.app.bench_pipeline import synthetic_batch
+    from optima.app.bench_parts import synthetic_batch
 
     config = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 4}, "algo": {"name": algo, "hidden": [16, 16]},
                                       "sac": {"batch_size": 16, "updates_per_batch": 2},
@@ -308,7 +443,7 @@ def test_a_bf16_update_follows_the_fp32_one_and_keeps_fp32_state():
     import dataclasses
 
     from optima.algos.common import batch_from_arrays
-    from optima.app.bench_pipeline import synthetic_batch
+    from optima.app.bench_parts import synthetic_batch
 
     base = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 4}, "algo": {"hidden": [64, 64]},
                                     "ppo": {"epochs": 1, "minibatches": 1, "target_kl": 0.0}})

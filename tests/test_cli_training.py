@@ -85,6 +85,17 @@ def test_bench_pipeline_json(tmp_path):
     assert split["samples_per_s"] > 0 and 0 <= split["discarded_fraction"] <= 1 and split["mean_version_gap"] >= 0
     bottleneck = min(result["sim_plus_inference_samples_per_s"], result["learner_alone_samples_per_s"])
     assert abs(result["ratio"] - result["samples_per_s"] / bottleneck) < 1e-9
+    # every core-second accounted for: each process's, the loop phases inside them, the parts alone
+    per_process = result["cpu_s_per_1k_samples"]
+    assert {"actor-0", "inference-0", "buffer-0", "learner-0", "router+monitor"} <= per_process.keys()
+    assert all(v > 0 for v in per_process.values())
+    phases = result["phase_cpu_s_per_1k_samples"]
+    assert {"actor.sim", "actor.request", "inference.forward", "learner.update"} <= phases.keys()
+    assert phases["actor.sim"] <= per_process["actor-0"] and phases["learner.update"] <= per_process["learner-0"]
+    work = sum(result[f"{part}_cpu_s_per_sample"] for part in ("sim", "forward", "update"))
+    assert abs(result["bound_samples_per_s"] - result["cores"] / work) < 1e-6 * result["bound_samples_per_s"]
+    assert 0 <= result["overhead_fraction"] < 1 and 0 <= result["idle_fraction"] <= 1
+    assert 0 < result["segment_bytes_per_agent_step"] and split["overhead_fraction"] < 1
 
 
 def test_ctrl_c_stops_cleanly_with_a_final_checkpoint(tmp_path):

@@ -63,8 +63,8 @@ def valid_batch(cfg: OptimaConfig) -> messages_pb2.TrainingBatch:
 def valid_request(cfg: OptimaConfig) -> messages_pb2.ObservationBatch:
     dims = Dims.of(cfg.scenario)
     return messages_pb2.ObservationBatch(
-        header=Sender("actor", RUN).header(), observation=tensor(np.zeros((E, dims.N, dims.O), np.float32)),
-        neighbours=tensor(np.zeros((E, dims.N, dims.K, dims.F), np.float32)),
+        header=Sender("actor", RUN).header(), observation=tensor(np.zeros((E * dims.N, dims.O), np.float32)),
+        neighbours=tensor(np.zeros((E * dims.N, dims.K, dims.F), np.float32)),
         global_state=tensor(np.zeros((E, dims.G), np.float32)), active=tensor(np.ones((E, dims.N), bool)))
 
 
@@ -234,12 +234,12 @@ def test_the_cases_found_from_outside_are_rejections():
     with pytest.raises(WireError, match="do not fit"):
         parse_request(encode(huge, MAX), Dims.of(cfg.scenario), MAX, RUN)
     narrow = valid_segment(cfg)
-    narrow.agent["observation"].CopyFrom(tensor(np.zeros((H, 3, 5), np.float32)))
+    narrow.agent["observation"].CopyFrom(tensor(np.zeros((H * 3, 5), np.float32)))
     with pytest.raises(WireError, match="observation"):
         buffer_receives_segment(cfg, make_store(cfg), encode(narrow, MAX))
     nan_reward = valid_segment(cfg)
-    reward = np.zeros((H, 3), np.float32)
-    reward[1, 1] = np.nan
+    reward = np.zeros(tuple(nan_reward.agent["reward"].shape), np.float32)
+    reward[4] = np.nan
     nan_reward.agent["reward"].CopyFrom(tensor(reward))
     with pytest.raises(WireError, match="non_finite"):
         buffer_receives_segment(cfg, make_store(cfg), encode(nan_reward, MAX))
@@ -310,14 +310,14 @@ def test_values_beyond_what_the_scenario_can_produce_are_rejections():
     dims = Dims.of(cfg.scenario)
     assert 100 < dims.feature_bound < 1e4 and 10 < dims.reward_bound < 1e4
     huge_reward = valid_segment(cfg)
-    reward = np.zeros((H, 3), np.float32)
-    reward[0, 0] = 1e30
+    reward = np.zeros(tuple(huge_reward.agent["reward"].shape), np.float32)  # [carried steps]
+    reward[0] = 1e30
     huge_reward.agent["reward"].CopyFrom(tensor(reward))
     with pytest.raises(WireError, match="out_of_range"):
         buffer_receives_segment(cfg, make_store(cfg), encode(huge_reward, MAX))
     huge_obs = valid_request(cfg)
     obs = np.zeros(tuple(huge_obs.observation.shape), np.float32)
-    obs[0, 0, 0] = -1e30
+    obs[0, 0] = -1e30
     huge_obs.observation.CopyFrom(tensor(obs))
     with pytest.raises(WireError, match="out_of_range"):
         parse_request(encode(huge_obs, MAX), dims, MAX, RUN)

@@ -8,8 +8,9 @@ here, base = Path(__file__).resolve().parents[1], Path(sys.argv[1]).resolve()
 rounds = int(sys.argv[2]) if len(sys.argv) > 2 else 3
 # by path, not by trying the import: an editable install would find optima.app in the installed tree
 probe = ("import dataclasses, importlib, json, os; from optima.config import load_config; "
-         "bench = importlib.import_module('optima.app.bench_pipeline' if os.path.exists('optima/app/bench_pipeline.py')"
-         " else 'optima.bench_pipeline'); c = load_config(); {set}print(json.dumps(bench.learner_alone(c)))")
+         "bench = importlib.import_module(next(m for m, f in (('optima.app.bench_parts', 'optima/app/bench_parts.py'), "
+         "('optima.app.bench_pipeline', 'optima/app/bench_pipeline.py'), ('optima.bench_pipeline', '')) "
+         "if not f or os.path.exists(f))); c = load_config(); {set}print(json.dumps(bench.learner_alone(c)))")
 precision = "c = dataclasses.replace(c, learner=dataclasses.replace(c.learner, precision='{}')); "
 variants = {"baseline fp32": (base, ""),  # trees before learner.precision existed are fp32
             "this fp32": (here, precision.format("fp32")),

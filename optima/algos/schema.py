@@ -185,21 +185,41 @@ def staggered_groups(num_envs: int, horizon: int, groups: int) -> list[tuple[sli
     return [(slice(int(a), int(b)), (g * horizon) // groups) for g, (a, b) in enumerate(zip(bounds[:-1], bounds[1:]))]
 
 
+def carried_steps(mask: np.ndarray) -> np.ndarray:
+    """[H, N] bool: the agent-steps a segment carries of its per-agent fields, those an agent acted at and the
+    step after each (the next state an off-policy transition reads). No receiver reads any other: GAE, the
+    scalers and the stores look at a step only where its mask is set, and at its successor."""
+    carried = mask.copy()
+    carried[1:] |= mask[:-1]
+    return carried
+
+
 def segment_message(messages_pb2, header, algo: str, env_index: int, steps: dict, tail: dict,
                     schema: RecordSchema):
-    """One TrajectorySegment from an environment's recorded steps."""
-    msg = messages_pb2.TrajectorySegment(header=header, env_index=env_index, algo=algo)
-    encode_fields(msg.agent, {f.name: steps[f.name] for f in schema.of("agent")})
+    """One TrajectorySegment from an environment's recorded steps ([H, ...] each); its per-agent fields
+    carry only the `carried_steps` (at 40 vehicles most slots are empty most of the time)."""
+    carried = carried_steps(np.asarray(steps["mask"], bool))
+    msg = messages_pb2.TrajectorySegment(header=header, env_index=env_index, algo=algo, carried=tensor(carried))
+    encode_fields(msg.agent, {f.name: steps[f.name][carried] for f in schema.of("agent")})
     encode_fields(msg.env, {f.name: steps[f.name] for f in schema.of("env")})
     encode_fields(msg.tail, tail)
     return msg
 
 
 def parse_segment(msg, schema: RecordSchema, dims: Dims, horizon: int, algo: str):
-    """(agent, env, tail) arrays of a decoded TrajectorySegment, every field checked against the schema."""
+    """(agent [H, N, ...], env, tail) arrays of a decoded TrajectorySegment, every field checked against the
+    schema; the agent fields' carried steps put back in place, zeros elsewhere."""
     if msg.algo != algo:
         raise WireError("wrong_algo", f"segment of algorithm {msg.algo!r}, this run trains {algo!r}")
-    agent = decode_fields(msg.agent, schema.of("agent"), lambda f: (horizon, *f.step_shape(dims)), "segment.agent", dims)
+    carried = check_array(Field("carried", "bool"), array(msg.carried, "segment.carried"), (horizon, dims.N),
+                          "segment")
+    count = int(carried.sum())
+    sparse = decode_fields(msg.agent, schema.of("agent"), lambda f: (count, *dims.resolve(f.shape)),
+                           "segment.agent", dims)
+    agent = {}
+    for f in schema.of("agent"):
+        agent[f.name] = np.zeros((horizon, *f.step_shape(dims)), f.dtype)
+        agent[f.name][carried] = sparse[f.name]
     env = decode_fields(msg.env, schema.of("env"), lambda f: (horizon, *f.step_shape(dims)), "segment.env", dims)
     tail = decode_fields(msg.tail, schema.tail_fields, lambda f: f.step_shape(dims), "segment.tail", dims)
     if "policy_version" in env and (env["policy_version"] < 0).any():

@@ -65,10 +65,10 @@ def in_process_parts(config: OptimaConfig, requests: int = 200) -> dict[str, flo
         t1 = time.perf_counter()
         request = parse_request(payload, dims, limit, run)
         t2 = time.perf_counter()
-        rows, sizes = batch_rows([request.arrays], "cpu")
+        rows, layouts = batch_rows([request.arrays], "cpu")
         computed = forward(policy, rows)
         t3 = time.perf_counter()
-        (answer,) = replies(inference, 0, computed, sizes, limit)
+        (answer,) = replies(inference, 0, computed, layouts, limit)
         t4 = time.perf_counter()
         parse_reply(config, answer, expected_outputs(res, outputs), VersionGate(config.transport.max_version_jump,
                                                                                  "reply"))

@@ -7,6 +7,7 @@ agent-steps), so the CTCE pool is computed the same way at execution and in the 
 
 from __future__ import annotations
 
+import contextlib
 import math
 from dataclasses import dataclass
 
@@ -49,6 +50,11 @@ class Rows:
     @property
     def actor_input(self) -> torch.Tensor:
         return torch.cat([self.observation, self.neighbours.flatten(1)], dim=-1)
+
+    def select(self, index: torch.Tensor) -> "Rows":
+        """The agent rows at `index`, pointing at the same environment rows."""
+        return Rows(self.observation.index_select(0, index), self.neighbours.index_select(0, index),
+                    self.env_row.index_select(0, index), self.active.index_select(0, index), self.global_state)
 
     @property
     def critic_input(self) -> torch.Tensor:
@@ -211,8 +217,6 @@ def resolve_precision(precision: str, device: torch.device, algo: str) -> str:
 def matmul_precision(precision: str, device: torch.device):
     """The context a learner's forward pass runs in: fp32, or bf16 matrix products (AMX / AVX-512 bf16 on these
     CPUs, tensor cores on GPUs) with fp32 weights, optimizer state and losses (torch.autocast)."""
-    import contextlib
-
     if precision == "fp32":
         return contextlib.nullcontext()
     return torch.autocast(device.type, dtype=torch.bfloat16)
@@ -239,5 +243,17 @@ def act_on_arrays(policy: nn.Module, observation: np.ndarray, neighbours: np.nda
     """Any algorithm's policy on E environments x N agents given as arrays; outputs as [E, N, ...] numpy."""
     e, n = observation.shape[:2]
     device = next(policy.parameters()).device
-    out = policy.act(rows_from_arrays(observation, neighbours, global_state, active, device), deterministic)
+    out = act_active(policy, rows_from_arrays(observation, neighbours, global_state, active, device), deterministic)
     return {k: v.float().cpu().numpy().reshape(e, n, *v.shape[1:]) for k, v in out.items()}
+
+
+def act_active(policy: nn.Module, rows: Rows, deterministic: bool = False) -> dict[str, torch.Tensor]:
+    """`policy.act` on the active rows only; zeros in the others' places. A slot whose vehicle is not acting
+    (not yet spawned, arrived, left the road) needs no action and none of its outputs is read (the buffer
+    masks it), and late in an episode most slots are such: 60-70 % of them at 40 vehicles. The CTCE pool
+    already reads only active rows, so every active row's outputs are those of the full pass."""
+    index = rows.active.nonzero().squeeze(-1)
+    if len(index) == len(rows):
+        return policy.act(rows, deterministic)
+    out = policy.act(rows.select(index), deterministic)
+    return {k: v.new_zeros((len(rows), *v.shape[1:])).index_copy_(0, index, v) for k, v in out.items()}

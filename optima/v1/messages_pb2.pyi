@@ -39,7 +39,7 @@ class ActionReply(_message.Message):
     def __init__(self, header: _Optional[_Union[_common_pb2.Header, _Mapping]] = ..., policy_version: _Optional[int] = ..., outputs: _Optional[_Mapping[str, _common_pb2.Tensor]] = ...) -> None: ...
 
 class TrajectorySegment(_message.Message):
-    __slots__ = ("header", "env_index", "algo", "agent", "env", "tail")
+    __slots__ = ("header", "env_index", "algo", "agent", "env", "tail", "carried")
     class AgentEntry(_message.Message):
         __slots__ = ("key", "value")
         KEY_FIELD_NUMBER: _ClassVar[int]
@@ -67,13 +67,15 @@ class TrajectorySegment(_message.Message):
     AGENT_FIELD_NUMBER: _ClassVar[int]
     ENV_FIELD_NUMBER: _ClassVar[int]
     TAIL_FIELD_NUMBER: _ClassVar[int]
+    CARRIED_FIELD_NUMBER: _ClassVar[int]
     header: _common_pb2.Header
     env_index: int
     algo: str
     agent: _containers.MessageMap[str, _common_pb2.Tensor]
     env: _containers.MessageMap[str, _common_pb2.Tensor]
     tail: _containers.MessageMap[str, _common_pb2.Tensor]
-    def __init__(self, header: _Optional[_Union[_common_pb2.Header, _Mapping]] = ..., env_index: _Optional[int] = ..., algo: _Optional[str] = ..., agent: _Optional[_Mapping[str, _common_pb2.Tensor]] = ..., env: _Optional[_Mapping[str, _common_pb2.Tensor]] = ..., tail: _Optional[_Mapping[str, _common_pb2.Tensor]] = ...) -> None: ...
+    carried: _common_pb2.Tensor
+    def __init__(self, header: _Optional[_Union[_common_pb2.Header, _Mapping]] = ..., env_index: _Optional[int] = ..., algo: _Optional[str] = ..., agent: _Optional[_Mapping[str, _common_pb2.Tensor]] = ..., env: _Optional[_Mapping[str, _common_pb2.Tensor]] = ..., tail: _Optional[_Mapping[str, _common_pb2.Tensor]] = ..., carried: _Optional[_Union[_common_pb2.Tensor, _Mapping]] = ...) -> None: ...
 
 class TrainingBatch(_message.Message):
     __slots__ = ("header", "algo", "agent", "env", "learner_version", "mean_version_gap", "episode_cost")

@@ -15,7 +15,7 @@ from google.protobuf.message import DecodeError, Message
 from optima.v1 import common_pb2, messages_pb2
 from optima.wire.keys import AUTHORS
 
-SCHEMA_VERSION = 2  # 2: named-tensor records (algorithm schemas), BufferFlow
+SCHEMA_VERSION = 3  # 2: named-tensor records (algorithm schemas), BufferFlow; 3: only active agents' data
 M = TypeVar("M", bound=Message)
 log = logging.getLogger("optima.wire")
 

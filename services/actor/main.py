@@ -25,7 +25,7 @@ from optima.algos import policy_outputs, record_schema
 from optima.algos.schema import (Field, SegmentRecorder, decode_fields, segment_message, staggered_groups,
                                  step_values)
 from optima.config import OptimaConfig
-from optima.runtime import Backoff, ServiceContext
+from optima.runtime import Backoff, PhaseClock, ServiceContext
 from optima.sim.core import IntersectionVecEnv, StepResult
 from optima.wire.codec import VersionGate, WireError, decode, encode, messages_pb2, tensor
 from optima.wire.keys import every_reply, publisher
@@ -102,9 +102,10 @@ def parse_reply(config: OptimaConfig, payload: bytes, expected: dict[str, tuple[
 
 
 def observation_request(header, res: StepResult, max_bytes: int) -> bytes:
-    """The ObservationBatch of one step of the actor's environments, encoded."""
+    """The ObservationBatch of one step of the actor's environments, encoded: the active slots' observations
+    and neighbours, every environment's global state, and which slots are active."""
     return encode(messages_pb2.ObservationBatch(
-        header=header, observation=tensor(res.observation), neighbours=tensor(res.neighbours),
+        header=header, observation=tensor(res.observation[res.active]), neighbours=tensor(res.neighbours[res.active]),
         global_state=tensor(res.global_state), active=tensor(res.active)), max_bytes)
 
 
@@ -157,6 +158,7 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
     counters = {"env_steps": 0.0, "agent_steps": 0.0, "segments_published": 0.0, "sequences_published": 0.0,
                 "segment_bytes": 0.0, "episodes": 0.0, "inference_errors": 0.0, "failovers": 0.0,
                 "policy_version": 0.0}
+    clock = PhaseClock(counters, "request", "segments", "sim", "record")
     agent_steps = prom.Counter("optima_actor_agent_steps", "agent-steps generated", registry=ctx.registry)
     ctx.every(config.transport.status_interval_s, lambda: ctx.publish_status("serving", dict(counters)))
     groups = staggered_groups(cfg.num_envs, cfg.segment_horizon, cfg.segment_stagger)
@@ -170,35 +172,39 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
     backpressure.wait(ctx)  # then again at every segment boundary
     while not ctx.stop.is_set():
         started = time.perf_counter()
-        reply = request_actions(ctx, replicas, res, outputs, counters, versions)
+        with clock("request"):
+            reply = request_actions(ctx, replicas, res, outputs, counters, versions)
         if reply is None:
             break
         if not latencies:
             ctx.health.ready()  # stepping: the first action came back
         latencies.append(time.perf_counter() - started)
-        if len(latencies) >= 20:
+        if len(latencies) >= 20 and steps_taken % 50 == 0:  # every step, they cost 4 % of the actor
             counters["rpc_p50_ms"], counters["rpc_p99_ms"] = (1000 * float(q) for q in
                                                               np.percentile(latencies, [50, 99]))
         action = reply["outputs"]["action"]
         env.spawn_vehicles = cfg.vehicles_at(reply["version"], config.scenario.num_vehicles)  # from next resets
         full = [g for g, recorder in enumerate(recorders) if len(recorder) == cfg.segment_horizon]
         if full:
-            tail = step_values(res, reply["outputs"], reply["version"])
-            for g in full:
-                for e, steps, tail_e in recorders[g].segments(tail):
-                    payload = encode(segment_message(messages_pb2, ctx.sender.header(), config.algo.name, e, steps,
-                                                     tail_e, schema), ctx.max_bytes)
-                    segments_pub.put(payload)
-                    counters["segments_published"] += 1
-                    counters["sequences_published"] += int(steps["mask"].any(axis=0).sum())
-                    counters["segment_bytes"] += len(payload)
-                recorders[g] = SegmentRecorder(schema, groups[g][0])
+            with clock("segments"):
+                tail = step_values(res, reply["outputs"], reply["version"])
+                for g in full:
+                    for e, steps, tail_e in recorders[g].segments(tail):
+                        payload = encode(segment_message(messages_pb2, ctx.sender.header(), config.algo.name, e,
+                                                         steps, tail_e, schema), ctx.max_bytes)
+                        segments_pub.put(payload)
+                        counters["segments_published"] += 1
+                        counters["sequences_published"] += int(steps["mask"].any(axis=0).sum())
+                        counters["segment_bytes"] += len(payload)
+                    recorders[g] = SegmentRecorder(schema, groups[g][0])
             backpressure.wait(ctx)
-        after = env.step(np.clip(action, -1.0, 1.0))
-        values = step_values(res, reply["outputs"], reply["version"], after)
-        for recorder, (_, first_step) in zip(recorders, groups):
-            if steps_taken >= first_step:  # a group's first steps are not recorded: that is its offset
-                recorder.record(values)
+        with clock("sim"):
+            after = env.step(np.clip(action, -1.0, 1.0))
+        with clock("record"):
+            values = step_values(res, reply["outputs"], reply["version"], after)
+            for recorder, (_, first_step) in zip(recorders, groups):
+                if steps_taken >= first_step:  # a group's first steps are not recorded: that is its offset
+                    recorder.record(values)
         steps_taken += 1
         acted = int(res.active.sum())
         counters["env_steps"] += cfg.num_envs

@@ -5,7 +5,7 @@ and waits up to max_wait_ms for more only while an actor seen in the last second
 (one actor never waits for a second request that cannot come); it answers all with one forward pass and the
 policy version used. A request is always answered
 whole: its E environments become E environment rows of the pass, so a CTCE pool never mixes or splits
-environments (`batch_rows`). The policy is the algorithm's inference side (PPO: actor and critic, since GAE
+environments (`batch_rows`); it carries only its active vehicles, the rows the pass computes. The policy is the algorithm's inference side (PPO: actor and critic, since GAE
 needs behaviour values; SAC, DDPG: the actor only). New weights are checked (digest, names, shapes,
 finiteness) on the subscriber's thread and swapped in between batches.
 """
@@ -27,7 +27,7 @@ from optima.algos import make_policy
 from optima.algos.schema import GLOBAL_STATE, NEIGHBOURS, OBSERVATION, Dims, Field, check_array, encode_fields
 from optima.config import OptimaConfig
 from optima.rl.nets import Rows, resolve_device
-from optima.runtime import Backoff, ServiceContext
+from optima.runtime import Backoff, PhaseClock, ServiceContext
 from optima.weights import check_digest, load_weights
 from optima.wire.codec import VersionGate, WireError, array, decode, encode, messages_pb2
 from optima.wire.keys import every_reply
@@ -118,6 +118,7 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
     pending: queue.Queue = queue.Queue()
     queryable = ctx.session.declare_queryable(ctx.keys.infer(ctx.index), pending.put)
     counters = {"requests": 0.0, "batches": 0.0, "swaps": 0.0}
+    clock = PhaseClock(counters, "decode", "forward", "reply")
     ctx.every(config.transport.status_interval_s,
               lambda: ctx.publish_status("serving" if slot.ready.is_set() else "starting", dict(counters),
                                          policy_version=max(slot.version, 0)))
@@ -138,16 +139,17 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
 
     def take(query, batch: list) -> None:
         """Check one request: a good one joins the batch, a bad one gets its error reply now."""
-        try:
-            request = parse_request(query.payload.to_bytes() if query.payload is not None else None, dims,
-                                    ctx.max_bytes, ctx.keys.run)
-        except WireError as exc:
-            ctx.rejections.record("ObservationBatch", exc)
-            query.reply_err(str(exc).encode())
-            query.drop()
-            return
-        requesters.heard(request.sender, time.perf_counter())
-        batch.append((query, request))
+        with clock("decode"):
+            try:
+                request = parse_request(query.payload.to_bytes() if query.payload is not None else None, dims,
+                                        ctx.max_bytes, ctx.keys.run)
+            except WireError as exc:
+                ctx.rejections.record("ObservationBatch", exc)
+                query.reply_err(str(exc).encode())
+                query.drop()
+                return
+            requesters.heard(request.sender, time.perf_counter())
+            batch.append((query, request))
 
     while not ctx.stop.is_set():
         ctx.health.beat()
@@ -175,7 +177,7 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
             counters["swaps"] += 1
             version_gauge.set(slot.version)
         if batch:
-            answer(ctx, slot, batch, device)
+            answer(ctx, slot, batch, device, clock)
         counters["requests"] += len(batch)
         counters["batches"] += 1
         requests_total.inc(len(batch))
@@ -185,31 +187,34 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
 
 
 def parse_request(payload: bytes | None, dims: Dims, max_bytes: int, run: str) -> Request:
-    """One ObservationBatch, its arrays checked against the scenario's sizes (raises WireError)."""
+    """One ObservationBatch, its arrays checked against the scenario's sizes (raises WireError): `active`
+    [E, N] first, then the A = active.sum() rows of observations and neighbours it announces."""
     if payload is None:
         raise WireError("malformed", "request without payload")
     request = decode(messages_pb2.ObservationBatch, payload, max_bytes, run)
-    fields = (OBSERVATION, NEIGHBOURS, Field("active", "bool"), GLOBAL_STATE)
-    obs = array(request.observation, "observation")
-    envs = obs.shape[0] if obs.ndim == 3 else -1
-    if envs < 1:
-        raise WireError("schema", f"request.observation: expected [E, {dims.N}, {dims.O}], got {obs.shape}")
-    return Request({f.name: check_array(f, array(getattr(request, f.name), f.name), (envs, *f.step_shape(dims)),
-                                        "request", dims) for f in fields}, request.header.instance)
+    active = array(request.active, "active")
+    if active.ndim != 2 or active.shape[0] < 1:
+        raise WireError("schema", f"request.active: expected [E, {dims.N}] with E >= 1, got {active.shape}")
+    envs, count = active.shape[0], int(np.count_nonzero(active)) if active.dtype == np.bool_ else -1
+    shapes = {"active": (envs, dims.N), "global_state": (envs, dims.G), "observation": (count, dims.O),
+              "neighbours": (count, dims.K, dims.F)}
+    fields = (Field("active", "bool"), OBSERVATION, NEIGHBOURS, GLOBAL_STATE)
+    return Request({f.name: check_array(f, array(getattr(request, f.name), f.name), shapes[f.name], "request", dims)
+                    for f in fields}, request.header.instance)
 
 
-def batch_rows(requests: list[dict[str, np.ndarray]], device) -> tuple[Rows, list[tuple[int, int]]]:
-    """One forward pass's rows from whole requests: request i's environments are rows of their own, so no
-    environment is split or merged with another; returns the rows and each request's (envs, agents)."""
-    obs = np.concatenate([r["observation"].reshape(-1, r["observation"].shape[-1]) for r in requests])
-    nbr = np.concatenate([r["neighbours"].reshape(-1, *r["neighbours"].shape[2:]) for r in requests])
-    active = np.concatenate([r["active"].reshape(-1) for r in requests])
+def batch_rows(requests: list[dict[str, np.ndarray]], device) -> tuple[Rows, list[np.ndarray]]:
+    """One forward pass's rows from whole requests: request i's active vehicles, pointing at environment rows
+    of their own, so no environment is split or merged with another; returns the rows and each request's
+    active mask [E, N] (where its outputs go)."""
+    obs = np.concatenate([r["observation"] for r in requests])
+    nbr = np.concatenate([r["neighbours"] for r in requests])
     glob = np.concatenate([r["global_state"] for r in requests])
-    sizes = [r["active"].shape for r in requests]
-    env_row = np.concatenate([np.repeat(np.arange(e), n) + sum(s[0] for s in sizes[:i])
-                              for i, (e, n) in enumerate(sizes)])
+    layouts = [r["active"] for r in requests]
+    offsets = np.cumsum([0] + [a.shape[0] for a in layouts[:-1]])
+    env_row = np.concatenate([np.nonzero(a)[0] + offset for a, offset in zip(layouts, offsets)])
     t = lambda a: torch.as_tensor(a, device=device)
-    return Rows(t(obs), t(nbr), t(env_row), t(active), t(glob)), sizes
+    return Rows(t(obs), t(nbr), t(env_row), torch.ones(len(obs), dtype=torch.bool, device=device), t(glob)), layouts
 
 
 def forward(policy: torch.nn.Module, rows: Rows) -> dict[str, np.ndarray]:
@@ -217,24 +222,31 @@ def forward(policy: torch.nn.Module, rows: Rows) -> dict[str, np.ndarray]:
     return {k: v.float().cpu().numpy() for k, v in policy.act(rows).items()}
 
 
-def replies(sender, version: int, outputs: dict[str, np.ndarray], sizes: list[tuple[int, int]],
+def replies(sender, version: int, outputs: dict[str, np.ndarray], layouts: list[np.ndarray],
             max_bytes: int) -> list[bytes]:
-    """One encoded ActionReply per request of a pass: request i's (envs, agents) slice of every output."""
+    """One encoded ActionReply per request of a pass: each output [E, N, ...] with request i's rows of the
+    pass in its active slots and zeros in the others."""
     encoded, start = [], 0
-    for envs, agents in sizes:
-        stop = start + envs * agents
+    for active in layouts:
+        stop = start + int(active.sum())
         reply = messages_pb2.ActionReply(header=sender.header(), policy_version=version)
-        encode_fields(reply.outputs, {k: v[start:stop].reshape(envs, agents, *v.shape[1:])
-                                      for k, v in outputs.items()})
+        arrays = {}
+        for name, v in outputs.items():
+            arrays[name] = np.zeros((*active.shape, *v.shape[1:]), v.dtype)
+            arrays[name][active] = v[start:stop]
+        encode_fields(reply.outputs, arrays)
         encoded.append(encode(reply, max_bytes))
         start = stop
     return encoded
 
 
-def answer(ctx: ServiceContext, slot: PolicySlot, batch: list[tuple], device: torch.device) -> None:
+def answer(ctx: ServiceContext, slot: PolicySlot, batch: list[tuple], device: torch.device,
+           clock: PhaseClock) -> None:
     """One forward pass over the (query, Request) pairs of a batch, one reply each."""
-    rows, sizes = batch_rows([request.arrays for _, request in batch], device)
-    payloads = replies(ctx.sender, slot.version, forward(slot.policy, rows), sizes, ctx.max_bytes)
-    for (query, _), payload in zip(batch, payloads):
-        query.reply(query.key_expr, payload)
-        query.drop()
+    with clock("forward"):
+        rows, layouts = batch_rows([request.arrays for _, request in batch], device)
+        outputs = forward(slot.policy, rows)
+    with clock("reply"):
+        for (query, _), payload in zip(batch, replies(ctx.sender, slot.version, outputs, layouts, ctx.max_bytes)):
+            query.reply(query.key_expr, payload)
+            query.drop()

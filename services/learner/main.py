@@ -27,7 +27,7 @@ from optima.config import OptimaConfig, dump_config
 from optima.rl.checkpoint import (CheckpointError, latest_checkpoint, read_published, record_published, restore,
                                   save_checkpoint)
 from optima.rl.nets import cpu_has_bf16_units, resolve_device
-from optima.runtime import Backoff, ServiceContext
+from optima.runtime import Backoff, PhaseClock, ServiceContext
 from optima.weights import weights_messages
 from optima.wire.codec import WireError, decode, encode, messages_pb2
 from optima.wire.keys import every_reply, publisher
@@ -164,6 +164,7 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
     counters = {"updates": float(updates), "samples": 0.0, "policy_version": float(version),
                 "mean_version_gap": 0.0, "version_gap_sum": 0.0, "updates_lost": float(lost),
                 "batch_wait_s": 0.0, "update_s": 0.0}
+    clock = PhaseClock(counters, "update", "publish")  # this thread's; batches are decoded on another
     saved = {"updates": updates, "at": time.monotonic()}
 
     def checkpoint():
@@ -219,7 +220,8 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
         if world > 1:
             dist.broadcast(progress, src=0)  # rank 0's clock, so the ranks stay identical
         updating = time.monotonic()
-        stats = learner.update(batch_from_arrays(agent, env, device), float(progress), episode_cost=episode_cost)
+        with clock("update"):
+            stats = learner.update(batch_from_arrays(agent, env, device), float(progress), episode_cost=episode_cost)
         updating = time.monotonic() - updating
         with lock:
             counters["batch_wait_s"] += waited
@@ -237,14 +239,15 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
         updates_total.inc()
         version_gauge.set(version)
         if rank == 0:
-            publish_weights()
-            consumed = int(counters["samples"]) * world  # the x-axis is samples consumed (the RL convention)
-            for key, value in stats.items():
-                writer.add_scalar(f"{config.algo.name}/{key}", value, consumed)
-            writer.add_scalar("buffer/mean_version_gap", gap, consumed)
-            writer.add_scalar("learner/policy_version", version, consumed)
-            if checkpoint_due():
-                checkpoint()
+            with clock("publish"):
+                publish_weights()
+                consumed = int(counters["samples"]) * world  # the x-axis is samples consumed (the RL convention)
+                for key, value in stats.items():
+                    writer.add_scalar(f"{config.algo.name}/{key}", value, consumed)
+                writer.add_scalar("buffer/mean_version_gap", gap, consumed)
+                writer.add_scalar("learner/policy_version", version, consumed)
+                if checkpoint_due():
+                    checkpoint()
     if rank == 0:
         path = checkpoint()
         log.info("final checkpoint %s", path)
