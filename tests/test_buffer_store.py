@@ -63,6 +63,16 @@ def test_stale_sequences_are_discarded_and_batches_stay_fresh():
     assert sum(store.gap_histogram.values()) == 8  # served agent-steps, bucketed by gap
 
 
+def test_gap_buckets_count_each_gap_in_the_largest_bucket_at_or_below_it():
+    from optima.algos.ppo.store import GAP_BUCKETS, gap_bucket_counts
+
+    gaps = np.array([-3.0, 0.0, 0.9, 1.0, 3.5, 4.0, 7.99, 8.0, 63.0, 64.0, 1e6])
+    slow = {b: 0 for b in GAP_BUCKETS}
+    for g in gaps:  # the rule one gap at a time
+        slow[max(b for b in GAP_BUCKETS if b <= max(int(g), 0))] += 1
+    assert gap_bucket_counts(gaps).tolist() == list(slow.values())
+
+
 def test_ctce_units_are_whole_segments():
     store = OnPolicyStore(config(policy="ctce"))
     store.add(("a", 0), *segment(0))

@@ -95,6 +95,7 @@ def test_bench_pipeline_json(tmp_path):
     work = sum(result[f"{part}_cpu_s_per_sample"] for part in ("sim", "forward", "update"))
     assert abs(result["bound_samples_per_s"] - result["cores"] / work) < 1e-6 * result["bound_samples_per_s"]
     assert 0 <= result["overhead_fraction"] < 1 and 0 <= result["idle_fraction"] <= 1
+    assert result["loaded_bound_samples_per_s"] > 0 and result["loaded"]["update_cpu_s_per_sample"] > 0
     assert 0 < result["segment_bytes_per_agent_step"] and split["overhead_fraction"] < 1
 
 

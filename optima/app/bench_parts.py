@@ -11,6 +11,8 @@ training has them, not a synthetic stand-in).
 from __future__ import annotations
 
 import dataclasses
+import multiprocessing
+import os
 import statistics
 import time
 
@@ -97,6 +99,37 @@ def update_alone(config: OptimaConfig, updates: int = 3, batch: tuple[dict, dict
 def learner_alone(config: OptimaConfig, updates: int = 3, batch: tuple[dict, dict] | None = None) -> float:
     """Samples/s of the update alone, every learner rank at this rate."""
     return config.learner.instances / update_alone(config, updates, batch)
+
+
+def _keep_busy(config: OptimaConfig, stop) -> None:
+    """A process that runs the learner's update until told to stop: the load a busy core puts on its
+    neighbours (shared caches, memory bandwidth, and on SMT hosts the same physical core)."""
+    torch.set_num_threads(1)
+    learner = make_learner(config, torch.device("cpu"))
+    tensors = batch_from_arrays(*synthetic_batch(config, config.batch_agent_steps // config.learner.instances),
+                                torch.device("cpu"))
+    while not stop.is_set():
+        learner.update(tensors)
+
+
+def parts_under_load(config: OptimaConfig, seconds: float, batch: tuple[dict, dict]) -> dict[str, float]:
+    """The parts' CPU-seconds per sample measured while every other core runs the update: what each part costs
+    when the machine is as busy as training keeps it (on these VMs 1.2-2x its cost alone)."""
+    context = multiprocessing.get_context("spawn")
+    stop = context.Event()
+    others = [context.Process(target=_keep_busy, args=(config, stop), daemon=True)
+              for _ in range(len(os.sched_getaffinity(0)) - 1)]
+    for process in others:
+        process.start()
+    try:
+        time.sleep(3.0)  # the others built their learner and are updating
+        return {**acting_alone(config, seconds), "update_cpu_s_per_sample": update_alone(config, batch=batch)}
+    finally:
+        stop.set()
+        for process in others:
+            process.join(timeout=30)
+            if process.is_alive():
+                process.terminate()
 
 
 def bench_learner(config: OptimaConfig, rounds: int = 3, console: Console | None = None,

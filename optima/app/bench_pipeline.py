@@ -2,11 +2,14 @@
 go, against the machine's bound measured in the same run.
 
 Every process's CPU-seconds over the measured window come from /proc (actor, inference, buffer, learner, and
-this process, which runs the router and the monitor). The bound is cores / (CPU-seconds per sample of the
-simulation + the inference forward + the learner update), each measured alone on one thread
-(optima/app/bench_parts.py): what the machine could train if it did nothing else. Whatever is not those
-three is overhead (serialization, the router hop, the buffer, Python glue), reported as a fraction of the
-CPU-seconds spent; idle cores are reported apart.
+this process, which runs the router and the monitor), and the phases of each service's loop from the
+services' own clocks (runtime.PhaseClock). The bound is cores / (CPU-seconds per sample of the simulation +
+the inference forward + the learner update), each measured alone on one thread (optima/app/bench_parts.py):
+what the machine could train if it did nothing else. The loaded bound measures the same parts while every
+other core runs the update, as training keeps them: on shared or SMT cores a part costs more then, and
+that is the machine, not the pipeline. Whatever is not those three parts at their loaded cost is overhead
+(serialization, the router hop, the buffer, Python glue), a fraction of the CPU-seconds spent; idle cores
+are reported apart.
 """
 
 from __future__ import annotations
@@ -21,7 +24,7 @@ import numpy as np
 from rich.console import Console
 from rich.table import Table
 
-from optima.app.bench_parts import acting_alone, update_alone
+from optima.app.bench_parts import acting_alone, parts_under_load, simulated_batch, update_alone
 from optima.app.launcher import LocalDeployment, Monitor, free_port
 from optima.config import OptimaConfig
 
@@ -122,12 +125,18 @@ def topology(config: OptimaConfig) -> dict:
             "algo": config.algo.name, "policy": config.algo.policy}
 
 
-def accounting(e2e: dict, parts: dict) -> dict:
-    """The end-to-end run's core-seconds against the parts alone: the bound, and overhead as a fraction."""
-    work = parts["sim_cpu_s_per_sample"] + parts["forward_cpu_s_per_sample"] + parts["update_cpu_s_per_sample"]
-    bound = e2e["cores"] / work
-    useful = work * e2e["consumed"]
+def work_per_sample(parts: dict) -> float:
+    return parts["sim_cpu_s_per_sample"] + parts["forward_cpu_s_per_sample"] + parts["update_cpu_s_per_sample"]
+
+
+def accounting(e2e: dict, parts: dict, loaded: dict) -> dict:
+    """The end-to-end run's core-seconds against the parts: the bound (parts alone on an idle machine) and the
+    loaded bound (parts while the other cores are busy), overhead as a fraction of the CPU-seconds spent (what
+    is not the parts' work at their loaded cost), and idle cores apart."""
+    bound, loaded_bound = e2e["cores"] / work_per_sample(parts), e2e["cores"] / work_per_sample(loaded)
+    useful = work_per_sample(loaded) * e2e["consumed"]
     return {"bound_samples_per_s": bound, "ratio_to_bound": e2e["samples_per_s"] / bound,
+            "loaded_bound_samples_per_s": loaded_bound, "ratio_to_loaded_bound": e2e["samples_per_s"] / loaded_bound,
             "overhead_fraction": max(0.0, 1 - useful / e2e["cpu_s_spent"]) if e2e["cpu_s_spent"] else float("nan")}
 
 
@@ -141,21 +150,25 @@ def bench_pipeline(config: OptimaConfig, seconds: float = 60.0, split: bool = Tr
     if split:
         split_config = paper_split(config)
         split_e2e = {**end_to_end(split_config, seconds, console), "config": topology(split_config)}
-    parts = {**acting_alone(config, min(seconds, 15.0)), "update_cpu_s_per_sample": update_alone(config)}
+    batch = simulated_batch(config)
+    parts = {**acting_alone(config, min(seconds, 15.0)), "update_cpu_s_per_sample": update_alone(config, batch=batch)}
+    loaded = parts_under_load(config, min(seconds, 15.0), batch)
     parts["sim_plus_inference_samples_per_s"] = 1 / (parts["sim_cpu_s_per_sample"] + parts["forward_cpu_s_per_sample"])
     parts["learner_alone_samples_per_s"] = config.learner.instances / parts["update_cpu_s_per_sample"]
     bottleneck = min(parts["sim_plus_inference_samples_per_s"], parts["learner_alone_samples_per_s"])
-    result = {**e2e, **parts, **accounting(e2e, parts), "ratio": e2e["samples_per_s"] / bottleneck,
+    result = {**e2e, **parts, **accounting(e2e, parts, loaded), "ratio": e2e["samples_per_s"] / bottleneck,
+              "loaded": loaded,
               "ratio_to_sim_plus_inference": e2e["samples_per_s"] / parts["sim_plus_inference_samples_per_s"],
               "ratio_to_learner_alone": e2e["samples_per_s"] / parts["learner_alone_samples_per_s"],
               "config": {**topology(config), "seconds": seconds}}
     if split_e2e is not None:  # the same work per sample: the split only places it differently
-        result["paper_split"] = {**split_e2e, **accounting(split_e2e, parts)}
+        result["paper_split"] = {**split_e2e, **accounting(split_e2e, parts, loaded)}
     console.print(pipeline_table(result, result.get("paper_split")))
     return result
 
 
-ROWS = ("samples_per_s", "bound_samples_per_s", "ratio_to_bound", "overhead_fraction", "idle_fraction",
+ROWS = ("samples_per_s", "bound_samples_per_s", "ratio_to_bound", "loaded_bound_samples_per_s",
+        "ratio_to_loaded_bound", "overhead_fraction", "idle_fraction",
         "generated_per_s", "sim_plus_inference_samples_per_s", "learner_alone_samples_per_s", "updates_per_min",
         "discarded_fraction", "mean_version_gap", "rpc_p50_ms", "rpc_p99_ms", "batch_bytes_per_agent_step",
         "segment_bytes_per_agent_step")
@@ -183,6 +196,7 @@ def pipeline_table(result: dict, split: dict | None) -> Table:
         table.add_row(f"  of which {name}", cell(result["phase_cpu_s_per_1k_samples"], name),
                       *([cell(split["phase_cpu_s_per_1k_samples"], name)] if split is not None else []))
     for part in ("sim", "forward", "update"):
-        table.add_row(f"cpu-s / 1k samples alone: {part}", f"{1000 * result[f'{part}_cpu_s_per_sample']:.3f}",
+        alone, loaded = result[f"{part}_cpu_s_per_sample"], result["loaded"][f"{part}_cpu_s_per_sample"]
+        table.add_row(f"cpu-s / 1k samples {part}: alone, loaded", f"{1000 * alone:.3f}, {1000 * loaded:.3f}",
                       *([""] if split is not None else []))
     return table

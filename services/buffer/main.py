@@ -24,7 +24,7 @@ import prometheus_client as prom
 from optima.algos import make_store, record_schema
 from optima.algos.schema import Dims, RecordSchema, batch_message, parse_segment
 from optima.config import OptimaConfig
-from optima.runtime import ServiceContext
+from optima.runtime import PhaseClock, ServiceContext
 from optima.wire.codec import VersionGate, WireError, decode, encode, messages_pb2
 from optima.wire.keys import publisher
 
@@ -106,6 +106,7 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
     schema, dims, algo = record_schema(config), Dims.of(config.scenario), config.algo.name
     path = state_path(config)
     counters = {"batch_bytes": 0.0, "state_restored": float(load_state(path, store))}
+    clock = PhaseClock(counters, "segment", "batch")
     if counters["state_restored"]:
         log.info("statistics restored from %s", path)
     ledger = Ledger(path.with_name("held.f64"))
@@ -164,7 +165,8 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
         with lock:
             if kind == "segment":
                 try:
-                    take_segment(config, schema, dims, store, versions, item.to_bytes())
+                    with clock("segment"):
+                        take_segment(config, schema, dims, store, versions, item.to_bytes())
                 except WireError as exc:
                     ctx.rejections.record("TrajectorySegment", exc)
             else:
@@ -176,14 +178,15 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
                 query.reply_err(b"request expired")
                 query.drop()
             while waiting:
-                taken = store.take_batch()
-                if taken is None:
-                    break
-                _, query = waiting.pop(0)
-                payload = encode(batch_message(messages_pb2, ctx.sender.header(), algo, *taken), ctx.max_bytes)
-                counters["batch_bytes"] += len(payload)
-                query.reply(query.key_expr, payload)
-                query.drop()
+                with clock("batch"):
+                    taken = store.take_batch()
+                    if taken is None:
+                        break
+                    _, query = waiting.pop(0)
+                    payload = encode(batch_message(messages_pb2, ctx.sender.header(), algo, *taken), ctx.max_bytes)
+                    counters["batch_bytes"] += len(payload)
+                    query.reply(query.key_expr, payload)
+                    query.drop()
             ledger.hold(*store.held())
         if store.accepting != was_accepting:
             was_accepting = store.accepting

@@ -32,6 +32,13 @@ def is_stale(learner_version: int, step_versions: np.ndarray, max_gap: float) ->
     return version_gap(learner_version, step_versions) > max_gap
 
 
+def gap_bucket_counts(gaps: np.ndarray) -> np.ndarray:
+    """How many version gaps fall in each of GAP_BUCKETS: a gap counts in the largest bucket at or below it,
+    a negative one in the first."""
+    bucket = np.searchsorted(GAP_BUCKETS, np.maximum(np.asarray(gaps).astype(np.int64), 0), side="right") - 1
+    return np.bincount(bucket, minlength=len(GAP_BUCKETS))
+
+
 @dataclass
 class Unit:
     """Queued data: some vehicle columns of one stored segment."""
@@ -136,8 +143,8 @@ class OnPolicyStore:
             sequences += unit.sequences
         agent, env = assemble(chosen)
         gaps = learner_version - env["policy_version"][agent["env_row"]]
-        for g in gaps:
-            self.gap_histogram[max(b for b in GAP_BUCKETS if b <= max(int(g), 0))] += 1
+        for b, count in zip(GAP_BUCKETS, gap_bucket_counts(gaps)):
+            self.gap_histogram[b] += int(count)
         self.counters["sequences_served"] += sequences
         self.counters["sequences_queued"] -= sequences
         self.counters["agent_steps_served"] += len(gaps)
