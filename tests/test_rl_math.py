@@ -15,7 +15,7 @@ from optima.algos.ppo.learner import ppo_loss
 from optima.algos.ppo.policy import PPOPolicy
 from optima.algos.ppo.store import is_stale, version_gap
 from optima.rl.checkpoint import read_meta, restore, save_checkpoint
-from optima.rl.gae import gae, gae_reference
+from optima.rl.gae import gae, gae_reference, running_sums, running_sums_reference
 from optima.rl.nets import PolicySpec, rows_from_arrays
 from optima.rl.normalize import RewardScaler, RunningMeanStd
 from optima.weights import load_weights, weights_to_bytes
@@ -40,6 +40,20 @@ def test_gae_matches_slow_reference_with_dones_and_masks(rng):
     np.testing.assert_allclose(adv, ref_adv, atol=1e-4)
     np.testing.assert_allclose(ret, ref_ret, atol=1e-4)
     assert (adv[~mask] == 0).all()
+
+
+@pytest.mark.parametrize("gamma", [1.0, 0.99])
+def test_running_sums_match_the_numpy_loop(rng, gamma):
+    steps, agents = 50, 9
+    x = rng.normal(size=(steps, agents))
+    mask = rng.random((steps, agents)) < 0.7
+    reset = rng.random((steps, agents)) < 0.1
+    start = rng.normal(size=agents)
+    out, end = running_sums(x, mask, reset, start, gamma)
+    ref_out, ref_end = running_sums_reference(x, mask, reset, start, gamma)
+    np.testing.assert_allclose(out, ref_out, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(end, ref_end, rtol=1e-12, atol=1e-12)
+    assert (out[~mask] == 0).all() and start.tolist() != end.tolist()
 
 
 def test_gae_by_hand():

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from optima.rl.gae import running_sums
+
 
 class RunningMeanStd:
     """Parallel-merge running mean and variance (Chan et al.), float64."""
@@ -42,12 +44,7 @@ class RewardScaler:
 
     def scale(self, stream: tuple, reward: np.ndarray, done: np.ndarray, mask: np.ndarray) -> np.ndarray:
         """reward, done, mask [T, N] of one stream of segments (in order); returns scaled rewards."""
-        ret = self._returns.get(stream, np.zeros(reward.shape[1]))
-        seen = []
-        for t in range(reward.shape[0]):
-            ret = np.where(mask[t], ret * self.gamma + reward[t], ret)
-            seen.append(ret[mask[t]])
-            ret = np.where(done[t], 0.0, ret)
-        self._returns[stream] = ret
-        self.stats.update(np.concatenate(seen) if seen else np.zeros(0))
+        returns, self._returns[stream] = running_sums(reward, mask, done, self._returns.get(
+            stream, np.zeros(reward.shape[1])), self.gamma)
+        self.stats.update(returns[mask])
         return (reward / self.stats.std).astype(np.float32)

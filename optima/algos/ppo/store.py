@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from optima.algos.ppo.record import CONSUMED
-from optima.rl.gae import gae
+from optima.rl.gae import gae, running_sums
 from optima.rl.normalize import RewardScaler, RunningMeanStd
 
 GAP_BUCKETS = (0, 1, 2, 4, 8, 16, 32, 64)
@@ -196,13 +196,10 @@ class EpisodeCosts:
 
     def add(self, stream: tuple, cost: np.ndarray, done: np.ndarray, mask: np.ndarray) -> None:
         """cost, done, mask [T, N] of one stream of segments, in order."""
-        running = self._running.get(stream, np.zeros(cost.shape[1]))
-        for t in range(cost.shape[0]):
-            running = running + np.where(mask[t], cost[t], 0.0)
-            ended = done[t] & mask[t]
-            self.finished.extend(running[ended].tolist())
-            running = np.where(ended, 0.0, running)
-        self._running[stream] = running
+        ended = done & mask
+        sums, self._running[stream] = running_sums(cost, mask, ended, self._running.get(
+            stream, np.zeros(cost.shape[1])), 1.0)
+        self.finished.extend(sums[ended].tolist())
 
     def mean(self) -> float:
         """NaN until a vehicle-episode has ended."""
