@@ -85,14 +85,14 @@ def test_bench_learner_compares_fp32_and_bf16_in_one_run():
 
 
 def test_bench_learner_leaves_bf16_out_where_the_cpu_would_emulate_it(monkeypatch):
-    from optima.app import bench_pipeline
+    from optima.app import bench_parts
     from optima.config import OptimaConfig, from_dict
 
-    monkeypatch.setattr(bench_pipeline, "cpu_has_bf16_units", lambda: False)
+    monkeypatch.setattr(bench_parts, "cpu_has_bf16_units", lambda: False)
     config = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 4}, "algo": {"hidden": [16, 16]},
                                       "buffer": {"batch_sequences": 8}, "actor": {"segment_horizon": 16},
                                       "ppo": {"epochs": 1}})
-    result = bench_pipeline.bench_learner(config, rounds=1)
+    result = bench_parts.bench_learner(config, rounds=1)
     assert result["bf16_samples_per_s"] is None and result["bf16_speedup"] is None
     assert "no bf16 matrix units" in result["bf16_skipped"] and list(result["rounds"]) == ["fp32"]
     assert result["fp32_samples_per_s"] > 0
