@@ -4,9 +4,7 @@ description: >
   with constrained PPO, the PID Lagrangian (Stooke et al. 2020) holding the episode cost (crash vehicle-steps
   plus exits) to ppo.cost_limit, the limit on a curriculum from 200 down to 25 over the first half of the
   budget (held at 25 from the start, the policy learns to stand still: docs/training.md). smooth: the baseline
-  reward plus 0.05 x the squared change of the action per step. curriculum: episodes of 8, 16, 24, then 32
-  vehicles for 100 updates each (about 1.8M samples), then the full 40. quiet: the Gaussian policy's log-std
-  starts at -1 (std 0.37) instead of -0.5 (0.61).
+  reward plus 0.05 x the squared change of the action per step.
 budget: 4M
 set:
   algo.name: ppo
@@ -15,5 +13,3 @@ variants:
   baseline: {ppo.constraint: "off"}
   pid: {ppo.constraint: pid, ppo.cost_limit: 25.0, ppo.cost_limit_start: 200.0, ppo.cost_limit_anneal: 0.5}
   smooth: {ppo.constraint: "off", scenario.penalty_action_change: 0.05}
-  curriculum: {ppo.constraint: "off", actor.vehicle_curriculum: [8, 16, 24, 32], actor.curriculum_stage_updates: 100}
-  quiet: {ppo.constraint: "off", ppo.log_std_init: -1.0}
