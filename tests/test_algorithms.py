@@ -194,11 +194,9 @@ def test_inference_batching_never_splits_or_mixes_environments():
         start += len(alone)
 
 
-@pytest.mark.parametrize("algo", ["ppo", "sac", "ddpg"])
-@pytest.mark.parametrize("kind", ["ctde", "ctce"])
-def test_a_request_of_the_active_slots_gives_the_full_pass_outputs(algo, kind):
-    """The wire carries active vehicles only and inference computes only them: every active slot's outputs in
-    the reply are those of a pass over all slots, the others are zero."""
+def policy_and_scene_with_empty_slots(algo: str, kind: str):
+    """A small policy of the algorithm and kind, and a scene of 3 environments x 6 slots, some of them not
+    acting (two of the first environment's, one of the last's)."""
     from optima.algos import make_policy
 
     config = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 6},
@@ -208,6 +206,15 @@ def test_a_request_of_the_active_slots_gives_the_full_pass_outputs(algo, kind):
     res = IntersectionVecEnv(config.scenario, num_envs=3).reset(seed=4)
     active = res.active.copy()
     active[0, :2] = active[2, 5] = False
+    return config, policy, res, active
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac", "ddpg"])
+@pytest.mark.parametrize("kind", ["ctde", "ctce"])
+def test_a_request_of_the_active_slots_gives_the_full_pass_outputs(algo, kind):
+    """The wire carries active vehicles only and inference computes only them: every active slot's outputs in
+    the reply are those of a pass over all slots, the others are zero."""
+    config, policy, res, active = policy_and_scene_with_empty_slots(algo, kind)
     every_slot = rows_from_arrays(res.observation, res.neighbours, res.global_state, active)
     full = {k: v.numpy().reshape(3, 6, *v.shape[1:]) for k, v in policy.act(every_slot, deterministic=True).items()}
     rows, layouts = batch_rows([request_of(res, active)], "cpu")
@@ -225,15 +232,7 @@ def test_a_request_of_the_active_slots_gives_the_full_pass_outputs(algo, kind):
 def test_acting_on_active_rows_only_gives_the_full_pass_outputs(algo, kind):
     """In-process acting (evaluation, the synchronous loop) skips inactive slots: every active row's outputs are
     the full pass's, the others are zero."""
-    from optima.algos import make_policy
-
-    config = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 6},
-                                      "algo": {"name": algo, "policy": kind, "hidden": [16, 16]}})
-    torch.manual_seed(0)
-    policy = make_policy(config).eval()
-    res = IntersectionVecEnv(config.scenario, num_envs=3).reset(seed=4)
-    active = res.active.copy()
-    active[0, :2] = active[2, 5] = False  # some slots out of the scene, one environment whole
+    _, policy, res, active = policy_and_scene_with_empty_slots(algo, kind)
     rows = rows_from_arrays(res.observation, res.neighbours, res.global_state, active)
     full, skipped = policy.act(rows, deterministic=True), act_active(policy, rows, deterministic=True)
     assert full.keys() == skipped.keys()

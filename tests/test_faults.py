@@ -18,6 +18,7 @@ import pytest
 import zenoh
 
 from optima.config import dump_config, load_config
+from optima.app.bench_pipeline import cpu_seconds
 from optima.app.launcher import Monitor, free_port
 from optima.rl.checkpoint import latest_checkpoint, read_meta, read_published
 from optima.wire.access import generate_credentials
@@ -211,11 +212,11 @@ def test_services_ride_out_a_router_restart_and_leave_when_it_stays_away(tmp_pat
         monitor.close()
         router.kill()
         router.wait()
-        cpu_before = {n: _cpu_seconds(p.pid) for n, p in services.items()}
+        cpu_before = {n: cpu_seconds(p.pid) for n, p in services.items()}
         started = time.monotonic()
         until(lambda: all("unreachable" in (run / f"{n}.log").read_text() for n in services), 30,
               "every service to notice the router is gone")
-        cpu = {n: _cpu_seconds(p.pid) - cpu_before[n] for n, p in services.items()}
+        cpu = {n: cpu_seconds(p.pid) - cpu_before[n] for n, p in services.items()}
         idle = time.monotonic() - started
         assert all(c < 0.5 * idle + 0.3 for c in cpu.values()), (cpu, idle)  # waiting, not spinning
         router = serve(["router"])
@@ -252,6 +253,3 @@ def _monitor(config):
     return None
 
 
-def _cpu_seconds(pid: int) -> float:
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")

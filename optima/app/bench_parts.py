@@ -25,7 +25,7 @@ from optima.algos import batch_schema, make_learner, make_policy, make_store, po
 from optima.algos.common import batch_from_arrays
 from optima.algos.schema import Dims, SegmentRecorder, step_values
 from optima.config import OptimaConfig
-from optima.rl.nets import act_active, cpu_has_bf16_units, rows_from_arrays
+from optima.rl.nets import act_on_arrays, cpu_has_bf16_units
 from optima.runtime import keep_freed_memory
 from optima.sim.core import IntersectionVecEnv
 
@@ -44,8 +44,7 @@ def acting_alone(config: OptimaConfig, seconds: float) -> dict[str, float]:
     started = time.perf_counter()
     while time.perf_counter() - started < seconds:
         t0 = time.thread_time()
-        rows = rows_from_arrays(res.observation, res.neighbours, res.global_state, res.active)
-        action = act_active(policy, rows)["action"].numpy().reshape(*res.active.shape, -1)
+        action = act_on_arrays(policy, res.observation, res.neighbours, res.global_state, res.active)["action"]
         t1 = time.thread_time()
         samples, steps = samples + int(res.active.sum()), steps + 1
         res = env.step(np.clip(action, -1, 1))
@@ -62,8 +61,7 @@ def simulated_batch(config: OptimaConfig, seed: int = 0) -> tuple[dict, dict]:
     env = IntersectionVecEnv(config.scenario, num_envs=config.actor.num_envs)
     policy = make_policy(config).eval()
     res = env.reset(seed=seed)
-    act = lambda r: {k: v.numpy().reshape(*r.active.shape, *v.shape[1:]) for k, v in act_active(
-        policy, rows_from_arrays(r.observation, r.neighbours, r.global_state, r.active)).items()}
+    act = lambda r: act_on_arrays(policy, r.observation, r.neighbours, r.global_state, r.active)
     for _ in range(10_000):
         recorder, outputs = SegmentRecorder(schema), act(res)
         for _ in range(config.actor.segment_horizon):

@@ -74,7 +74,8 @@ def end_to_end(config: OptimaConfig, seconds: float, console: Console) -> dict:
         first, t0, cpu_at_start = monitor.summary(), time.perf_counter(), process_cpu(deployment)
         windowed = [("buffer", "agent_steps_discarded"), ("buffer", "agent_steps_received"),
                     ("learner", "version_gap_sum"), ("learner", "update_s"), ("learner", "batch_wait_s")]
-        windowed += phases(monitor)
+        clocked = phases(monitor)  # those reported now: a window's growth needs its start
+        windowed += clocked
         at_start = {key: monitor.total(*key) for key in windowed}
         console.print(f"measuring {seconds:.0f} s of training")
         time.sleep(seconds)  # the measurement window
@@ -86,11 +87,12 @@ def end_to_end(config: OptimaConfig, seconds: float, console: Console) -> dict:
         served = monitor.total("buffer", "agent_steps_served")
         consumed = last["samples"] - first["samples"]
         spent = {name: cpu_at_end[name] - cpu_at_start.get(name, 0.0) for name in cpu_at_end}
+        cores = usable_cores()
         return {"cpu_s_per_1k_samples": {name: 1000 * s / max(consumed, 1) for name, s in spent.items()},
                 "phase_cpu_s_per_1k_samples": {f"{service}.{counter[6:]}": 1000 * grown(service, counter) /
-                                               max(consumed, 1) for service, counter in phases(monitor)},
-                "cpu_s_spent": sum(spent.values()), "cores": usable_cores(), "seconds": elapsed,
-                "consumed": consumed, "idle_fraction": max(0.0, 1 - sum(spent.values()) / (usable_cores() * elapsed)),
+                                               max(consumed, 1) for service, counter in clocked},
+                "cpu_s_spent": sum(spent.values()), "cores": cores, "seconds": elapsed, "consumed": consumed,
+                "idle_fraction": max(0.0, 1 - sum(spent.values()) / (cores * elapsed)),
                 "batch_bytes_per_agent_step": monitor.total("buffer", "batch_bytes") / served if served else 0.0,
                 "segment_bytes_per_agent_step": monitor.total("actor", "segment_bytes") /
                 max(monitor.total("actor", "agent_steps"), 1.0),

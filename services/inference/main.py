@@ -5,8 +5,9 @@ and waits up to max_wait_ms for more only while an actor seen in the last second
 (one actor never waits for a second request that cannot come); it answers all with one forward pass and the
 policy version used. A request is always answered
 whole: its E environments become E environment rows of the pass, so a CTCE pool never mixes or splits
-environments (`batch_rows`); it carries only its active vehicles, the rows the pass computes. The policy is the algorithm's inference side (PPO: actor and critic, since GAE
-needs behaviour values; SAC, DDPG: the actor only). New weights are checked (digest, names, shapes,
+environments (`batch_rows`); it carries only its active vehicles, the rows the pass computes. The policy is
+the algorithm's inference side (PPO: actor and critic, since GAE needs behaviour values; SAC, DDPG: the actor
+only). New weights are checked (digest, names, shapes,
 finiteness) on the subscriber's thread and swapped in between batches.
 """
 
