@@ -9,7 +9,8 @@ import signal
 import sys
 from pathlib import Path
 
-from optima.config import parse_value
+from optima.algos import algorithm_of
+from optima.config import ALGORITHM_NAMES, parse_value
 
 
 def _single_thread() -> None:
@@ -57,7 +58,7 @@ def cmd_render(args) -> int:
     from optima.sim.scripted import random_policy, route_follower
 
     if args.checkpoint:  # a trained policy of any algorithm, on the scenario it was trained on
-        from optima.algos import load_policy
+        from optima.app.evaluate import load_policy
         from optima.app.evaluate import policy_actions
         from optima.rl.checkpoint import CheckpointError
 
@@ -176,7 +177,7 @@ def cmd_train(args) -> int:
 def cmd_eval(args) -> int:
     from rich.console import Console
 
-    from optima.algos import load_policy
+    from optima.app.evaluate import load_policy
     from optima.app.evaluate import evaluate, summarize, table
     from optima.rl.checkpoint import resolve_checkpoint
 
@@ -223,8 +224,9 @@ def cmd_bench(args) -> int:
         from optima.app.bench_parts import bench_learner
 
         config = _config(args)
-        if config.algo.name != "ppo":
-            raise SystemExit("error: bench learner compares fp32 and bf16, which is implemented for ppo")
+        if not algorithm_of(config).bf16:
+            raise SystemExit(f"error: bench learner compares fp32 and bf16, which {config.algo.name} does not "
+                             "implement")
         result = bench_learner(config, force_bf16=args.bf16)
     else:
         result = bench_sim(seconds=args.seconds or 5.0, reference_seconds=args.reference_seconds)
@@ -309,7 +311,7 @@ def build_parser() -> argparse.ArgumentParser:
     config_args(train)
     train.add_argument("--budget", default=None, help="training budget: wall-clock (20m, 1h) or samples (8M, 500K) (run.budget)")
     train.add_argument("--name", default=None, help="run name (run.name)")
-    train.add_argument("--algo", choices=("ppo", "sac", "ddpg"), default=None, help="algorithm (algo.name)")
+    train.add_argument("--algo", choices=ALGORITHM_NAMES, default=None, help="algorithm (algo.name)")
     train.add_argument("--policy", choices=("ctde", "ctce"), default=None, help="policy kind (algo.policy)")
     train.add_argument("--resume", action="store_true", help="continue the named run from its last checkpoint")
     train.set_defaults(func=cmd_train)
@@ -372,7 +374,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("target", choices=("sim", "pipeline", "learner", "inference"))
     config_args(bench)
     bench.add_argument("--json", action="store_true")
-    bench.add_argument("--algo", choices=("ppo", "sac", "ddpg"), default=None, help="algorithm (algo.name)")
+    bench.add_argument("--algo", choices=ALGORITHM_NAMES, default=None, help="algorithm (algo.name)")
     bench.add_argument("--policy", choices=("ctde", "ctce"), default=None, help="policy kind (algo.policy)")
     bench.add_argument("--seconds", type=float, default=None,
                        help="timed seconds per run (sim: 5, pipeline: 60, inference: 10)")

@@ -7,6 +7,7 @@ with an error that names the key; `apply_overrides` merges `section.key=value` s
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import types
 import typing
@@ -17,6 +18,40 @@ T = TypeVar("T")
 
 class ConfigError(ValueError):
     """A config value or key is wrong; the message names it."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Range:
+    """Bounds of a numeric config value, or of every element of a tuple of them (lo exclusive if `open_lo`)."""
+
+    lo: float
+    hi: float
+    open_lo: bool = False
+
+    def holds(self, value: float) -> bool:
+        return (value > self.lo if self.open_lo else value >= self.lo) and value <= self.hi
+
+    def __str__(self) -> str:
+        show = lambda v: str(int(v)) if float(v).is_integer() and abs(v) < 1e15 else f"{v:g}"
+        return f"{'(' if self.open_lo else '['}{show(self.lo)}, {show(self.hi)}]"
+
+
+class In:
+    """`In[int, 1, 4096]`: an annotation with inclusive bounds; `In[float, 0, 60, "open"]` excludes the lower
+    one. Every int and float of the config model declares its bounds this way (tests/test_api.py checks that
+    none is missing), so no value that sizes memory or cannot run gets past validation."""
+
+    def __class_getitem__(cls, params):
+        kind, lo, hi, *rest = params
+        return typing.Annotated[kind, Range(lo, hi, open_lo=rest == ["open"])]
+
+
+@functools.cache  # a class's annotations do not change; configs are built often (every replace, every env)
+def bounds_of(cls) -> dict[str, Range]:
+    """The declared Range of each field of a config dataclass that has one."""
+    hints = typing.get_type_hints(cls, include_extras=True)
+    return {name: next(m for m in hint.__metadata__ if isinstance(m, Range)) for name, hint in hints.items()
+            if typing.get_origin(hint) is typing.Annotated and any(isinstance(m, Range) for m in hint.__metadata__)}
 
 
 def _type_ok(value: Any, annotation: Any) -> bool:
@@ -48,7 +83,9 @@ def _type_ok(value: Any, annotation: Any) -> bool:
 
 
 def check_types(instance: Any) -> None:
+    """Every field's type, then its declared bounds (In[...])."""
     hints = typing.get_type_hints(type(instance))
+    bounds = bounds_of(type(instance))
     for f in dataclasses.fields(instance):
         value = getattr(instance, f.name)
         if isinstance(value, float) and not math.isfinite(value):
@@ -59,6 +96,11 @@ def check_types(instance: Any) -> None:
                 expected = " | ".join(map(str, typing.get_args(expected)))
             hint = " (YAML reads off/on/yes/no as booleans: quote the word)" if isinstance(value, bool) else ""
             raise ConfigError(f"{type(instance).__name__}.{f.name}: expected {expected}, got {value!r}{hint}")
+        if f.name in bounds:
+            values = value if isinstance(value, tuple) else (value,)
+            if not all(bounds[f.name].holds(v) for v in values):
+                raise ConfigError(f"{type(instance).__name__}.{f.name} must be in {bounds[f.name]}"
+                                  f"{' (each element)' if isinstance(value, tuple) else ''}, got {value!r}")
 
 
 def _coerce(value: Any, annotation: Any) -> Any:

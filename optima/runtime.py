@@ -17,11 +17,13 @@ from typing import Callable
 
 import prometheus_client as prom
 import zenoh
+from prometheus_client.core import CounterMetricFamily, GaugeMetricFamily
 
 from optima.config import OptimaConfig
 from optima.wire.codec import Rejections, Sender, WireError, decode, encode, messages_pb2
 from optima.wire.keys import KeySpace, publisher
-from optima.wire.session import open_session
+from optima.wire.session import open_router, open_session
+from optima.wire.telemetry import COUNTER, declared, undeclared
 
 log = logging.getLogger("optima")
 
@@ -52,6 +54,8 @@ class ServiceContext:
         self.rejections = Rejections(self.service, on_reject=lambda k, r: self.rejected.labels(k, r).inc())
         self._status_pub = publisher(self.session, self.keys, "status", service=self.service,
                                      instance=self.sender.instance)
+        self.status_view = StatusView(self.service)
+        self.registry.register(self.status_view)
 
     @property
     def max_bytes(self) -> int:
@@ -66,24 +70,52 @@ class ServiceContext:
             return None
 
     def publish_status(self, state: str, counters: dict[str, float], policy_version: int = 0) -> None:
-        """Telemetry for people and monitors (no service acts on another's status)."""
+        """Telemetry for people and monitors (no service acts on another's status); every name is one the
+        telemetry table (optima/wire/telemetry.py) declares for this service."""
         counters = {**counters, "rejected_messages": float(self.rejections.total)}
         if "metrics_port" in self.extra:
             counters["metrics_port"] = self.extra["metrics_port"]
+        wrong = undeclared(self.service, counters)
+        if wrong:
+            raise ValueError(f"{self.service} reports telemetry its table does not declare: {wrong} "
+                             "(optima/wire/telemetry.py)")
+        self.status_view.latest = dict(counters)
         message = messages_pb2.ServiceStatus(header=self.sender.header(), state=state, counters=counters,
                                              policy_version=policy_version)
         self._status_pub.put(encode(message, self.max_bytes))
 
     def every(self, seconds: float, action: Callable[[], None]) -> threading.Thread:
-        """Run `action` every `seconds` until stop (a daemon thread; waits on the stop event, not sleep)."""
+        """Run `action` every `seconds` until stop (a daemon thread; waits on the stop event, not sleep). An
+        action that raises is a bug of this service: it stops with the error as its failure, not silently."""
         def loop():
             while not self.stop.wait(seconds):
-                action()
+                try:
+                    action()
+                except Exception as exc:  # noqa: BLE001 (any: the service must not run on without it)
+                    self.failure = f"{self.service} {self.index}: periodic {action.__name__} failed: {exc}"
+                    log.exception(self.failure)
+                    self.stop.set()
+                    return
 
         thread = threading.Thread(target=loop, daemon=True, name=f"{self.service}-periodic")
         thread.start()
         self.periodic.append(thread)
         return thread
+
+
+class StatusView:
+    """The Prometheus side of the telemetry table: every number of the service's latest status as
+    `optima_<service>_<name>`, a counter or a gauge as the table declares it."""
+
+    def __init__(self, service: str):
+        self.service = service
+        self.latest: dict[str, float] = {}
+
+    def collect(self):
+        for name, value in sorted(self.latest.items()):
+            metric = declared(self.service, name)
+            family = CounterMetricFamily if metric.kind == COUNTER else GaugeMetricFamily
+            yield family(f"optima_{self.service}_{name}", metric.help, value=value)
 
 
 class Health:
@@ -267,8 +299,6 @@ def setup_logging(service: str, instance: str) -> None:
 
 def run_router(config: OptimaConfig) -> None:
     """A Zenoh router on transport.router, for deployments where the launcher does not hold one."""
-    from optima.wire.session import open_router
-
     if config.transport.router.endswith(":0"):
         raise SystemExit(f"error: transport.router {config.transport.router}: give the router a real port "
                          "(the run's config.yaml has the one optima train picked)")

@@ -107,3 +107,58 @@ def test_only_the_buffer_answers_batch_requests_and_only_learners_ask(transport)
 def test_a_service_reports_status_under_its_own_name_only(transport):
     assert not delivered(transport, "status", sender="actor", receiver="launcher", legit="learner",
                          service="learner", instance="learner-0-1")
+
+
+def test_the_monitor_takes_a_reports_author_from_its_key(transport):
+    """An actor may write status/actor/...; a report there that calls itself the learner (or another actor
+    instance) is counted as rejected and never becomes the learner's samples or updates; so is the learner's own
+    report when it carries a number the telemetry table does not declare for it."""
+    import time
+
+    from optima.app.launcher import Monitor
+    from optima.config import load_config
+    from optima.v1 import messages_pb2
+    from optima.wire.codec import Sender, encode
+
+    config = load_config(None, [f"run.name={RUN}", f"transport.router={transport.router}",
+                                f"transport.credentials={transport.credentials}"])
+    keys, monitor = KeySpace(RUN), Monitor(config)
+    actor, learner = open_session(transport, user="actor"), open_session(transport, user="learner")
+    try:
+        def report(session, key_service, key_instance, sender, **counters):
+            msg = messages_pb2.ServiceStatus(header=sender.header(), state="serving", counters=counters)
+            session.put(keys.status(key_service, key_instance), encode(msg, 1 << 20))
+
+        forged_learner = Sender("learner", RUN, "learner-0-real")
+        honest = Sender("learner", RUN, "learner-0-real")
+        other_actor = Sender("actor", RUN, "actor-0-other")
+        deadline = time.monotonic() + 10
+        while not monitor.of("learner") and time.monotonic() < deadline:  # until the subscription is in place
+            report(learner, "learner", honest.instance, honest, samples=100.0, updates=2.0)
+            time.sleep(0.05)
+        assert monitor.total("learner", "samples") == 100.0
+        rejected = monitor.rejected
+        report(actor, "actor", "actor-0-mine", forged_learner, samples=1e12, updates=1e9)  # header says learner
+        report(actor, "actor", "actor-0-mine", other_actor, agent_steps=1e12)  # header names another instance
+        report(learner, "learner", honest.instance, honest, samples=1e12, made_up_total=1.0)  # undeclared name
+        report(learner, "learner", honest.instance, honest, samples=1e12, env_steps=1.0)  # the actor's, not its
+        assert monitor.wait_for(lambda m: m.rejected >= rejected + 4, timeout=10.0)
+        assert monitor.total("learner", "samples") == 100.0 and monitor.largest("learner", "updates") == 2.0
+        assert monitor.total("actor", "agent_steps") == 0.0
+    finally:
+        monitor.close()
+        actor.close()
+        learner.close()
+
+
+def test_a_run_folder_is_its_owners_only(tmp_path):
+    """Checkpoints hold the weights the transport hides: the run folder is 0700 (its files unreachable to others)."""
+    from optima.app.launcher import LocalDeployment
+    from optima.config import load_config
+
+    config = load_config(None, ["run.name=private", f"transport.router=tcp/127.0.0.1:{free_port()}"])
+    deployment = LocalDeployment(config, tmp_path / "runs" / "private")
+    try:
+        assert (tmp_path / "runs" / "private").stat().st_mode & 0o777 == 0o700
+    finally:
+        deployment.close()

@@ -2,7 +2,8 @@
 updates happen, losses stay finite and a quantity that must move does. PPO: every update moves the policy
 (approximate KL > 0; that it moves the right way is tests/test_learning.py's deterministic check, since the
 explained variance over a few updates proved too noisy to test here); SAC: the temperature falls towards its
-entropy target; DDPG: every update moves the networks (their weights checksum changes from report to report;
+entropy target; DDPG, TD3 and any algorithm without a
+declared direction: every update moves the networks (their weights checksum changes from report to report;
 the direction of the deterministic policy gradient is tests/test_algorithms.py's exact check, since the mean of
 Q(s, mu(s)) - Q(s, a) over six reports proved too noisy here: it came out at -0.0002 in one clean-clone CI run)."""
 
@@ -11,14 +12,16 @@ from pathlib import Path
 
 import pytest
 
+from optima.algos import ALGORITHMS, REGISTERED
 from optima.config import OptimaConfig, from_dict
 from optima.app.launcher import LocalDeployment, Monitor, free_port
 from optima.rl.checkpoint import latest_checkpoint, read_meta
 
-# the reported quantity, and what it must do between the first three reports and the last three
+# the reported quantity, and what it must do between the first three reports and the last three; an algorithm
+# not named here (DDPG, TD3, any newly registered one) must move its networks with every reported update
 DIRECTION = {"ppo": ("loss_approx_kl", lambda first, last: first > 0 and last > 0),
-             "sac": ("loss_alpha", lambda first, last: last < first),
-             "ddpg": ("weights_checksum", None)}
+             "sac": ("loss_alpha", lambda first, last: last < first)}
+EVERY_UPDATE_MOVES = ("weights_checksum", None)
 UPDATES = 16
 
 
@@ -33,18 +36,19 @@ def config(tmp_path, algo: str, policy: str) -> OptimaConfig:
         "buffer": {"batch_sequences": 16, "replay_min": 512},
         "learner": {"instances": 1, "dist_port": free_port(), "checkpoint_every": 5},
         "algo": {"name": algo, "policy": policy, "hidden": [32, 32]},
-        "ppo": {"epochs": 4, "minibatches": 2, "lr": 1e-3, "vf_coef": 1.0}, "sac": off_policy, "ddpg": off_policy,
+        "ppo": {"epochs": 4, "minibatches": 2, "lr": 1e-3, "vf_coef": 1.0},
+        **{name: off_policy for name, a in ALGORITHMS.items() if not a.on_policy},
         "run": {"name": f"{algo}-{policy}", "runs_dir": str(tmp_path)}, "metrics": {"port": 0},
     })
 
 
-@pytest.mark.parametrize("algo", ["ppo", "sac", "ddpg"])
+@pytest.mark.parametrize("algo", REGISTERED)
 @pytest.mark.parametrize("policy", ["ctde", "ctce"])
 def test_algorithm_trains_over_the_services(tmp_path, algo, policy):
     cfg = config(tmp_path, algo, policy)
     deployment = LocalDeployment(cfg, Path(cfg.run.runs_dir) / cfg.run.name)
     monitor = Monitor(deployment.config)
-    key, moved = DIRECTION[algo]
+    key, moved = DIRECTION.get(algo, EVERY_UPDATE_MOVES)
     seen: dict[float, float] = {}
 
     def record(m: Monitor) -> bool:
@@ -61,7 +65,7 @@ def test_algorithm_trains_over_the_services(tmp_path, algo, policy):
         assert losses and all(math.isfinite(v) for v in losses.values()), losses
         values = [seen[u] for u in sorted(seen)]
         first, last = sum(values[:3]) / 3, sum(values[-3:]) / 3
-        if moved is None:  # DDPG: each reported update changed the networks
+        if moved is None:  # each reported update changed the networks
             assert len(set(values)) == len(values), (key, values)
         else:
             assert moved(first, last), (key, values)

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import torch
 
-from optima.algos import batch_schema, make_learner, make_store, policy_outputs, record_schema
+from optima.algos import ALGORITHMS, REGISTERED, batch_schema, make_learner, make_store, policy_outputs, record_schema
 from optima.algos.ddpg.learner import actor_loss as dpg_loss
 from optima.algos.ddpg.learner import critic_target as ddpg_target
 from optima.algos.ddpg.learner import smoothed_target_action
@@ -209,7 +209,7 @@ def policy_and_scene_with_empty_slots(algo: str, kind: str):
     return config, policy, res, active
 
 
-@pytest.mark.parametrize("algo", ["ppo", "sac", "ddpg"])
+@pytest.mark.parametrize("algo", REGISTERED)
 @pytest.mark.parametrize("kind", ["ctde", "ctce"])
 def test_a_request_of_the_active_slots_gives_the_full_pass_outputs(algo, kind):
     """The wire carries active vehicles only and inference computes only them: every active slot's outputs in
@@ -227,7 +227,7 @@ def test_a_request_of_the_active_slots_gives_the_full_pass_outputs(algo, kind):
         assert (value[~active] == 0).all()
 
 
-@pytest.mark.parametrize("algo", ["ppo", "sac", "ddpg"])
+@pytest.mark.parametrize("algo", REGISTERED)
 @pytest.mark.parametrize("kind", ["ctde", "ctce"])
 def test_acting_on_active_rows_only_gives_the_full_pass_outputs(algo, kind):
     """In-process acting (evaluation, the synchronous loop) skips inactive slots: every active row's outputs are
@@ -421,19 +421,45 @@ def test_a_segment_carries_the_acting_steps_and_their_successors_and_puts_them_b
     assert np.array_equal(agent["mask"], mask)
 
 
-@pytest.mark.parametrize("algo", ["ppo", "sac", "ddpg"])
+@pytest.mark.parametrize("algo", REGISTERED)
 def test_each_algorithm_updates_on_its_batch_schema(algo):
     from optima.algos.common import batch_from_arrays
     from optima.app.bench_parts import synthetic_batch
 
     config = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 4}, "algo": {"name": algo, "hidden": [16, 16]},
-                                      "sac": {"batch_size": 16, "updates_per_batch": 2},
-                                      "ddpg": {"batch_size": 16, "updates_per_batch": 2}})
+                                      **{name: {"batch_size": 16, "updates_per_batch": 2}
+                                         for name, a in ALGORITHMS.items() if not a.on_policy}})
     learner = make_learner(config, "cpu")
     before = [p.detach().clone() for p in learner.policy.parameters()]
     stats = learner.update(batch_from_arrays(*synthetic_batch(config, 32), "cpu"))
     assert stats and all(math.isfinite(v) for v in stats.values())
     assert any(not torch.equal(a, b) for a, b in zip(before, learner.policy.parameters()))
+
+
+def test_td3_bootstraps_from_the_smaller_twin_and_delays_the_actor_and_targets():
+    from optima.algos.common import batch_from_arrays
+    from optima.algos.ddpg.learner import smallest
+    from optima.app.bench_parts import synthetic_batch
+
+    reward, done = torch.tensor([1.0, 0.5]), torch.tensor([False, True])
+    next_q = smallest((torch.tensor([2.0, 3.0]), torch.tensor([1.0, 4.0])))
+    assert torch.equal(next_q, torch.tensor([1.0, 3.0])) and torch.equal(smallest((next_q,)), next_q)
+    target = ddpg_target(reward, done, next_q, 0.9)
+    assert torch.allclose(target, torch.tensor([1.0 + 0.9 * 1.0, 0.5]))  # min(2, 1); a done step: r alone
+    config = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 4}, "algo": {"name": "td3", "hidden": [16, 16]},
+                                      "td3": {"batch_size": 16, "updates_per_batch": 1, "policy_delay": 2}})
+    learner = make_learner(config, "cpu")
+    batch = batch_from_arrays(*synthetic_batch(config, 32), "cpu")
+
+    def moved(module, before) -> bool:
+        return any(not torch.equal(a, b) for a, b in zip(before, module.parameters()))
+
+    watched = (learner.actor, learner.critic, learner.actor_target, learner.critic_target)
+    for step, actor_step in enumerate((True, False, True)):
+        before = [[p.detach().clone() for p in m.parameters()] for m in watched]
+        learner.update(batch)
+        actor, critic, actor_target, critic_target = (moved(m, b) for m, b in zip(watched, before))
+        assert critic and (actor, actor_target, critic_target) == (actor_step,) * 3, step
 
 
 def test_a_bf16_update_follows_the_fp32_one_and_keeps_fp32_state():
@@ -499,16 +525,17 @@ def test_auto_precision_is_bf16_for_ppo_where_the_cpu_has_bf16_units():
     from optima.rl.nets import cpu_has_bf16_units, resolve_precision
 
     cpu = torch.device("cpu")
-    assert resolve_precision("fp32", cpu, "ppo") == "fp32" and resolve_precision("bf16", cpu, "ppo") == "bf16"
-    assert resolve_precision("auto", cpu, "sac") == resolve_precision("auto", cpu, "ddpg") == "fp32"
-    assert resolve_precision("auto", cpu, "ppo") == ("bf16" if cpu_has_bf16_units() else "fp32")
+    assert resolve_precision("fp32", cpu) == "fp32" and resolve_precision("bf16", cpu) == "bf16"
+    assert resolve_precision("auto", cpu) == ("bf16" if cpu_has_bf16_units() else "fp32")
+    assert [name for name, a in ALGORITHMS.items() if a.bf16] == ["ppo"]  # the others' updates run fp32
     flags = open("/proc/cpuinfo").read()
     assert cpu_has_bf16_units() == (" amx_bf16" in flags or " avx512_bf16" in flags)
-    config = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 4}, "algo": {"hidden": [8]}})
-    assert make_learner(config, "cpu").precision == "fp32"  # the default
-    auto = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 4}, "algo": {"hidden": [8]},
-                                    "learner": {"precision": "auto"}})
-    assert make_learner(auto, "cpu").precision == resolve_precision("auto", cpu, "ppo")
+    default = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 4}, "algo": {"hidden": [8]}})
+    assert default.learner.precision == "auto"
+    assert make_learner(default, "cpu").precision == resolve_precision("auto", cpu)
+    fp32 = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 4}, "algo": {"hidden": [8]},
+                                    "learner": {"precision": "fp32"}})
+    assert make_learner(fp32, "cpu").precision == "fp32"
 
 
 def test_freed_memory_is_kept_for_reuse():

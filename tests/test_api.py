@@ -2,6 +2,8 @@
 
 import math
 
+import re
+
 import numpy as np
 import pytest
 
@@ -91,6 +93,44 @@ def test_bad_actions_are_rejected_by_name(actions, error, text):
         env.step(actions)
 
 
+def config_sections():
+    import dataclasses
+    import typing
+
+    from optima.config import OptimaConfig
+
+    hints = typing.get_type_hints(OptimaConfig)
+    return [(f.name, hints[f.name]) for f in dataclasses.fields(OptimaConfig) if dataclasses.is_dataclass(hints[f.name])]
+
+
+@pytest.mark.parametrize("section,cls", config_sections(), ids=[name for name, _ in config_sections()])
+def test_every_number_of_the_config_declares_its_bounds(section, cls):
+    """A new int or float key without In[...] bounds fails here: unbounded, a value that sizes memory or cannot
+    run (a negative seed, 100,000 evaluation environments, a 100,000-wide layer) passes validation."""
+    import dataclasses
+    import typing
+
+    from optima.configtools import bounds_of
+
+    hints, bounds = typing.get_type_hints(cls), bounds_of(cls)
+    numeric = lambda t: t in (int, float) or (typing.get_origin(t) is tuple and all(
+        a in (int, float, Ellipsis) for a in typing.get_args(t)))
+    assert not [f.name for f in dataclasses.fields(cls) if numeric(hints[f.name]) and f.name not in bounds]
+    for name, bound in bounds.items():  # the default itself is inside its bounds
+        default = getattr(cls(), name) if section != "scenario" else getattr(ScenarioConfig(), name)
+        assert all(bound.holds(v) for v in (default if isinstance(default, tuple) else (default,))), name
+
+
+@pytest.mark.parametrize("override", ["actor.seed=-1", "transport.block_wait_before_close_ms=-5",
+                                      "run.eval_envs=100000", "algo.hidden=[100000, 100000]",
+                                      "buffer.replay_capacity=10000000000", "ppo.gamma=1.5"])
+def test_a_value_out_of_its_bounds_is_refused_naming_the_key(override):
+    from optima.config import load_config
+
+    with pytest.raises(ConfigError, match=re.escape(override.split("=")[0]) + " must be in"):
+        load_config(None, [override])
+
+
 def test_step_before_reset_is_an_error():
     with pytest.raises(RuntimeError, match="reset"):
         IntersectionVecEnv(num_envs=1).step(np.zeros((1, 40, 2)))
@@ -178,6 +218,7 @@ def test_vehicle_curriculum_config():
     cfg = from_dict(OptimaConfig, {"actor": {"vehicle_curriculum": [16, 24, 32], "curriculum_stage_updates": 100}})
     assert [cfg.actor.vehicles_at(v, 40) for v in (0, 99, 100, 250, 300, 10_000)] == [16, 16, 24, 32, 40, 40]
     assert from_dict(OptimaConfig, {}).actor.vehicles_at(0, 40) == 40  # no curriculum: the full scenario
-    for bad, text in (([24, 16], "increasing order"), ([0, 8], ">= 1"), ([8, 41], "at most scenario.num_vehicles")):
+    for bad, text in (([24, 16], "increasing order"), ([0, 8], "vehicle_curriculum must be in"),
+                      ([8, 41], "at most scenario.num_vehicles")):
         with pytest.raises(ConfigError, match=text):
             from_dict(OptimaConfig, {"actor": {"vehicle_curriculum": bad}})

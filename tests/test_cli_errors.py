@@ -39,13 +39,15 @@ def damage(folder, case: str) -> None:
         model.write_bytes(bytes(data[: len(data) // 2]))
     elif case == "empty":
         model.write_bytes(b"")
-    elif case in ("bad_header", "wrong_architecture", "no_digest"):
+    elif case in ("bad_header", "wrong_architecture", "no_digest", "huge_model"):
         if case == "bad_header":
             model.write_bytes(b"\xff" * 64)
             meta["sha256"]["model.safetensors"] = hashlib.sha256(b"\xff" * 64).hexdigest()
         elif case == "wrong_architecture":
             assert "hidden:\n  - 8\n  - 8" in meta["config"]
             meta["config"] = meta["config"].replace("hidden:\n  - 8\n  - 8", "hidden:\n  - 16\n  - 16")
+        elif case == "huge_model":  # 40 GB of layers: refused before anything is allocated
+            meta["config"] = meta["config"].replace("hidden:\n  - 8\n  - 8", "hidden:\n  - 100000\n  - 100000")
         else:
             del meta["sha256"]
         (ckpt / "meta.json").write_text(json.dumps(meta))
@@ -57,7 +59,7 @@ def damage(folder, case: str) -> None:
 
 DAMAGE = {"flipped": "sha256 does not match", "truncated": "sha256 does not match", "empty": "sha256 does not match",
           "bad_header": "not safetensors", "wrong_architecture": "does not fit this model",
-          "no_digest": "no sha256", "meta_garbage": "meta.json is unreadable", "dangling_latest": "dangling"}
+          "no_digest": "no sha256", "huge_model": "algo.hidden must be in", "meta_garbage": "meta.json is unreadable", "dangling_latest": "dangling"}
 
 
 @pytest.mark.parametrize("case", sorted(DAMAGE))
@@ -87,6 +89,12 @@ CASES = {
     "eval: --record into a missing folder": (["eval", "--checkpoint", "{run}", "--record", "{run}/no/x.mcap"],
                                             "does not exist"),
     "eval: zero episodes": (["eval", "--checkpoint", "{run}", "--episodes", "0"], "--episodes"),
+    "eval: a setting that changes the policy's sizes": (["eval", "--checkpoint", "{run}", "--set",
+                                                         "scenario.num_vehicles=20"],
+                                                        "scenario.num_vehicles=20 (trained with 4)"),
+    "train: a negative actor seed": (["train", "--set", "actor.seed=-1"], "actor.seed must be in"),
+    "train: more evaluation environments than memory holds": (["train", "--set", "run.eval_envs=100000"],
+                                                               "run.eval_envs must be in"),
     "train: unknown key": (["train", "--set", "learner.no_such=1"], "no_such"),
     "train: bad budget": (["train", "--budget", "soon"], "budget"),
     "train: endless budget": (["train", "--budget", "infm"], "positive and finite"),

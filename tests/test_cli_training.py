@@ -9,7 +9,7 @@ import pytest
 import torch
 from PIL import Image
 
-from optima.algos import make_learner
+from optima.algos import REGISTERED, make_learner
 from optima.config import dump_config, from_dict, OptimaConfig
 from optima.rl.checkpoint import save_checkpoint
 from optima.sim.metrics import PAPER_METRICS
@@ -38,7 +38,7 @@ def test_train_writes_every_output(tmp_path):
     assert "success" in proc.stdout and "episode_steps" in proc.stdout  # the evaluation table is printed
 
 
-@pytest.mark.parametrize("algo", ["ppo", "sac", "ddpg"])
+@pytest.mark.parametrize("algo", REGISTERED)
 def test_eval_record_and_render_mcap(tmp_path, algo, forked_cli):
     config = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 4, "horizon": 40}, "algo": {"name": algo}})
     learner = make_learner(config, torch.device("cpu"))

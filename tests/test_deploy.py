@@ -162,3 +162,16 @@ def test_the_image_is_one_stage_with_mounted_inputs_non_root_and_serves():
     assert 'ENTRYPOINT ["optima", "serve"]' in after_user and "RUN " not in after_user
     ignored = [l for l in (ROOT / ".dockerignore").read_text().splitlines() if l and not l.startswith("#")]
     assert ignored[0] == "*" and not any(p in ignored for p in ("!runs/", "!.venv/", "!tests/"))
+
+
+def test_the_embedded_config_sets_only_what_differs_from_the_model():
+    """One default per key: a key local.yaml sets to its dataclass default is a second spelling of that default
+    (the two drift apart); the embedded default is the model's defaults with these deltas."""
+    import yaml
+
+    from optima.config import OptimaConfig, to_dict
+
+    defaults, local = to_dict(OptimaConfig()), yaml.safe_load(LOCAL.read_text())
+    same = [f"{section}.{key}" for section, keys in local.items() for key, value in keys.items()
+            if defaults[section][key] == value]
+    assert not same, f"local.yaml repeats the model's defaults: {same}"

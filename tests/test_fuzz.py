@@ -19,7 +19,7 @@ from optima.algos.common import batch_from_arrays
 from optima.algos.schema import Dims, batch_message, parse_batch, parse_segment, segment_message
 from optima.config import OptimaConfig, from_dict
 from optima.services.actor.main import parse_reply
-from optima.services.buffer.main import take_announcement, take_segment
+from optima.services.buffer.main import queue_slack, take_announcement, take_segment
 from optima.services.inference.main import PolicySlot, batch_rows, parse_request
 from optima.weights import check_digest, load_weights, weights_to_bytes
 from optima.wire.codec import Sender, VersionGate, WireError, decode, encode, messages_pb2, tensor
@@ -342,3 +342,53 @@ POLICY = make_policy(config("ppo")).eval()
 VALID_BATCH = {algo: valid_batch(config(algo)) for algo in ("ppo", "ddpg")}
 VALID_WEIGHTS = valid_weights(config("ppo"))
 load_weights(make_policy(config("ppo")), VALID_WEIGHTS.safetensors)  # the valid example is valid
+
+
+def test_a_producer_that_ignores_the_flow_flag_is_refused_beyond_capacity():
+    """Valid segments past capacity + one boundary of every actor are rejected (counted by the service), so
+    the queue's memory is bounded whatever an actor's credential sends; the queue still serves them in order."""
+    cfg = config("ppo")
+    store, payload = make_store(cfg), encode(valid_segment(cfg), MAX)
+    stored = 0
+    for _ in range(200):
+        try:
+            take_segment(cfg, record_schema(cfg), Dims.of(cfg.scenario), store, VersionGate(JUMP, "announced"), payload)
+            stored += 1
+        except WireError as exc:
+            assert exc.reason == "over capacity"
+    bound = store.capacity + queue_slack(cfg)
+    assert store.queued_sequences <= bound < 200 * cfg.scenario.num_vehicles
+    assert stored == bound // cfg.scenario.num_vehicles and store.take_batch() is not None
+
+
+def test_the_buffer_intake_drops_a_flood_and_counts_it():
+    from optima.services.buffer.main import Intake
+
+    intake = Intake(max_segments=3)
+    assert [intake.put_segment(b"s") for _ in range(5)] == [True, True, True, False, False]
+    intake.put_request("query")  # requests are never dropped
+    assert intake.dropped == 2 and intake.get(0.1) == ("segment", b"s")
+    assert intake.put_segment(b"s")  # room again once the loop took one
+
+
+def test_one_version_forged_ahead_holds_no_receiver_for_good():
+    """A learner credential's single message far ahead (within the jump) is taken, but the real learner's next
+    versions, three in a row, bring inference and the buffer's freshness rule back (before: inference served the
+    forged policy until the learner caught up, and the buffer saw every segment as stale)."""
+    from optima.wire.codec import RESYNC
+
+    cfg = config("ppo")
+    slot, store, announced = PolicySlot(make_policy(cfg), JUMP), make_store(cfg), VersionGate(JUMP, "announced")
+    blob, announcement = valid_weights(cfg), messages_pb2.WeightsAnnouncement(header=Sender("learner", RUN).header())
+    for version in (10, 10 + JUMP - 1, *range(11, 11 + RESYNC)):
+        blob.version = announcement.version = version
+        inference_receives_weights(cfg, slot, encode(blob, MAX))
+        take_announcement(store, announced, announcement)
+        if version == 10 + JUMP - 1:
+            assert slot.version == store.learner_version == version  # plausible, so taken
+    assert slot.version == store.learner_version == 10 + RESYNC and announced.resyncs == 1
+    blob.version = announcement.version = 9  # an old one alone moves nothing, and says so (counted)
+    assert slot.offer(blob.version, check_digest(blob)) is False
+    inference_receives_weights(cfg, slot, encode(blob, MAX))
+    take_announcement(store, announced, announcement)
+    assert slot.version == store.learner_version == 10 + RESYNC

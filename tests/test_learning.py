@@ -16,7 +16,7 @@ import torch
 
 from optima.config import OptimaConfig, from_dict
 from optima.app.evaluate import evaluate, summarize
-from optima.rl.sync import train_sync
+from optima.app.sync import train_sync
 
 
 SETTING = {

@@ -147,12 +147,14 @@ def test_svo_mixing(geo):
     np.testing.assert_allclose(res.reward_terms["svo"][0], np.array(expected) - own, atol=1e-5)
 
 
-def test_right_of_way_doubles_the_at_fault_penalty(geo):
-    env = scene(geo, n=2, right_of_way=True)
+@pytest.mark.parametrize("unit,second_step", [("vehicle_step", -20.0), ("onset", 0.0)])
+def test_right_of_way_doubles_the_at_fault_penalty(geo, unit, second_step):
+    env = scene(geo, n=2, right_of_way=True, crash_mode="continue", crash_penalty_unit=unit)
     r = route_id(env.geo, 0, 1, "straight")
     env.place(0, x=5.25, y=[-40.0, -36.0], heading=NORTH, speed=0.0, route=r)  # 0 rear-ends 1
     res = env.step(still(env))
     assert res.reward_terms["crash"][0].tolist() == [-20.0, 0.0]
+    assert env.step(still(env)).reward_terms["crash"][0].tolist() == [second_step, 0.0]  # still in contact
 
 
 @pytest.mark.parametrize("unit,middle", [("pair", -20.0), ("vehicle_step", -10.0)])
@@ -194,3 +196,93 @@ def test_smoothness_costs_the_squared_change_of_the_clipped_action(geo):
     off = scene(geo, n=1)
     off.place(0, x=[5.25], y=[-50.0], heading=[NORTH], speed=[10.0], route=[r])
     assert off.step(np.array([[[1.0, -1.0]]])).reward_terms["smoothness"][0, 0] == 0.0
+
+
+def test_target_speed_throttle_is_highway_env_speed_control(geo):
+    """Throttle -1..1 names a target speed in min_speed..max_speed; the acceleration is KP_A x the speed error,
+    capped at max_acceleration, and the speed settles on the target without overshooting it."""
+    env = scene(geo, n=1, throttle="target_speed")
+    cfg = env.config
+    r = route_id(env.geo, 0, 1, "straight")
+    env.place(0, x=[5.25], y=[-60.0], heading=[NORTH], speed=[0.0], route=[r])
+    to_8 = np.array([[[0.0, 2.0 * (8.0 - cfg.min_speed) / (cfg.max_speed - cfg.min_speed) - 1.0]]])
+    env.step(to_8)
+    assert env.state.acceleration[0, 0] == pytest.approx(cfg.max_acceleration)  # 8 m/s x 1/0.6 is past the cap
+    assert env.state.speed[0, 0] == pytest.approx(cfg.max_acceleration / cfg.policy_frequency)
+    speeds = []
+    for _ in range(60):
+        env.step(to_8)
+        speeds.append(env.state.speed[0, 0])
+    assert max(speeds) <= 8.0 + 1e-9 and speeds[-1] == pytest.approx(8.0, abs=0.01)
+    env.step(np.array([[[0.0, -1.0]]]))
+    assert env.state.acceleration[0, 0] == pytest.approx(-cfg.max_acceleration)
+
+
+def test_a_noisy_target_speed_holds_still_where_a_noisy_acceleration_drifts():
+    """The same Gaussian noise on the throttle around standing still: as a target speed the speed reverts to 0,
+    as an acceleration it is a random walk (why a queued vehicle could not wait under the old parametrization)."""
+    from optima.config import ScenarioConfig
+    from optima.sim.physics import throttle_acceleration
+
+    def mean_abs_speed(mode):
+        cfg = ScenarioConfig(throttle=mode)
+        hold = 2.0 * (0.0 - cfg.min_speed) / (cfg.max_speed - cfg.min_speed) - 1.0 if mode == "target_speed" else 0.0
+        rng, speed = np.random.default_rng(0), np.zeros(512)
+        for _ in range(300):
+            throttle = np.clip(hold + 0.6 * rng.standard_normal(speed.shape), -1, 1)
+            speed = np.clip(speed + throttle_acceleration(cfg, throttle, speed) / cfg.policy_frequency,
+                            cfg.min_speed, cfg.max_speed)
+        return np.abs(speed).mean()
+
+    assert mean_abs_speed("target_speed") < 1.5 < 2.5 < mean_abs_speed("acceleration")
+
+
+def test_speed_gain_that_overshoots_within_a_step_is_refused():
+    from optima.config import ConfigError, ScenarioConfig
+    with pytest.raises(ConfigError, match="scenario.speed_gain"):
+        ScenarioConfig(throttle="target_speed", speed_gain=20.0)
+
+
+def test_onset_crash_penalty_is_paid_once_per_contact(geo):
+    """Per onset, a contact costs penalty_crash when it starts, nothing while it lasts, and again if it starts
+    anew; the middle of three vehicles pays once for each of the two it starts touching."""
+    env = scene(geo, n=3, crash_mode="continue", crash_penalty_unit="onset")
+    r = route_id(env.geo, 0, 1, "straight")
+    env.place(0, x=[3.7, 5.25, 6.8], y=-40.0, heading=NORTH, speed=0.0, route=r)
+    assert env.step(still(env)).reward_terms["crash"][0].tolist() == [-10.0, -20.0, -10.0]
+    held = env.step(still(env))
+    assert held.reward_terms["crash"][0].tolist() == [0.0, 0.0, 0.0] and held.events["crash"][0].tolist() == [1, 2, 1]
+    env.state.x[0, 0] = -20.0  # vehicle 0 leaves the contact ...
+    assert env.step(still(env)).reward_terms["crash"][0].tolist() == [0.0, 0.0, 0.0]
+    env.state.x[0, 0] = 3.7  # ... and comes back: a new crash
+    assert env.step(still(env)).reward_terms["crash"][0].tolist() == [-10.0, -10.0, 0.0]
+    env.place(0, x=[3.7, 5.25, 6.8], y=-40.0, heading=NORTH, speed=0.0, route=r)  # a new episode starts clean
+    assert env.step(still(env)).reward_terms["crash"][0].tolist() == [-10.0, -20.0, -10.0]
+
+
+def test_penalty_in_contact_prices_every_step_of_a_contact_beside_its_onset(geo):
+    env = scene(geo, n=3, crash_mode="continue", crash_penalty_unit="onset", penalty_in_contact=2.0)
+    r = route_id(env.geo, 0, 1, "straight")
+    env.place(0, x=[3.7, 5.25, 6.8], y=-40.0, heading=NORTH, speed=0.0, route=r)
+    assert env.step(still(env)).reward_terms["crash"][0].tolist() == [-12.0, -22.0, -12.0]
+    assert env.step(still(env)).reward_terms["crash"][0].tolist() == [-2.0, -2.0, -2.0]  # still touching
+
+
+@pytest.mark.parametrize("forfeit", [0.0, 0.5, 1.0])
+def test_leaving_the_road_for_good_gives_back_the_share_of_progress_earned(geo, forfeit):
+    """With out_of_road_forfeit 1 the progress reward is a potential an exit resets: a vehicle's progress plus its
+    exit add up to -penalty_out_of_road wherever it leaves. A vehicle still on the road keeps what it earned."""
+    env = scene(geo, n=2, out_of_road_terminal=True, out_of_road_forfeit=forfeit)
+    r = route_id(env.geo, 0, 1, "straight")
+    env.place(0, x=[5.25, 1.75], y=[-60.0, -60.0], heading=[NORTH, NORTH], speed=[10.0, 10.0], route=[r, r - 1])
+    earned = np.zeros(2)
+    for _ in range(5):
+        res = env.step(still(env))
+        earned += res.reward_terms["progress"][0]
+    assert earned[0] == pytest.approx(5.0, abs=1e-6)
+    env.state.x[0, 0] = 9.0  # pushed past the kerb at x = 7
+    res = env.step(still(env))
+    assert res.terminated[0, 0] and res.events["out_of_road"][0, 0]
+    total = earned[0] + res.reward_terms["progress"][0, 0]
+    assert res.reward_terms["out_of_road"][0, 0] == pytest.approx(-10.0 - forfeit * total, abs=1e-5)
+    assert res.reward_terms["out_of_road"][0, 1] == 0.0  # its neighbour drives on with its progress

@@ -144,6 +144,7 @@ def test_checkpoint_round_trip_restores_model_optimizer_and_version(tmp_path):
 
 @pytest.mark.parametrize("algo,policy,precision", [("ppo", "ctde", "fp32"), ("ppo", "ctce", "fp32"),
                                                     ("sac", "ctde", "fp32"), ("ddpg", "ctde", "fp32"),
+                                                    ("td3", "ctde", "fp32"),
                                                     ("ppo", "ctde", "bf16")])
 def test_two_learners_sum_to_one_learner_gradient(tmp_path, algo, policy, precision):
     """Two gloo processes on the two halves of a batch produce the one-process full-batch gradient: to fp32

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from optima.wire.codec import SCHEMA_VERSION, Sender, WireError, array, decode, encode, messages_pb2, tensor
-from optima.wire.keys import TOPOLOGY, KeySpace, topology_markdown
+from optima.wire.keys import SERVICES, TOPOLOGY, KeySpace, topology_markdown
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -107,3 +107,77 @@ def test_no_service_spells_a_key_expression():
                 text = node.value
                 assert not text.startswith("optima/") and not any(c in text for c in chunks), \
                     f"{path} spells a key expression: {text!r}"
+
+
+def test_docs_show_the_telemetry_table_as_declared():
+    """docs/training.md carries the table generated from optima/wire/telemetry.py."""
+    from optima.wire.telemetry import telemetry_markdown
+
+    assert telemetry_markdown() in (ROOT / "docs" / "training.md").read_text()
+
+
+def test_a_service_publishes_declared_telemetry_only_and_prometheus_reads_the_table():
+    """publish_status refuses a name the table does not declare for the service (the actor's env_steps from a
+    learner, a made-up one); what it publishes, /metrics exports as the table's kind says."""
+    import prometheus_client as prom
+    import zenoh
+
+    from optima.config import load_config
+    from optima.runtime import ServiceContext
+
+    config = load_config(None, ["run.name=telemetry"])
+    session = zenoh.open(zenoh.Config.from_json5('{mode: "peer", listen: {endpoints: []}, '
+                                                 'scouting: {multicast: {enabled: false}}}'))
+    try:
+        ctx = ServiceContext(config=config, session=session, service="learner", index=0,
+                             sender=Sender("learner", "telemetry", "learner-0-t"), keys=KeySpace("telemetry"))
+        for wrong in ({"env_steps": 1.0}, {"updates": 1.0, "made_up": 2.0}):
+            with pytest.raises(ValueError, match="does not declare"):
+                ctx.publish_status("serving", wrong)
+        ctx.publish_status("serving", {"updates": 3.0, "policy_version": 7.0, "loss_policy_loss": -0.5,
+                                       "cpu_s_update": 1.5})
+        text = prom.generate_latest(ctx.registry).decode()
+        for line in ("optima_learner_updates_total 3.0", "optima_learner_policy_version 7.0",
+                     "optima_learner_loss_policy_loss -0.5", "optima_learner_cpu_s_update_total 1.5",
+                     "optima_learner_rejected_messages_total 0.0"):
+            assert line in text.splitlines(), (line, text)
+        ctx.every(0.01, lambda: ctx.publish_status("serving", {"made_up": 1.0}))  # a bug stops the service, loudly
+        assert ctx.stop.wait(5.0) and "does not declare: ['made_up']" in ctx.failure, ctx.failure
+    finally:
+        session.close()
+
+
+def test_every_number_the_readers_name_is_declared():
+    """The launcher, the training display, the benches and the tools read status numbers by name; each name
+    they spell must be one the table declares (for the service named beside it, where one is)."""
+    import ast
+
+    from optima.wire.telemetry import TELEMETRY, declared
+
+    readers = [*(ROOT / "optima" / "app").glob("*.py"), *(ROOT / "optima" / "experiments").glob("*.py"),
+               *(ROOT / "tools").glob("*.py")]
+    seen, wrong = 0, []
+    for path in readers:
+        for node in ast.walk(ast.parse(path.read_text())):
+            if not isinstance(node, (ast.Call, ast.Subscript, ast.Compare, ast.Tuple)):
+                continue
+            if isinstance(node, ast.Tuple) and len(node.elts) == 2 and all(
+                    isinstance(e, ast.Constant) and isinstance(e.value, str) for e in node.elts):
+                service, name = (e.value for e in node.elts)  # ("learner", "update_s") pairs
+                if service in SERVICES and name not in SERVICES:
+                    seen += 1
+                    if declared(service, name) is None:
+                        wrong.append((path.name, service, name))
+            elif isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) and len(node.args) >= 2 \
+                    and node.func.attr in ("total", "largest") and all(
+                        isinstance(a, ast.Constant) for a in node.args[:2]):
+                seen += 1
+                if declared(node.args[0].value, node.args[1].value) is None:
+                    wrong.append((path.name, node.args[0].value, node.args[1].value))
+            elif isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) and node.func.attr == "get" \
+                    and isinstance(node.func.value, ast.Attribute) and node.func.value.attr == "counters" \
+                    and node.args and isinstance(node.args[0], ast.Constant):
+                seen += 1
+                if not any(m.matches(node.args[0].value) for m in TELEMETRY):
+                    wrong.append((path.name, "?", node.args[0].value))
+    assert seen >= 15 and not wrong, (seen, wrong)

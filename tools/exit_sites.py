@@ -1,6 +1,7 @@
 """Where a checkpoint's vehicles leave the road: on the approach, in the intersection box or on the exit arm, by
-turn, and whether a contact came in the 10 steps before. Deterministic actions, evaluation seeds from 2000,
-each environment's first episode only.
+turn, and whether a contact came in the 10 steps before; for the approach, when (step), how fast, and whether
+reversing or to the left of the lane's centre. Deterministic actions, evaluation seeds from 2000, each
+environment's first episode only.
 Usage: python tools/exit_sites.py CHECKPOINT_DIR [EPISODES] [--stochastic]"""
 import collections
 import sys
@@ -9,35 +10,35 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from optima.algos import make_policy
-from optima.config import load_config
-from optima.rl.checkpoint import module_state, read_meta, resolve_checkpoint
+from optima.app.evaluate import load_policy
 from optima.rl.nets import act_on_arrays
 from optima.sim.core import IntersectionVecEnv
 from optima.sim.geometry import TURN_LEFT, TURN_RIGHT, TURN_STRAIGHT
+from optima.sim.obs import EGO_FEATURES
 
 TURNS = {TURN_LEFT: "left", TURN_STRAIGHT: "straight", TURN_RIGHT: "right"}
 ZONES = ("approach", "box", "exit arm")
 
 args = [a for a in sys.argv[1:] if not a.startswith("--")]
-checkpoint, episodes = resolve_checkpoint(Path(args[0])), int(args[1]) if len(args) > 1 else 10
+checkpoint, episodes = Path(args[0]), int(args[1]) if len(args) > 1 else 10
 torch.set_num_threads(1)
 torch.manual_seed(0)
-config = load_config(text=read_meta(checkpoint)["config"])
-policy = make_policy(config).eval()
-policy.load_state_dict(module_state(checkpoint, "policy"))
+policy, _, config = load_policy(checkpoint)
 env = IntersectionVecEnv(config.scenario, num_envs=episodes)
 res = env.reset(seed=2000)
 box = env.geo.box_half
 last_contact = np.full(res.active.shape, -99)
 exits, arrivals, distance = collections.Counter(), collections.Counter(), collections.defaultdict(list)
 after_contact = 0
+approach = []  # (step, speed before the step, lateral offset from the lane centre in lane widths)
+lateral = env.layout.ego.start + list(EGO_FEATURES).index("lateral_offset")
 finished = np.zeros(episodes, bool)
 for t in range(1, config.scenario.horizon + 1):
     out = act_on_arrays(policy, res.observation, res.neighbours, res.global_state, res.active,
                         deterministic="--stochastic" not in sys.argv)
     st = env.state
-    x, y, heading, route = st.x.copy(), st.y.copy(), st.heading.copy(), st.route.copy()
+    x, y, heading, route, speed = st.x.copy(), st.y.copy(), st.heading.copy(), st.route.copy(), st.speed.copy()
+    offset = res.observation[..., lateral].copy()
     res = env.step(np.clip(out["action"], -1, 1))
     last_contact = np.where(res.events["crash"] > 0, t, last_contact)
     counted = ~finished[:, None]
@@ -46,6 +47,8 @@ for t in range(1, config.scenario.horizon + 1):
         zone = "box" if max(abs(x[e, i]), abs(y[e, i])) <= box else ("approach" if inbound else "exit arm")
         exits[zone, TURNS[int(env.geo.routes.turn[route[e, i]])]] += 1
         distance[zone].append(float(np.hypot(x[e, i], y[e, i])))
+        if zone == "approach":
+            approach.append((t, float(speed[e, i]), float(offset[e, i])))
         after_contact += int(t - last_contact[e, i] <= 10)
     for e, i in zip(*np.nonzero(res.events["arrived"] & counted)):
         arrivals[TURNS[int(env.geo.routes.turn[route[e, i]])]] += 1
@@ -62,3 +65,7 @@ for zone in ZONES:
     median = f"{np.median(distance[zone]):.1f} m" if distance[zone] else "-"
     print(f"| {zone} | {' | '.join(map(str, row))} | {sum(row)} | {median} |")
 print(f"exits with a contact in the 10 steps before: {after_contact} of {total}")
+if approach:
+    steps, speeds, offsets = (np.array(c) for c in zip(*approach))
+    print(f"approach exits: median step {np.median(steps):.0f}, median speed {np.median(speeds):.1f} m/s; "
+          f"{int((speeds < 0).sum())} reversing, {int((offsets > 0).sum())} left of their lane's centre")

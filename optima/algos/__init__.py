@@ -3,41 +3,39 @@
     ppo/    config, record (per-step fields), store (on-policy queue), policy (actor-critic), learner
     sac/    config, policy (squashed Gaussian actor), learner      record + store: replay.py
     ddpg/   config, policy (deterministic actor), learner          record + store: replay.py
+    td3/    config, learner (twin critics)                         policy: ddpg's; record + store: replay.py
 
-This module is the one place that wires them: the services ask it for the selected algorithm's record
-schema, buffer store, inference policy and learner. Only `learner`/`policy` import torch, so the actor and
-buffer stay free of it.
+Each folder's `__init__` declares its `ALGORITHM` (optima/algos/plugin.py); REGISTERED below is the one list
+of them, and this module is the one place that wires them: the services ask it for the selected algorithm's
+record schema, buffer store, inference policy and learner. Only `learner`/`policy` import torch, so the actor
+and buffer stay free of it.
 """
 
 from __future__ import annotations
 
 import importlib
-from dataclasses import dataclass, replace
+from dataclasses import replace
 
+from optima.algos.plugin import Algorithm
 from optima.algos.schema import Dims, Field, RecordSchema
 
 ENV_ROW = Field("env_row", "int64")
 
 
-@dataclass(frozen=True)
-class Parts:
-    record: str  # module with RECORD, CONSUMED, DERIVED, POLICY_OUTPUTS
-    store: str  # module with make_store(config)
-    policy: str  # module with make_policy(config, spec)
-    learner: str  # module with Learner(config, spec, device, seed)
+REGISTERED = ("ppo", "sac", "ddpg", "td3")
+"""the registry: adding an algorithm is its folder and its name here"""
+
+ALGORITHMS: dict[str, Algorithm] = {name: importlib.import_module(f"optima.algos.{name}").ALGORITHM
+                                    for name in REGISTERED}
 
 
-PARTS = {
-    "ppo": Parts("optima.algos.ppo.record", "optima.algos.ppo.store", "optima.algos.ppo.policy",
-                 "optima.algos.ppo.learner"),
-    "sac": Parts("optima.algos.replay", "optima.algos.replay", "optima.algos.sac.policy", "optima.algos.sac.learner"),
-    "ddpg": Parts("optima.algos.replay", "optima.algos.replay", "optima.algos.ddpg.policy",
-                  "optima.algos.ddpg.learner"),
-}
+def algorithm_of(config) -> Algorithm:
+    """The selected algorithm's declaration."""
+    return ALGORITHMS[config.algo.name]
 
 
 def _module(config, part: str):
-    return importlib.import_module(getattr(PARTS[config.algo.name], part))
+    return importlib.import_module(getattr(algorithm_of(config), part))
 
 
 def record_schema(config) -> RecordSchema:
@@ -65,7 +63,7 @@ def make_store(config):
 
 
 def spec_for(config):
-    from optima.rl.nets import PolicySpec
+    from optima.rl.nets import PolicySpec  # torch only where a policy is built: the actor and buffer import this module
 
     d = Dims.of(config.scenario)
     return PolicySpec(observation_size=d.O, neighbour_size=d.K * d.F, global_size=d.G, hidden=config.algo.hidden,
@@ -82,22 +80,4 @@ def make_learner(config, device, seed: int = 0):
 
 
 __all__ = ["Dims", "Field", "RecordSchema", "record_schema", "batch_schema", "policy_outputs", "make_store",
-           "make_policy", "make_learner", "spec_for", "PARTS"]
-
-
-def load_policy(path, device="cpu", overrides: tuple[str, ...] = ()):
-    """(policy, meta, config) of a checkpoint of any algorithm; the config is the run's own, saved with it."""
-    from optima.config import ConfigError, load_config
-    from optima.rl.checkpoint import CheckpointError, load_module, module_state, read_meta, resolve_checkpoint
-
-    path = resolve_checkpoint(path)
-    meta = read_meta(path)
-    if not isinstance(meta.get("config"), str):
-        raise CheckpointError(f"{path}/meta.json holds no run config (needed to rebuild the policy)")
-    try:
-        config = load_config(None, list(overrides), text=meta["config"])
-    except ConfigError as exc:
-        raise CheckpointError(f"{path}/meta.json: the saved config is invalid ({exc})") from None
-    policy = make_policy(config).to(device)
-    load_module(policy, module_state(path, "policy", device), f"{path} (policy)")
-    return policy.eval(), meta, config
+           "make_policy", "make_learner", "spec_for", "ALGORITHMS", "REGISTERED", "Algorithm", "algorithm_of"]

@@ -126,6 +126,23 @@ def step_optimizers(optimizers: dict, modules: dict, max_grad_norm: float, uncli
             p.grad = None
 
 
+def gaussian(batch: TensorBatch, generator: torch.Generator) -> torch.Tensor:
+    """Standard normal noise of the batch's action shape, drawn on the CPU generator (the same draws on any
+    device, so ranks and runs reproduce)."""
+    action = batch.agent["action"]
+    return torch.randn(tuple(action.shape), generator=generator).to(action.device)
+
+
+def replay_update(batch: TensorBatch, count: int, generator: torch.Generator, grouped: bool, step) -> dict[str, float]:
+    """The replay algorithms' update: the batch in `count` random minibatches (grouped: whole environment
+    rows), `step(minibatch)` on each (noise, gradients, optimizer and target steps; it returns the loss parts),
+    and the parts' means over the minibatches."""
+    means = Means()
+    for index in minibatches(batch, count, generator, grouped):
+        means.add(step(batch.take(index)))
+    return means.result()
+
+
 class Means:
     """Running means of the loss parts over an update's minibatches (parts may be missing in some)."""
 

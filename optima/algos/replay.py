@@ -1,4 +1,4 @@
-"""The off-policy record and the buffer's replay store (SAC and DDPG).
+"""The off-policy record and the buffer's replay store (SAC, DDPG and TD3 declare them as theirs).
 
 The actor records observations, actions, rewards and dones; the observation fields and the global state once
 more after a segment's last step, so every stored step has its next state. The store keeps whole segments
@@ -78,6 +78,11 @@ class ReplayStore:
     @property
     def accepting(self) -> bool:
         return self._debt() <= self.config.buffer.capacity_batches * self.share * self.config.learner.instances
+
+    def refuses(self, sequences: int, slack: int) -> bool:
+        """Never: the store evicts its oldest segments beyond buffer.replay_capacity, so its memory is bounded
+        whatever producers send (the rate limiter holds honest actors back)."""
+        return False
 
     def add(self, source: tuple, agent: dict, env: dict, tail: dict) -> None:
         mask = agent["mask"]

@@ -16,6 +16,8 @@ from typing import Literal
 
 import numpy as np
 
+from optima.sim import obs as sim_obs
+from optima.sim.core import cost_bound, reward_bound
 from optima.wire.codec import WireError, array, tensor
 
 Per = Literal["agent", "env"]
@@ -37,9 +39,6 @@ class Dims:
 
     @classmethod
     def of(cls, scenario) -> "Dims":
-        from optima.sim import obs as sim_obs
-        from optima.sim.core import cost_bound, reward_bound
-
         return cls(N=scenario.num_vehicles, O=sim_obs.ObservationLayout.of(scenario).size, K=scenario.neighbours,
                    F=len(sim_obs.NEIGHBOUR_FEATURES), G=scenario.num_vehicles * len(sim_obs.GLOBAL_FEATURES),
                    feature_bound=sim_obs.feature_bound(scenario), reward_bound=reward_bound(scenario),

@@ -21,7 +21,7 @@ import torch
 from rich.console import Console
 from rich.table import Table
 
-from optima.algos import batch_schema, make_learner, make_policy, make_store, policy_outputs, record_schema
+from optima.algos import algorithm_of, batch_schema, make_learner, make_policy, make_store, policy_outputs, record_schema
 from optima.algos.common import batch_from_arrays
 from optima.algos.schema import Dims, SegmentRecorder, step_values
 from optima.config import OptimaConfig
@@ -190,6 +190,6 @@ def synthetic_batch(config: OptimaConfig, rows: int, seed: int = 0) -> tuple[dic
         else:
             a = rng.normal(size=shape).astype(f.dtype)
         (agent if f.per == "agent" else env)[f.name] = a
-    if "action" in agent and config.algo.name != "ppo":
+    if "action" in agent and algorithm_of(config).squashed_actions:
         agent["action"] = np.tanh(agent["action"])
     return agent, env

@@ -12,7 +12,9 @@ from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
 
-from optima.config import ScenarioConfig
+from optima.algos import make_policy, spec_for
+from optima.config import ConfigError, ScenarioConfig, load_config, to_dict
+from optima.rl.checkpoint import CheckpointError, load_module, module_state, read_meta, resolve_checkpoint
 from optima.rl.nets import act_on_arrays
 from optima.sim.core import IntersectionVecEnv, StepResult
 from optima.sim.metrics import ALL_METRICS, TABLE_METRICS, UNITS
@@ -98,3 +100,25 @@ def write_reports(summary: dict, results: list[dict], out_dir: Path, title: str,
     (out_dir / "eval.md").write_text(markdown(summary, title))
     if console is not None:
         console.print(table(summary, title))
+
+
+def load_policy(path, device="cpu", overrides: tuple[str, ...] = ()):
+    """(policy, meta, config) of a checkpoint of any algorithm; the config is the run's own, saved with it."""
+    path = resolve_checkpoint(path)
+    meta = read_meta(path)
+    if not isinstance(meta.get("config"), str):
+        raise CheckpointError(f"{path}/meta.json holds no run config (needed to rebuild the policy)")
+    try:
+        saved = load_config(None, [], text=meta["config"])
+    except ConfigError as exc:
+        raise CheckpointError(f"{path}/meta.json: the saved config is invalid ({exc})") from None
+    config = load_config(None, list(overrides), text=meta["config"]) if overrides else saved
+    if spec_for(config) != spec_for(saved):  # name the settings, not the tensor shapes they would mismatch
+        was, now = to_dict(saved), to_dict(config)
+        changed = [f"{section}.{key}={now[section][key]} (trained with {value})" for section, keys in was.items()
+                   if isinstance(keys, dict) for key, value in keys.items() if now[section][key] != value]
+        raise CheckpointError(f"{path}: {'; '.join(changed)} changes the policy's input or layer sizes; the "
+                              "checkpoint runs only on the sizes it was trained with")
+    policy = make_policy(config).to(device)
+    load_module(policy, module_state(path, "policy", device), f"{path} (policy)")
+    return policy.eval(), meta, config

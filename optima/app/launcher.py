@@ -24,11 +24,14 @@ import numpy as np
 
 import zenoh
 
+from optima.algos import algorithm_of
+from optima.algos.plugin import CURVES
 from optima.config import ConfigError, OptimaConfig, dump_config
 from optima.wire.codec import WireError, decode, messages_pb2
 from optima.wire.keys import SERVICES, KeySpace
 from optima.wire.access import generate_credentials
 from optima.wire.session import open_router, open_session
+from optima.wire.telemetry import undeclared
 
 START_ORDER = ("inference", "buffer", "learner", "actor")
 STOP_ORDER = ("actor", "learner", "buffer", "inference")
@@ -67,6 +70,7 @@ class LocalDeployment:
     def __init__(self, config: OptimaConfig, run_dir: Path):
         self.run_dir = Path(run_dir)
         self.run_dir.mkdir(parents=True, exist_ok=True)
+        self.run_dir.chmod(0o700)  # checkpoints, logs and config are the owner's, as the transport's credentials are
         (self.run_dir / "logs").mkdir(exist_ok=True)
         if config.transport.credentials == "generate":  # a closed transport by default: fresh passwords per run
             folder = generate_credentials(self.run_dir / "credentials")
@@ -185,14 +189,14 @@ class Monitor:
     """Latest status per service instance and a window of episode metrics, from Zenoh."""
 
     config: OptimaConfig
-    status: dict[str, messages_pb2.ServiceStatus] = field(default_factory=dict)
+    status: dict[tuple[str, str], messages_pb2.ServiceStatus] = field(default_factory=dict)
     episodes: deque = field(default_factory=lambda: deque(maxlen=50))
     episode_count: int = 0
     rejected: int = 0
     changed: threading.Condition = field(default_factory=threading.Condition)
 
     def __post_init__(self) -> None:
-        keys = KeySpace(self.config.run.name)
+        keys = self._keys = KeySpace(self.config.run.name)
         self.session = open_session(self.config.transport, user="launcher")
         self._subs = [self.session.declare_subscriber(keys.key("status"), self._on_status),
                       self.session.declare_subscriber(keys.key("episode"), self._on_episode)]
@@ -210,11 +214,17 @@ class Monitor:
         msg = self._receive(messages_pb2.ServiceStatus, sample)
         if msg is None:
             return
-        if msg.header.service not in SERVICES or not all(np.isfinite(v) for v in msg.counters.values()):
+        # the author is the key's service: only that service's credential may write it (the header is the
+        # sender's own word, so a report naming another service or instance than its key is a forgery); every
+        # number must be one the telemetry table declares for that service
+        author = self._keys.parts("status", sample.key_expr)
+        if author is None or (author["service"], author["instance"]) != (msg.header.service, msg.header.instance) \
+                or msg.header.service not in SERVICES or not all(np.isfinite(v) for v in msg.counters.values()) \
+                or undeclared(msg.header.service, msg.counters):
             self.rejected += 1  # a report the display and curves.csv cannot use is dropped and counted
             return
         with self.changed:
-            self.status[msg.header.instance] = msg
+            self.status[msg.header.service, msg.header.instance] = msg
             self.changed.notify_all()
 
     def _on_episode(self, sample) -> None:
@@ -277,17 +287,14 @@ class Monitor:
             **self._losses(learners),
         }
 
-    @staticmethod
-    def _losses(learners) -> dict[str, float]:
-        """The newest learner's loss parts under algorithm-neutral names (NaN where the algorithm has none)."""
+    def _losses(self, learners) -> dict[str, float]:
+        """The newest learner's loss parts under the launcher's algorithm-neutral curve names, as the algorithm
+        maps them (NaN where it has none)."""
         newest = max(learners, key=lambda s: s.counters.get("updates", 0.0), default=None)
         c = newest.counters if newest is not None else {}
-        nan = float("nan")
-        return {"policy_loss": c.get("loss_policy_loss", nan),
-                "critic_loss": c.get("loss_value_loss", c.get("loss_critic_loss", nan)),
-                "entropy": c.get("loss_entropy", nan),
-                "cost_multiplier": c.get("loss_cost_multiplier", nan), "episode_cost": c.get("loss_episode_cost", nan),
-                "cost_limit": c.get("loss_cost_limit", nan)}
+        mapped = algorithm_of(self.config).curves
+        return {curve: c.get(f"loss_{mapped[curve]}", float("nan")) if curve in mapped else float("nan")
+                for curve in CURVES}
 
     def close(self) -> None:
         for sub in self._subs:
@@ -299,8 +306,7 @@ class CurveLog:
     """curves.csv: one row per progress tick, the source of the learning-curve plot."""
 
     COLUMNS = ("seconds", "samples", "generated", "updates", "version", "version_gap", "discarded", "success_rate",
-               "crash_vehicle", "episode_return", "episodes", "policy_loss", "critic_loss", "entropy", "episode_cost",
-               "cost_limit", "cost_multiplier")
+               "crash_vehicle", "episode_return", "episodes") + CURVES
 
     def __init__(self, path: Path):
         self.path = path

@@ -17,10 +17,10 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, Ti
 from rich.text import Text
 
 from optima.budget import parse_budget
-from optima.config import ConfigError, OptimaConfig, load_config
+from optima.config import ALGORITHM_NAMES, ConfigError, OptimaConfig, load_config
 from optima.app.evaluate import evaluate, policy_actions, summarize, write_reports
 from optima.app.launcher import CurveLog, LocalDeployment, Monitor, ServiceFailed, free_port, plot_curves
-from optima.algos import load_policy
+from optima.app.evaluate import load_policy
 from optima.rl.checkpoint import latest_checkpoint
 from optima.sim.core import IntersectionVecEnv
 from optima.sim.render import record_episode
@@ -51,7 +51,7 @@ STARTUP_WAIT_S = 120.0
 RATE_WINDOW_S = 10.0
 """The display's samples/s is over this many seconds: updates are discrete, and one tick may hold none."""
 
-RUN_DEFINING = ("scenario", "algo", "ppo", "sac", "ddpg")
+RUN_DEFINING = ("scenario", "algo", *ALGORITHM_NAMES)
 """Sections a resumed run takes from its own saved config: they define the model and the problem it learns."""
 
 
@@ -202,7 +202,7 @@ def metrics_ports(monitor: Monitor, deployment: LocalDeployment) -> str:
 
 
 def constrained(config: OptimaConfig) -> bool:
-    return config.algo.name == "ppo" and config.ppo.constraint != "off"
+    return getattr(config.algorithm, "constraint", "off") != "off"  # only an algorithm with one has the key
 
 
 def log_progress(board, s: dict, rate: float, config: OptimaConfig) -> None:
@@ -230,8 +230,8 @@ def stats_line(s: dict, rate: float, config: OptimaConfig) -> str:
             f"gap {s['version_gap']:.1f}  disc {100 * s['discarded']:.0f}%")
     if constrained(config):
         cost = "-" if s["episode_cost"] != s["episode_cost"] else f"{s['episode_cost']:.1f}"
-        limit = config.ppo.cost_limit if s["cost_limit"] != s["cost_limit"] else s["cost_limit"]
-        line += (f"\n{config.ppo.constraint} constraint: episode cost {cost}, limit {limit:.1f}, "
+        limit = config.algorithm.cost_limit if s["cost_limit"] != s["cost_limit"] else s["cost_limit"]
+        line += (f"\n{config.algorithm.constraint} constraint: episode cost {cost}, limit {limit:.1f}, "
                  f"multiplier {s['cost_multiplier']:.3f}")
     return line
 

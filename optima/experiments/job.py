@@ -67,7 +67,7 @@ def curve(csv_path: Path) -> dict[str, list[float]]:
 
 
 def run_job(job_dir: Path, console: Console) -> int:
-    from optima.algos import load_policy
+    from optima.app.evaluate import load_policy
     from optima.app.launcher import ServiceFailed
     from optima.app.train import train
 

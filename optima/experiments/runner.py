@@ -138,6 +138,7 @@ def run_experiment(experiment: Experiment, settings: Settings, root: Path, paral
     out = choose_dir(experiment, settings, root, fresh, console)
     jobs = plan(experiment, settings, out)
     out.mkdir(parents=True, exist_ok=True)
+    out.chmod(0o700)  # its runs' checkpoints and logs are the owner's
     write_json(out / "experiment.json", {"fingerprint": fingerprint(experiment, settings),
                                          "description": experiment.description, "source": experiment.source})
     for job in jobs:

@@ -192,6 +192,17 @@ class Critic(nn.Module):
         return out.squeeze(-1) if self.outputs == 1 else out
 
 
+class TwinQ(nn.Module):
+    """Two Q critics of the same inputs (clipped double Q: SAC and TD3 bootstrap from the smaller)."""
+
+    def __init__(self, spec: PolicySpec):
+        super().__init__()
+        self.q1, self.q2 = Critic(spec, with_action=True), Critic(spec, with_action=True)
+
+    def forward(self, rows: Rows, action: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return self.q1(rows, action), self.q2(rows, action)
+
+
 def cpu_has_bf16_units() -> bool:
     """AMX or AVX-512 bf16 in this CPU's flags (Linux); where they are missing, bf16 matrix products are
     emulated and slower than fp32."""
@@ -203,12 +214,11 @@ def cpu_has_bf16_units() -> bool:
     return "amx_bf16" in flags or "avx512_bf16" in flags
 
 
-def resolve_precision(precision: str, device: torch.device, algo: str) -> str:
-    """learner.precision as the update runs it: auto picks bf16 for PPO on a device with bf16 matrix units."""
+def resolve_precision(precision: str, device: torch.device) -> str:
+    """learner.precision as an update that implements bf16 runs it: auto picks bf16 on a device with bf16
+    matrix units (an algorithm without bf16 runs fp32, and its config refuses an explicit bf16)."""
     if precision != "auto":
         return precision
-    if algo != "ppo":
-        return "fp32"
     if device.type == "cuda":
         return "bf16" if torch.cuda.is_bf16_supported() else "fp32"
     return "bf16" if device.type == "cpu" and cpu_has_bf16_units() else "fp32"

@@ -11,7 +11,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from pettingzoo import ParallelEnv
 
-from optima.config import ScenarioConfig
+from optima.sim.config import ScenarioConfig
 from optima.sim.core import IntersectionVecEnv, StepResult
 
 

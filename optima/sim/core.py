@@ -14,11 +14,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from optima.config import ScenarioConfig
+from optima.sim.config import ScenarioConfig
 from optima.sim import kernels, obs
 from optima.sim.geometry import Intersection, build_intersection, sample_spawn
 from optima.sim.metrics import EpisodeMetrics
-from optima.sim.physics import FastPhysics, Geometry, VehicleState
+from optima.sim.physics import FastPhysics, Geometry, VehicleState, throttle_acceleration
 from optima.sim.rules import RULES, PairState, assign_fault
 
 REWARD_TERMS = ("progress", "speed", "arrival", "crash", "out_of_road", "safe_distance", "smoothness", "svo")
@@ -46,14 +46,28 @@ class StepResult:
     events: dict[str, np.ndarray] = field(default_factory=dict)  # per-agent arrived/crash/out_of_road
 
 
+def progress_limit(cfg: ScenarioConfig) -> float:
+    """The most progress one step can count [m]: a jump between route segments is not progress."""
+    return cfg.max_speed / cfg.policy_frequency + 1.0
+
+
+def route_reach(cfg: ScenarioConfig) -> float:
+    """More than the progress a vehicle can make along its route, forwards or back, in one episode [m]: the two
+    arms, a half circle around the box's corner and one step's clip (what an exit's forfeit can give back)."""
+    box = cfg.corner_radius + 2 * cfg.lanes_per_direction * cfg.lane_width
+    return cfg.approach_length + cfg.exit_length + math.pi * box + progress_limit(cfg)
+
+
 def reward_bound(cfg: ScenarioConfig) -> float:
     """No vehicle's reward of one step can exceed this in magnitude, whatever happens (each term at its
     extreme, every other vehicle in contact at twice the crash penalty, SVO mixing at its gain); a received
     reward beyond it cannot have come from this scenario."""
-    own = (abs(cfg.reward_progress) * (cfg.max_speed / cfg.policy_frequency + 1.0)
+    own = (abs(cfg.reward_progress) * progress_limit(cfg)
            + abs(cfg.reward_speed) * max(1.0, -cfg.min_speed / cfg.max_speed) + abs(cfg.reward_arrival)
-           + 2.0 * abs(cfg.penalty_crash) * (cfg.num_vehicles - 1) + abs(cfg.penalty_out_of_road)
-           + abs(cfg.safe_distance_coef) + abs(cfg.penalty_action_change) * 8.0)
+           + 2.0 * abs(cfg.penalty_crash) * (cfg.num_vehicles - 1) + abs(cfg.penalty_in_contact)
+           + abs(cfg.penalty_out_of_road)
+           + abs(cfg.safe_distance_coef) + abs(cfg.penalty_action_change) * 8.0
+           + cfg.out_of_road_forfeit * abs(cfg.reward_progress) * route_reach(cfg))
     gain = abs(math.cos(cfg.svo_phi)) + abs(math.sin(cfg.svo_phi)) if cfg.svo else 1.0
     return own * gain
 
@@ -89,6 +103,7 @@ class IntersectionVecEnv:
         self._spawn_vehicles = cfg.num_vehicles
         self._rngs = [np.random.default_rng(s) for s in np.random.SeedSequence().spawn(num_envs)]
         self._s_route = np.zeros((num_envs, cfg.num_vehicles))
+        self._earned = np.zeros((num_envs, cfg.num_vehicles))  # progress reward so far this episode (the forfeit)
         self._front = _front_beams(cfg)
         self._started = False
 
@@ -145,7 +160,7 @@ class IntersectionVecEnv:
         change = np.square(action - st.last_action).sum(axis=-1)  # before last_action is overwritten
         st.last_action[acted] = action[acted]
         st.steering = np.where(acted, action[..., 0] * cfg.max_steering, st.steering)
-        st.acceleration = np.where(acted, action[..., 1] * cfg.max_acceleration, 0.0)
+        st.acceleration = np.where(acted, throttle_acceleration(cfg, action[..., 1], st.speed), 0.0)
         touched = np.zeros((self.num_envs, self.num_vehicles, self.num_vehicles), dtype=bool)
 
         def rigid_contacts(state) -> None:
@@ -194,8 +209,10 @@ class IntersectionVecEnv:
 
         result = self._observe(geo, acted, terminated=terminated, truncated=truncated, env_done=env_done)
         lidar_norm = self._lidar_normalized
-        terms = self._rewards(geo, previous_s, acted, arrived, off_road, crash_penalty,
+        exited = leaving & ~arrived  # left the road for good
+        terms = self._rewards(geo, previous_s, acted, arrived, off_road, exited, crash_penalty,
                              lidar_norm * cfg.lidar_range, change)
+        self._earned += terms["progress"]
         result.reward_terms = {k: v.astype(np.float32) for k, v in terms.items()}
         result.reward = sum(terms.values()).astype(np.float32)
         result.cost = cost_of(cfg, acted & (crash_events > 0), off_road)
@@ -231,7 +248,8 @@ class IntersectionVecEnv:
         for arr in (st.steering, st.acceleration, st.last_action):
             arr[env] = 0.0
         st.alive[env] = st.present[env] = present
-        st.halted[env] = st.arrived[env] = False
+        st.halted[env] = st.arrived[env] = st.touching[env] = False
+        self._earned[env] = 0.0
         inside = (np.abs(st.x[env]) <= self.geo.box_half) & (np.abs(st.y[env]) <= self.geo.box_half)
         st.zone_entry[env] = np.where(inside & present, 0.0, np.inf)
         self.steps[env] = 0
@@ -266,7 +284,8 @@ class IntersectionVecEnv:
             arr[e] = 0.0
         st.alive[e] = st.present[e] = np.arange(self.num_vehicles) < self.spawn_vehicles
         self.metrics.vehicles[e] = self.spawn_vehicles
-        st.halted[e] = st.arrived[e] = False
+        st.halted[e] = st.arrived[e] = st.touching[e] = False
+        self._earned[e] = 0.0
         st.zone_entry[e] = np.inf
         self.steps[e] = 0
         self.physics.spawn(st, e)
@@ -274,13 +293,16 @@ class IntersectionVecEnv:
     def _crashes(self, contact: np.ndarray, geo: Geometry, acted: np.ndarray):
         """Others in contact per agent, contacting pairs per env, crash penalty per agent and rule counts.
 
-        The penalty is per step in contact or per other vehicle in contact per step (crash_penalty_unit); with
-        right_of_way it is assigned per pair: 2x to the at-fault vehicle, 0 to the other, 1x each when
-        undetermined.
+        The penalty is per step in contact, per other vehicle in contact per step, or per other vehicle newly
+        in contact (crash_penalty_unit); with right_of_way it is assigned per pair (per new pair for onset): 2x
+        to the at-fault vehicle, 0 to the other, 1x each when undetermined.
         """
         cfg, st = self.config, self.state
         events = contact.sum(axis=-1)
-        penalty = (events > 0 if cfg.crash_penalty_unit == "vehicle_step" else events) * cfg.penalty_crash
+        onset = contact & ~st.touching
+        st.touching = contact
+        per_unit = {"vehicle_step": events > 0, "pair": events, "onset": onset.sum(axis=-1)}[cfg.crash_penalty_unit]
+        penalty = per_unit * cfg.penalty_crash
         rule_counts = np.zeros((self.num_envs, len(RULES)))
         e, i, j = np.nonzero(np.triu(contact, 1))
         keep = acted[e, i] | acted[e, j]
@@ -297,23 +319,26 @@ class IntersectionVecEnv:
             np.add.at(rule_counts, (e, rule), 1)
             if cfg.right_of_way:
                 penalty = np.zeros_like(penalty)
-                weight_i = np.where(fault == -1, 1.0, np.where(fault == 0, 2.0, 0.0))
-                weight_j = np.where(fault == -1, 1.0, np.where(fault == 1, 2.0, 0.0))
+                paid = onset[e, i, j] if cfg.crash_penalty_unit == "onset" else 1.0
+                weight_i = paid * np.where(fault == -1, 1.0, np.where(fault == 0, 2.0, 0.0))
+                weight_j = paid * np.where(fault == -1, 1.0, np.where(fault == 1, 2.0, 0.0))
                 np.add.at(penalty, (e, i), weight_i * cfg.penalty_crash)
                 np.add.at(penalty, (e, j), weight_j * cfg.penalty_crash)
+        penalty = penalty + cfg.penalty_in_contact * (events > 0)
         return np.where(acted, events, 0), pair_count, np.where(acted, penalty, 0.0), rule_counts
 
-    def _rewards(self, geo: Geometry, previous_s, acted, arrived, off_road, crash_penalty, lidar,
+    def _rewards(self, geo: Geometry, previous_s, acted, arrived, off_road, exited, crash_penalty, lidar,
                  action_change) -> dict[str, np.ndarray]:
         cfg, st = self.config, self.state
-        limit = cfg.max_speed / cfg.policy_frequency + 1.0  # a jump between route segments is not progress
+        limit = progress_limit(cfg)
         progress = np.clip(geo.s_route - previous_s, -limit, limit)
         terms = {
             "progress": cfg.reward_progress * progress,
             "speed": cfg.reward_speed * st.speed / cfg.max_speed,
             "arrival": cfg.reward_arrival * arrived,
             "crash": -crash_penalty,
-            "out_of_road": -cfg.penalty_out_of_road * off_road,
+            "out_of_road": -cfg.penalty_out_of_road * off_road
+                           - cfg.out_of_road_forfeit * (self._earned + cfg.reward_progress * progress) * exited,
             "safe_distance": np.zeros_like(progress),
             "smoothness": -cfg.penalty_action_change * action_change,
             "svo": np.zeros_like(progress),
@@ -374,7 +399,7 @@ def _make_physics(backend: str, geo: Intersection, num_envs: int):
     if backend == "optima":
         return FastPhysics(geo, num_envs)
     if backend == "highway":
-        from optima.sim.reference import HighwayPhysics
+        from optima.sim.reference import HighwayPhysics  # the reference loads highway-env's vehicles: only when asked
 
         return HighwayPhysics(geo, num_envs)
     raise ValueError(f"unknown backend {backend!r} (expected 'optima' or 'highway')")

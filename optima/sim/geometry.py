@@ -17,7 +17,7 @@ import numpy as np
 from highway_env.road.lane import AbstractLane, CircularLane, StraightLane
 from highway_env.road.road import RoadNetwork
 
-from optima.config import ScenarioConfig
+from optima.sim.config import ScenarioConfig
 
 TURN_LEFT, TURN_STRAIGHT, TURN_RIGHT = 0, 1, 2
 TURN_NAMES = ("left", "straight", "right")

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from optima.config import ScenarioConfig
+from optima.sim.config import ScenarioConfig
 
 EGO_FEATURES = ("speed", "steering", "yaw_rate", "heading_error_sin", "heading_error_cos", "lateral_offset",
                 "left_edge_distance", "right_edge_distance", "last_steering", "last_throttle")

@@ -31,6 +31,7 @@ class VehicleState:
     halted: np.ndarray  # crashed in 'stop' mode: brakes to a stand-still, stays an obstacle
     arrived: np.ndarray  # reached the end of its route and left the scene
     zone_entry: np.ndarray  # step at which the vehicle first entered the conflict zone, inf if not yet
+    touching: np.ndarray  # [E, N, N] pairs in contact after the previous step (a contact's onset is news)
 
     @classmethod
     def empty(cls, num_envs: int, num_vehicles: int) -> "VehicleState":
@@ -39,7 +40,7 @@ class VehicleState:
         return cls(x=f(), y=f(), heading=f(), speed=f(), steering=f(), acceleration=f(),
                    last_action=np.zeros((num_envs, num_vehicles, 2)), route=np.zeros((num_envs, num_vehicles),
                    dtype=np.int64), alive=b(), present=b(), halted=b(), arrived=b(), zone_entry=np.full((num_envs, num_vehicles),
-                   np.inf))
+                   np.inf), touching=np.zeros((num_envs, num_vehicles, num_vehicles), dtype=bool))
 
 
 @dataclass
@@ -53,6 +54,14 @@ class Geometry:
     distance: np.ndarray  # [E, N, N] centre distances, inf unless both present
     contact: np.ndarray  # [E, N, N] box overlap
     off_road: np.ndarray
+
+
+def throttle_acceleration(cfg, throttle: np.ndarray, speed: np.ndarray) -> np.ndarray:
+    """The acceleration a throttle action in [-1, 1] asks for (scenario.throttle), held for one policy step."""
+    if cfg.throttle == "acceleration":
+        return throttle * cfg.max_acceleration
+    target = cfg.min_speed + (throttle + 1.0) * 0.5 * (cfg.max_speed - cfg.min_speed)
+    return np.clip(cfg.speed_gain * (target - speed), -cfg.max_acceleration, cfg.max_acceleration)
 
 
 def kinematic_step(state: VehicleState, moving: np.ndarray, dt: float, length: float, max_speed: float,

@@ -34,5 +34,8 @@ def route_follower(env: IntersectionVecEnv, result: StepResult, target_speed: fl
     lidar = o[..., lay.lidar] * cfg.lidar_range
     front = lidar[..., np.r_[0:3, cfg.lidar_beams - 2:cfg.lidar_beams]].min(axis=-1)
     target = np.where(front < brake_distance + cfg.vehicle_length / 2, 0.0, target_speed)
-    throttle = np.clip((target - speed) / 2.0, -1.0, 1.0)
+    if cfg.throttle == "target_speed":
+        throttle = 2.0 * (target - cfg.min_speed) / (cfg.max_speed - cfg.min_speed) - 1.0
+    else:
+        throttle = np.clip((target - speed) / 2.0, -1.0, 1.0)
     return np.stack([steering, throttle], axis=-1)

@@ -110,15 +110,25 @@ def decode(cls: type[M], payload: bytes, max_bytes: int, run_id: str | None = No
 MAX_VERSION = 2 ** 53  # versions also travel as float counters: beyond this they are not exact
 
 
+RESYNC = 3  # versions in a row below a receiver's newest, each at or past the one before, that it follows
+
+
 class VersionGate:
     """Policy versions come only from the learner and grow by one per update; a restarted learner goes on past
     every version it published. So a version may not jump more than `max_jump` past the newest one seen
     (transport.max_version_jump): such a message cannot have been produced, and is a rejection. The first
-    version a receiver sees has no predecessor to bound it (only the learner may publish it: access control)."""
+    version a receiver sees has no predecessor to bound it (only the learner may publish it: access control).
+
+    One plausible message too far ahead (a forged one, within the jump) must not hold a receiver for good: when
+    RESYNC versions in a row arrive below the newest, each at or past the previous one and within the jump of
+    it, the stream the receiver follows is below what it took, and the gate re-synchronizes on it."""
 
     def __init__(self, max_jump: int, what: str):
         self.max_jump, self.what = max_jump, what
         self.newest: int | None = None
+        self.resyncs = 0
+        self._trail: int | None = None
+        self._trail_length = 0
 
     def check(self, version: int) -> None:
         """Raises WireError('implausible_version') for a version that cannot come from the learner."""
@@ -129,14 +139,33 @@ class VersionGate:
                                                    f"past {self.newest} (transport.max_version_jump="
                                                    f"{self.max_jump})")
 
-    def accept(self, version: int) -> None:
-        """Record a checked version the receiver has taken."""
-        self.newest = version if self.newest is None else max(self.newest, version)
+    def _after(self, version: int) -> tuple[bool, int | None, int]:
+        """(whether `version` becomes the newest, the trail and its length once it is recorded)."""
+        if self.newest is None or version > self.newest:
+            return True, None, 0
+        if version == self.newest:
+            return False, self._trail, self._trail_length
+        follows = self._trail is not None and self._trail <= version <= self._trail + self.max_jump
+        length = self._trail_length + 1 if follows else 1
+        return (True, None, 0) if length >= RESYNC else (False, version, length)
 
-    def admit(self, version: int) -> None:
+    def takes(self, version: int) -> bool:
+        """Whether accept(version) would make it the newest (nothing recorded): a receiver can skip work."""
+        return self._after(version)[0]
+
+    def accept(self, version: int) -> bool:
+        """Record a checked version; True when it is now the newest (the receiver takes it), by being past the
+        newest or by completing a re-synchronization."""
+        taken, self._trail, self._trail_length = self._after(version)
+        if taken:
+            self.resyncs += self.newest is not None and version <= self.newest
+            self.newest = version
+        return taken
+
+    def admit(self, version: int) -> bool:
         """check, then accept: for receivers that take every plausible version."""
         self.check(version)
-        self.accept(version)
+        return self.accept(version)
 
 
 class Rejections:

@@ -107,6 +107,15 @@ class KeySpace:
         filled = re.sub(r"\{(\w+)\}", lambda m: str(parts.get(m.group(1), "*")), pattern)
         return f"{self.root}/{filled}"
 
+    def parts(self, route: str, key: str) -> dict[str, str] | None:
+        """The named parts of a concrete key of `route` (`{"service": ..., "instance": ...}` for a status key),
+        None if the key is not one of this run's keys of that route. A receiver takes an author from here: the
+        access rules tie a key, not a header, to a credential."""
+        pattern = re.escape(f"{self.root}/{ROUTES[route].pattern}")
+        pattern = re.sub(r"\\\{(\w+)\\\}", r"(?P<\1>[^/]+)", pattern)
+        match = re.fullmatch(pattern, str(key))
+        return match.groupdict() if match else None
+
     def infer(self, replica: int) -> str:
         return self.key("infer", index=replica)
 

@@ -6,7 +6,8 @@ import json
 
 import zenoh
 
-from optima.config import ConfigError, TransportConfig
+from optima.configtools import ConfigError
+from optima.wire.config import TransportConfig
 from optima.wire.access import access_control, dictionary, password
 from optima.wire.tls import tls_settings
 

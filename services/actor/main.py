@@ -18,7 +18,6 @@ from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
-import prometheus_client as prom
 import zenoh
 
 from optima.algos import policy_outputs, record_schema
@@ -159,7 +158,6 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
                 "segment_bytes": 0.0, "episodes": 0.0, "inference_errors": 0.0, "failovers": 0.0,
                 "policy_version": 0.0}
     clock = PhaseClock(counters, "request", "segments", "sim", "record")
-    agent_steps = prom.Counter("optima_actor_agent_steps", "agent-steps generated", registry=ctx.registry)
     ctx.every(config.transport.status_interval_s, lambda: ctx.publish_status("serving", dict(counters)))
     groups = staggered_groups(cfg.num_envs, cfg.segment_horizon, cfg.segment_stagger)
     recorders = [SegmentRecorder(schema, envs) for envs, _ in groups]
@@ -210,7 +208,6 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
         counters["env_steps"] += cfg.num_envs
         counters["agent_steps"] += acted
         counters["policy_version"] = float(reply["version"])
-        agent_steps.inc(acted)
         returns += after.reward
         for e, metrics in after.episode_metrics.items():
             counters["episodes"] += 1

@@ -1,5 +1,5 @@
 """Buffer: receives segments, keeps the algorithm's store (PPO: the on-policy queue with freshness, GAE and
-central normalization; SAC/DDPG: the replay store), serves each learner its share.
+central normalization; SAC, DDPG, TD3: the replay store), serves each learner its share.
 
 Segments arrive on a queue and are processed on this loop; learner requests wait (deferred replies) until
 the store can serve them. The buffer publishes a flow flag: actors hold back while it is not accepting. It owns
@@ -19,7 +19,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-import prometheus_client as prom
 
 from optima.algos import make_store, record_schema
 from optima.algos.schema import Dims, RecordSchema, batch_message, parse_segment
@@ -92,18 +91,142 @@ def take_segment(config: OptimaConfig, schema: RecordSchema, dims: Dims, store, 
     agent, env, tail = parse_segment(msg, schema, dims, config.actor.segment_horizon, config.algo.name)
     if versions.newest is not None:  # steps cannot come from a policy far past the learner's
         versions.check(int(env["policy_version"].max()))
+    sequences = int(agent["mask"].any(axis=0).sum())
+    if store.refuses(sequences, queue_slack(config)):
+        raise WireError("over capacity", f"the queue holds {store.queued_sequences} sequences, at most "
+                        f"{store.capacity} + {queue_slack(config)} (a producer that ignores the flow flag)")
     store.add((msg.header.instance, msg.env_index), agent, env, tail)
+
+
+WAIT_BOUNDARIES = 2  # segment boundaries of every actor waiting in the intake at which the flow flag turns off
+INTAKE_BOUNDARIES = 8  # what the intake holds at most; honest actors, told at WAIT_BOUNDARIES, stay far below
+
+
+def queue_slack(config: OptimaConfig) -> int:
+    """Agent-sequences the queue may hold past its capacity before it refuses a segment: what honest actors
+    can still add once the flow flag has turned, the intake's INTAKE_BOUNDARIES boundaries of every actor
+    and one more boundary each in flight."""
+    actor = config.actor
+    return (INTAKE_BOUNDARIES + 1) * actor.instances * actor.num_envs * config.scenario.num_vehicles
+
+
+class Intake:
+    """The loop's work queue: segments and batch requests in arrival order. Segments beyond `max_segments`
+    waiting are dropped at arrival and counted (a flood cannot grow memory); requests are always queued."""
+
+    def __init__(self, max_segments: int):
+        self.max_segments, self.dropped = max_segments, 0
+        self._queue: queue.Queue = queue.Queue()
+        self._segments = 0
+        self._lock = threading.Lock()
+
+    def put_segment(self, payload) -> bool:
+        with self._lock:
+            if self._segments >= self.max_segments:
+                self.dropped += 1
+                return False
+            self._segments += 1
+        self._queue.put(("segment", payload))
+        return True
+
+    def put_request(self, query) -> None:
+        self._queue.put(("request", query))
+
+    @property
+    def pending_segments(self) -> int:
+        with self._lock:
+            return self._segments
+
+    def get(self, timeout: float):
+        kind, item = self._queue.get(timeout=timeout)
+        if kind == "segment":
+            with self._lock:
+                self._segments -= 1
+        return kind, item
 
 
 def take_announcement(store, versions: VersionGate, msg) -> None:
     """The learner's version from a decoded WeightsAnnouncement (raises WireError for an implausible one)."""
-    versions.admit(int(msg.version))
-    store.learner_version = max(store.learner_version, int(msg.version))
+    if versions.admit(int(msg.version)):  # the newest, or the learner's stream after one forged far ahead
+        store.learner_version = versions.newest
+
+
+class Flow:
+    """The flow flag: accepting while the store has room and the loop keeps up with its intake. Sent as it is at
+    the moment it is sent (so a stale 'accepting' can never overtake a 'wait'), from the arrival that fills the
+    intake to WAIT_BOUNDARIES (not after the loop's current item), and by the loop when it changes."""
+
+    def __init__(self, ctx: ServiceContext, store, work: Intake, boundary: int):
+        self.ctx, self.store, self.work, self.wait_at = ctx, store, work, WAIT_BOUNDARIES * boundary
+        self.publisher = publisher(ctx.session, ctx.keys, "flow")
+        self._lock, self._told_to_wait, self._was = threading.Lock(), threading.Event(), True
+
+    def accepting(self) -> bool:
+        return self.store.accepting and self.work.pending_segments < self.wait_at
+
+    def send(self) -> bool:
+        with self._lock:
+            now = self.accepting()
+            self.publisher.put(encode(messages_pb2.BufferFlow(header=self.ctx.sender.header(), accepting=now),
+                                      self.ctx.max_bytes))
+        return now
+
+    def arrived(self) -> None:
+        """After a segment joined the intake: tell actors to wait once it holds WAIT_BOUNDARIES."""
+        if self.work.pending_segments >= self.wait_at and not self._told_to_wait.is_set():
+            self._told_to_wait.set()  # the loop says when to go on
+            self.send()
+
+    def changed(self) -> bool:
+        """After the loop's item: whether the flag is due (it changed, or actors wait on a told 'wait')."""
+        now = self.accepting()
+        due = now != self._was or (now and self._told_to_wait.is_set())
+        if due:
+            self._was = now
+            self._told_to_wait.clear()
+        return due
+
+
+class Requests:
+    """Learner batch requests, answered in arrival order once the store can serve them (deferred replies)."""
+
+    def __init__(self, config: OptimaConfig, ctx: ServiceContext, store, clock: PhaseClock, counters: dict):
+        self.config, self.ctx, self.store, self.clock, self.counters = config, ctx, store, clock, counters
+        self.waiting: list = []
+
+    def add(self, query) -> None:
+        self.waiting.append((time.monotonic(), query))
+
+    def expire(self) -> None:
+        """A request older than most of the learner's timeout may be gone: answering it would lose the data."""
+        expiry = time.monotonic() - 0.8 * self.config.transport.query_timeout_s
+        while self.waiting and self.waiting[0][0] < expiry:
+            _, query = self.waiting.pop(0)
+            query.reply_err(b"request expired")
+            query.drop()
+
+    def serve(self) -> None:
+        while self.waiting:
+            with self.clock("batch"):
+                taken = self.store.take_batch()
+                if taken is None:
+                    return
+                _, query = self.waiting.pop(0)
+                payload = encode(batch_message(messages_pb2, self.ctx.sender.header(), self.config.algo.name,
+                                               *taken), self.ctx.max_bytes)
+                self.counters["batch_bytes"] += len(payload)
+                query.reply(query.key_expr, payload)
+                query.drop()
+
+    def close(self) -> None:
+        for _, query in self.waiting:
+            query.reply_err(b"buffer stopping")
+            query.drop()
 
 
 def main(config: OptimaConfig, ctx: ServiceContext) -> None:
     store = make_store(config)
-    schema, dims, algo = record_schema(config), Dims.of(config.scenario), config.algo.name
+    schema, dims = record_schema(config), Dims.of(config.scenario)
     path = state_path(config)
     counters = {"batch_bytes": 0.0, "state_restored": float(load_state(path, store))}
     clock = PhaseClock(counters, "segment", "batch")
@@ -113,13 +236,18 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
     if any(ledger.recovered):
         log.warning("the previous buffer held %d sequences (%d agent-steps) when it stopped: counted as lost",
                     *ledger.recovered)
-    # one queue for both inputs, in arrival order; its depth is bounded by the flow flag
-    work: queue.Queue = queue.Queue()
-    segments = ctx.session.declare_subscriber(ctx.keys.key("segments"), lambda s: work.put(("segment", s.payload)))
-    batches = ctx.session.declare_queryable(ctx.keys.key("batch"), lambda q: work.put(("request", q)))
-    flow_pub = publisher(ctx.session, ctx.keys, "flow")
-
+    # one queue for both inputs, in arrival order; the flag keeps honest actors below its bound
+    work = Intake(INTAKE_BOUNDARIES * config.actor.instances * config.actor.num_envs)
+    flow = Flow(ctx, store, work, config.actor.instances * config.actor.num_envs)
+    requests = Requests(config, ctx, store, clock, counters)
     versions = VersionGate(config.transport.max_version_jump, "announced")
+
+    def on_segment(sample) -> None:
+        if work.put_segment(sample.payload):
+            flow.arrived()
+        else:
+            ctx.rejections.record("TrajectorySegment", WireError("intake full", "the buffer's loop is behind a "
+                                                                 "flood of segments"))
 
     def on_announce(sample) -> None:
         msg = ctx.receive(messages_pb2.WeightsAnnouncement, sample)
@@ -130,31 +258,35 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
         except WireError as exc:
             ctx.rejections.record("WeightsAnnouncement", exc)
 
-    announcements = ctx.session.declare_subscriber(ctx.keys.key("announce"), on_announce)
-    gauges = {name: prom.Gauge(f"optima_buffer_{name}", name.replace("_", " "), registry=ctx.registry)
-              for name in store.counters}
-
+    declared = [ctx.session.declare_subscriber(ctx.keys.key("segments"), on_segment),
+                ctx.session.declare_queryable(ctx.keys.key("batch"), work.put_request),
+                ctx.session.declare_subscriber(ctx.keys.key("announce"), on_announce)]
     # the loop changes several counters per segment or batch: a status shows them between two items only
     lock = threading.Lock()
 
     def publish() -> None:
+        accepting = flow.send()  # first: the flag must not wait for the loop's item (the lock) to be told
         with lock:
             status = {**store.counters, **counters, **ledger.lost, "discarded_fraction": store.discarded_fraction,
-                      "learner_version": float(store.learner_version), "accepting": float(store.accepting)}
-        for name in store.counters:
-            gauges[name].set(status[name])
-        flow_pub.put(encode(messages_pb2.BufferFlow(header=ctx.sender.header(), accepting=bool(status["accepting"])),
-                            ctx.max_bytes))
+                      "learner_version": float(store.learner_version), "accepting": float(accepting)}
         ctx.publish_status("serving", status, policy_version=int(status["learner_version"]))
 
-    ctx.every(config.transport.status_interval_s, publish)
     def save() -> None:
         with lock:
             save_state(path, store)
 
+    def take(kind: str, item) -> None:
+        if kind == "request":
+            requests.add(item)
+            return
+        try:
+            with clock("segment"):
+                take_segment(config, schema, dims, store, versions, item.to_bytes())
+        except WireError as exc:
+            ctx.rejections.record("TrajectorySegment", exc)
+
+    ctx.every(config.transport.status_interval_s, publish)
     ctx.every(config.buffer.state_every_s, save)
-    waiting: list = []
-    was_accepting = True
     ctx.health.ready()  # subscribed and answering batch requests
     while not ctx.stop.is_set():
         ctx.health.beat()
@@ -163,42 +295,17 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
         except queue.Empty:
             continue
         with lock:
-            if kind == "segment":
-                try:
-                    with clock("segment"):
-                        take_segment(config, schema, dims, store, versions, item.to_bytes())
-                except WireError as exc:
-                    ctx.rejections.record("TrajectorySegment", exc)
-            else:
-                waiting.append((time.monotonic(), item))
-            # a request older than most of the learner's timeout may be gone: answering it would lose the data
-            expiry = time.monotonic() - 0.8 * config.transport.query_timeout_s
-            while waiting and waiting[0][0] < expiry:
-                _, query = waiting.pop(0)
-                query.reply_err(b"request expired")
-                query.drop()
-            while waiting:
-                with clock("batch"):
-                    taken = store.take_batch()
-                    if taken is None:
-                        break
-                    _, query = waiting.pop(0)
-                    payload = encode(batch_message(messages_pb2, ctx.sender.header(), algo, *taken), ctx.max_bytes)
-                    counters["batch_bytes"] += len(payload)
-                    query.reply(query.key_expr, payload)
-                    query.drop()
+            take(kind, item)
+            requests.expire()
+            requests.serve()
             ledger.hold(*store.held())
-        if store.accepting != was_accepting:
-            was_accepting = store.accepting
+        if flow.changed():
             publish()
-    for _, query in waiting:
-        query.reply_err(b"buffer stopping")
-        query.drop()
+    requests.close()
     save_state(path, store)
     held, _ = store.held()
     if held:
         log.info("stopping with %d sequences queued (the run is ending; not kept)", held)
     ledger.close()
-    for declared in (segments, batches, announcements):
-        declared.undeclare()
-
+    for subscription in declared:
+        subscription.undeclare()

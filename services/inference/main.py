@@ -6,7 +6,7 @@ and waits up to max_wait_ms for more only while an actor seen in the last second
 policy version used. A request is always answered
 whole: its E environments become E environment rows of the pass, so a CTCE pool never mixes or splits
 environments (`batch_rows`); it carries only its active vehicles, the rows the pass computes. The policy is
-the algorithm's inference side (PPO: actor and critic, since GAE needs behaviour values; SAC, DDPG: the actor
+the algorithm's inference side (PPO: actor and critic, since GAE needs behaviour values; SAC, DDPG, TD3: the actor
 only). New weights are checked (digest, names, shapes,
 finiteness) on the subscriber's thread and swapped in between batches.
 """
@@ -47,16 +47,18 @@ class PolicySlot:
         self.ready = threading.Event()
         self._scratch = copy.deepcopy(policy)
 
-    def offer(self, version: int, blob: bytes) -> None:
-        """Check the weights now (raises WireError); they replace the policy's at the next swap."""
+    def offer(self, version: int, blob: bytes) -> bool:
+        """Check the weights now (raises WireError); they replace the policy's at the next swap. False for
+        weights no newer than those held (a duplicate, or older than the stream): checked, counted, not used."""
         with self._lock:
             self.gate.check(version)
-            newest = self._pending[0] if self._pending else self.version
-            if version <= newest:
-                return
-            load_weights(self._scratch, blob)
+            if not self.gate.takes(version):  # newer, or the learner's stream after one forged far ahead
+                self.gate.accept(version)  # not served, but part of the stream a re-synchronization follows
+                return False
+            load_weights(self._scratch, blob)  # raises before the gate counts a version it cannot serve
             self.gate.accept(version)
             self._pending = (version, {k: v.clone() for k, v in self._scratch.state_dict().items()})
+            return True
 
     def swap(self) -> bool:
         with self._lock:
@@ -99,10 +101,9 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
         torch.set_num_threads(cfg.threads)
     slot = PolicySlot(make_policy(config).to(device).eval(), config.transport.max_version_jump)
     dims = Dims.of(config.scenario)
-    requests_total = prom.Counter("optima_inference_requests", "requests answered", registry=ctx.registry)
     batch_hist = prom.Histogram("optima_inference_batch_requests", "requests per forward pass",
                                 buckets=(1, 2, 4, 8, 16, 32, 64), registry=ctx.registry)
-    version_gauge = prom.Gauge("optima_inference_policy_version", "policy version in use", registry=ctx.registry)
+    counters = {"requests": 0.0, "batches": 0.0, "swaps": 0.0, "weights_not_newer": 0.0, "policy_version": 0.0}
 
     def on_weights(sample) -> None:
         blob = ctx.receive(messages_pb2.WeightsBlob, sample)
@@ -111,14 +112,14 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
         try:
             if blob.algo != config.algo.name:
                 raise WireError("wrong_algo", f"weights of {blob.algo!r}, this run serves {config.algo.name!r}")
-            slot.offer(blob.version, check_digest(blob))
+            if not slot.offer(blob.version, check_digest(blob)):
+                counters["weights_not_newer"] += 1
         except WireError as exc:
             ctx.rejections.record("WeightsBlob", exc)
 
     weights_sub = ctx.session.declare_subscriber(ctx.keys.key("weights"), on_weights)
     pending: queue.Queue = queue.Queue()
     queryable = ctx.session.declare_queryable(ctx.keys.infer(ctx.index), pending.put)
-    counters = {"requests": 0.0, "batches": 0.0, "swaps": 0.0}
     clock = PhaseClock(counters, "decode", "forward", "reply")
     ctx.every(config.transport.status_interval_s,
               lambda: ctx.publish_status("serving" if slot.ready.is_set() else "starting", dict(counters),
@@ -176,12 +177,11 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
                 break
         if slot.swap():
             counters["swaps"] += 1
-            version_gauge.set(slot.version)
+            counters["policy_version"] = float(slot.version)
         if batch:
             answer(ctx, slot, batch, device, clock)
         counters["requests"] += len(batch)
         counters["batches"] += 1
-        requests_total.inc(len(batch))
         batch_hist.observe(len(batch))
     queryable.undeclare()
     weights_sub.undeclare()

@@ -15,7 +15,6 @@ import time
 from concurrent.futures import Future
 from pathlib import Path
 
-import prometheus_client as prom
 import torch
 import torch.distributed as dist
 
@@ -151,7 +150,8 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
             ctx.keys.key("weights_latest"), lambda q: (q.reply(q.key_expr, latest["blob"]) if latest["blob"]
                                                        else q.reply_err(b"no weights yet"), q.drop()))
         out_dir.mkdir(parents=True, exist_ok=True)
-        (out_dir / "config.yaml").write_text(dump_config(config))
+        if not (out_dir / "config.yaml").exists():  # the launcher wrote it; under compose or Kubernetes nobody did
+            (out_dir / "config.yaml").write_text(dump_config(config))
         writer = SummaryWriter(str(out_dir / "tensorboard"))
 
     def publish_weights() -> None:
@@ -177,8 +177,6 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
         return (counters["updates"] - saved["updates"] >= cfg.checkpoint_every
                 or time.monotonic() - saved["at"] >= cfg.checkpoint_every_s)
 
-    updates_total = prom.Counter("optima_learner_updates", "updates", registry=ctx.registry)
-    version_gauge = prom.Gauge("optima_learner_policy_version", "latest policy version", registry=ctx.registry)
     lock = threading.Lock()  # a status is one update's counters, never half of the next one's
 
     def publish_status() -> None:
@@ -236,8 +234,6 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
             # ranks must stay identical; a cheap fingerprint lets monitors and tests check it
             counters["weights_checksum"] = float(sum(p.detach().double().abs().sum()
                                                      for m in learner.modules.values() for p in m.parameters()))
-        updates_total.inc()
-        version_gauge.set(version)
         if rank == 0:
             with clock("publish"):
                 publish_weights()

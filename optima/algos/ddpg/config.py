@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
-from optima.configtools import ConfigError, check_types
+from optima.configtools import ConfigError, In, check_types
 
 
 @dataclass(frozen=True)
@@ -12,40 +13,42 @@ class DDPGConfig:
     """Deep deterministic policy gradient: deterministic tanh actor, Gaussian exploration noise, target
     actor and critic with Polyak averaging."""
 
-    actor_lr: float = 3e-4
+    SECTION: ClassVar[str] = "ddpg"  # its config section, for error messages (a subclass names its own)
+
+    actor_lr: In[float, 0, 1, 'open'] = 3e-4
     """Adam learning rate of the actor"""
-    critic_lr: float = 1e-3
+    critic_lr: In[float, 0, 1, 'open'] = 1e-3
     """Adam learning rate of the critic"""
-    gamma: float = 0.99
+    gamma: In[float, 0, 1, 'open'] = 0.99
     """discount"""
-    tau: float = 0.005
+    tau: In[float, 0, 1, 'open'] = 0.005
     """Polyak factor of the targets: target <- tau * online + (1 - tau) * target"""
-    batch_size: int = 1024
+    batch_size: In[int, 1, 262_144] = 1024
     """agent-steps per gradient step"""
-    updates_per_batch: int = 4
+    updates_per_batch: In[int, 1, 1000] = 4
     """gradient steps per batch fetched from the buffer"""
-    replay_ratio: float = 1.0
+    replay_ratio: In[float, 0, 1e4, 'open'] = 1.0
     """agent-steps trained on per agent-step collected; the buffer serves and paces actors to keep to it"""
-    exploration_noise: float = 0.1
+    exploration_noise: In[float, 0, 10] = 0.1
     """std of the Gaussian noise inference adds to the actions it serves actors (evaluation adds none)"""
-    target_noise: float = 0.0
+    target_noise: In[float, 0, 10] = 0.0
     """std of the noise on the target actor's action in the critic target (TD3 smoothing; 0: plain DDPG)"""
-    target_noise_clip: float = 0.5
+    target_noise_clip: In[float, 0, 10] = 0.5
     """the target noise is clipped to +-this"""
-    policy_delay: int = 1
+    policy_delay: In[int, 1, 1000] = 1
     """critic steps per actor step (TD3 uses 2)"""
-    max_grad_norm: float = 10.0
+    max_grad_norm: In[float, 0, 1e6] = 10.0
     """gradient-norm clip of each network (0 disables)"""
 
     def __post_init__(self) -> None:
         check_types(self)
         for name in ("actor_lr", "critic_lr", "tau", "replay_ratio"):
             if not getattr(self, name) > 0:
-                raise ConfigError(f"ddpg.{name} must be > 0, got {getattr(self, name)}")
+                raise ConfigError(f"{self.SECTION}.{name} must be > 0, got {getattr(self, name)}")
         if not 0 < self.gamma <= 1 or not 0 < self.tau <= 1:
-            raise ConfigError("ddpg: gamma in (0, 1], tau in (0, 1]")
+            raise ConfigError(f"{self.SECTION}: gamma in (0, 1], tau in (0, 1]")
         for name in ("exploration_noise", "target_noise", "target_noise_clip", "max_grad_norm"):
             if getattr(self, name) < 0:
-                raise ConfigError(f"ddpg.{name} must be >= 0, got {getattr(self, name)}")
+                raise ConfigError(f"{self.SECTION}.{name} must be >= 0, got {getattr(self, name)}")
         if self.batch_size < 1 or self.updates_per_batch < 1 or self.policy_delay < 1:
-            raise ConfigError("ddpg: batch_size, updates_per_batch and policy_delay must be >= 1")
+            raise ConfigError(f"{self.SECTION}: batch_size, updates_per_batch and policy_delay must be >= 1")

@@ -12,11 +12,11 @@ import math
 
 import torch
 
-from optima.algos.common import (Means, TensorBatch, global_count, minibatches, set_gradients,
-                                 step_optimizers, sum_scalars)
+from optima.algos.common import (TensorBatch, global_count, gaussian, replay_update, set_gradients, step_optimizers,
+                                 sum_scalars)
 from optima.algos.ddpg.config import DDPGConfig
 from optima.algos.ddpg.policy import make_policy
-from optima.rl.nets import Critic, polyak
+from optima.rl.nets import Critic, TwinQ, polyak
 
 
 def smoothed_target_action(target_action: torch.Tensor, noise: torch.Tensor, std: float, clip: float):
@@ -26,6 +26,14 @@ def smoothed_target_action(target_action: torch.Tensor, noise: torch.Tensor, std
 
 def critic_target(reward, done, next_q, gamma: float) -> torch.Tensor:
     return reward + gamma * (1.0 - done.float()) * next_q
+
+
+def smallest(qs: tuple[torch.Tensor, ...]) -> torch.Tensor:
+    """The elementwise minimum over the critics (one critic: its own values)."""
+    out = qs[0]
+    for q in qs[1:]:
+        out = torch.min(out, q)
+    return out
 
 
 def critic_loss(q, target, normalizer: float) -> torch.Tensor:
@@ -38,12 +46,18 @@ def actor_loss(q_of_policy_action, normalizer: float) -> torch.Tensor:
 
 
 class DDPGLearner:
+    # TD3 (optima/algos/td3/) is this learner with both switches on
+    twin_critics = False
+    """two Q critics; the smaller target bootstraps (clipped double Q); the actor ascends the first"""
+    targets_with_actor = False
+    """the targets are averaged on the actor's (delayed) steps only, not on every critic step"""
+
     def __init__(self, config, spec, device, seed: int = 0):
-        self.cfg: DDPGConfig = config.ddpg
+        self.cfg: DDPGConfig = config.algorithm  # ddpg's section, or td3's (its subclass)
         self.grouped = config.algo.policy == "ctce"
         self.actor = make_policy(config, spec).to(device)
         self.actor_target = copy.deepcopy(self.actor)
-        self.critic = Critic(spec, with_action=True).to(device)
+        self.critic = (TwinQ(spec) if self.twin_critics else Critic(spec, with_action=True)).to(device)
         self.critic_target = copy.deepcopy(self.critic)
         self.optimizers = {"policy": torch.optim.Adam(self.actor.parameters(), lr=self.cfg.actor_lr),
                            "critic": torch.optim.Adam(self.critic.parameters(), lr=self.cfg.critic_lr)}
@@ -53,6 +67,11 @@ class DDPGLearner:
         self.generator = torch.Generator().manual_seed(seed)
         self.steps = 0
 
+    def q_values(self, critic, rows, action) -> tuple[torch.Tensor, ...]:
+        """Every critic's Q(s, a): one, or the twins."""
+        q = critic(rows, action)
+        return q if self.twin_critics else (q,)
+
     def compute_gradients(self, batch: TensorBatch, target_noise: torch.Tensor,
                           with_actor: bool = True) -> dict[str, float]:
         cfg, a = self.cfg, batch.agent
@@ -61,35 +80,35 @@ class DDPGLearner:
         with torch.no_grad():
             next_action = smoothed_target_action(self.actor_target(next_rows), target_noise, cfg.target_noise,
                                                  cfg.target_noise_clip)
-            target = critic_target(a["reward"], a["done"], self.critic_target(next_rows, next_action), cfg.gamma)
-        q = self.critic(rows, a["action"])
-        losses = {"critic": critic_loss(q, target, normalizer)}
+            next_q = smallest(self.q_values(self.critic_target, next_rows, next_action))
+            target = critic_target(a["reward"], a["done"], next_q, cfg.gamma)
+        qs = self.q_values(self.critic, rows, a["action"])
+        losses = {"critic": sum(critic_loss(q, target, normalizer) for q in qs)}
         if with_actor:
-            q_policy = self.critic(rows, self.actor(rows))
+            first = self.critic.q1 if self.twin_critics else self.critic
+            q_policy = first(rows, self.actor(rows))
             losses["policy"] = actor_loss(q_policy, normalizer)
         set_gradients(self.modules, losses)
         parts = {f"{k}_loss": v.detach().clone() for k, v in losses.items()}
-        parts["q_mean"] = q.detach().sum() / normalizer
+        parts["q_mean"] = qs[0].detach().sum() / normalizer
         if with_actor:  # how much better the critic rates the actor's action than the one taken (> 0 as it learns)
-            parts["policy_advantage"] = (q_policy.detach() - q.detach()).sum() / normalizer
+            parts["policy_advantage"] = (q_policy.detach() - qs[0].detach()).sum() / normalizer
         return sum_scalars(parts)
 
     def update(self, batch: TensorBatch, progress: float = 0.0, episode_cost: float = math.nan) -> dict[str, float]:
         """One batch's gradient steps; `episode_cost` is unused (only PPO has a constraint)."""
-        cfg = self.cfg
-        means = Means()
-        for index in minibatches(batch, cfg.updates_per_batch, self.generator, self.grouped):
-            sub = batch.take(index)
-            noise = torch.randn((len(sub), 2), generator=self.generator).to(sub.agent["reward"].device)
-            with_actor = self.steps % cfg.policy_delay == 0
-            parts = self.compute_gradients(sub, noise, with_actor)
-            step_optimizers(self.optimizers, self.modules, cfg.max_grad_norm)
-            if with_actor:
-                polyak(self.actor_target, self.actor, cfg.tau)
-            polyak(self.critic_target, self.critic, cfg.tau)
-            self.steps += 1
-            means.add(parts)
-        return means.result()
+        return replay_update(batch, self.cfg.updates_per_batch, self.generator, self.grouped, self._step)
 
+    def _step(self, sub: TensorBatch) -> dict[str, float]:
+        cfg = self.cfg
+        with_actor = self.steps % cfg.policy_delay == 0
+        parts = self.compute_gradients(sub, gaussian(sub, self.generator), with_actor)
+        step_optimizers(self.optimizers, self.modules, cfg.max_grad_norm)
+        if with_actor:
+            polyak(self.actor_target, self.actor, cfg.tau)
+        if with_actor or not self.targets_with_actor:
+            polyak(self.critic_target, self.critic, cfg.tau)
+        self.steps += 1
+        return parts
 
 Learner = DDPGLearner

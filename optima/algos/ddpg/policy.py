@@ -28,4 +28,5 @@ class DeterministicActor(nn.Module):
 
 
 def make_policy(config, spec: PolicySpec) -> DeterministicActor:
-    return DeterministicActor(spec, config.ddpg.exploration_noise)
+    # the selected section: ddpg, or an algorithm that serves this actor (td3)
+    return DeterministicActor(spec, config.algorithm.exploration_noise)

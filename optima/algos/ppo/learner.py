@@ -50,7 +50,7 @@ class PPOLearner:
     def __init__(self, config, spec, device, seed: int = 0):
         self.cfg: PPOConfig = config.ppo
         self.grouped = config.algo.policy == "ctce"
-        self.precision = resolve_precision(config.learner.precision, torch.device(device), "ppo")
+        self.precision = resolve_precision(config.learner.precision, torch.device(device))
         self.policy = make_policy(config, spec).to(device)
         self.optimizer = torch.optim.Adam(self.policy.parameters(), lr=self.cfg.lr, eps=1e-5)
         self.multiplier = Multiplier(self.cfg)

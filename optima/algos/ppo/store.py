@@ -86,6 +86,12 @@ class OnPolicyStore:
     def accepting(self) -> bool:
         return self.queued_sequences < self.capacity
 
+    def refuses(self, sequences: int, slack: int) -> bool:
+        """Whether storing a segment of `sequences` agent-sequences would take the queue past capacity + `slack`
+        (what honest actors can still send once the flow flag turns; the buffer knows how much): a producer
+        that ignores the flag cannot grow the buffer's memory or crowd out the others."""
+        return self.queued_sequences + sequences > self.capacity + slack
+
     def add(self, source: tuple, agent: dict, env: dict, tail: dict) -> None:
         cfg, ppo = self.config.buffer, self.config.ppo
         mask, reward, cost, done = agent["mask"], agent["reward"], agent["cost"], agent["done"]

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from optima.configtools import ConfigError, check_types
+from optima.configtools import ConfigError, In, check_types
 
 
 @dataclass(frozen=True)
@@ -12,32 +12,32 @@ class SACConfig:
     """Soft actor-critic: tanh-squashed Gaussian actor, twin Q critics with Polyak targets, learned
     entropy temperature."""
 
-    actor_lr: float = 3e-4
+    actor_lr: In[float, 0, 1, 'open'] = 3e-4
     """Adam learning rate of the actor"""
-    critic_lr: float = 1e-3
+    critic_lr: In[float, 0, 1, 'open'] = 1e-3
     """Adam learning rate of the twin critics"""
-    alpha_lr: float = 1e-3
+    alpha_lr: In[float, 0, 1, 'open'] = 1e-3
     """Adam learning rate of log(alpha)"""
-    gamma: float = 0.99
+    gamma: In[float, 0, 1, 'open'] = 0.99
     """discount"""
-    tau: float = 0.005
+    tau: In[float, 0, 1, 'open'] = 0.005
     """Polyak factor of the target critics: target <- tau * online + (1 - tau) * target"""
-    batch_size: int = 1024
+    batch_size: In[int, 1, 262_144] = 1024
     """agent-steps per gradient step"""
-    updates_per_batch: int = 4
+    updates_per_batch: In[int, 1, 1000] = 4
     """gradient steps per batch fetched from the buffer (a batch is batch_size x this agent-steps)"""
-    replay_ratio: float = 1.0
+    replay_ratio: In[float, 0, 1e4, 'open'] = 1.0
     """agent-steps trained on per agent-step collected (the update-to-data ratio x batch_size); the buffer
     serves batches and paces actors to keep to it"""
-    init_alpha: float = 0.1
+    init_alpha: In[float, 0, 1000, 'open'] = 0.1
     """initial entropy temperature"""
     autotune: bool = True
     """learn alpha towards target_entropy (else alpha stays init_alpha)"""
-    target_entropy: float = -2.0
+    target_entropy: In[float, -1000, 1000] = -2.0
     """entropy target of the squashed 2-D action (CleanRL: -action size)"""
-    policy_delay: int = 1
+    policy_delay: In[int, 1, 1000] = 1
     """critic steps per actor (and alpha) step"""
-    max_grad_norm: float = 10.0
+    max_grad_norm: In[float, 0, 1e6] = 10.0
     """gradient-norm clip of each network (0 disables)"""
 
     def __post_init__(self) -> None:

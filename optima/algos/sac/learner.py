@@ -13,11 +13,11 @@ import math
 import torch
 from torch import nn
 
-from optima.algos.common import (Means, TensorBatch, global_count, minibatches, set_gradients,
-                                 step_optimizers, sum_scalars)
+from optima.algos.common import (TensorBatch, global_count, gaussian, replay_update, set_gradients, step_optimizers,
+                                 sum_scalars)
 from optima.algos.sac.config import SACConfig
 from optima.algos.sac.policy import make_policy
-from optima.rl.nets import Critic, polyak
+from optima.rl.nets import TwinQ, polyak
 
 
 def critic_target(reward, done, next_q1, next_q2, next_log_prob, alpha: float, gamma: float) -> torch.Tensor:
@@ -36,15 +36,6 @@ def actor_loss(log_prob, q1_pi, q2_pi, alpha: float, normalizer: float) -> torch
 def temperature_loss(log_alpha: torch.Tensor, log_prob, target_entropy: float, normalizer: float) -> torch.Tensor:
     """-alpha (log pi + target entropy): alpha grows while the entropy is below the target."""
     return (-log_alpha.exp() * (log_prob.detach() + target_entropy)).sum() / normalizer
-
-
-class TwinQ(nn.Module):
-    def __init__(self, spec):
-        super().__init__()
-        self.q1, self.q2 = Critic(spec, with_action=True), Critic(spec, with_action=True)
-
-    def forward(self, rows, action):
-        return self.q1(rows, action), self.q2(rows, action)
 
 
 class Temperature(nn.Module):
@@ -103,20 +94,17 @@ class SACLearner:
 
     def update(self, batch: TensorBatch, progress: float = 0.0, episode_cost: float = math.nan) -> dict[str, float]:
         """One batch's gradient steps; `episode_cost` is unused (only PPO has a constraint)."""
-        cfg = self.cfg
-        means = Means()
-        for index in minibatches(batch, cfg.updates_per_batch, self.generator, self.grouped):
-            sub = batch.take(index)
-            shape = (len(sub), 2)
-            noise_next = torch.randn(shape, generator=self.generator).to(sub.agent["reward"].device)
-            noise_now = torch.randn(shape, generator=self.generator).to(sub.agent["reward"].device)
-            with_actor = self.steps % cfg.policy_delay == 0
-            parts = self.compute_gradients(sub, noise_next, noise_now, with_actor)
-            step_optimizers(self.optimizers, self.modules, cfg.max_grad_norm, unclipped=("temperature",))
-            polyak(self.critic_target, self.critic, cfg.tau)
-            self.steps += 1
-            means.add(parts)
-        return {**means.result(), "alpha": self.alpha}
+        parts = replay_update(batch, self.cfg.updates_per_batch, self.generator, self.grouped, self._step)
+        return {**parts, "alpha": self.alpha}
 
+    def _step(self, sub: TensorBatch) -> dict[str, float]:
+        cfg = self.cfg
+        noise_next, noise_now = gaussian(sub, self.generator), gaussian(sub, self.generator)
+        with_actor = self.steps % cfg.policy_delay == 0
+        parts = self.compute_gradients(sub, noise_next, noise_now, with_actor)
+        step_optimizers(self.optimizers, self.modules, cfg.max_grad_norm, unclipped=("temperature",))
+        polyak(self.critic_target, self.critic, cfg.tau)
+        self.steps += 1
+        return parts
 
 Learner = SACLearner
