@@ -174,6 +174,10 @@ class LearnerConfig:
     the small scenario"); the update ran 1.57x faster in bf16 on an AMX Xeon. On a CPU without those units
     torch emulates bf16 products, 20-60x slower than fp32 (an AVX2-only EPYC), so auto keeps fp32 there and
     an explicit bf16 makes the learner warn. `optima bench learner` measures both on this machine"""
+    init_from: str = ""
+    """a run folder, checkpoints folder or checkpoint whose networks a run without checkpoints of its own starts
+    from (fine-tuning: a constraint on a policy that already drives, a new reward on an old policy); its
+    optimizer state and version are not taken, and the shapes must match this config's. "": a fresh init"""
     dist_host: str = "127.0.0.1"
     """host of learner rank 0, where the torch.distributed rendezvous listens (compose: learner-0;
     Kubernetes: learner-0.learner)"""

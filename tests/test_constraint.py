@@ -122,6 +122,20 @@ def test_the_multiplier_is_clipped_ignores_missing_costs_and_stays_zero_when_off
     assert float(pid.integral) == 0.0 and pid.lam == 0.0  # the integral winds no lower than zero
 
 
+def test_a_delayed_constraint_waits_then_anneals_its_limit():
+    """ppo.constraint_delay: the multiplier stays at its initial value and the limit at its start until that
+    fraction of the budget, then the curriculum runs its own fraction."""
+    cfg = PPOConfig(constraint="pid", cost_limit=100.0, cost_limit_start=1000.0, cost_limit_anneal=0.2,
+                    constraint_delay=0.5)
+    m = Multiplier(cfg)
+    assert m.update(1e6, progress=0.1) == 0.0 and m.update(1e6, progress=0.49) == 0.0
+    assert math.isnan(float(m.smoothed))  # nothing measured while it waits
+    assert m.limit(0.3) == 1000.0 and m.limit(0.6) == pytest.approx(550.0) and m.limit(0.8) == 100.0
+    assert m.update(1e6, progress=0.5) > 0.0
+    with pytest.raises(ConfigError, match="constraint_delay"):
+        from_dict(OptimaConfig, {"ppo": {"constraint_delay": 0.9, "cost_limit_anneal": 0.2}})
+
+
 def test_the_constrained_advantage_weighs_cost_against_reward():
     m = Multiplier(PPOConfig(constraint="lagrangian", multiplier_init=3.0))
     a, c = torch.tensor([1.0, -2.0]), torch.tensor([0.5, 1.0])

@@ -142,6 +142,34 @@ def test_checkpoint_round_trip_restores_model_optimizer_and_version(tmp_path):
         assert torch.equal(s1[k]["exp_avg"], s2[k]["exp_avg"]) and float(s1[k]["step"]) == float(s2[k]["step"])
 
 
+def test_a_run_starts_from_another_runs_networks_with_fresh_optimizers(tmp_path):
+    """learner.init_from: the networks of the source checkpoint, Adam's state empty, the constraint multiplier
+    this run's own; a source whose shapes do not fit the config is refused in one line naming the key."""
+    from optima.algos import make_learner
+    from optima.config import OptimaConfig, from_dict
+    from optima.services.learner.main import start_from
+
+    def learner(hidden, seed):
+        torch.manual_seed(seed)
+        return make_learner(from_dict(OptimaConfig, {"scenario": {"num_vehicles": 4},
+                                                     "algo": {"hidden": hidden}}), "cpu")
+
+    source = learner([16, 16], 0)
+    for p in source.policy.parameters():
+        p.grad = torch.ones_like(p)
+    source.optimizers["policy"].step()  # the source has optimizer state; the new run must not take it
+    source.modules["constraint"].smoothed.fill_(0.5)  # nor the source's multiplier state
+    save_checkpoint(tmp_path / "src" / "checkpoints", source.modules, source.optimizers, 9, {})
+    fresh = learner([16, 16], 1)
+    start_from(fresh, str(tmp_path / "src"), "cpu")
+    for a, b in zip(source.policy.state_dict().values(), fresh.policy.state_dict().values()):
+        assert torch.equal(a, b)
+    assert fresh.modules["constraint"].smoothed.isnan()  # not loaded: no parameters, this run's state
+    assert all(not opt.state for opt in fresh.optimizers.values())
+    with pytest.raises(SystemExit, match="learner.init_from"):
+        start_from(learner([32, 32], 0), str(tmp_path / "src"), "cpu")
+
+
 @pytest.mark.parametrize("algo,policy,precision", [("ppo", "ctde", "fp32"), ("ppo", "ctce", "fp32"),
                                                     ("sac", "ctde", "fp32"), ("ddpg", "ctde", "fp32"),
                                                     ("td3", "ctde", "fp32"),

@@ -165,14 +165,22 @@ def _module_of(tensors: dict[str, torch.Tensor], name: str, path: Path) -> dict[
     return state
 
 
-def restore(path: Path, modules: dict[str, nn.Module], optimizers: dict[str, torch.optim.Optimizer],
-            device: torch.device | str = "cpu") -> dict:
-    """Load every module and optimizer saved in `path` into the given ones; returns the meta."""
+def load_networks(path: Path, modules: dict[str, nn.Module], device: torch.device | str = "cpu") -> dict:
+    """Load every module saved in the checkpoint at `path` (a checkpoint, checkpoints or run folder) into the
+    given ones, each checked against its shapes; returns the meta. Optimizer state is not read."""
     path = resolve_checkpoint(path)
     meta = read_meta(path)
     model = load_tensors(path, "model.safetensors", meta, device)  # read and verified once for every module
     for name, module in modules.items():
         load_module(module, _module_of(model, name, path), f"{path} ({name})")
+    return meta
+
+
+def restore(path: Path, modules: dict[str, nn.Module], optimizers: dict[str, torch.optim.Optimizer],
+            device: torch.device | str = "cpu") -> dict:
+    """Load every module and optimizer saved in `path` into the given ones; returns the meta."""
+    path = resolve_checkpoint(path)
+    meta = load_networks(path, modules, device)
     tensors = load_tensors(path, "optimizer.safetensors", meta, device)
     try:
         _load_optimizers(optimizers, tensors, meta)

@@ -23,8 +23,8 @@ from optima.algos.common import batch_from_arrays, broadcast_parameters
 from optima.algos.schema import Dims, parse_batch
 from optima.budget import parse_budget
 from optima.config import OptimaConfig, dump_config
-from optima.rl.checkpoint import (CheckpointError, latest_checkpoint, read_published, record_published, restore,
-                                  save_checkpoint)
+from optima.rl.checkpoint import (CheckpointError, latest_checkpoint, load_networks, read_published,
+                                  record_published, restore, save_checkpoint)
 from optima.rl.nets import cpu_has_bf16_units, resolve_device
 from optima.runtime import Backoff, PhaseClock, ServiceContext
 from optima.weights import weights_messages
@@ -106,7 +106,20 @@ def resume(learner, checkpoints: Path, device) -> dict[str, int]:
         version = published["version"] + 1
     elif found is not None:
         log.info("resumed from %s at version %d", found, version)
-    return {"version": version, "updates": updates, "lost": lost, "renumbered": int(renumbered)}
+    return {"version": version, "updates": updates, "lost": lost, "renumbered": int(renumbered),
+            "found": int(found is not None)}
+
+
+def start_from(learner, source: str, device) -> None:
+    """A run without checkpoints of its own starts from another run's networks (learner.init_from): the modules
+    with parameters; its optimizers, version, counters and parameter-free state (PPO's constraint multiplier,
+    which follows this run's settings) start afresh."""
+    networks = {name: m for name, m in learner.modules.items() if any(True for _ in m.parameters())}
+    try:
+        meta = load_networks(Path(source), networks, device)
+    except CheckpointError as exc:
+        raise SystemExit(f"error: learner.init_from: {exc}") from None
+    log.info("networks from %s (its version %d); optimizers and versions start afresh", source, meta["version"])
 
 
 def agree(flag: bool, op=dist.ReduceOp.MAX) -> bool:
@@ -133,6 +146,8 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
     learner = make_learner(config, device, seed=config.run.seed + rank)
     schema, dims = batch_schema(config), Dims.of(config.scenario)
     start = resume(learner, checkpoints, device) if ctx.resume else {}
+    if rank == 0 and config.learner.init_from and not start.get("found"):
+        start_from(learner, config.learner.init_from, device)
     broadcast_parameters(learner.modules.values())
     shared = torch.tensor([start.get(k, 0) for k in ("version", "updates", "lost", "renumbered")])
     if world > 1:

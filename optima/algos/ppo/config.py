@@ -60,6 +60,10 @@ class PPOConfig:
     and touches; held to the final limit then, it learns to stand still"""
     cost_limit_start: In[float, 0, 1e9, 'open'] = 200.0
     """the limit at the start of the curriculum (cost_limit_anneal > 0)"""
+    constraint_delay: In[float, 0, 1] = 0.0
+    """the constraint waits this fraction of the run's budget before it acts: until then the multiplier stays
+    at multiplier_init (the reward alone trains when that is 0) and the limit's curriculum has not begun, so a
+    policy learns to drive first and is held to the limit once it does (0: from the start)"""
     multiplier_init: In[float, 0, 1e6] = 0.0
     """lambda at the start"""
     multiplier_max: In[float, 0, 1e6] = 100.0
@@ -81,3 +85,6 @@ class PPOConfig:
         if self.multiplier_init > self.multiplier_max:
             raise ConfigError(f"ppo.multiplier_init must be <= ppo.multiplier_max ({self.multiplier_max}), got "
                               f"{self.multiplier_init}")
+        if self.constraint_delay + self.cost_limit_anneal > 1:
+            raise ConfigError(f"ppo.constraint_delay + ppo.cost_limit_anneal must be <= 1 (fractions of one "
+                              f"budget), got {self.constraint_delay} + {self.cost_limit_anneal}")

@@ -40,17 +40,17 @@ class Multiplier(nn.Module):
 
     def limit(self, progress: float) -> float:
         """The limit at this point of the budget (progress in [0, 1]): cost_limit, or on the curriculum from
-        cost_limit_start to it."""
+        cost_limit_start to it, which begins after constraint_delay."""
         cfg = self.cfg
         if cfg.cost_limit_anneal <= 0:
             return cfg.cost_limit
-        done = min(1.0, progress / cfg.cost_limit_anneal)
+        done = min(1.0, max(0.0, progress - cfg.constraint_delay) / cfg.cost_limit_anneal)
         return cfg.cost_limit_start + (cfg.cost_limit - cfg.cost_limit_start) * done
 
     def update(self, episode_cost: float, progress: float = 1.0) -> float:
         """One step of lambda on a new measurement of the episode cost (NaN: none yet, lambda unchanged)."""
         cfg = self.cfg
-        if cfg.constraint == "off" or not math.isfinite(episode_cost):
+        if cfg.constraint == "off" or not math.isfinite(episode_cost) or progress < cfg.constraint_delay:
             return self.lam
         ratio = episode_cost / self.limit(progress)
         if cfg.constraint == "lagrangian":
