@@ -7,8 +7,10 @@ names the key, so a typo never silently falls back to a default.
 
 from __future__ import annotations
 
+import os
 import re
 from dataclasses import dataclass, field, make_dataclass
+from pathlib import Path
 from typing import Literal
 
 from optima.algos import ALGORITHMS, algorithm_of
@@ -332,7 +334,15 @@ def dump_config(config: OptimaConfig) -> str:
     return yaml.safe_dump(to_dict(config), sort_keys=False)
 
 
+def save_config(path: Path, config: OptimaConfig) -> None:
+    """The config as YAML at `path`, whole or not at all: a reader never sees half a file (whose missing keys
+    would read as their defaults, `transport.credentials: generate` among them)."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(dump_config(config))
+    os.replace(tmp, path)
+
+
 __all__ = ["ConfigError", "ScenarioConfig", "TransportConfig", "ActorConfig", "InferenceConfig", "BufferConfig",
            "LearnerConfig", "MetricsConfig", "AlgoConfig", "RunConfig", "OptimaConfig", "from_dict", "to_dict",
-           "load_config", "dump_config", "parse_duration", "parse_budget", "Budget", "apply_overrides", "parse_value",
+           "load_config", "dump_config", "save_config", "parse_duration", "parse_budget", "Budget", "apply_overrides", "parse_value",
            "CRASH_MODES", "ALGORITHM_NAMES", "POLICIES"]

@@ -147,7 +147,7 @@ def test_a_run_starts_from_another_runs_networks_with_fresh_optimizers(tmp_path)
     this run's own; a source whose shapes do not fit the config is refused in one line naming the key."""
     from optima.algos import make_learner
     from optima.config import OptimaConfig, from_dict
-    from optima.services.learner.main import start_from
+    from optima.services.learner.start import start_from
 
     def learner(hidden, seed):
         torch.manual_seed(seed)

@@ -180,4 +180,19 @@ def test_every_number_the_readers_name_is_declared():
                 seen += 1
                 if not any(m.matches(node.args[0].value) for m in TELEMETRY):
                     wrong.append((path.name, "?", node.args[0].value))
-    assert seen >= 15 and not wrong, (seen, wrong)
+    assert seen >= 10 and not wrong, (seen, wrong)  # the launcher's totals are RUN_VIEW's, checked on import
+
+
+def test_tensorboard_and_the_run_totals_read_the_table():
+    """The learner plots what its rows mark for the board (a family's member under the family), nothing
+    undeclared or unmarked; every run total names declared telemetry and carries its unit."""
+    from optima.wire.telemetry import RUN_VIEW, board_scalars, declared
+
+    counters = {"loss_policy_loss": 0.5, "mean_version_gap": 1.5, "policy_version": 7.0, "update_s": 3.0,
+                "made_up": 1.0}
+    assert dict(board_scalars("learner", counters)) == {
+        "learner/loss/policy_loss": 0.5, "learner/mean_version_gap": 1.5, "learner/policy_version": 7.0}
+    assert dict(board_scalars("actor", {"env_steps": 1.0})) == {}
+    assert len({t.key for t in RUN_VIEW}) == len(RUN_VIEW)
+    for total in RUN_VIEW:
+        assert declared(total.service, total.name) is not None and total.unit

@@ -26,12 +26,12 @@ import zenoh
 
 from optima.algos import algorithm_of
 from optima.algos.plugin import CURVES
-from optima.config import ConfigError, OptimaConfig, dump_config
+from optima.config import ConfigError, OptimaConfig, save_config
 from optima.wire.codec import WireError, decode, messages_pb2
 from optima.wire.keys import SERVICES, KeySpace
 from optima.wire.access import generate_credentials
 from optima.wire.session import open_router, open_session
-from optima.wire.telemetry import undeclared
+from optima.wire.telemetry import RUN_VIEW, undeclared
 
 START_ORDER = ("inference", "buffer", "learner", "actor")
 STOP_ORDER = ("actor", "learner", "buffer", "inference")
@@ -79,7 +79,7 @@ class LocalDeployment:
         self.config = config
         """the run's resolved config (with its credentials folder): what services and monitors must use"""
         self.config_path = self.run_dir / "config.yaml"
-        self.config_path.write_text(dump_config(config))
+        save_config(self.config_path, config)
         try:
             self.router = open_router(config.transport, config.run.name)
         except zenoh.ZError as exc:
@@ -269,21 +269,13 @@ class Monitor:
         learners = self.of("learner")
         window = list(self.episodes)
         return {
-            "samples": self.total("learner", "samples"),
-            "generated": self.total("actor", "agent_steps"),
-            "updates": self.largest("learner", "updates"),
+            **{t.key: (self.total if t.over == "sum" else self.largest)(t.service, t.name) for t in RUN_VIEW},
             "version": max((s.policy_version for s in learners), default=0),
-            "version_gap": self.largest("learner", "mean_version_gap"),
-            "discarded": self.largest("buffer", "discarded_fraction"),
             "success_rate": float(np.mean([e["success_rate"] for e in window])) if window else float("nan"),
             "crash_vehicle": float(np.mean([e["crash_vehicle"] for e in window])) if window else float("nan"),
             "episode_return": float(np.mean([e["episode_return"] for e in window])) if window else float("nan"),
             "episodes": float(self.episode_count),
             "monitor_rejected": float(self.rejected),
-            # cumulative over restarts: each learner and buffer reports the total its run folder holds
-            "updates_lost": self.largest("learner", "updates_lost"),
-            "sequences_lost": self.largest("buffer", "sequences_lost"),
-            "agent_steps_lost": self.largest("buffer", "agent_steps_lost"),
             **self._losses(learners),
         }
 

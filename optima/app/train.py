@@ -20,6 +20,7 @@ from optima.budget import parse_budget
 from optima.config import ALGORITHM_NAMES, ConfigError, OptimaConfig, load_config
 from optima.app.evaluate import evaluate, policy_actions, summarize, write_reports
 from optima.app.launcher import CurveLog, LocalDeployment, Monitor, ServiceFailed, free_port, plot_curves
+from optima.wire.telemetry import RUN_VIEW
 from optima.app.evaluate import load_policy
 from optima.rl.checkpoint import latest_checkpoint
 from optima.sim.core import IntersectionVecEnv
@@ -144,11 +145,10 @@ def train(config: OptimaConfig, resume: bool = False, console: Console | None = 
                   f"per episode (last {len(monitor.episodes)} episodes)")
     plot_curves(run_dir / "curves.csv", run_dir / "learning_curves.png",
                 f"{config.run.name}: {config.algo.name}-{config.algo.policy}, {config.scenario.num_vehicles} vehicles")
-    run_summary = {"seconds": round(elapsed, 1), "samples": s["samples"], "updates": s["updates"],
+    run_summary = {"seconds": round(elapsed, 1), **{t.key: s[t.key] for t in RUN_VIEW},
                    "policy_version": s["version"], "interrupted": interrupted, "failure": failure,
-                   "restarts": dict(deployment.restarts), "updates_lost": s["updates_lost"],
-                   "sequences_lost": s["sequences_lost"], "agent_steps_lost": s["agent_steps_lost"],
-                   "monitor_rejected_messages": s["monitor_rejected"]}
+                   "restarts": dict(deployment.restarts), "monitor_rejected_messages": s["monitor_rejected"],
+                   "units": {"seconds": "s", **{t.key: t.unit for t in RUN_VIEW}}}
     (run_dir / "run.json").write_text(json.dumps(run_summary, indent=2))
     if config.run.evaluate:
         finish(config, run_dir, console, run_summary, episodes=config.run.eval_episodes if not interrupted else

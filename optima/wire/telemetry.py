@@ -5,9 +5,10 @@ services that produce it, whether it is a counter (only grows, summed over a ser
 Everything else derives from it: a service publishes through `ServiceContext.publish_status`, which refuses a
 name it does not declare for that service; each service's Prometheus endpoint exports the declared numbers of
 its latest status (`optima_<service>_<name>`, a counter with `_total`); the launcher's monitor counts a status
-that carries an undeclared name as rejected; and docs/training.md carries the table generated from it
-(`telemetry_markdown`). A name ending in `*` declares a family (`loss_*`: one per loss part the algorithm
-reports; `cpu_s_*`: one per clocked loop phase).
+that carries an undeclared name as rejected; a row marked `board` is plotted in TensorBoard by its producer
+(`board_scalars`); and docs/training.md carries the table generated from it (`telemetry_markdown`). A name
+ending in `*` declares a family (`loss_*`: one per loss part the algorithm reports; `cpu_s_*`: one per
+clocked loop phase).
 """
 
 from __future__ import annotations
@@ -28,13 +29,15 @@ class Metric:
     kind: Literal["counter", "gauge"]
     unit: str
     help: str
+    board: bool = False  # plotted in TensorBoard by its producer, against samples consumed
+
 
     def matches(self, name: str) -> bool:
         return name.startswith(self.name[:-1]) if self.name.endswith("*") else name == self.name
 
 
-def _m(name: str, producers: str | tuple[str, ...], kind: str, unit: str, help: str) -> Metric:
-    return Metric(name, (producers,) if isinstance(producers, str) else producers, kind, unit, help)
+def _m(name: str, producers: str | tuple[str, ...], kind: str, unit: str, help: str, board: bool = False) -> Metric:
+    return Metric(name, (producers,) if isinstance(producers, str) else producers, kind, unit, help, board)
 
 
 TELEMETRY: tuple[Metric, ...] = (
@@ -54,7 +57,7 @@ TELEMETRY: tuple[Metric, ...] = (
     _m("rpc_p50_ms", "actor", GAUGE, "ms", "median inference round trip over the recent requests"),
     _m("rpc_p99_ms", "actor", GAUGE, "ms", "99th-percentile inference round trip over the recent requests"),
     _m("policy_version", ("actor", "inference", "learner"), GAUGE, "version",
-       "actor: version of the latest action reply; inference: version in use; learner: latest published"),
+       "actor: version of the latest action reply; inference: version in use; learner: latest published", board=True),
     # inference
     _m("requests", "inference", COUNTER, "requests", "observation batches answered"),
     _m("batches", "inference", COUNTER, "passes", "forward passes (each answers one or more requests)"),
@@ -83,13 +86,14 @@ TELEMETRY: tuple[Metric, ...] = (
     # learner
     _m("updates", "learner", COUNTER, "updates", "updates applied (the run's total, over restarts)"),
     _m("samples", "learner", COUNTER, "agent-steps", "agent-steps trained on by this process"),
-    _m("mean_version_gap", "learner", GAUGE, "versions", "mean policy-version gap of the latest batch"),
+    _m("mean_version_gap", "learner", GAUGE, "versions", "mean policy-version gap of the latest batch", board=True),
     _m("version_gap_sum", "learner", COUNTER, "version x agent-steps", "gap summed per sample (a window's mean)"),
     _m("updates_lost", "learner", COUNTER, "updates", "updates lost to learner restarts (not checkpointed)"),
     _m("batch_wait_s", "learner", COUNTER, "s", "wall time waiting for batches"),
     _m("update_s", "learner", COUNTER, "s", "wall time in updates"),
     _m("weights_checksum", "learner", GAUGE, "sum |w|", "sum of the policy's absolute weights (moves per update)"),
-    _m("loss_*", "learner", GAUGE, "(per part)", "the algorithm's loss parts and statistics of the latest update"),
+    _m("loss_*", "learner", GAUGE, "(per part)", "the algorithm's loss parts and statistics of the latest update",
+       board=True),
 )
 
 
@@ -103,10 +107,52 @@ def undeclared(service: str, names) -> list[str]:
     return sorted(n for n in names if declared(service, n) is None)
 
 
+def board_scalars(service: str, counters: dict[str, float]):
+    """(TensorBoard tag, value) for each number in a status of `service` that its row marks for the board:
+    `<service>/<name>`, a family's member as `<service>/<family>/<member>` (learner/loss/policy_loss)."""
+    for name, value in counters.items():
+        metric = declared(service, name)
+        if metric is not None and metric.board:
+            family = metric.name[:-1]
+            tag = f"{family.rstrip('_')}/{name[len(family):]}" if metric.name.endswith("*") else name
+            yield f"{service}/{tag}", value
+
+
+@dataclass(frozen=True)
+class Total:
+    """One of the run's numbers, read from the services' latest reports (the launcher's summary, curves.csv,
+    run.json and eval.json's `run`)."""
+    key: str  # its name there
+    service: str
+    name: str  # the telemetry it reads, declared for that service
+    over: Literal["sum", "largest"]  # over the service's instances
+
+    @property
+    def unit(self) -> str:
+        return declared(self.service, self.name).unit
+
+
+RUN_VIEW: tuple[Total, ...] = (
+    Total("samples", "learner", "samples", "sum"),
+    Total("generated", "actor", "agent_steps", "sum"),
+    Total("updates", "learner", "updates", "largest"),
+    Total("version_gap", "learner", "mean_version_gap", "largest"),
+    Total("discarded", "buffer", "discarded_fraction", "largest"),
+    # cumulative over restarts: each learner and buffer reports the total its run folder holds
+    Total("updates_lost", "learner", "updates_lost", "largest"),
+    Total("sequences_lost", "buffer", "sequences_lost", "largest"),
+    Total("agent_steps_lost", "buffer", "agent_steps_lost", "largest"),
+)
+if any(declared(t.service, t.name) is None for t in RUN_VIEW):  # a typo here must not read a silent zero
+    raise ImportError(f"RUN_VIEW reads undeclared telemetry: "
+                      f"{[t.name for t in RUN_VIEW if declared(t.service, t.name) is None]}")
+
+
 def telemetry_markdown() -> str:
     """The table for docs/training.md (a test keeps the document equal to it)."""
-    rows = ["| name | producer | kind | unit | what |", "|---|---|---|---|---|"]
+    rows = ["| name | producer | kind | unit | TensorBoard | what |", "|---|---|---|---|---|---|"]
     for m in TELEMETRY:
         producers = "every service" if m.producers == EVERY else ", ".join(m.producers)
-        rows.append(f"| `{m.name}` | {producers} | {m.kind} | {m.unit} | {m.help} |")
+        board = "yes" if m.board else ""
+        rows.append(f"| `{m.name}` | {producers} | {m.kind} | {m.unit} | {board} | {m.help} |")
     return "\n".join(rows) + "\n"
