@@ -16,6 +16,7 @@ import numpy as np
 
 from optima.sim.config import ScenarioConfig
 from optima.sim import kernels, obs
+from optima.sim.drivers import POLICY, checked_drivers, drive
 from optima.sim.geometry import Intersection, build_intersection, sample_spawn
 from optima.sim.metrics import EpisodeMetrics
 from optima.sim.physics import FastPhysics, Geometry, VehicleState, throttle_acceleration
@@ -105,6 +106,9 @@ class IntersectionVecEnv:
         self._s_route = np.zeros((num_envs, cfg.num_vehicles))
         self._earned = np.zeros((num_envs, cfg.num_vehicles))  # progress reward so far this episode (the forfeit)
         self._front = _front_beams(cfg)
+        self._drivers = np.full((num_envs, cfg.num_vehicles), POLICY, dtype=np.int8)
+        self._agent_slots = self._drivers == POLICY
+        self._observation: np.ndarray | None = None  # the latest, which the simulator's own drivers read
         self._started = False
 
     # sizes -----------------------------------------------------------------------------------------
@@ -139,6 +143,19 @@ class IntersectionVecEnv:
         view.flags.writeable = False
         return view
 
+    @property
+    def drivers(self) -> np.ndarray:
+        """Who drives each slot [E, N] (optima.sim.drivers: POLICY, the default, makes it an agent; SCRIPTED the
+        route follower). Set with one code, one per slot [N] or [E, N]; it holds across resets (read-only view)."""
+        view = self._drivers.view()
+        view.flags.writeable = False
+        return view
+
+    @drivers.setter
+    def drivers(self, codes) -> None:
+        self._drivers = checked_drivers(codes, self.num_envs, self.num_vehicles).copy()
+        self._agent_slots = self._drivers == POLICY
+
     # api -------------------------------------------------------------------------------------------
     def reset(self, seed: int | None = None) -> StepResult:
         self._rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(self.num_envs)]
@@ -147,15 +164,15 @@ class IntersectionVecEnv:
             self._reset_env(e)
         self._started = True
         zb = np.zeros((self.num_envs, self.num_vehicles), dtype=bool)
-        return self._observe(self.physics.measure(self.state), self.state.alive, terminated=zb, truncated=zb,
-                             env_done=np.zeros(self.num_envs, dtype=bool))
+        return self._kept(self._observe(self.physics.measure(self.state), self.state.alive, terminated=zb,
+                                        truncated=zb, env_done=np.zeros(self.num_envs, dtype=bool)))
 
     def step(self, actions) -> StepResult:
         if not self._started:
             raise RuntimeError("call reset() before step()")
         cfg, st = self.config, self.state
-        action = self._validate(actions)
-        acted = st.alive.copy()
+        action = drive(cfg, self.layout, self._drivers, self._validate(actions), self._observation)
+        acted = st.alive.copy()  # every vehicle that moves this step, agent or traffic
         previous_s = self._s_route
         change = np.square(action - st.last_action).sum(axis=-1)  # before last_action is overwritten
         st.last_action[acted] = action[acted]
@@ -231,7 +248,7 @@ class IntersectionVecEnv:
                                   truncated=truncated, env_done=env_done)
             for name in ("observation", "neighbours", "neighbour_index", "global_state", "active"):
                 getattr(result, name)[env_done] = getattr(fresh, name)[env_done]
-        return result
+        return self._kept(result)
 
     def place(self, env: int, *, x, y, heading, speed, route, present=None) -> StepResult:
         """Hand-build the scene of environment `env` (tests, scripted scenarios); absent slots leave it.
@@ -257,8 +274,8 @@ class IntersectionVecEnv:
         self.metrics.vehicles[env] = int(present.sum())
         self.physics.spawn(st, env)
         zb = np.zeros((self.num_envs, n), dtype=bool)
-        return self._observe(self.physics.measure(st), st.alive, terminated=zb, truncated=zb,
-                             env_done=np.zeros(self.num_envs, dtype=bool))
+        return self._kept(self._observe(self.physics.measure(st), st.alive, terminated=zb, truncated=zb,
+                                        env_done=np.zeros(self.num_envs, dtype=bool)))
 
     # internals -------------------------------------------------------------------------------------
     def _validate(self, actions) -> np.ndarray:
@@ -269,12 +286,28 @@ class IntersectionVecEnv:
                              f"got {a.shape}")
         if not np.issubdtype(a.dtype, np.floating):
             raise TypeError(f"actions must be a floating-point array, got dtype {a.dtype}")
-        bad = ~np.isfinite(a).all(axis=-1) & self.state.alive
+        bad = ~np.isfinite(a).all(axis=-1) & self.state.alive & self._agent_slots  # traffic's rows are not read
         if bad.any():
             e, i = np.argwhere(bad)[0]
             raise ValueError(f"actions contain NaN or inf for {int(bad.sum())} active agent(s), "
                              f"first at env {e}, vehicle {i}: {a[e, i].tolist()}")
         return np.clip(np.where(np.isfinite(a), a, 0.0), -1.0, 1.0).astype(np.float64)
+
+    def _kept(self, result: StepResult) -> StepResult:
+        """The result as the policy sees it: traffic's slots are not agents (no activity, ends, rewards or
+        costs), and the latest observation kept for the simulator's own drivers."""
+        if self._agent_slots.all():
+            self._observation = result.observation
+            return result
+        self._observation = result.observation.copy()  # the caller may change its arrays
+        agents = self._agent_slots
+        result.active &= agents
+        result.terminated, result.truncated = result.terminated & agents, result.truncated & agents
+        only = lambda v: np.where(agents, v, np.zeros_like(v))
+        result.reward, result.cost = only(result.reward), only(result.cost)
+        result.reward_terms = {k: only(v) for k, v in result.reward_terms.items()}
+        result.events = {k: only(v) for k, v in result.events.items()}
+        return result
 
     def _reset_env(self, e: int) -> None:
         plan = sample_spawn(self.geo, self._rngs[e])

@@ -1,0 +1,71 @@
+"""Who drives each vehicle slot: the learning policy (the slot is an agent), or a controller inside the
+simulator (the slot is traffic). `IntersectionVecEnv.drivers` holds one code per slot; a step takes the
+policy's actions for its agents and each controller's for its own slots, and only the agents appear in
+`active`, `terminated`, `truncated`, rewards and costs. Every vehicle, whoever drives it, moves, touches,
+arrives and leaves the road alike, and counts in the episode metrics.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from optima.sim.config import ScenarioConfig
+from optima.sim.obs import ObservationLayout
+
+POLICY, SCRIPTED = 0, 1
+DRIVERS = ("policy", "scripted")
+"""the codes' names, by code; the human driver model comes next (mixed traffic)"""
+
+
+def checked_drivers(drivers, num_envs: int, num_vehicles: int) -> np.ndarray:
+    """[E, N] driver codes from one code, one per slot [N] or one per env and slot [E, N]; names the problem."""
+    codes = np.asarray(drivers)
+    if not np.issubdtype(codes.dtype, np.integer):
+        raise TypeError(f"drivers must be integer codes {dict(enumerate(DRIVERS))}, got dtype {codes.dtype}")
+    try:
+        codes = np.broadcast_to(codes, (num_envs, num_vehicles))
+    except ValueError:
+        raise ValueError(f"drivers must have shape ({num_vehicles},) or ({num_envs}, {num_vehicles}), "
+                         f"got {codes.shape}") from None
+    if codes.size and (codes.min() < 0 or codes.max() >= len(DRIVERS)):
+        raise ValueError(f"drivers must be codes in {dict(enumerate(DRIVERS))}, got {sorted(set(codes.flat))}")
+    return codes.astype(np.int8)
+
+
+def follow_route(cfg: ScenarioConfig, layout: ObservationLayout, observation: np.ndarray,
+                 target_speed: float = 8.0, brake_distance: float = 8.0) -> np.ndarray:
+    """[steering, throttle] per vehicle from its observation: pure pursuit on the first route point (5 m ahead),
+    cruise control, braking for lidar hits in front.
+
+    The arc through the route point has curvature 2 y / d^2 in the ego frame; the kinematic bicycle (reference
+    point at the centre) drives curvature sin(beta) / (L / 2) with tan(beta) = tan(delta) / 2, which gives the
+    steering angle. A short lookahead keeps the vehicle on tight right turns instead of cutting the kerb.
+    """
+    o = observation
+    points = o[..., layout.route_points] * 20.0
+    # the kinematic bicycle moves along heading + beta: pursue the point in the frame of the velocity
+    beta_now = np.arctan(0.5 * np.tan(o[..., layout.ego][..., 1] * cfg.max_steering))
+    c, s = np.cos(beta_now), np.sin(beta_now)
+    px = c * points[..., 0] + s * points[..., 1]
+    py = -s * points[..., 0] + c * points[..., 1]
+    curvature = 2.0 * py / np.maximum(px * px + py * py, 1e-6)
+    beta = np.arcsin(np.clip(curvature * cfg.vehicle_length / 2, -1.0, 1.0))
+    steering = np.clip(np.arctan(2.0 * np.tan(beta)) / cfg.max_steering, -1.0, 1.0)
+    speed = o[..., layout.ego][..., 0] * cfg.max_speed
+    lidar = o[..., layout.lidar] * cfg.lidar_range
+    front = lidar[..., np.r_[0:3, cfg.lidar_beams - 2:cfg.lidar_beams]].min(axis=-1)
+    target = np.where(front < brake_distance + cfg.vehicle_length / 2, 0.0, target_speed)
+    if cfg.throttle == "target_speed":
+        throttle = 2.0 * (target - cfg.min_speed) / (cfg.max_speed - cfg.min_speed) - 1.0
+    else:
+        throttle = np.clip((target - speed) / 2.0, -1.0, 1.0)
+    return np.stack([steering, throttle], axis=-1)
+
+
+def drive(cfg: ScenarioConfig, layout: ObservationLayout, drivers: np.ndarray, policy_action: np.ndarray,
+          observation: np.ndarray) -> np.ndarray:
+    """Every slot's action: the policy's where it drives, each controller's (from the slot's latest
+    observation) elsewhere."""
+    if not (drivers != POLICY).any():
+        return policy_action
+    return np.where((drivers == SCRIPTED)[..., None], follow_route(cfg, layout, observation), policy_action)
