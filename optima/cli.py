@@ -119,7 +119,7 @@ def cmd_serve(args) -> int:
         return 0
     main = importlib.import_module(f"optima.services.{args.service}.main").main
     if args.parent is not None:
-        from optima.runtime import exit_with_parent
+        from optima.process import exit_with_parent
 
         exit_with_parent(args.parent)
     run_service(args.service, main, config, index=args.instance, resume=args.resume)

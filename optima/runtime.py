@@ -1,7 +1,7 @@
-"""What every service process shares: logging, its Zenoh session, liveliness token, an HTTP endpoint with
-Prometheus metrics and the liveness/readiness probes (`Health`), status publishing, a stop event set by
-SIGTERM/SIGINT, and a router watch: a service whose router stays unreachable for `transport.router_wait_s`
-stops by itself and says why. A service is `main(config, ctx) -> None`."""
+"""What every service process shares: its Zenoh session, liveliness token, status publishing, a stop event
+set by SIGTERM/SIGINT, and a router watch: a service whose router stays unreachable for
+`transport.router_wait_s` stops by itself and says why; its HTTP endpoint (optima/probes.py) and process
+set-up (optima/process.py) beside them. A service is `main(config, ctx) -> None`."""
 
 from __future__ import annotations
 
@@ -9,7 +9,6 @@ import faulthandler
 import logging
 import os
 import signal
-import sys
 import threading
 import time
 from dataclasses import dataclass, field
@@ -17,13 +16,14 @@ from typing import Callable
 
 import prometheus_client as prom
 import zenoh
-from prometheus_client.core import CounterMetricFamily, GaugeMetricFamily
 
 from optima.config import OptimaConfig
+from optima.probes import Health, StatusView, start_http
+from optima.process import keep_freed_memory, setup_logging, stop_on_signals
 from optima.wire.codec import Rejections, Sender, WireError, decode, encode, messages_pb2
 from optima.wire.keys import KeySpace, publisher
 from optima.wire.session import open_router, open_session
-from optima.wire.telemetry import COUNTER, declared, undeclared
+from optima.wire.telemetry import undeclared
 
 log = logging.getLogger("optima")
 
@@ -103,99 +103,6 @@ class ServiceContext:
         return thread
 
 
-class StatusView:
-    """The Prometheus side of the telemetry table: every number of the service's latest status as
-    `optima_<service>_<name>`, a counter or a gauge as the table declares it."""
-
-    def __init__(self, service: str):
-        self.service = service
-        self.latest: dict[str, float] = {}
-
-    def collect(self):
-        for name, value in sorted(self.latest.items()):
-            metric = declared(self.service, name)
-            family = CounterMetricFamily if metric.kind == COUNTER else GaugeMetricFamily
-            yield family(f"optima_{self.service}_{name}", metric.help, value=value)
-
-
-class Health:
-    """What the probes answer. Liveness: the main loop came round (`beat`) within the timeout. Readiness: live,
-    a router connected, and the service says it serves (`ready`; until then `waiting_for` says on what)."""
-
-    def __init__(self, session: zenoh.Session | None, liveness_timeout_s: float):
-        self.session, self.timeout = session, liveness_timeout_s
-        self.waiting_for = "starting"
-        self._beat = time.monotonic()
-
-    def beat(self) -> None:
-        self._beat = time.monotonic()
-
-    def ready(self) -> None:
-        self.waiting_for = ""
-        self.beat()
-
-    def not_ready(self, waiting_for: str) -> None:
-        self.waiting_for = waiting_for
-
-    def live(self) -> tuple[bool, str]:
-        quiet = time.monotonic() - self._beat
-        if quiet > self.timeout:
-            return False, f"main loop silent for {quiet:.0f} s (metrics.liveness_timeout_s={self.timeout:g})"
-        return True, "live"
-
-    def readiness(self) -> tuple[bool, str]:
-        live, why = self.live()
-        if not live:
-            return False, why
-        if self.session is not None and not any(True for _ in self.session.info.routers_zid()):
-            return False, "no router connected"
-        if self.waiting_for:
-            return False, f"waiting for {self.waiting_for}"
-        return True, "ready"
-
-
-def serve_http(bind: str, port: int, registry: prom.CollectorRegistry, health: Health):
-    """The service's HTTP endpoint (a daemon thread): /metrics (Prometheus), /livez and /readyz (200 or 503 with
-    the reason as text), for Prometheus, compose healthchecks and Kubernetes probes."""
-    from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
-
-    class Handler(BaseHTTPRequestHandler):
-        def do_GET(self) -> None:
-            path = self.path.split("?", 1)[0]
-            if path == "/metrics":
-                code, body, kind = 200, prom.generate_latest(registry), prom.CONTENT_TYPE_LATEST
-            elif path in ("/livez", "/readyz"):
-                ok, why = health.live() if path == "/livez" else health.readiness()
-                code, body, kind = (200 if ok else 503), f"{why}\n".encode(), "text/plain; charset=utf-8"
-            else:
-                code, body, kind = 404, b"not found: /metrics, /livez, /readyz\n", "text/plain; charset=utf-8"
-            self.send_response(code)
-            self.send_header("Content-Type", kind)
-            self.send_header("Content-Length", str(len(body)))
-            self.end_headers()
-            self.wfile.write(body)
-
-        def log_message(self, *args) -> None:  # probes every few seconds would flood the service's log
-            pass
-
-    server = ThreadingHTTPServer((bind, port), Handler)
-    server.daemon_threads = True
-    threading.Thread(target=server.serve_forever, daemon=True, name="http").start()
-    return server
-
-
-def start_http(config: OptimaConfig, name: str, registry: prom.CollectorRegistry, health: Health) -> int | None:
-    """Start the endpoint on metrics.bind:metrics.port (-1: a free port); returns the port, None when off."""
-    port = {-1: 0, 0: None}.get(config.metrics.port, config.metrics.port)
-    if port is None:
-        return None
-    try:
-        return serve_http(config.metrics.bind, port, registry, health).server_port
-    except OSError as exc:
-        raise SystemExit(f"error: {name}: cannot serve metrics on {config.metrics.bind}:{port} ({exc.strerror}); "
-                         "set metrics.port to a free port, -1 for any, or 0 to disable") from None
-
-
 class PhaseClock:
     """CPU-seconds of the calling thread per phase of a service loop, kept in its counters as cpu_s_<phase>
     (what `optima bench pipeline` divides by the samples to say where a service's core-seconds go). The rest
@@ -260,43 +167,6 @@ def watch_router(ctx: ServiceContext, interval: float = 1.0) -> threading.Thread
     return thread
 
 
-def stop_on_signals(stop: threading.Event) -> None:
-    """SIGTERM and SIGINT set `stop`, from a thread: a Python handler runs between two bytecodes of the main
-    thread, possibly inside `stop.set()`'s own lock (a second SIGTERM while the first is handled), and would
-    deadlock there. The C-level handler writes the signal's number to a pipe; the thread reads it."""
-    read_end, write_end = os.pipe()
-    os.set_blocking(write_end, False)
-    signal.set_wakeup_fd(write_end)
-    wanted = {signal.SIGTERM, signal.SIGINT}
-    for sig in wanted:
-        signal.signal(sig, lambda *_: None)
-
-    def wait() -> None:
-        while True:
-            if any(number in wanted for number in os.read(read_end, 64)):
-                stop.set()
-
-    threading.Thread(target=wait, daemon=True, name="signals").start()
-
-
-def exit_with_parent(parent: int) -> None:
-    """Have the kernel send SIGTERM to this process when its parent dies (Linux PR_SET_PDEATHSIG), so no
-    service outlives a launcher killed with -9; exits at once if that parent is already gone."""
-    import ctypes
-
-    pr_set_pdeathsig = 1
-    libc = ctypes.CDLL(None, use_errno=True)
-    if libc.prctl(pr_set_pdeathsig, signal.SIGTERM, 0, 0, 0) != 0:
-        raise SystemExit(f"error: prctl(PR_SET_PDEATHSIG) failed (errno {ctypes.get_errno()})")
-    if os.getppid() != parent:  # it died before the request above took effect
-        raise SystemExit(f"error: the launcher (pid {parent}) is gone; not starting")
-
-
-def setup_logging(service: str, instance: str) -> None:
-    logging.basicConfig(level=os.environ.get("OPTIMA_LOG_LEVEL", "INFO"), stream=sys.stderr,
-                        format=f"%(asctime)s {service}/{instance} %(levelname)s %(message)s")
-
-
 def run_router(config: OptimaConfig) -> None:
     """A Zenoh router on transport.router, for deployments where the launcher does not hold one."""
     if config.transport.router.endswith(":0"):
@@ -339,24 +209,6 @@ def connect(config: OptimaConfig, service: str) -> zenoh.Session:
                 log.warning("router %s not reachable yet; retrying for up to %.0f s", config.transport.router,
                             config.transport.router_wait_s)
             retry.wait()
-
-
-def keep_freed_memory() -> bool:
-    """Have glibc's allocator keep freed memory for reuse instead of handing it back to the kernel.
-
-    By default a freed block of a few MB (one activation of an update) is unmapped or trimmed, and the next
-    one page-faults on first touch: 14,000-37,000 minor faults per bf16 PPO update measured here, about a fifth
-    of its time. Blocks up to 32 MB now come from the heap, which is trimmed only past 1 GiB free. False where
-    the C library has no mallopt (musl)."""
-    import ctypes
-    import ctypes.util
-
-    try:
-        mallopt = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6").mallopt
-    except (OSError, AttributeError):
-        return False
-    m_trim_threshold, m_mmap_threshold = -1, -3
-    return bool(mallopt(m_mmap_threshold, 32 << 20)) and bool(mallopt(m_trim_threshold, 1 << 30))
 
 
 def run_service(service: str, main: Callable[[OptimaConfig, ServiceContext], None], config: OptimaConfig,

@@ -541,7 +541,7 @@ def test_auto_precision_is_bf16_for_ppo_where_the_cpu_has_bf16_units():
 def test_freed_memory_is_kept_for_reuse():
     """The services' allocator setting (glibc's mallopt) takes: without it a bf16 update page-faults on every
     fresh activation."""
-    from optima.runtime import keep_freed_memory
+    from optima.process import keep_freed_memory
 
     assert keep_freed_memory()
 

@@ -26,7 +26,7 @@ from optima.algos.common import batch_from_arrays
 from optima.algos.schema import Dims, SegmentRecorder, step_values
 from optima.config import OptimaConfig
 from optima.rl.nets import act_on_arrays, cpu_has_bf16_units
-from optima.runtime import keep_freed_memory
+from optima.process import keep_freed_memory
 from optima.sim.core import IntersectionVecEnv
 
 
