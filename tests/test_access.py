@@ -115,7 +115,7 @@ def test_the_monitor_takes_a_reports_author_from_its_key(transport):
     report when it carries a number the telemetry table does not declare for it."""
     import time
 
-    from optima.app.launcher import Monitor
+    from optima.app.monitor import Monitor
     from optima.config import load_config
     from optima.v1 import messages_pb2
     from optima.wire.codec import Sender, encode

@@ -14,7 +14,8 @@ import pytest
 
 from optima.algos import ALGORITHMS, REGISTERED
 from optima.config import OptimaConfig, from_dict
-from optima.app.launcher import LocalDeployment, Monitor, free_port
+from optima.app.launcher import LocalDeployment, free_port
+from optima.app.monitor import Monitor
 from optima.rl.checkpoint import latest_checkpoint, read_meta
 
 # the reported quantity, and what it must do between the first three reports and the last three; an algorithm

@@ -102,7 +102,7 @@ def test_bench_pipeline_json(tmp_path):
 def test_ctrl_c_stops_cleanly_with_a_final_checkpoint(tmp_path):
     import signal
 
-    from optima.app.launcher import Monitor
+    from optima.app.monitor import Monitor
     from optima.config import load_config
 
     run = tmp_path / "interrupted"

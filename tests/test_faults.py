@@ -19,7 +19,8 @@ import zenoh
 
 from optima.config import dump_config, load_config
 from optima.app.bench_pipeline import cpu_seconds
-from optima.app.launcher import Monitor, free_port
+from optima.app.launcher import free_port
+from optima.app.monitor import Monitor
 from optima.rl.checkpoint import latest_checkpoint, read_meta, read_published
 from optima.wire.access import generate_credentials
 

@@ -16,7 +16,8 @@ import pytest
 import zenoh
 
 from optima.config import OptimaConfig, from_dict
-from optima.app.launcher import LocalDeployment, Monitor, free_port
+from optima.app.launcher import LocalDeployment, free_port
+from optima.app.monitor import Monitor
 from optima.rl.checkpoint import latest_checkpoint, read_meta
 from optima.services.buffer.main import state_path
 from optima.wire.codec import SCHEMA_VERSION, Sender, messages_pb2, tensor

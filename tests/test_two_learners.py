@@ -3,7 +3,8 @@
 from pathlib import Path
 
 from optima.config import OptimaConfig, from_dict
-from optima.app.launcher import LocalDeployment, Monitor, free_port
+from optima.app.launcher import LocalDeployment, free_port
+from optima.app.monitor import Monitor
 from optima.rl.checkpoint import latest_checkpoint, read_meta
 
 

@@ -25,7 +25,8 @@ from rich.console import Console
 from rich.table import Table
 
 from optima.app.bench_parts import acting_alone, parts_under_load, simulated_batch, update_alone
-from optima.app.launcher import LocalDeployment, Monitor, free_port
+from optima.app.launcher import LocalDeployment, free_port
+from optima.app.monitor import Monitor
 from optima.config import OptimaConfig
 
 CLOCK_TICKS = os.sysconf("SC_CLK_TCK")

@@ -1,13 +1,12 @@
 """The embedded default deployment: every service a local process, a Zenoh router in this process.
 
 `LocalDeployment` starts, stops and supervises service processes (a service that exits is restarted with
-backoff, as compose and Kubernetes would; each is told to exit when this process dies); `Monitor` follows
-their status and episode metrics over Zenoh (the same messages a compose or Kubernetes deployment would show).
+backoff, as compose and Kubernetes would; each is told to exit when this process dies); `optima.app.monitor`
+follows them over Zenoh, `optima.app.curves` draws what it saw.
 """
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import os
 import signal
@@ -16,22 +15,14 @@ import subprocess
 import sys
 import threading
 import time
-from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
-
-import numpy as np
 
 import zenoh
 
-from optima.algos import algorithm_of
-from optima.algos.plugin import CURVES
 from optima.config import ConfigError, OptimaConfig, save_config
-from optima.wire.codec import WireError, decode, messages_pb2
-from optima.wire.keys import SERVICES, KeySpace
 from optima.wire.access import generate_credentials
-from optima.wire.session import open_router, open_session
-from optima.wire.telemetry import RUN_VIEW, undeclared
+from optima.wire.session import open_router
 
 START_ORDER = ("inference", "buffer", "learner", "actor")
 STOP_ORDER = ("actor", "learner", "buffer", "inference")
@@ -182,186 +173,3 @@ class LocalDeployment:
     def close(self) -> None:
         self.stop_all()
         self.router.close()
-
-
-@dataclass
-class Monitor:
-    """Latest status per service instance and a window of episode metrics, from Zenoh."""
-
-    config: OptimaConfig
-    status: dict[tuple[str, str], messages_pb2.ServiceStatus] = field(default_factory=dict)
-    episodes: deque = field(default_factory=lambda: deque(maxlen=50))
-    episode_count: int = 0
-    rejected: int = 0
-    changed: threading.Condition = field(default_factory=threading.Condition)
-
-    def __post_init__(self) -> None:
-        keys = self._keys = KeySpace(self.config.run.name)
-        self.session = open_session(self.config.transport, user="launcher")
-        self._subs = [self.session.declare_subscriber(keys.key("status"), self._on_status),
-                      self.session.declare_subscriber(keys.key("episode"), self._on_episode)]
-        self._max = self.config.transport.max_message_bytes
-        self._run = self.config.run.name
-
-    def _receive(self, cls, sample):
-        try:
-            return decode(cls, sample.payload.to_bytes(), self._max, self._run)
-        except WireError:
-            self.rejected += 1
-            return None
-
-    def _on_status(self, sample) -> None:
-        msg = self._receive(messages_pb2.ServiceStatus, sample)
-        if msg is None:
-            return
-        # the author is the key's service: only that service's credential may write it (the header is the
-        # sender's own word, so a report naming another service or instance than its key is a forgery); every
-        # number must be one the telemetry table declares for that service
-        author = self._keys.parts("status", sample.key_expr)
-        if author is None or (author["service"], author["instance"]) != (msg.header.service, msg.header.instance) \
-                or msg.header.service not in SERVICES or not all(np.isfinite(v) for v in msg.counters.values()) \
-                or undeclared(msg.header.service, msg.counters):
-            self.rejected += 1  # a report the display and curves.csv cannot use is dropped and counted
-            return
-        with self.changed:
-            self.status[msg.header.service, msg.header.instance] = msg
-            self.changed.notify_all()
-
-    def _on_episode(self, sample) -> None:
-        msg = self._receive(messages_pb2.EpisodeMetrics, sample)
-        if msg is None:
-            return
-        needed = ("success_rate", "crash_vehicle")
-        if not all(k in msg.metrics and np.isfinite(msg.metrics[k]) for k in needed) \
-                or not np.isfinite(msg.episode_return):
-            self.rejected += 1  # a message without the metrics the display needs is dropped, not a crash
-            return
-        with self.changed:
-            self.episodes.append({**dict(msg.metrics), "episode_return": msg.episode_return,
-                                  "policy_version": msg.policy_version})
-            self.episode_count += 1
-            self.changed.notify_all()
-
-    def of(self, service: str) -> list[messages_pb2.ServiceStatus]:
-        with self.changed:
-            return [s for s in self.status.values() if s.header.service == service]
-
-    def total(self, service: str, counter: str) -> float:
-        """Sum of a counter over the instances of a service (restarted instances keep their last report)."""
-        return float(sum(s.counters.get(counter, 0.0) for s in self.of(service)))
-
-    def largest(self, service: str, counter: str) -> float:
-        """The largest value of a counter over the instances of a service (0 when none reports it)."""
-        return float(max((s.counters.get(counter, 0.0) for s in self.of(service)), default=0.0))
-
-    def wait_for(self, predicate, timeout: float) -> bool:
-        """Block until predicate(self) holds (re-checked on every message), or timeout."""
-        deadline = time.monotonic() + timeout
-        with self.changed:
-            while not predicate(self):
-                remaining = deadline - time.monotonic()
-                if remaining <= 0:
-                    return False
-                self.changed.wait(timeout=min(remaining, 0.5))
-        return True
-
-    def summary(self) -> dict[str, float]:
-        learners = self.of("learner")
-        window = list(self.episodes)
-        return {
-            **{t.key: (self.total if t.over == "sum" else self.largest)(t.service, t.name) for t in RUN_VIEW},
-            "version": max((s.policy_version for s in learners), default=0),
-            "success_rate": float(np.mean([e["success_rate"] for e in window])) if window else float("nan"),
-            "crash_vehicle": float(np.mean([e["crash_vehicle"] for e in window])) if window else float("nan"),
-            "episode_return": float(np.mean([e["episode_return"] for e in window])) if window else float("nan"),
-            "episodes": float(self.episode_count),
-            "monitor_rejected": float(self.rejected),
-            **self._losses(learners),
-        }
-
-    def _losses(self, learners) -> dict[str, float]:
-        """The newest learner's loss parts under the launcher's algorithm-neutral curve names, as the algorithm
-        maps them (NaN where it has none)."""
-        newest = max(learners, key=lambda s: s.counters.get("updates", 0.0), default=None)
-        c = newest.counters if newest is not None else {}
-        mapped = algorithm_of(self.config).curves
-        return {curve: c.get(f"loss_{mapped[curve]}", float("nan")) if curve in mapped else float("nan")
-                for curve in CURVES}
-
-    def close(self) -> None:
-        for sub in self._subs:
-            sub.undeclare()
-        self.session.close()
-
-
-class CurveLog:
-    """curves.csv: one row per progress tick, the source of the learning-curve plot."""
-
-    COLUMNS = ("seconds", "samples", "generated", "updates", "version", "version_gap", "discarded", "success_rate",
-               "crash_vehicle", "episode_return", "episodes") + CURVES
-
-    def __init__(self, path: Path):
-        self.path = path
-        with open(path, "w", newline="") as f:
-            csv.writer(f).writerow(self.COLUMNS)
-
-    def append(self, seconds: float, summary: dict[str, float]) -> None:
-        with open(self.path, "a", newline="") as f:
-            csv.writer(f).writerow([f"{seconds:.1f}"] + [summary[c] for c in self.COLUMNS[1:]])
-
-
-def smooth(values: np.ndarray, weight: float = 0.9) -> np.ndarray:
-    """TensorBoard-style exponential moving average, skipping NaN points."""
-    out, last = np.full(len(values), np.nan), np.nan
-    for i, v in enumerate(values):
-        if np.isfinite(v):
-            last = v if not np.isfinite(last) else weight * last + (1 - weight) * v
-        out[i] = last
-    return out
-
-
-PANELS = (("success_rate", "success rate (last 50 episodes)"),
-          ("crash_vehicle", "crash vehicle-steps per episode"),
-          ("episode_return", "episode return per vehicle"),
-          ("episode_cost", "episode cost (limit dashed)"), ("policy_loss", "policy loss"),
-          ("critic_loss", "value / critic loss"), ("entropy", "policy entropy"),
-          ("cost_multiplier", "cost multiplier (constraint)"))
-
-
-def plot_curves(csv_path: Path, png_path: Path, title: str = "") -> None:
-    """learning_curves.png: each panel smoothed, the raw points faint, samples consumed on the x-axis."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from matplotlib.ticker import EngFormatter
-
-    with open(csv_path) as f:
-        rows = list(csv.DictReader(f))
-    if not rows:
-        return
-    col = lambda name: np.array([float(r.get(name) or "nan") for r in rows])
-    samples = col("samples")
-    fig, axes = plt.subplots(2, 4, figsize=(17, 6.5))
-    for ax, (name, label) in zip(axes.ravel(), PANELS):
-        values = col(name)
-        if not np.isfinite(values).any():  # e.g. DDPG has no entropy
-            ax.text(0.5, 0.5, "not reported", transform=ax.transAxes, ha="center", color="gray")
-            values = np.zeros_like(samples)
-            ax.set_yticks([])
-        ax.plot(samples, values, color="tab:blue", alpha=0.25, linewidth=0.8)
-        ax.plot(samples, smooth(values), color="tab:blue", linewidth=1.8)
-        if name == "episode_cost" and np.isfinite(col("cost_limit")).any():
-            ax.plot(samples, col("cost_limit"), color="tab:red", linestyle="--", linewidth=1.2)
-        ax.set_title(label, fontsize=10)
-        ax.xaxis.set_major_formatter(EngFormatter())
-        ax.xaxis.set_major_locator(plt.MaxNLocator(5))
-        ax.tick_params(labelsize=8)
-        ax.grid(alpha=0.3)
-    for ax in axes[1]:
-        ax.set_xlabel("training samples consumed (agent-steps)", fontsize=9)
-    if title:
-        fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(png_path, dpi=100)
-    plt.close(fig)

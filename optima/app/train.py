@@ -19,7 +19,9 @@ from rich.text import Text
 from optima.budget import parse_budget
 from optima.config import ALGORITHM_NAMES, ConfigError, OptimaConfig, load_config
 from optima.app.evaluate import evaluate, policy_actions, summarize, write_reports
-from optima.app.launcher import CurveLog, LocalDeployment, Monitor, ServiceFailed, free_port, plot_curves
+from optima.app.launcher import LocalDeployment, ServiceFailed, free_port
+from optima.app.monitor import Monitor
+from optima.app.curves import CurveLog, plot_curves
 from optima.wire.telemetry import RUN_VIEW
 from optima.app.evaluate import load_policy
 from optima.rl.checkpoint import latest_checkpoint

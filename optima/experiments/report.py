@@ -146,7 +146,7 @@ def comparisons(results: dict) -> list[dict]:
 def stability(run: dict) -> float:
     """Training success at the end of a run over its peak (both of the smoothed curve; NaN before any success):
     1 for a run still at its best, low for one that collapsed. The safe-policies issue asks >= 0.9."""
-    from optima.app.launcher import smooth
+    from optima.app.curves import smooth
 
     curve = smooth(np.array(run["curve"]["success_rate"], dtype=float))
     curve = curve[np.isfinite(curve)]
@@ -310,7 +310,7 @@ def plot_curves(results: dict, out: Path) -> list[Path]:
     import matplotlib.pyplot as plt
     from matplotlib.ticker import EngFormatter
 
-    from optima.app.launcher import smooth
+    from optima.app.curves import smooth
 
     paths = []
     for variant in variants(results):

@@ -1,0 +1,83 @@
+"""curves.csv (one row per progress tick of `optima train`) and learning_curves.png drawn from it."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import numpy as np
+
+from optima.algos.plugin import CURVES
+
+
+class CurveLog:
+    """curves.csv: one row per progress tick, the source of the learning-curve plot."""
+
+    COLUMNS = ("seconds", "samples", "generated", "updates", "version", "version_gap", "discarded", "success_rate",
+               "crash_vehicle", "episode_return", "episodes") + CURVES
+
+    def __init__(self, path: Path):
+        self.path = path
+        with open(path, "w", newline="") as f:
+            csv.writer(f).writerow(self.COLUMNS)
+
+    def append(self, seconds: float, summary: dict[str, float]) -> None:
+        with open(self.path, "a", newline="") as f:
+            csv.writer(f).writerow([f"{seconds:.1f}"] + [summary[c] for c in self.COLUMNS[1:]])
+
+
+def smooth(values: np.ndarray, weight: float = 0.9) -> np.ndarray:
+    """TensorBoard-style exponential moving average, skipping NaN points."""
+    out, last = np.full(len(values), np.nan), np.nan
+    for i, v in enumerate(values):
+        if np.isfinite(v):
+            last = v if not np.isfinite(last) else weight * last + (1 - weight) * v
+        out[i] = last
+    return out
+
+
+PANELS = (("success_rate", "success rate (last 50 episodes)"),
+          ("crash_vehicle", "crash vehicle-steps per episode"),
+          ("episode_return", "episode return per vehicle"),
+          ("episode_cost", "episode cost (limit dashed)"), ("policy_loss", "policy loss"),
+          ("critic_loss", "value / critic loss"), ("entropy", "policy entropy"),
+          ("cost_multiplier", "cost multiplier (constraint)"))
+
+
+def plot_curves(csv_path: Path, png_path: Path, title: str = "") -> None:
+    """learning_curves.png: each panel smoothed, the raw points faint, samples consumed on the x-axis."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.ticker import EngFormatter
+
+    with open(csv_path) as f:
+        rows = list(csv.DictReader(f))
+    if not rows:
+        return
+    col = lambda name: np.array([float(r.get(name) or "nan") for r in rows])
+    samples = col("samples")
+    fig, axes = plt.subplots(2, 4, figsize=(17, 6.5))
+    for ax, (name, label) in zip(axes.ravel(), PANELS):
+        values = col(name)
+        if not np.isfinite(values).any():  # e.g. DDPG has no entropy
+            ax.text(0.5, 0.5, "not reported", transform=ax.transAxes, ha="center", color="gray")
+            values = np.zeros_like(samples)
+            ax.set_yticks([])
+        ax.plot(samples, values, color="tab:blue", alpha=0.25, linewidth=0.8)
+        ax.plot(samples, smooth(values), color="tab:blue", linewidth=1.8)
+        if name == "episode_cost" and np.isfinite(col("cost_limit")).any():
+            ax.plot(samples, col("cost_limit"), color="tab:red", linestyle="--", linewidth=1.2)
+        ax.set_title(label, fontsize=10)
+        ax.xaxis.set_major_formatter(EngFormatter())
+        ax.xaxis.set_major_locator(plt.MaxNLocator(5))
+        ax.tick_params(labelsize=8)
+        ax.grid(alpha=0.3)
+    for ax in axes[1]:
+        ax.set_xlabel("training samples consumed (agent-steps)", fontsize=9)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(png_path, dpi=100)
+    plt.close(fig)
