@@ -131,6 +131,9 @@ ALGORITHM_NAMES = tuple(ALGORITHMS)  # the registry's (optima/algos/__init__.py)
 POLICIES = ("ctde", "ctce")
 
 
+MAX_LAYERS, MAX_HIDDEN_WEIGHTS = 8, 4096 * 4096
+
+
 @dataclass(frozen=True)
 class AlgoConfig:
     """Which algorithm trains which kind of policy; each algorithm's own settings are in its section."""
@@ -143,12 +146,17 @@ class AlgoConfig:
     actor's per-vehicle hidden vectors are pooled (mean and max) over the vehicles of an environment and given
     back to every vehicle, in training and at execution"""
     hidden: In[tuple[int, ...], 1, 4096] = (256, 256)
-    """hidden layer sizes of actor and critic (tanh)"""
+    """hidden layer sizes of actor and critic (tanh); at most MAX_LAYERS layers and MAX_HIDDEN_WEIGHTS weights
+    between them (two layers of 4096), so a checkpoint's saved config cannot ask for gigabytes"""
 
     def __post_init__(self) -> None:
         check_types(self)
         if not self.hidden or min(self.hidden) < 1:
             raise ConfigError("algo.hidden needs at least one layer, every size >= 1")
+        between = sum(a * b for a, b in zip(self.hidden, self.hidden[1:]))
+        if len(self.hidden) > MAX_LAYERS or between > MAX_HIDDEN_WEIGHTS:  # a saved config sizes memory
+            raise ConfigError(f"algo.hidden: at most {MAX_LAYERS} layers and {MAX_HIDDEN_WEIGHTS:,} weights "
+                              f"between them, got {len(self.hidden)} layers and {between:,}")
         if self.policy == "ctce" and len(self.hidden) < 2:
             raise ConfigError("algo.hidden: a ctce policy needs two layers or more (encoder, then head)")
 

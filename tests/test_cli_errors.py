@@ -39,7 +39,7 @@ def damage(folder, case: str) -> None:
         model.write_bytes(bytes(data[: len(data) // 2]))
     elif case == "empty":
         model.write_bytes(b"")
-    elif case in ("bad_header", "wrong_architecture", "no_digest", "huge_model"):
+    elif case in ("bad_header", "wrong_architecture", "no_digest", "huge_model", "deep_model"):
         if case == "bad_header":
             model.write_bytes(b"\xff" * 64)
             meta["sha256"]["model.safetensors"] = hashlib.sha256(b"\xff" * 64).hexdigest()
@@ -48,6 +48,8 @@ def damage(folder, case: str) -> None:
             meta["config"] = meta["config"].replace("hidden:\n  - 8\n  - 8", "hidden:\n  - 16\n  - 16")
         elif case == "huge_model":  # 40 GB of layers: refused before anything is allocated
             meta["config"] = meta["config"].replace("hidden:\n  - 8\n  - 8", "hidden:\n  - 100000\n  - 100000")
+        elif case == "deep_model":  # each layer within bounds, 200 of them: 13 GB
+            meta["config"] = meta["config"].replace("hidden:\n  - 8\n  - 8", "hidden:\n" + "  - 4096\n" * 200)
         else:
             del meta["sha256"]
         (ckpt / "meta.json").write_text(json.dumps(meta))
@@ -59,7 +61,8 @@ def damage(folder, case: str) -> None:
 
 DAMAGE = {"flipped": "sha256 does not match", "truncated": "sha256 does not match", "empty": "sha256 does not match",
           "bad_header": "not safetensors", "wrong_architecture": "does not fit this model",
-          "no_digest": "no sha256", "huge_model": "algo.hidden must be in", "meta_garbage": "meta.json is unreadable", "dangling_latest": "dangling"}
+          "no_digest": "no sha256", "huge_model": "algo.hidden must be in", "deep_model": "algo.hidden: at most 8 layers",
+          "meta_garbage": "meta.json is unreadable", "dangling_latest": "dangling"}
 
 
 @pytest.mark.parametrize("case", sorted(DAMAGE))
