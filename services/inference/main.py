@@ -94,17 +94,61 @@ class Requesters:
         return not self.last_seen.keys() <= senders
 
 
-def main(config: OptimaConfig, ctx: ServiceContext) -> None:
-    cfg = config.inference
-    device = resolve_device(cfg.device)
-    if device.type == "cpu":
-        torch.set_num_threads(cfg.threads)
-    slot = PolicySlot(make_policy(config).to(device).eval(), config.transport.max_version_jump)
-    dims = Dims.of(config.scenario)
-    batch_hist = prom.Histogram("optima_inference_batch_requests", "requests per forward pass",
-                                buckets=(1, 2, 4, 8, 16, 32, 64), registry=ctx.registry)
-    counters = {"requests": 0.0, "batches": 0.0, "swaps": 0.0, "weights_not_newer": 0.0, "policy_version": 0.0}
+class Intake:
+    """The requests queued on this replica's queryable (by Zenoh's callback), checked one by one and gathered
+    into the batches of one forward pass each."""
 
+    def __init__(self, config: OptimaConfig, ctx: ServiceContext, clock: PhaseClock):
+        self.cfg, self.ctx, self.clock, self.dims = config.inference, ctx, clock, Dims.of(config.scenario)
+        self.pending: queue.Queue = queue.Queue()
+        self.queryable = ctx.session.declare_queryable(ctx.keys.infer(ctx.index), self.pending.put)
+        self.requesters = Requesters()
+
+    def take(self, query, batch: list) -> None:
+        """Check one request: a good one joins the batch, a bad one gets its error reply now."""
+        with self.clock("decode"):
+            try:
+                request = parse_request(query.payload.to_bytes() if query.payload is not None else None, self.dims,
+                                        self.ctx.max_bytes, self.ctx.keys.run)
+            except WireError as exc:
+                self.ctx.rejections.record("ObservationBatch", exc)
+                query.reply_err(str(exc).encode())
+                query.drop()
+                return
+            self.requesters.heard(request.sender, time.perf_counter())
+            batch.append((query, request))
+
+    def next_batch(self) -> list | None:
+        """The first request and whatever else is queued, up to max_batch; up to max_wait_ms more while an actor
+        heard from lately has none in it. None when nothing came within 0.2 s; [] when what came was bad."""
+        try:
+            first = self.pending.get(timeout=0.2)
+        except queue.Empty:
+            return None
+        batch: list = []
+        self.take(first, batch)
+        deadline = time.perf_counter() + self.cfg.max_wait_ms / 1000
+        while len(batch) < self.cfg.max_batch:
+            try:
+                self.take(self.pending.get_nowait(), batch)
+                continue
+            except queue.Empty:
+                pass
+            now = time.perf_counter()
+            if now >= deadline or not self.requesters.missing_from({r.sender for _, r in batch}, now):
+                break
+            try:
+                self.take(self.pending.get(timeout=deadline - now), batch)
+            except queue.Empty:
+                break
+        return batch
+
+    def close(self) -> None:
+        self.queryable.undeclare()
+
+
+def weights_receiver(config: OptimaConfig, ctx: ServiceContext, slot: PolicySlot, counters: dict):
+    """The callback that checks a WeightsBlob and offers it to the slot (a bad one is counted, never raised)."""
     def on_weights(sample) -> None:
         blob = ctx.receive(messages_pb2.WeightsBlob, sample)
         if blob is None:
@@ -117,14 +161,11 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
         except WireError as exc:
             ctx.rejections.record("WeightsBlob", exc)
 
-    weights_sub = ctx.session.declare_subscriber(ctx.keys.key("weights"), on_weights)
-    pending: queue.Queue = queue.Queue()
-    queryable = ctx.session.declare_queryable(ctx.keys.infer(ctx.index), pending.put)
-    clock = PhaseClock(counters, "decode", "forward", "reply")
-    ctx.every(config.transport.status_interval_s,
-              lambda: ctx.publish_status("serving" if slot.ready.is_set() else "starting", dict(counters),
-                                         policy_version=max(slot.version, 0)))
-    log.info("device %s, waiting for weights", device)
+    return on_weights
+
+
+def first_weights(config: OptimaConfig, ctx: ServiceContext, slot: PolicySlot, on_weights) -> None:
+    """Ask the learner for its latest weights until some are in use (or the service stops)."""
     ctx.health.not_ready("the learner's first weights")
     retry = Backoff(ctx.stop, most=2.0)
     while not ctx.stop.is_set() and not slot.ready.is_set():
@@ -135,55 +176,42 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
                 on_weights(reply.ok)
         if not slot.swap():
             retry.wait()  # no learner yet (or no router): ask again, never in a busy loop
+
+
+def main(config: OptimaConfig, ctx: ServiceContext) -> None:
+    cfg = config.inference
+    device = resolve_device(cfg.device)
+    if device.type == "cpu":
+        torch.set_num_threads(cfg.threads)
+    slot = PolicySlot(make_policy(config).to(device).eval(), config.transport.max_version_jump)
+    batch_sizes = prom.Histogram("optima_inference_batch_requests", "requests per forward pass",
+                                 buckets=(1, 2, 4, 8, 16, 32, 64), registry=ctx.registry)
+    counters = {"requests": 0.0, "batches": 0.0, "swaps": 0.0, "weights_not_newer": 0.0, "policy_version": 0.0}
+    on_weights = weights_receiver(config, ctx, slot, counters)
+    weights_sub = ctx.session.declare_subscriber(ctx.keys.key("weights"), on_weights)
+    clock = PhaseClock(counters, "decode", "forward", "reply")
+    intake = Intake(config, ctx, clock)
+    ctx.every(config.transport.status_interval_s,
+              lambda: ctx.publish_status("serving" if slot.ready.is_set() else "starting", dict(counters),
+                                         policy_version=max(slot.version, 0)))
+    log.info("device %s, waiting for weights", device)
+    first_weights(config, ctx, slot, on_weights)
     log.info("serving policy version %d on %s", slot.version, ctx.keys.infer(ctx.index))
     ctx.health.ready()
-    requesters = Requesters()
-
-    def take(query, batch: list) -> None:
-        """Check one request: a good one joins the batch, a bad one gets its error reply now."""
-        with clock("decode"):
-            try:
-                request = parse_request(query.payload.to_bytes() if query.payload is not None else None, dims,
-                                        ctx.max_bytes, ctx.keys.run)
-            except WireError as exc:
-                ctx.rejections.record("ObservationBatch", exc)
-                query.reply_err(str(exc).encode())
-                query.drop()
-                return
-            requesters.heard(request.sender, time.perf_counter())
-            batch.append((query, request))
-
     while not ctx.stop.is_set():
         ctx.health.beat()
-        try:
-            first = pending.get(timeout=0.2)
-        except queue.Empty:
+        batch = intake.next_batch()
+        if batch is None:
             continue
-        batch: list = []
-        take(first, batch)
-        deadline = time.perf_counter() + cfg.max_wait_ms / 1000
-        while len(batch) < cfg.max_batch:
-            try:
-                take(pending.get_nowait(), batch)
-                continue
-            except queue.Empty:
-                pass
-            now = time.perf_counter()
-            if now >= deadline or not requesters.missing_from({r.sender for _, r in batch}, now):
-                break
-            try:
-                take(pending.get(timeout=deadline - now), batch)
-            except queue.Empty:
-                break
-        if slot.swap():
+        if slot.swap():  # between passes: a batch is answered by one version
             counters["swaps"] += 1
             counters["policy_version"] = float(slot.version)
         if batch:
             answer(ctx, slot, batch, device, clock)
         counters["requests"] += len(batch)
         counters["batches"] += 1
-        batch_hist.observe(len(batch))
-    queryable.undeclare()
+        batch_sizes.observe(len(batch))
+    intake.close()
     weights_sub.undeclare()
 
 
