@@ -224,88 +224,102 @@ class Requests:
             query.drop()
 
 
-def main(config: OptimaConfig, ctx: ServiceContext) -> None:
-    store = make_store(config)
-    schema, dims = record_schema(config), Dims.of(config.scenario)
-    path = state_path(config)
-    counters = {"batch_bytes": 0.0, "state_restored": float(load_state(path, store))}
-    clock = PhaseClock(counters, "segment", "batch")
-    if counters["state_restored"]:
-        log.info("statistics restored from %s", path)
-    ledger = Ledger(path.with_name("held.f64"))
-    if any(ledger.recovered):
-        log.warning("the previous buffer held %d sequences (%d agent-steps) when it stopped: counted as lost",
-                    *ledger.recovered)
-    # one queue for both inputs, in arrival order; the flag keeps honest actors below its bound
-    work = Intake(INTAKE_BOUNDARIES * config.actor.instances * config.actor.num_envs)
-    flow = Flow(ctx, store, work, config.actor.instances * config.actor.num_envs)
-    requests = Requests(config, ctx, store, clock, counters)
-    versions = VersionGate(config.transport.max_version_jump, "announced")
+class Buffer:
+    """The buffer's state and the steps of its loop. One work queue holds both inputs in arrival order (the
+    flow flag keeps honest actors below its bound); each item, and each status or save, runs under one lock,
+    since an item changes several counters at once."""
 
-    def on_segment(sample) -> None:
-        if work.put_segment(sample.payload):
-            flow.arrived()
+    def __init__(self, config: OptimaConfig, ctx: ServiceContext):
+        self.config, self.ctx = config, ctx
+        self.store = make_store(config)
+        self.schema, self.dims = record_schema(config), Dims.of(config.scenario)
+        self.path = state_path(config)
+        self.counters = {"batch_bytes": 0.0, "state_restored": float(load_state(self.path, self.store))}
+        self.clock = PhaseClock(self.counters, "segment", "batch")
+        if self.counters["state_restored"]:
+            log.info("statistics restored from %s", self.path)
+        self.ledger = Ledger(self.path.with_name("held.f64"))
+        if any(self.ledger.recovered):
+            log.warning("the previous buffer held %d sequences (%d agent-steps) when it stopped: counted as lost",
+                        *self.ledger.recovered)
+        producers = config.actor.instances * config.actor.num_envs
+        self.work = Intake(INTAKE_BOUNDARIES * producers)
+        self.flow = Flow(ctx, self.store, self.work, producers)
+        self.requests = Requests(config, ctx, self.store, self.clock, self.counters)
+        self.versions = VersionGate(config.transport.max_version_jump, "announced")
+        self.lock = threading.Lock()
+
+    def on_segment(self, sample) -> None:
+        if self.work.put_segment(sample.payload):
+            self.flow.arrived()
         else:
-            ctx.rejections.record("TrajectorySegment", WireError("intake full", "the buffer's loop is behind a "
-                                                                 "flood of segments"))
+            self.ctx.rejections.record("TrajectorySegment", WireError("intake full", "the buffer's loop is behind "
+                                                                      "a flood of segments"))
 
-    def on_announce(sample) -> None:
-        msg = ctx.receive(messages_pb2.WeightsAnnouncement, sample)
+    def on_announce(self, sample) -> None:
+        msg = self.ctx.receive(messages_pb2.WeightsAnnouncement, sample)
         if msg is None:
             return
         try:
-            take_announcement(store, versions, msg)
+            take_announcement(self.store, self.versions, msg)
         except WireError as exc:
-            ctx.rejections.record("WeightsAnnouncement", exc)
+            self.ctx.rejections.record("WeightsAnnouncement", exc)
 
-    declared = [ctx.session.declare_subscriber(ctx.keys.key("segments"), on_segment),
-                ctx.session.declare_queryable(ctx.keys.key("batch"), work.put_request),
-                ctx.session.declare_subscriber(ctx.keys.key("announce"), on_announce)]
-    # the loop changes several counters per segment or batch: a status shows them between two items only
-    lock = threading.Lock()
+    def publish(self) -> None:
+        accepting = self.flow.send()  # first: the flag must not wait for the loop's item (the lock) to be told
+        with self.lock:
+            store = self.store
+            status = {**store.counters, **self.counters, **self.ledger.lost,
+                      "discarded_fraction": store.discarded_fraction, "learner_version": float(store.learner_version),
+                      "accepting": float(accepting)}
+        self.ctx.publish_status("serving", status, policy_version=int(status["learner_version"]))
 
-    def publish() -> None:
-        accepting = flow.send()  # first: the flag must not wait for the loop's item (the lock) to be told
-        with lock:
-            status = {**store.counters, **counters, **ledger.lost, "discarded_fraction": store.discarded_fraction,
-                      "learner_version": float(store.learner_version), "accepting": float(accepting)}
-        ctx.publish_status("serving", status, policy_version=int(status["learner_version"]))
+    def save(self) -> None:
+        with self.lock:
+            save_state(self.path, self.store)
 
-    def save() -> None:
-        with lock:
-            save_state(path, store)
-
-    def take(kind: str, item) -> None:
-        if kind == "request":
-            requests.add(item)
-            return
+    def step(self, timeout: float) -> None:
+        """One item from the work queue (a segment to store, or a learner's request to queue), then every
+        request that can be served or has expired."""
         try:
-            with clock("segment"):
-                take_segment(config, schema, dims, store, versions, item.to_bytes())
-        except WireError as exc:
-            ctx.rejections.record("TrajectorySegment", exc)
+            kind, item = self.work.get(timeout=timeout)
+        except queue.Empty:
+            return
+        with self.lock:
+            if kind == "request":
+                self.requests.add(item)
+            else:
+                try:
+                    with self.clock("segment"):
+                        take_segment(self.config, self.schema, self.dims, self.store, self.versions, item.to_bytes())
+                except WireError as exc:
+                    self.ctx.rejections.record("TrajectorySegment", exc)
+            self.requests.expire()
+            self.requests.serve()
+            self.ledger.hold(*self.store.held())
+        if self.flow.changed():
+            self.publish()
 
-    ctx.every(config.transport.status_interval_s, publish)
-    ctx.every(config.buffer.state_every_s, save)
+    def close(self) -> None:
+        self.requests.close()
+        save_state(self.path, self.store)
+        held, _ = self.store.held()
+        if held:
+            log.info("stopping with %d sequences queued (the run is ending; not kept)", held)
+        self.ledger.close()
+
+
+def main(config: OptimaConfig, ctx: ServiceContext) -> None:
+    buffer = Buffer(config, ctx)
+    declared = [ctx.session.declare_subscriber(ctx.keys.key("segments"), buffer.on_segment),
+                ctx.session.declare_queryable(ctx.keys.key("batch"), buffer.work.put_request),
+                ctx.session.declare_subscriber(ctx.keys.key("announce"), buffer.on_announce)]
+    ctx.every(config.transport.status_interval_s, buffer.publish)
+    ctx.every(config.buffer.state_every_s, buffer.save)
     ctx.health.ready()  # subscribed and answering batch requests
     while not ctx.stop.is_set():
         ctx.health.beat()
-        try:
-            kind, item = work.get(timeout=0.5)
-        except queue.Empty:
-            continue
-        with lock:
-            take(kind, item)
-            requests.expire()
-            requests.serve()
-            ledger.hold(*store.held())
-        if flow.changed():
-            publish()
-    requests.close()
-    save_state(path, store)
-    held, _ = store.held()
-    if held:
-        log.info("stopping with %d sequences queued (the run is ending; not kept)", held)
-    ledger.close()
+        buffer.step(timeout=0.5)
+    buffer.close()
     for subscription in declared:
         subscription.undeclare()
