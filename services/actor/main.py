@@ -140,32 +140,97 @@ def request_actions(ctx: ServiceContext, replicas: Replicas, res: StepResult, ou
     return None
 
 
+class Segments:
+    """The trajectory recorders, one per staggered group of environments, and the segments they publish: a
+    group's segment leaves when it holds segment_horizon steps (its first steps are not recorded: that is its
+    offset, so the groups' segments leave at different steps)."""
+
+    def __init__(self, config: OptimaConfig, ctx: ServiceContext, counters: dict):
+        cfg = config.actor
+        self.config, self.ctx, self.counters, self.horizon = config, ctx, counters, cfg.segment_horizon
+        self.schema = record_schema(config)
+        self.groups = staggered_groups(cfg.num_envs, cfg.segment_horizon, cfg.segment_stagger)
+        self.recorders = [SegmentRecorder(self.schema, envs) for envs, _ in self.groups]
+        self.publisher = publisher(ctx.session, ctx.keys, "segments")
+
+    def full(self) -> list[int]:
+        return [g for g, recorder in enumerate(self.recorders) if len(recorder) == self.horizon]
+
+    def publish(self, groups: list[int], res: StepResult, reply: dict) -> None:
+        """The full groups' segments, closed with the values of the step about to be taken (the bootstrap)."""
+        tail = step_values(res, reply["outputs"], reply["version"])
+        for g in groups:
+            for e, steps, tail_e in self.recorders[g].segments(tail):
+                payload = encode(segment_message(messages_pb2, self.ctx.sender.header(), self.config.algo.name, e,
+                                                 steps, tail_e, self.schema), self.ctx.max_bytes)
+                self.publisher.put(payload)
+                self.counters["segments_published"] += 1
+                self.counters["sequences_published"] += int(steps["mask"].any(axis=0).sum())
+                self.counters["segment_bytes"] += len(payload)
+            self.recorders[g] = SegmentRecorder(self.schema, self.groups[g][0])
+
+    def record(self, values: dict, steps_taken: int) -> None:
+        for recorder, (_, first_step) in zip(self.recorders, self.groups):
+            if steps_taken >= first_step:
+                recorder.record(values)
+
+
+class Episodes:
+    """Each environment's return so far; a finished episode's metrics go out with its mean return per vehicle."""
+
+    def __init__(self, ctx: ServiceContext, env: IntersectionVecEnv, res: StepResult, counters: dict):
+        self.ctx, self.env, self.counters = ctx, env, counters
+        self.returns = np.zeros(res.active.shape)
+        self.vehicles = env.spawned.copy()  # of each environment's current episode
+        self.publisher = publisher(ctx.session, ctx.keys, "episode")
+
+    def after(self, step: StepResult, version: int) -> None:
+        self.returns += step.reward
+        for e, metrics in step.episode_metrics.items():
+            self.counters["episodes"] += 1
+            message = messages_pb2.EpisodeMetrics(header=self.ctx.sender.header(), policy_version=version,
+                                                  metrics=metrics,
+                                                  episode_return=float(self.returns[e].sum() / self.vehicles[e]))
+            self.publisher.put(encode(message, self.ctx.max_bytes))
+            self.returns[e] = 0.0
+            self.vehicles[e] = self.env.spawned[e]
+
+
+class RoundTrips:
+    """Inference round trips: the recent ones' median and 99th percentile in the counters."""
+
+    def __init__(self, counters: dict):
+        self.counters, self.recent = counters, deque(maxlen=2000)
+
+    def add(self, seconds: float, steps_taken: int) -> None:
+        self.recent.append(seconds)
+        if len(self.recent) >= 20 and steps_taken % 50 == 0:  # every step, they cost 4 % of the actor
+            self.counters["rpc_p50_ms"], self.counters["rpc_p99_ms"] = (
+                1000 * float(q) for q in np.percentile(self.recent, [50, 99]))
+
+
 def main(config: OptimaConfig, ctx: ServiceContext) -> None:
     cfg = config.actor
-    schema, outputs = record_schema(config), policy_outputs(config)
+    outputs = policy_outputs(config)
     env = IntersectionVecEnv(config.scenario, num_envs=cfg.num_envs)
     seed = np.random.SeedSequence([cfg.seed, ctx.index, zlib.crc32(ctx.sender.instance.encode())])
     res = env.reset(seed=int(seed.generate_state(1)[0]))
     replicas, backpressure = Replicas(), Backpressure()
-    live_sub = ctx.session.liveliness().declare_subscriber(ctx.keys.key("alive", service="inference"),
-                                                           replicas.on_token, history=True)
-    flow_sub = ctx.session.declare_subscriber(ctx.keys.key("flow"), lambda s: backpressure.on_flow(ctx, s))
-    buffer_sub = ctx.session.liveliness().declare_subscriber(ctx.keys.key("alive", service="buffer"),
-                                                             backpressure.on_buffer_token)
-    segments_pub = publisher(ctx.session, ctx.keys, "segments")
-    metrics_pub = publisher(ctx.session, ctx.keys, "episode")
+    subscriptions = [
+        ctx.session.liveliness().declare_subscriber(ctx.keys.key("alive", service="inference"), replicas.on_token,
+                                                    history=True),
+        ctx.session.declare_subscriber(ctx.keys.key("flow"), lambda s: backpressure.on_flow(ctx, s)),
+        ctx.session.liveliness().declare_subscriber(ctx.keys.key("alive", service="buffer"),
+                                                    backpressure.on_buffer_token)]
     counters = {"env_steps": 0.0, "agent_steps": 0.0, "segments_published": 0.0, "sequences_published": 0.0,
                 "segment_bytes": 0.0, "episodes": 0.0, "inference_errors": 0.0, "failovers": 0.0,
                 "policy_version": 0.0}
     clock = PhaseClock(counters, "request", "segments", "sim", "record")
     ctx.every(config.transport.status_interval_s, lambda: ctx.publish_status("serving", dict(counters)))
-    groups = staggered_groups(cfg.num_envs, cfg.segment_horizon, cfg.segment_stagger)
-    recorders = [SegmentRecorder(schema, envs) for envs, _ in groups]
-    steps_taken = 0
+    segments, episodes = Segments(config, ctx, counters), Episodes(ctx, env, res, counters)
+    round_trips = RoundTrips(counters)
     versions = VersionGate(config.transport.max_version_jump, "reply")
-    returns = np.zeros(res.active.shape)
-    vehicles = env.spawned.copy()  # of each environment's current episode, for its mean return
-    latencies: deque = deque(maxlen=2000)
+    steps_taken = 0
     ctx.health.not_ready("a first action from an inference replica")
     backpressure.wait(ctx)  # then again at every segment boundary
     while not ctx.stop.is_set():
@@ -174,49 +239,25 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
             reply = request_actions(ctx, replicas, res, outputs, counters, versions)
         if reply is None:
             break
-        if not latencies:
+        if not round_trips.recent:
             ctx.health.ready()  # stepping: the first action came back
-        latencies.append(time.perf_counter() - started)
-        if len(latencies) >= 20 and steps_taken % 50 == 0:  # every step, they cost 4 % of the actor
-            counters["rpc_p50_ms"], counters["rpc_p99_ms"] = (1000 * float(q) for q in
-                                                              np.percentile(latencies, [50, 99]))
-        action = reply["outputs"]["action"]
+        round_trips.add(time.perf_counter() - started, steps_taken)
         env.spawn_vehicles = cfg.vehicles_at(reply["version"], config.scenario.num_vehicles)  # from next resets
-        full = [g for g, recorder in enumerate(recorders) if len(recorder) == cfg.segment_horizon]
+        full = segments.full()
         if full:
             with clock("segments"):
-                tail = step_values(res, reply["outputs"], reply["version"])
-                for g in full:
-                    for e, steps, tail_e in recorders[g].segments(tail):
-                        payload = encode(segment_message(messages_pb2, ctx.sender.header(), config.algo.name, e,
-                                                         steps, tail_e, schema), ctx.max_bytes)
-                        segments_pub.put(payload)
-                        counters["segments_published"] += 1
-                        counters["sequences_published"] += int(steps["mask"].any(axis=0).sum())
-                        counters["segment_bytes"] += len(payload)
-                    recorders[g] = SegmentRecorder(schema, groups[g][0])
+                segments.publish(full, res, reply)
             backpressure.wait(ctx)
         with clock("sim"):
-            after = env.step(np.clip(action, -1.0, 1.0))
+            after = env.step(np.clip(reply["outputs"]["action"], -1.0, 1.0))
         with clock("record"):
-            values = step_values(res, reply["outputs"], reply["version"], after)
-            for recorder, (_, first_step) in zip(recorders, groups):
-                if steps_taken >= first_step:  # a group's first steps are not recorded: that is its offset
-                    recorder.record(values)
+            segments.record(step_values(res, reply["outputs"], reply["version"], after), steps_taken)
         steps_taken += 1
-        acted = int(res.active.sum())
         counters["env_steps"] += cfg.num_envs
-        counters["agent_steps"] += acted
+        counters["agent_steps"] += int(res.active.sum())
         counters["policy_version"] = float(reply["version"])
-        returns += after.reward
-        for e, metrics in after.episode_metrics.items():
-            counters["episodes"] += 1
-            message = messages_pb2.EpisodeMetrics(header=ctx.sender.header(), policy_version=reply["version"],
-                                                  metrics=metrics, episode_return=float(returns[e].sum() / vehicles[e]))
-            metrics_pub.put(encode(message, ctx.max_bytes))
-            returns[e] = 0.0
-            vehicles[e] = env.spawned[e]
+        episodes.after(after, reply["version"])
         res = after
     ctx.publish_status("stopping", dict(counters))
-    for sub in (live_sub, flow_sub, buffer_sub):
-        sub.undeclare()
+    for subscription in subscriptions:
+        subscription.undeclare()
