@@ -57,8 +57,8 @@ def train_sync(config: OptimaConfig, max_samples: int, on_update=None):
         store.learner_version = version
         while (taken := store.take_batch()) is not None:
             agent, env_rows, info = taken
-            learner.update(batch_from_arrays(agent, env_rows, torch.device("cpu")),
-                           episode_cost=info.get("episode_cost", math.nan))
+            learner.update(batch_from_arrays(agent, env_rows, torch.device("cpu")), min(1.0, samples / max_samples),
+                           episode_cost=info.get("episode_cost", math.nan))  # the budget's schedules, as a learner
             samples += len(agent["env_row"])
             version += 1
             store.learner_version = version

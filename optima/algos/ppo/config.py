@@ -38,7 +38,7 @@ class PPOConfig:
     target_kl: In[float, 0, 100] = 0.02
     """stop a batch's epochs early once an epoch's mean approximate KL exceeds this (0 disables)"""
     anneal_lr: bool = True
-    """decay the learning rate linearly to 10% over the run's wall-clock budget"""
+    """decay the learning rate linearly to 10% over the run's budget (wall-clock or samples, as run.budget says)"""
     gamma: In[float, 0, 1, 'open'] = 0.99
     """discount (the buffer computes GAE with it)"""
     gae_lambda: In[float, 0, 1] = 0.95
