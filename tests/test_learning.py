@@ -1,5 +1,5 @@
 """PPO learns the small scenario: 4 vehicles, one per approach, >= 85 % arrivals within 200K samples, on two
-seeds.
+seeds; and the staged safe recipe holds contacts down on 8 vehicles without stopping them (at the end).
 
 The scenario is pinned here (pass-through contacts, 5 m kerbs): this tests the learner, and a change of the
 scenario's defaults must not decide whether it passes. Two settings make it a test of the learner rather than of
@@ -42,3 +42,34 @@ def arrivals_after_training(setting: dict, seed: int) -> float:
 @pytest.mark.parametrize("seed", [0, 1])
 def test_ppo_reaches_85_percent_arrivals_on_four_vehicles(seed):
     assert arrivals_after_training(SETTING, seed) >= 0.85
+
+
+RECIPE = {
+    "scenario": {"num_vehicles": 8, "horizon": 300, "out_of_road_terminal": True, "crash_penalty_unit": "onset",
+                 "safe_distance": True, "right_of_way": True, "cost_out_of_road": 10.0},
+    "actor": {"num_envs": 8, "segment_horizon": 128},
+    "buffer": {"batch_sequences": 64},
+    "ppo": {"constraint": "pid", "cost_limit": 5.0, "cost_limit_start": 100.0, "cost_limit_anneal": 0.15,
+            "constraint_delay": 0.5},
+    "learner": {"precision": "fp32"}}
+"""the staged safe recipe of docs/training.md ("Fourth round") at 8 vehicles on the rigid default: the onset
+crash penalty with safe distance and right-of-way drives alone for half the budget, then the PID constraint
+holds contacts plus 10 per exit to a limit falling from 100 to 5 over the next 15 %"""
+RECIPE_SAMPLES = 400_000
+
+
+def recipe_after_training(setting: dict, seed: int) -> dict[str, float]:
+    torch.set_num_threads(1)
+    config = from_dict(OptimaConfig, {**setting, "run": {"seed": seed}})
+    model = train_sync(config, max_samples=RECIPE_SAMPLES)
+    summary = summarize(evaluate(model, config.scenario, episodes=20, num_envs=10, progress=False))
+    return {k: summary[k]["mean"] for k in ("success", "crash_vehicle")}
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_the_safe_recipe_arrives_and_holds_contacts_down_on_eight_vehicles(seed):
+    """Measured on seeds 0-1 (Intel Xeon, AMX; fp32): the recipe 7.85 and 7.35 of 8 arrivals at 29.4 and 31.4
+    crash vehicle-steps; the same reward without the constraint 7.85 and 7.90 at 71.2 and 62.7. So a
+    constraint that does nothing fails the contact bound, one that stops the vehicles the arrival bound."""
+    result = recipe_after_training(RECIPE, seed)
+    assert result["success"] >= 6.5 and result["crash_vehicle"] <= 45.0, result
