@@ -81,45 +81,21 @@ def train(config: OptimaConfig, resume: bool = False, console: Console | None = 
                   f" -> {run_dir}")
     console.print(f"  {budget.describe()} of training, then a {config.run.eval_episodes}-episode evaluation")
     monitor = Monitor(config)
-    curves = CurveLog(run_dir / "curves.csv")
-    from torch.utils.tensorboard import SummaryWriter
+    from torch.utils.tensorboard import SummaryWriter  # tensorboard's import is slow: not for `optima --help`
 
     board = SummaryWriter(str(run_dir / "tensorboard"), filename_suffix=".launcher")
     start = time.monotonic()
     interrupted, failure = False, ""
-    s, rate = monitor.summary(), 0.0
     previous_term = signal.signal(signal.SIGTERM, stop_like_ctrl_c)
     try:
         deployment.start_all(resume=resume)
         # the budget is training time: its clock starts once a learner reports, not while processes import
         monitor.wait_for(lambda m: bool(m.of("learner")) or deployment.exited.is_set(), STARTUP_WAIT_S)
         start = time.monotonic()
-        progress = budget_progress(console, budget)
-        task = progress.add_task("train", total=budget.samples if budget.in_samples else budget.seconds,
-                                 budget=config.run.budget)
-        stats, faults = Text("starting services"), Text("")
-        say = lambda line: console.print(f"[yellow]{line}[/yellow]")
         if config.metrics.port and monitor.wait_for(lambda m: metrics_ports(m, deployment), 120):
             console.print(f"  metrics (/metrics, /livez, /readyz) on {config.metrics.bind}: "
                           f"{metrics_ports(monitor, deployment)}")
-        with live_display(console, Group(progress, stats, faults)):
-            recent = deque([(start, monitor.summary()["samples"])])  # (time, samples) within RATE_WINDOW_S
-            while (elapsed := time.monotonic() - start) < budget.seconds and s["samples"] < budget.samples:
-                # the display's refresh tick, cut short when a service exits or a restart is due
-                due = deployment.next_restart_in()
-                deployment.exited.wait(min(2.0, budget.seconds - elapsed, due if due is not None else 2.0))
-                deployment.supervise(say)
-                s = monitor.summary()
-                now = time.monotonic()
-                while len(recent) > 1 and now - recent[1][0] >= RATE_WINDOW_S:
-                    recent.popleft()
-                rate = (s["samples"] - recent[0][1]) / max(now - recent[0][0], 1e-9)
-                recent.append((now, s["samples"]))
-                curves.append(now - start, s)
-                log_progress(board, s, rate, config)
-                progress.update(task, completed=s["samples"] if budget.in_samples else now - start)
-                stats.plain = stats_line(s, rate, config)
-                faults.plain = fault_line(deployment.restarts, s)
+        watch(console, config, budget, deployment, monitor, CurveLog(run_dir / "curves.csv"), board, start)
     except KeyboardInterrupt:
         interrupted = True
         console.print("[yellow]interrupted: stopping services, writing the final checkpoint[/yellow]")
@@ -127,19 +103,7 @@ def train(config: OptimaConfig, resume: bool = False, console: Console | None = 
         failure = str(exc)
         console.print(f"[red]error: {failure}[/red]")
     finally:
-        # a second Ctrl-C (or SIGTERM) while the services stop must not cut the shutdown short
-        wait = lambda *_: console.print("[yellow]stopping, please wait[/yellow]")
-        previous = signal.signal(signal.SIGINT, wait)
-        signal.signal(signal.SIGTERM, wait)
-        try:
-            board.close()
-            deployment.stop_all()
-            s = monitor.summary()  # with the services' final reports
-            monitor.close()
-            deployment.close()
-        finally:
-            signal.signal(signal.SIGINT, previous)
-            signal.signal(signal.SIGTERM, previous_term)
+        s = shut_down(console, deployment, monitor, board, previous_term)
     elapsed = time.monotonic() - start
     console.print(f"trained {elapsed / 60:.1f} min: {s['samples']:,.0f} samples "
                   f"({s['samples'] / max(elapsed, 1e-9):,.0f}/s), {s['updates']:.0f} updates, "
@@ -158,6 +122,54 @@ def train(config: OptimaConfig, resume: bool = False, console: Console | None = 
     if failure:
         raise ServiceFailed(failure)
     return run_dir
+
+
+def watch(console: Console, config: OptimaConfig, budget, deployment: LocalDeployment, monitor: Monitor,
+          curves: CurveLog, board, start: float) -> None:
+    """Until the budget is spent: supervise the services (restarts), and on every tick of the display append
+    to curves.csv, TensorBoard and the three lines of progress (raises ServiceFailed, KeyboardInterrupt)."""
+    progress = budget_progress(console, budget)
+    task = progress.add_task("train", total=budget.samples if budget.in_samples else budget.seconds,
+                             budget=config.run.budget)
+    stats, faults = Text("starting services"), Text("")
+    say = lambda line: console.print(f"[yellow]{line}[/yellow]")
+    s = monitor.summary()
+    with live_display(console, Group(progress, stats, faults)):
+        recent = deque([(start, s["samples"])])  # (time, samples) within RATE_WINDOW_S
+        while (elapsed := time.monotonic() - start) < budget.seconds and s["samples"] < budget.samples:
+            # the display's refresh tick, cut short when a service exits or a restart is due
+            due = deployment.next_restart_in()
+            deployment.exited.wait(min(2.0, budget.seconds - elapsed, due if due is not None else 2.0))
+            deployment.supervise(say)
+            s = monitor.summary()
+            now = time.monotonic()
+            while len(recent) > 1 and now - recent[1][0] >= RATE_WINDOW_S:
+                recent.popleft()
+            rate = (s["samples"] - recent[0][1]) / max(now - recent[0][0], 1e-9)
+            recent.append((now, s["samples"]))
+            curves.append(now - start, s)
+            log_progress(board, s, rate, config)
+            progress.update(task, completed=s["samples"] if budget.in_samples else now - start)
+            stats.plain = stats_line(s, rate, config)
+            faults.plain = fault_line(deployment.restarts, s)
+
+
+def shut_down(console: Console, deployment: LocalDeployment, monitor: Monitor, board, previous_term) -> dict:
+    """Stop every service (final checkpoint) and return the summary with their final reports; a second Ctrl-C
+    (or SIGTERM) meanwhile must not cut the shutdown short."""
+    wait = lambda *_: console.print("[yellow]stopping, please wait[/yellow]")
+    previous = signal.signal(signal.SIGINT, wait)
+    signal.signal(signal.SIGTERM, wait)
+    try:
+        board.close()
+        deployment.stop_all()
+        s = monitor.summary()
+        monitor.close()
+        deployment.close()
+        return s
+    finally:
+        signal.signal(signal.SIGINT, previous)
+        signal.signal(signal.SIGTERM, previous_term)
 
 
 def budget_progress(console: Console, budget) -> Progress:
