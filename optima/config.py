@@ -352,5 +352,5 @@ def save_config(path: Path, config: OptimaConfig) -> None:
 
 __all__ = ["ConfigError", "ScenarioConfig", "TransportConfig", "ActorConfig", "InferenceConfig", "BufferConfig",
            "LearnerConfig", "MetricsConfig", "AlgoConfig", "RunConfig", "OptimaConfig", "from_dict", "to_dict",
-           "load_config", "dump_config", "save_config", "parse_duration", "parse_budget", "Budget", "apply_overrides", "parse_value",
-           "CRASH_MODES", "ALGORITHM_NAMES", "POLICIES"]
+           "load_config", "dump_config", "save_config", "parse_duration", "parse_budget", "Budget", "apply_overrides",
+           "parse_value", "CRASH_MODES", "ALGORITHM_NAMES", "POLICIES"]

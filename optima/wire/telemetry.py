@@ -31,7 +31,6 @@ class Metric:
     help: str
     board: bool = False  # plotted in TensorBoard by its producer, against samples consumed
 
-
     def matches(self, name: str) -> bool:
         return name.startswith(self.name[:-1]) if self.name.endswith("*") else name == self.name
 
