@@ -132,12 +132,21 @@ class WeightsBlob(_message.Message):
     def __init__(self, header: _Optional[_Union[_common_pb2.Header, _Mapping]] = ..., version: _Optional[int] = ..., safetensors: _Optional[bytes] = ..., sha256: _Optional[str] = ..., algo: _Optional[str] = ...) -> None: ...
 
 class BufferFlow(_message.Message):
-    __slots__ = ("header", "accepting")
+    __slots__ = ("header", "accepting", "taken")
+    class TakenEntry(_message.Message):
+        __slots__ = ("key", "value")
+        KEY_FIELD_NUMBER: _ClassVar[int]
+        VALUE_FIELD_NUMBER: _ClassVar[int]
+        key: str
+        value: int
+        def __init__(self, key: _Optional[str] = ..., value: _Optional[int] = ...) -> None: ...
     HEADER_FIELD_NUMBER: _ClassVar[int]
     ACCEPTING_FIELD_NUMBER: _ClassVar[int]
+    TAKEN_FIELD_NUMBER: _ClassVar[int]
     header: _common_pb2.Header
     accepting: bool
-    def __init__(self, header: _Optional[_Union[_common_pb2.Header, _Mapping]] = ..., accepting: _Optional[bool] = ...) -> None: ...
+    taken: _containers.ScalarMap[str, int]
+    def __init__(self, header: _Optional[_Union[_common_pb2.Header, _Mapping]] = ..., accepting: _Optional[bool] = ..., taken: _Optional[_Mapping[str, int]] = ...) -> None: ...
 
 class EpisodeMetrics(_message.Message):
     __slots__ = ("header", "policy_version", "metrics", "episode_return")

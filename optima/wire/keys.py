@@ -33,6 +33,8 @@ class Route:
     note: str = ""
 
 
+FLOW_WINDOW = 4  # an actor's segment boundaries (a segment per environment) the buffer has not yet taken, at most
+
 TOPOLOGY: tuple[Route, ...] = (
     Route("infer", "infer/{index}", "query", "ObservationBatch -> ActionReply", "actor", "inference replica {index}",
           senders=("actor",), receivers=("inference",),
@@ -42,7 +44,8 @@ TOPOLOGY: tuple[Route, ...] = (
           note="BLOCK: a full buffer link holds the actor rather than losing data"),
     Route("flow", "flow/buffer", "pub/sub", "BufferFlow", "buffer", "actor", express=True,
           senders=("buffer",), receivers=("actor",),
-          note="backpressure: actors wait at segment boundaries while not accepting"),
+          note=f"backpressure: actors wait at segment boundaries while not accepting, or while {FLOW_WINDOW} "
+               "boundaries of theirs are not yet taken"),
     Route("batch", "batch/{index}", "query", "(empty) -> TrainingBatch", "learner rank {index}", "buffer",
           senders=("learner",), receivers=("buffer",),
           note="deferred reply: the buffer answers once the rank's share is ready"),

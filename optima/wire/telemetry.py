@@ -53,6 +53,8 @@ TELEMETRY: tuple[Metric, ...] = (
     _m("episodes", "actor", COUNTER, "episodes", "scene-episodes finished"),
     _m("inference_errors", "actor", COUNTER, "requests", "inference requests that failed or timed out"),
     _m("failovers", "actor", COUNTER, "switches", "switches to another inference replica"),
+    _m("segments_unacknowledged", "actor", COUNTER, "segments",
+       "segments sent that the buffer never took (it restarted, or took none for a long stall)"),
     _m("rpc_p50_ms", "actor", GAUGE, "ms", "median inference round trip over the recent requests"),
     _m("rpc_p99_ms", "actor", GAUGE, "ms", "99th-percentile inference round trip over the recent requests"),
     _m("policy_version", ("actor", "inference", "learner"), GAUGE, "version",

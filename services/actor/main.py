@@ -27,7 +27,7 @@ from optima.config import OptimaConfig
 from optima.runtime import Backoff, PhaseClock, ServiceContext
 from optima.sim.core import IntersectionVecEnv, StepResult
 from optima.wire.codec import VersionGate, WireError, decode, encode, messages_pb2, tensor
-from optima.wire.keys import every_reply, publisher
+from optima.wire.keys import FLOW_WINDOW, every_reply, publisher
 
 log = logging.getLogger("optima.actor")
 
@@ -61,11 +61,19 @@ class Replicas:
         return ids[self.turn % len(ids):] + ids[:self.turn % len(ids)] if ids else []
 
 
-class Backpressure:
-    """The buffer's latest flow flag; actors wait on it at segment boundaries."""
+STALL_S = 30.0  # a full window with no segment taken this long while the buffer accepts: the segments are lost
 
-    def __init__(self):
-        self.accepting = False
+
+class Backpressure:
+    """The buffer's latest flow flag and this actor's window: it waits at segment boundaries while the buffer is
+    not accepting, or while FLOW_WINDOW boundaries of its segments are not yet taken off the buffer's intake (the
+    flag acknowledges them), so however late the flag arrives it cannot flood the intake."""
+
+    def __init__(self, instance: str, window: int, counters: dict):
+        self.instance, self.window, self.counters = instance, window, counters
+        self.accepting, self.buffer, self.acked = False, "", -1
+        self.in_flight: deque[int] = deque()  # header sequences of the segments not yet taken
+        self.progress_at = time.monotonic()
         self.cond = threading.Condition()
 
     def on_flow(self, ctx: ServiceContext, sample) -> None:
@@ -73,7 +81,15 @@ class Backpressure:
         if flow is None:
             return
         with self.cond:
+            if flow.header.instance != self.buffer:  # a successor: what the previous one had not taken is lost
+                self.buffer = flow.header.instance
+                self.forget()
             self.accepting = flow.accepting
+            if self.instance in flow.taken:
+                self.acked = max(self.acked, flow.taken[self.instance])
+                while self.in_flight and self.in_flight[0] <= self.acked:
+                    self.in_flight.popleft()
+                    self.progress_at = time.monotonic()
             self.cond.notify_all()
 
     def on_buffer_token(self, sample) -> None:
@@ -82,10 +98,25 @@ class Backpressure:
             with self.cond:
                 self.accepting = False
 
+    def sent(self, sequence: int) -> None:
+        with self.cond:
+            if sequence > self.acked:  # (its acknowledgement may already be here)
+                if not self.in_flight:
+                    self.progress_at = time.monotonic()
+                self.in_flight.append(sequence)
+
+    def forget(self) -> None:
+        self.counters["segments_unacknowledged"] += len(self.in_flight)
+        self.in_flight.clear()
+
     def wait(self, ctx: ServiceContext) -> None:
         with self.cond:
-            while not self.accepting and not ctx.stop.is_set():
+            while not ctx.stop.is_set() and (not self.accepting or len(self.in_flight) >= self.window):
                 ctx.health.beat()  # held back, not stuck
+                if self.accepting and time.monotonic() - self.progress_at > STALL_S:
+                    log.warning("the buffer took none of %d segments in %.0f s: counted as unacknowledged, "
+                                "going on", len(self.in_flight), STALL_S)
+                    self.forget()
                 self.cond.wait(timeout=0.5)
 
 
@@ -145,9 +176,10 @@ class Segments:
     group's segment leaves when it holds segment_horizon steps (its first steps are not recorded: that is its
     offset, so the groups' segments leave at different steps)."""
 
-    def __init__(self, config: OptimaConfig, ctx: ServiceContext, counters: dict):
+    def __init__(self, config: OptimaConfig, ctx: ServiceContext, counters: dict, backpressure: Backpressure):
         cfg = config.actor
         self.config, self.ctx, self.counters, self.horizon = config, ctx, counters, cfg.segment_horizon
+        self.backpressure = backpressure
         self.schema = record_schema(config)
         self.groups = staggered_groups(cfg.num_envs, cfg.segment_horizon, cfg.segment_stagger)
         self.recorders = [SegmentRecorder(self.schema, envs) for envs, _ in self.groups]
@@ -161,8 +193,10 @@ class Segments:
         tail = step_values(res, reply["outputs"], reply["version"])
         for g in groups:
             for e, steps, tail_e in self.recorders[g].segments(tail):
-                payload = encode(segment_message(messages_pb2, self.ctx.sender.header(), self.config.algo.name, e,
-                                                 steps, tail_e, self.schema), self.ctx.max_bytes)
+                header = self.ctx.sender.header()
+                payload = encode(segment_message(messages_pb2, header, self.config.algo.name, e, steps, tail_e,
+                                                 self.schema), self.ctx.max_bytes)
+                self.backpressure.sent(header.sequence)
                 self.publisher.put(payload)
                 self.counters["segments_published"] += 1
                 self.counters["sequences_published"] += int(steps["mask"].any(axis=0).sum())
@@ -215,19 +249,20 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
     env = IntersectionVecEnv(config.scenario, num_envs=cfg.num_envs)
     seed = np.random.SeedSequence([cfg.seed, ctx.index, zlib.crc32(ctx.sender.instance.encode())])
     res = env.reset(seed=int(seed.generate_state(1)[0]))
-    replicas, backpressure = Replicas(), Backpressure()
+    counters = {"env_steps": 0.0, "agent_steps": 0.0, "segments_published": 0.0, "sequences_published": 0.0,
+                "segment_bytes": 0.0, "episodes": 0.0, "inference_errors": 0.0, "failovers": 0.0,
+                "segments_unacknowledged": 0.0, "policy_version": 0.0}
+    replicas = Replicas()
+    backpressure = Backpressure(ctx.sender.instance, FLOW_WINDOW * cfg.num_envs, counters)
     subscriptions = [
         ctx.session.liveliness().declare_subscriber(ctx.keys.key("alive", service="inference"), replicas.on_token,
                                                     history=True),
         ctx.session.declare_subscriber(ctx.keys.key("flow"), lambda s: backpressure.on_flow(ctx, s)),
         ctx.session.liveliness().declare_subscriber(ctx.keys.key("alive", service="buffer"),
                                                     backpressure.on_buffer_token)]
-    counters = {"env_steps": 0.0, "agent_steps": 0.0, "segments_published": 0.0, "sequences_published": 0.0,
-                "segment_bytes": 0.0, "episodes": 0.0, "inference_errors": 0.0, "failovers": 0.0,
-                "policy_version": 0.0}
     clock = PhaseClock(counters, "request", "segments", "sim", "record")
     ctx.every(config.transport.status_interval_s, lambda: ctx.publish_status("serving", dict(counters)))
-    segments, episodes = Segments(config, ctx, counters), Episodes(ctx, env, res, counters)
+    segments, episodes = Segments(config, ctx, counters, backpressure), Episodes(ctx, env, res, counters)
     round_trips = RoundTrips(counters)
     versions = VersionGate(config.transport.max_version_jump, "reply")
     steps_taken = 0

@@ -16,6 +16,7 @@ import os
 import queue
 import threading
 import time
+from collections import OrderedDict
 from pathlib import Path
 
 import numpy as np
@@ -25,7 +26,7 @@ from optima.algos.schema import Dims, RecordSchema, batch_message, parse_segment
 from optima.config import OptimaConfig
 from optima.runtime import PhaseClock, ServiceContext
 from optima.wire.codec import VersionGate, WireError, decode, encode, messages_pb2
-from optima.wire.keys import publisher
+from optima.wire.keys import FLOW_WINDOW, publisher
 
 log = logging.getLogger("optima.buffer")
 
@@ -85,9 +86,11 @@ class Ledger:
 
 
 def take_segment(config: OptimaConfig, schema: RecordSchema, dims: Dims, store, versions: VersionGate,
-                 payload: bytes) -> None:
-    """Decode, check and store one TrajectorySegment (raises WireError naming what is wrong)."""
+                 payload: bytes, took=lambda header: None) -> None:
+    """Decode, check and store one TrajectorySegment (raises WireError naming what is wrong); `took` hears its
+    header once it decodes, stored or refused: either way the sender's window moves on."""
     msg = decode(messages_pb2.TrajectorySegment, payload, config.transport.max_message_bytes, config.run.name)
+    took(msg.header)
     agent, env, tail = parse_segment(msg, schema, dims, config.actor.segment_horizon, config.algo.name)
     if versions.newest is not None:  # steps cannot come from a policy far past the learner's
         versions.check(int(env["policy_version"].max()))
@@ -99,7 +102,9 @@ def take_segment(config: OptimaConfig, schema: RecordSchema, dims: Dims, store, 
 
 
 WAIT_BOUNDARIES = 2  # segment boundaries of every actor waiting in the intake at which the flow flag turns off
-INTAKE_BOUNDARIES = 8  # what the intake holds at most; honest actors, told at WAIT_BOUNDARIES, stay far below
+INTAKE_BOUNDARIES = 8  # what the intake holds at most; an honest actor holds at most its window there
+assert FLOW_WINDOW + 1 < INTAKE_BOUNDARIES  # a window, and the boundary being published when it filled
+ACK_INTERVAL_S = 0.02  # while the intake is busy, how often the flow flag acknowledges what the loop took
 
 
 def queue_slack(config: OptimaConfig) -> int:
@@ -152,14 +157,19 @@ def take_announcement(store, versions: VersionGate, msg) -> None:
 
 
 class Flow:
-    """The flow flag: accepting while the store has room and the loop keeps up with its intake. Sent as it is at
-    the moment it is sent (so a stale 'accepting' can never overtake a 'wait'), from the arrival that fills the
-    intake to WAIT_BOUNDARIES (not after the loop's current item), and by the loop when it changes."""
+    """The flow flag: accepting while the store has room and the loop keeps up with its intake, with each actor's
+    latest segment taken off the intake (its window's acknowledgement: an actor cannot outrun the flag, however
+    late the flag arrives). Sent as it is at the moment it is sent (so a stale 'accepting' can never overtake a
+    'wait'), from the arrival that fills the intake to WAIT_BOUNDARIES (not after the loop's current item), by the
+    loop when it changes, and by the loop when it took segments (at once when the intake is empty, else every
+    ACK_INTERVAL_S)."""
 
-    def __init__(self, ctx: ServiceContext, store, work: Intake, boundary: int):
+    def __init__(self, ctx: ServiceContext, store, work: Intake, boundary: int, actors: int):
         self.ctx, self.store, self.work, self.wait_at = ctx, store, work, WAIT_BOUNDARIES * boundary
         self.publisher = publisher(ctx.session, ctx.keys, "flow")
         self._lock, self._told_to_wait, self._was = threading.Lock(), threading.Event(), True
+        self.taken: OrderedDict[str, int] = OrderedDict()  # the most recently heard first out when full
+        self.max_actors, self._unsent, self._sent_at = 4 * actors, False, 0.0  # restarted actors are new ones
 
     def accepting(self) -> bool:
         return self.store.accepting and self.work.pending_segments < self.wait_at
@@ -167,9 +177,24 @@ class Flow:
     def send(self) -> bool:
         with self._lock:
             now = self.accepting()
-            self.publisher.put(encode(messages_pb2.BufferFlow(header=self.ctx.sender.header(), accepting=now),
-                                      self.ctx.max_bytes))
+            flow = messages_pb2.BufferFlow(header=self.ctx.sender.header(), accepting=now, taken=self.taken)
+            self.publisher.put(encode(flow, self.ctx.max_bytes))
+            self._unsent, self._sent_at = False, time.monotonic()
         return now
+
+    def took(self, header) -> None:
+        """The loop took a segment off the intake: its sender's window moves on."""
+        with self._lock:
+            self.taken[header.instance] = max(header.sequence, self.taken.get(header.instance, 0))
+            self.taken.move_to_end(header.instance)
+            while len(self.taken) > self.max_actors:
+                self.taken.popitem(last=False)
+            self._unsent = True
+
+    def acks_due(self) -> bool:
+        with self._lock:
+            return self._unsent and (self.work.pending_segments == 0
+                                     or time.monotonic() - self._sent_at >= ACK_INTERVAL_S)
 
     def arrived(self) -> None:
         """After a segment joined the intake: tell actors to wait once it holds WAIT_BOUNDARIES."""
@@ -244,7 +269,7 @@ class Buffer:
                         *self.ledger.recovered)
         producers = config.actor.instances * config.actor.num_envs
         self.work = Intake(INTAKE_BOUNDARIES * producers)
-        self.flow = Flow(ctx, self.store, self.work, producers)
+        self.flow = Flow(ctx, self.store, self.work, producers, config.actor.instances)
         self.requests = Requests(config, ctx, self.store, self.clock, self.counters)
         self.versions = VersionGate(config.transport.max_version_jump, "announced")
         self.lock = threading.Lock()
@@ -291,7 +316,8 @@ class Buffer:
             else:
                 try:
                     with self.clock("segment"):
-                        take_segment(self.config, self.schema, self.dims, self.store, self.versions, item.to_bytes())
+                        take_segment(self.config, self.schema, self.dims, self.store, self.versions, item.to_bytes(),
+                                     self.flow.took)
                 except WireError as exc:
                     self.ctx.rejections.record("TrajectorySegment", exc)
             self.requests.expire()
@@ -299,6 +325,8 @@ class Buffer:
             self.ledger.hold(*self.store.held())
         if self.flow.changed():
             self.publish()
+        elif self.flow.acks_due():
+            self.flow.send()
 
     def close(self) -> None:
         self.requests.close()

@@ -1,0 +1,103 @@
+"""Flow control between actors and the buffer over a real Zenoh session: an actor holds at most its window of
+segments in the buffer's intake, however late the buffer's 'wait' reaches it (before: an actor outran the flag
+while the buffer's loop was starved of CPU, and the intake dropped honest segments)."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import zenoh
+
+from optima.config import OptimaConfig, from_dict
+from optima.runtime import ServiceContext
+from optima.services.actor.main import Backpressure
+from optima.services.buffer.main import Buffer
+from optima.wire.codec import Sender, encode
+from optima.wire.keys import FLOW_WINDOW, KeySpace, publisher
+from test_fuzz import H, MAX, RUN, valid_segment
+
+ENVS, BOUNDARIES = 2, 3 * FLOW_WINDOW
+
+
+def config(tmp_path) -> OptimaConfig:
+    return from_dict(OptimaConfig, {
+        "scenario": {"num_vehicles": 3, "horizon": 20}, "algo": {"name": "ppo", "hidden": [8, 8]},
+        "actor": {"segment_horizon": H, "num_envs": ENVS}, "buffer": {"batch_sequences": 1000},
+        "run": {"name": RUN, "runs_dir": str(tmp_path)}, "transport": {"max_message_bytes": MAX}})
+
+
+def context(cfg: OptimaConfig, session, service: str, instance: str) -> ServiceContext:
+    return ServiceContext(config=cfg, session=session, service=service, index=0,
+                          sender=Sender(service, RUN, instance), keys=KeySpace(RUN))
+
+
+def until(condition, timeout: float = 10.0) -> bool:
+    deadline = time.monotonic() + timeout
+    while not condition() and time.monotonic() < deadline:
+        time.sleep(0.01)
+    return condition()
+
+
+class HonestActor:
+    """What the actor's loop does at its segment boundaries: wait on the flow, then one segment per environment."""
+
+    def __init__(self, cfg: OptimaConfig, session):
+        self.ctx = context(cfg, session, "actor", "actor-0-t")
+        self.counters = {"segments_unacknowledged": 0.0}
+        self.flow = Backpressure(self.ctx.sender.instance, FLOW_WINDOW * ENVS, self.counters)
+        self.subscriber = session.declare_subscriber(self.ctx.keys.key("flow"),
+                                                     lambda s: self.flow.on_flow(self.ctx, s))
+        self.segments = publisher(session, self.ctx.keys, "segments")
+        self.message, self.boundaries = valid_segment(cfg), 0
+        self.thread = threading.Thread(target=self.run, daemon=True)
+
+    def run(self) -> None:
+        for _ in range(BOUNDARIES):
+            self.flow.wait(self.ctx)
+            if self.ctx.stop.is_set():
+                return
+            for _ in range(ENVS):
+                header = self.ctx.sender.header()
+                self.message.header.CopyFrom(header)
+                self.flow.sent(header.sequence)
+                self.segments.put(encode(self.message, MAX))
+            self.boundaries += 1
+
+
+def buffer_on(cfg: OptimaConfig, session, instance: str) -> Buffer:
+    buffer = Buffer(cfg, context(cfg, session, "buffer", instance))
+    buffer.subscriber = session.declare_subscriber(buffer.ctx.keys.key("segments"), buffer.on_segment)
+    buffer.flow.wait_at = 1 << 30  # its 'wait' has not reached the actor yet: only the window holds it
+    return buffer
+
+
+def test_an_actor_never_outruns_a_starved_buffer(tmp_path):
+    cfg = config(tmp_path)
+    session = zenoh.open(zenoh.Config.from_json5('{mode: "peer", listen: {endpoints: []}, '
+                                                 'scouting: {multicast: {enabled: false}}}'))
+    try:
+        buffer, actor = buffer_on(cfg, session, "buffer-0-t"), HonestActor(cfg, session)
+        buffer.publish()  # accepting, nothing taken yet
+        assert until(lambda: actor.flow.accepting)
+        actor.thread.start()
+        time.sleep(1.0)  # the buffer's loop is starved: it takes nothing
+        assert actor.boundaries == FLOW_WINDOW and buffer.work.pending_segments == FLOW_WINDOW * ENVS
+        deadline = time.monotonic() + 30
+        while (actor.boundaries < BOUNDARIES or buffer.work.pending_segments) and time.monotonic() < deadline:
+            buffer.step(timeout=0.05)  # the loop runs again: what it takes, the flag acknowledges
+        assert actor.boundaries == BOUNDARIES and buffer.work.dropped == 0 and buffer.ctx.rejections.total == 0
+        assert buffer.store.counters["segments_received"] == BOUNDARIES * ENVS
+
+        successor, actor = buffer_on(cfg, session, "buffer-1-t"), HonestActor(cfg, session)
+        actor.thread.start()
+        successor.publish()
+        assert until(lambda: actor.boundaries == FLOW_WINDOW)
+        time.sleep(0.3)  # held at its window; the successor's flag forgets it and counts it
+        assert actor.boundaries == FLOW_WINDOW
+        buffer_on(cfg, session, "buffer-2-t").publish()
+        assert until(lambda: actor.counters["segments_unacknowledged"] == FLOW_WINDOW * ENVS)
+        assert until(lambda: actor.boundaries == 2 * FLOW_WINDOW)
+        actor.ctx.stop.set()
+    finally:
+        session.close()
