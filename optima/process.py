@@ -1,5 +1,5 @@
-"""What a service process sets up with its operating system: signals, a parent to die with, logging, the
-allocator."""
+"""What a process sets up with its operating system: signals (a service's and a foreground job's), a parent to
+die with, logging, the allocator."""
 
 from __future__ import annotations
 
@@ -8,25 +8,59 @@ import os
 import signal
 import sys
 import threading
+from typing import Callable
+
+
+class Interrupts:
+    """SIGINT and SIGTERM, noted by a thread instead of raised wherever the main thread happens to be: a Python
+    handler runs between two bytecodes, possibly inside a lock's own handling (`threading.Event.wait`), where a
+    KeyboardInterrupt leaves the lock broken (`RuntimeError: release unlocked lock`) and a handler that takes a
+    lock can deadlock. The C-level handler writes the signal's number to a pipe (the wakeup fd); the thread reads
+    it, sets `requested` and every `wake` event (to cut a wait short) and calls `on_signal(count)`. A foreground
+    job asks at safe points: `check()` raises KeyboardInterrupt there. Entered from the main thread only."""
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self, *wake: threading.Event, on_signal: Callable[[int], None] = lambda count: None):
+        self.wake, self.on_signal = wake, on_signal
+        self.requested, self.count = threading.Event(), 0
+
+    def __enter__(self) -> "Interrupts":
+        self._read, self._write = os.pipe()
+        os.set_blocking(self._write, False)
+        self._previous_fd = signal.set_wakeup_fd(self._write)
+        self._previous = {sig: signal.signal(sig, lambda *_: None) for sig in self.SIGNALS}
+        self._thread = threading.Thread(target=self._listen, daemon=True, name="signals")
+        self._thread.start()
+        return self
+
+    def _listen(self) -> None:
+        while data := os.read(self._read, 64):  # empty once the write end is closed
+            for number in data:
+                if number in self.SIGNALS:
+                    self.count += 1
+                    self.requested.set()
+                    for event in self.wake:
+                        event.set()
+                    self.on_signal(self.count)
+        os.close(self._read)
+
+    def check(self) -> None:
+        if self.requested.is_set():
+            raise KeyboardInterrupt
+
+    def __exit__(self, *exc) -> None:
+        signal.set_wakeup_fd(self._previous_fd)
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+        os.close(self._write)
+        self._thread.join(timeout=1.0)
 
 
 def stop_on_signals(stop: threading.Event) -> None:
-    """SIGTERM and SIGINT set `stop`, from a thread: a Python handler runs between two bytecodes of the main
-    thread, possibly inside `stop.set()`'s own lock (a second SIGTERM while the first is handled), and would
-    deadlock there. The C-level handler writes the signal's number to a pipe; the thread reads it."""
-    read_end, write_end = os.pipe()
-    os.set_blocking(write_end, False)
-    signal.set_wakeup_fd(write_end)
-    wanted = {signal.SIGTERM, signal.SIGINT}
-    for sig in wanted:
-        signal.signal(sig, lambda *_: None)
-
-    def wait() -> None:
-        while True:
-            if any(number in wanted for number in os.read(read_end, 64)):
-                stop.set()
-
-    threading.Thread(target=wait, daemon=True, name="signals").start()
+    """For a service's whole life: SIGTERM and SIGINT set `stop` (from a thread: a handler inside `stop.set()`'s
+    own lock, on a second signal, would deadlock there)."""
+    Interrupts(stop).__enter__()
 
 
 def exit_with_parent(parent: int) -> None:

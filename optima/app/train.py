@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import signal
 import time
 from collections import deque
 from contextlib import contextmanager
@@ -22,6 +21,7 @@ from optima.app.evaluate import evaluate, policy_actions, summarize, write_repor
 from optima.app.launcher import LocalDeployment, ServiceFailed, free_port
 from optima.app.monitor import Monitor
 from optima.app.curves import CurveLog, plot_curves
+from optima.process import Interrupts
 from optima.wire.telemetry import RUN_VIEW
 from optima.app.evaluate import load_policy
 from optima.rl.checkpoint import latest_checkpoint
@@ -86,24 +86,31 @@ def train(config: OptimaConfig, resume: bool = False, console: Console | None = 
     board = SummaryWriter(str(run_dir / "tensorboard"), filename_suffix=".launcher")
     start = time.monotonic()
     interrupted, failure = False, ""
-    previous_term = signal.signal(signal.SIGTERM, stop_like_ctrl_c)
-    try:
-        deployment.start_all(resume=resume)
-        # the budget is training time: its clock starts once a learner reports, not while processes import
-        monitor.wait_for(lambda m: bool(m.of("learner")) or deployment.exited.is_set(), STARTUP_WAIT_S)
-        start = time.monotonic()
-        if config.metrics.port and monitor.wait_for(lambda m: metrics_ports(m, deployment), 120):
-            console.print(f"  metrics (/metrics, /livez, /readyz) on {config.metrics.bind}: "
-                          f"{metrics_ports(monitor, deployment)}")
-        watch(console, config, budget, deployment, monitor, CurveLog(run_dir / "curves.csv"), board, start)
-    except KeyboardInterrupt:
-        interrupted = True
-        console.print("[yellow]interrupted: stopping services, writing the final checkpoint[/yellow]")
-    except ServiceFailed as exc:
-        failure = str(exc)
-        console.print(f"[red]error: {failure}[/red]")
-    finally:
-        s = shut_down(console, deployment, monitor, board, previous_term)
+    # Ctrl-C and SIGTERM (docker, systemd, timeout) alike: a clean stop, the final checkpoint, an evaluation;
+    # one more while stopping must not cut the shutdown short
+    notice = lambda count: count > 1 and console.print("[yellow]stopping, please wait[/yellow]")
+    with Interrupts(deployment.exited, on_signal=notice) as interrupts:
+        asked = lambda m: interrupts.requested.is_set()
+        try:
+            deployment.start_all(resume=resume)
+            # the budget is training time: its clock starts once a learner reports, not while processes import
+            monitor.wait_for(lambda m: bool(m.of("learner")) or deployment.exited.is_set(), STARTUP_WAIT_S)
+            interrupts.check()
+            start = time.monotonic()
+            if config.metrics.port and monitor.wait_for(lambda m: metrics_ports(m, deployment) or asked(m), 120):
+                interrupts.check()
+                console.print(f"  metrics (/metrics, /livez, /readyz) on {config.metrics.bind}: "
+                              f"{metrics_ports(monitor, deployment)}")
+            watch(console, config, budget, deployment, monitor, CurveLog(run_dir / "curves.csv"), board, start,
+                  interrupts)
+        except KeyboardInterrupt:
+            interrupted = True
+            console.print("[yellow]interrupted: stopping services, writing the final checkpoint[/yellow]")
+        except ServiceFailed as exc:
+            failure = str(exc)
+            console.print(f"[red]error: {failure}[/red]")
+        finally:
+            s = shut_down(deployment, monitor, board)
     elapsed = time.monotonic() - start
     console.print(f"trained {elapsed / 60:.1f} min: {s['samples']:,.0f} samples "
                   f"({s['samples'] / max(elapsed, 1e-9):,.0f}/s), {s['updates']:.0f} updates, "
@@ -125,9 +132,10 @@ def train(config: OptimaConfig, resume: bool = False, console: Console | None = 
 
 
 def watch(console: Console, config: OptimaConfig, budget, deployment: LocalDeployment, monitor: Monitor,
-          curves: CurveLog, board, start: float) -> None:
+          curves: CurveLog, board, start: float, interrupts: Interrupts) -> None:
     """Until the budget is spent: supervise the services (restarts), and on every tick of the display append
-    to curves.csv, TensorBoard and the three lines of progress (raises ServiceFailed, KeyboardInterrupt)."""
+    to curves.csv, TensorBoard and the three lines of progress (raises ServiceFailed, and KeyboardInterrupt once
+    `interrupts` noted a signal)."""
     progress = budget_progress(console, budget)
     task = progress.add_task("train", total=budget.samples if budget.in_samples else budget.seconds,
                              budget=config.run.budget)
@@ -140,6 +148,7 @@ def watch(console: Console, config: OptimaConfig, budget, deployment: LocalDeplo
             # the display's refresh tick, cut short when a service exits or a restart is due
             due = deployment.next_restart_in()
             deployment.exited.wait(min(2.0, budget.seconds - elapsed, due if due is not None else 2.0))
+            interrupts.check()  # before supervising: services that took the terminal's Ctrl-C are not restarted
             deployment.supervise(say)
             s = monitor.summary()
             now = time.monotonic()
@@ -154,22 +163,14 @@ def watch(console: Console, config: OptimaConfig, budget, deployment: LocalDeplo
             faults.plain = fault_line(deployment.restarts, s)
 
 
-def shut_down(console: Console, deployment: LocalDeployment, monitor: Monitor, board, previous_term) -> dict:
-    """Stop every service (final checkpoint) and return the summary with their final reports; a second Ctrl-C
-    (or SIGTERM) meanwhile must not cut the shutdown short."""
-    wait = lambda *_: console.print("[yellow]stopping, please wait[/yellow]")
-    previous = signal.signal(signal.SIGINT, wait)
-    signal.signal(signal.SIGTERM, wait)
-    try:
-        board.close()
-        deployment.stop_all()
-        s = monitor.summary()
-        monitor.close()
-        deployment.close()
-        return s
-    finally:
-        signal.signal(signal.SIGINT, previous)
-        signal.signal(signal.SIGTERM, previous_term)
+def shut_down(deployment: LocalDeployment, monitor: Monitor, board) -> dict:
+    """Stop every service (final checkpoint) and return the summary with their final reports."""
+    board.close()
+    deployment.stop_all()
+    s = monitor.summary()
+    monitor.close()
+    deployment.close()
+    return s
 
 
 def budget_progress(console: Console, budget) -> Progress:
@@ -190,11 +191,6 @@ def live_display(console: Console, renderable):
     finally:
         if not console.is_terminal:
             console.line()
-
-
-def stop_like_ctrl_c(signum, frame) -> None:
-    """SIGTERM (docker, systemd, timeout) ends a run exactly as Ctrl-C does: clean stop, checkpoint, evaluation."""
-    raise KeyboardInterrupt
 
 
 def fault_line(restarts: dict[str, int], s: dict) -> str:

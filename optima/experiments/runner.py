@@ -32,6 +32,7 @@ from optima.config import ConfigError, OptimaConfig, dump_config
 from optima.experiments import report
 from optima.experiments.job import write_json
 from optima.experiments.spec import Experiment, paper_table, resolve
+from optima.process import Interrupts
 
 
 @dataclass(frozen=True)
@@ -168,42 +169,36 @@ def supervise(jobs: list[Job], todo: list[Job], settings: Settings, parallel: in
     changed = threading.Event()
     queue = list(todo)
     budget = parse_budget(settings.budget)
-    previous_term = signal.signal(signal.SIGTERM, _as_interrupt)
     interrupted = False
     try:
-        with Live(view(jobs, budget), console=console, refresh_per_second=2) as live:
+        with Interrupts(changed) as interrupts, Live(view(jobs, budget), console=console,
+                                                     refresh_per_second=2) as live:
             try:
                 while queue or any(_alive(j) for j in jobs):
                     while queue and sum(_alive(j) for j in jobs) < parallel:
                         job = queue.pop(0)
                         start(job, settings)
                         threading.Thread(target=lambda p=job.process: (p.wait(), changed.set()), daemon=True).start()
-                    changed.wait(1.0)  # a job ended, or the display's tick
+                    changed.wait(1.0)  # a job ended, a signal, or the display's tick
                     changed.clear()
+                    interrupts.check()
                     for job in jobs:
                         update(job)
                     live.update(view(jobs, budget))
-            except KeyboardInterrupt:
+            except KeyboardInterrupt:  # more signals meanwhile are only noted: the jobs' shutdown is not cut short
                 interrupted = True
                 for job in filter(_alive, jobs):
                     job.process.send_signal(signal.SIGINT)
                 live.update(Group(view(jobs, budget), Text("interrupted: stopping the running jobs")))
-                signal.signal(signal.SIGINT, signal.SIG_IGN)  # their shutdown must not be cut short
                 for job in jobs:
                     if job.process:
                         job.process.wait()
                         update(job)
                 live.update(view(jobs, budget))
     finally:
-        signal.signal(signal.SIGINT, signal.default_int_handler)
-        signal.signal(signal.SIGTERM, previous_term)
         if not console.is_terminal:
             console.line()
     return interrupted
-
-
-def _as_interrupt(signum, frame) -> None:
-    raise KeyboardInterrupt
 
 
 def _alive(job: Job) -> bool:
