@@ -284,10 +284,19 @@ def cmd_experiment(args) -> int:
     return 0
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="optima", description=__doc__)
-    sub = parser.add_subparsers(dest="command", required=True)
-    render = sub.add_parser("render", help="top-down PNG of a step and GIF of an episode")
+def config_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--config", action="append", default=None, metavar="FILE",
+                   help="YAML config (default: the embedded local one); repeat to layer a placement file "
+                        "over it, key by key")
+    p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE", help="config override")
+
+
+def algo_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--algo", choices=ALGORITHM_NAMES, default=None, help="algorithm (algo.name)")
+    p.add_argument("--policy", choices=("ctde", "ctce"), default=None, help="policy kind (algo.policy)")
+
+
+def render_args(render: argparse.ArgumentParser) -> None:
     render.add_argument("--png", type=Path, default=Path("episode.png"))
     render.add_argument("--gif", type=Path, default=None)
     render.add_argument("--steps", type=int, default=200)
@@ -299,23 +308,17 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--mcap", type=Path, default=None, help="turn this `optima eval --record` file into --gif")
     render.add_argument("--checkpoint", type=Path, default=None,
                         help="draw this trained policy (checkpoint, checkpoints or run folder; any algorithm)")
-    render.set_defaults(func=cmd_render)
 
-    def config_args(p):
-        p.add_argument("--config", action="append", default=None, metavar="FILE",
-                       help="YAML config (default: the embedded local one); repeat to layer a placement file "
-                            "over it, key by key")
-        p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE", help="config override")
 
-    train = sub.add_parser("train", help="train on the embedded default: all services as local processes")
+def train_args(train: argparse.ArgumentParser) -> None:
     config_args(train)
     train.add_argument("--budget", default=None, help="training budget: wall-clock (20m, 1h) or samples (8M, 500K) (run.budget)")
     train.add_argument("--name", default=None, help="run name (run.name)")
-    train.add_argument("--algo", choices=ALGORITHM_NAMES, default=None, help="algorithm (algo.name)")
-    train.add_argument("--policy", choices=("ctde", "ctce"), default=None, help="policy kind (algo.policy)")
+    algo_args(train)
     train.add_argument("--resume", action="store_true", help="continue the named run from its last checkpoint")
-    train.set_defaults(func=cmd_train)
-    serve = sub.add_parser("serve", help="run one service in the foreground")
+
+
+def serve_args(serve: argparse.ArgumentParser) -> None:
     serve.add_argument("service", choices=("router", "actor", "inference", "buffer", "learner"))
     config_args(serve)
     serve.add_argument("--instance", type=instance_index, default=0,
@@ -324,19 +327,22 @@ def build_parser() -> argparse.ArgumentParser:
     serve.add_argument("--resume", action="store_true", help="learner: continue from the run's last checkpoint")
     serve.add_argument("--parent", type=int, default=None, metavar="PID",
                        help="exit (as on SIGTERM) when process PID, the launcher that started this one, dies")
-    serve.set_defaults(func=cmd_serve)
-    health = sub.add_parser("health", help="probe a service's readiness (or liveness) on its metrics port")
+
+
+def health_args(health: argparse.ArgumentParser) -> None:
     config_args(health)
     health.add_argument("--live", action="store_true", help="liveness (/livez) instead of readiness (/readyz)")
     health.add_argument("--timeout", type=float, default=5.0, help="seconds to wait for the answer")
-    health.set_defaults(func=cmd_health)
-    secrets_cmd = sub.add_parser("secrets", help="write Zenoh credentials (and TLS certificates) for a deployment")
+
+
+def secrets_args(secrets_cmd: argparse.ArgumentParser) -> None:
     secrets_cmd.add_argument("--out", type=Path, required=True, help="folder (created 0700; files 0600)")
     secrets_cmd.add_argument("--tls-host", action="append", default=[], metavar="NAME",
                              help="a name or address services reach the router by (repeat); adds tls/")
     secrets_cmd.add_argument("--keep", action="store_true", help="leave an existing folder as it is")
-    secrets_cmd.set_defaults(func=cmd_secrets)
-    evaluate = sub.add_parser("eval", help="the paper's metrics of a checkpoint")
+
+
+def eval_args(evaluate: argparse.ArgumentParser) -> None:
     evaluate.add_argument("--checkpoint", type=Path, required=True, help="checkpoint, checkpoints or run folder")
     evaluate.add_argument("--episodes", type=int, default=100)
     evaluate.add_argument("--seed", type=int, default=1000)
@@ -347,8 +353,9 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--stochastic", action="store_true",
                           help="sample the policy's actions (exploration noise) instead of its mean action")
     evaluate.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE")
-    evaluate.set_defaults(func=cmd_eval)
-    experiment = sub.add_parser("experiment", help="the paper's comparisons: list, run, report")
+
+
+def experiment_args(experiment: argparse.ArgumentParser) -> None:
     experiment.add_argument("action", choices=("list", "run", "report"),
                             help="list: the declared experiments; run NAME: train and evaluate every variant x "
                                  "seed (resumes an interrupted run); report DIR: rebuild tables and figures")
@@ -369,13 +376,13 @@ def build_parser() -> argparse.ArgumentParser:
     experiment.add_argument("--candidates", type=int, default=5, help="checkpoints that compete for best")
     experiment.add_argument("--dir", type=Path, default=Path("experiments"),
                             help="your declarations (<name>.yaml) and the runs' output (<name>/<timestamp>/)")
-    experiment.set_defaults(func=cmd_experiment)
-    bench = sub.add_parser("bench", help="benchmarks (JSON on the last line with --json)")
+
+
+def bench_args(bench: argparse.ArgumentParser) -> None:
     bench.add_argument("target", choices=("sim", "pipeline", "learner", "inference"))
     config_args(bench)
     bench.add_argument("--json", action="store_true")
-    bench.add_argument("--algo", choices=ALGORITHM_NAMES, default=None, help="algorithm (algo.name)")
-    bench.add_argument("--policy", choices=("ctde", "ctce"), default=None, help="policy kind (algo.policy)")
+    algo_args(bench)
     bench.add_argument("--seconds", type=float, default=None,
                        help="timed seconds per run (sim: 5, pipeline: 60, inference: 10)")
     bench.add_argument("--reference-seconds", type=float, default=10.0, help="timed seconds for highway-env")
@@ -385,7 +392,27 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--bf16", action="store_true",
                        help="learner: measure bf16 also on a CPU without bf16 matrix units (emulated there, slow)")
     bench.add_argument("--out", type=Path, default=None, help="also write the JSON here")
-    bench.set_defaults(func=cmd_bench)
+
+
+COMMANDS = (  # (name, help, its arguments, what runs it)
+    ("render", "top-down PNG of a step and GIF of an episode", render_args, cmd_render),
+    ("train", "train on the embedded default: all services as local processes", train_args, cmd_train),
+    ("serve", "run one service in the foreground", serve_args, cmd_serve),
+    ("health", "probe a service's readiness (or liveness) on its metrics port", health_args, cmd_health),
+    ("secrets", "write Zenoh credentials (and TLS certificates) for a deployment", secrets_args, cmd_secrets),
+    ("eval", "the paper's metrics of a checkpoint", eval_args, cmd_eval),
+    ("experiment", "the paper's comparisons: list, run, report", experiment_args, cmd_experiment),
+    ("bench", "benchmarks (JSON on the last line with --json)", bench_args, cmd_bench),
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="optima", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+    for name, help_text, add_arguments, run in COMMANDS:
+        command = sub.add_parser(name, help=help_text)
+        add_arguments(command)
+        command.set_defaults(func=run)
     return parser
 
 

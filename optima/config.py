@@ -7,7 +7,6 @@ names the key, so a typo never silently falls back to a default.
 
 from __future__ import annotations
 
-import os
 import re
 from dataclasses import dataclass, field, make_dataclass
 from pathlib import Path
@@ -16,6 +15,7 @@ from typing import Literal
 from optima.algos import ALGORITHMS, algorithm_of
 from optima.budget import Budget, parse_budget, parse_duration
 from optima.configtools import ConfigError, In, check_types, apply_overrides, from_dict, parse_value, to_dict
+from optima.files import write_atomic
 from optima.sim.config import CRASH_MODES, ScenarioConfig  # noqa: F401 (re-exported: the composed config's section)
 from optima.wire.config import TransportConfig  # noqa: F401 (re-exported, likewise)
 
@@ -345,9 +345,7 @@ def dump_config(config: OptimaConfig) -> str:
 def save_config(path: Path, config: OptimaConfig) -> None:
     """The config as YAML at `path`, whole or not at all: a reader never sees half a file (whose missing keys
     would read as their defaults, `transport.credentials: generate` among them)."""
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(dump_config(config))
-    os.replace(tmp, path)
+    write_atomic(path, dump_config(config))
 
 
 __all__ = ["ConfigError", "ScenarioConfig", "TransportConfig", "ActorConfig", "InferenceConfig", "BufferConfig",

@@ -15,7 +15,6 @@ no selection episode shares.
 from __future__ import annotations
 
 import json
-import os
 import sys
 from pathlib import Path
 
@@ -25,6 +24,7 @@ from rich.console import Console
 from optima.app.evaluate import evaluate, summarize
 from optima.config import load_config
 from optima.experiments.report import CURVE_KEYS
+from optima.files import write_atomic
 
 SELECTION_SEED = 500_000
 EVAL_SEED = 1000
@@ -32,9 +32,7 @@ CURVE_POINTS = 200
 
 
 def write_json(path: Path, data: dict) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(json.dumps(data, indent=2))
-    os.replace(tmp, path)
+    write_atomic(path, json.dumps(data, indent=2))
 
 
 def spread(items: list, count: int) -> list:

@@ -23,6 +23,7 @@ from safetensors.torch import load as load_safetensors
 from safetensors.torch import save_file
 from torch import nn
 
+from optima.files import write_atomic
 
 PUBLISHED = "published.json"
 TENSOR_FILES = ("model.safetensors", "optimizer.safetensors")
@@ -54,9 +55,7 @@ def save_checkpoint(directory: Path, modules: dict[str, nn.Module], optimizers: 
     if final.exists():
         shutil.rmtree(final)
     os.replace(tmp, final)
-    latest_tmp = directory / ".latest.tmp"
-    latest_tmp.write_text(final.name)
-    os.replace(latest_tmp, directory / "latest")
+    write_atomic(directory / "latest", final.name)
     return final
 
 
@@ -65,9 +64,7 @@ def record_published(directory: Path, version: int, updates_lost: int) -> None:
     each publish, so a restarted learner knows which versions exist beyond its newest checkpoint)."""
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
-    tmp = directory / f".published.tmp-{os.getpid()}"
-    tmp.write_text(json.dumps({"version": int(version), "updates_lost": int(updates_lost)}))
-    os.replace(tmp, directory / PUBLISHED)
+    write_atomic(directory / PUBLISHED, json.dumps({"version": int(version), "updates_lost": int(updates_lost)}))
 
 
 def read_published(directory: Path) -> dict[str, int]:

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import json
 import logging
-import os
 import queue
 import threading
 import time
@@ -24,6 +23,7 @@ import numpy as np
 from optima.algos import make_store, record_schema
 from optima.algos.schema import Dims, RecordSchema, batch_message, parse_segment
 from optima.config import OptimaConfig
+from optima.files import write_atomic
 from optima.runtime import PhaseClock, ServiceContext
 from optima.wire.codec import VersionGate, WireError, decode, encode, messages_pb2
 from optima.wire.keys import FLOW_WINDOW, publisher
@@ -38,9 +38,7 @@ def state_path(config: OptimaConfig) -> Path:
 def save_state(path: Path, store) -> None:
     """Atomically write the store's statistics and the counters they go with."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(f".tmp-{os.getpid()}")
-    tmp.write_text(json.dumps({"store": store.state(), "counters": store.counters}, indent=2))
-    os.replace(tmp, path)
+    write_atomic(path, json.dumps({"store": store.state(), "counters": store.counters}, indent=2))
 
 
 def load_state(path: Path, store) -> bool:
