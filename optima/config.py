@@ -168,10 +168,10 @@ class LearnerConfig:
     instances: In[int, 1, 256] = 1
     """learner processes; they sum gradients with torch.distributed, rank 0 publishes weights"""
     checkpoint_every: In[int, 1, 10**9] = 20
-    """updates between checkpoints (and one at shutdown)"""
+    """updates between the run's history checkpoints, update-N (and one at shutdown); every published version is
+    saved before it leaves in any case (resume-N, only the newest kept)"""
     checkpoint_every_s: In[float, 0, 10**7, 'open'] = 60.0
-    """seconds between checkpoints as well: a learner fault loses at most this much work, or checkpoint_every
-    updates, whichever comes first"""
+    """seconds between history checkpoints as well, whichever comes first"""
     device: str = "auto"
     """auto (CUDA when present, else CPU), cpu, cuda"""
     threads: In[int, 1, 1024] = 1

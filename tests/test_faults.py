@@ -126,13 +126,14 @@ def test_each_service_killed_mid_run_is_restarted_and_what_was_lost_is_counted(t
         version = learner_version(monitor)
         assert monitor.wait_for(lambda m: learner_version(m) >= version + 3, WAIT)
 
-        # learner: freeze it, read what it published beyond its newest checkpoint, kill it
+        # learner: freeze it; every version it published is saved (it saves, then publishes); kill it
         os.kill(learner, signal.SIGSTOP)
         published = read_published(run / "checkpoints")["version"]
         newest = latest_checkpoint(run / "checkpoints")
         checkpointed = read_meta(newest)["version"] if newest is not None else 0
+        assert checkpointed >= published > 0
         os.kill(learner, signal.SIGKILL)
-        assert monitor.wait_for(lambda m: learner_version(m) > published + 3, WAIT)  # numbered past the lost ones
+        assert monitor.wait_for(lambda m: learner_version(m) > published + 3, WAIT)
         launcher.send_signal(signal.SIGINT)
         assert launcher.wait(timeout=300) == 0, (tmp_path / "train.log").read_text()[-3000:]
     finally:
@@ -142,7 +143,7 @@ def test_each_service_killed_mid_run_is_restarted_and_what_was_lost_is_counted(t
     report = json.loads((run / "eval.json").read_text())["run"]
     assert report["restarts"] == {"actor-0": 1, "inference-0": 1, "buffer-0": 1, "learner-0": 1}
     assert report["sequences_lost"] == queued
-    assert report["updates_lost"] == published - checkpointed
+    assert report["updates_lost"] == 0  # before: the updates published since the last periodic checkpoint
     assert not report["failure"] and report["interrupted"]
     evaluated = subprocess.run([sys.executable, "-m", "optima.cli", "eval", "--checkpoint", str(run), "--episodes",
                                 "2", "--envs", "2", "--json"], capture_output=True, text=True, timeout=300)

@@ -142,6 +142,29 @@ def test_checkpoint_round_trip_restores_model_optimizer_and_version(tmp_path):
         assert torch.equal(s1[k]["exp_avg"], s2[k]["exp_avg"]) and float(s1[k]["step"]) == float(s2[k]["step"])
 
 
+def test_a_captured_state_is_a_copy_and_resume_checkpoints_keep_only_the_newest(tmp_path):
+    """What the learner's writer saves is the state at capture (training goes on meanwhile); a resume checkpoint
+    replaces the previous one, history checkpoints stay, `latest` names the newest of either."""
+    from optima.rl.checkpoint import capture, latest_checkpoint, write_checkpoint
+
+    model = PPOPolicy(tiny_spec())
+    opt = torch.optim.Adam(model.parameters(), lr=1e-3)
+    state = capture({"policy": model}, {"policy": opt})
+    before = [p.detach().clone() for p in model.parameters()]
+    with torch.no_grad():
+        for p in model.parameters():
+            p.add_(1.0)  # an update after the capture
+    write_checkpoint(tmp_path, state, 1, {}, "resume")
+    write_checkpoint(tmp_path, state, 2, {})
+    write_checkpoint(tmp_path, state, 3, {}, "resume")
+    assert latest_checkpoint(tmp_path).name == "resume-0000003"
+    write_checkpoint(tmp_path, state, 4, {}, "resume")
+    assert sorted(p.name for p in tmp_path.iterdir() if p.is_dir()) == ["resume-0000004", "update-0000002"]
+    loaded = PPOPolicy(tiny_spec())
+    assert restore(tmp_path, {"policy": loaded}, {"policy": torch.optim.Adam(loaded.parameters())})["version"] == 4
+    assert all(torch.equal(a, b) for a, b in zip(before, loaded.parameters()))
+
+
 def test_a_run_starts_from_another_runs_networks_with_fresh_optimizers(tmp_path):
     """learner.init_from: the networks of the source checkpoint, Adam's state empty, the constraint multiplier
     this run's own; a source whose shapes do not fit the config is refused in one line naming the key."""

@@ -1,13 +1,14 @@
 """Checkpoints without pickle: every module's and optimizer's tensors in safetensors, the rest in JSON.
 
-A checkpoint is a folder `update-<version>/` with `model.safetensors` (tensors named `<module>.<param>`),
-`optimizer.safetensors` (`<optimizer>.<index>.<state>`) and `meta.json` (version, algorithm, policy spec,
-the resolved config, optimizer scalars, the sha256 of both tensor files, checked on every load), written to a
-temporary folder and renamed into place (atomic); `latest` names the newest. Any algorithm's checkpoint holds a
-module named `policy`: what inference serves.
-`published.json` beside them notes the newest version the learner published: after a learner fault, the
-updates between the newest checkpoint and it are the work lost, and the resumed learner numbers its policies
-past it, so no version number ever names two different policies.
+A checkpoint is a folder `update-<version>/` (the run's history) or `resume-<version>/` (the newest state, which
+the learner writes before it publishes that version; only the newest is kept) with `model.safetensors` (tensors
+named `<module>.<param>`), `optimizer.safetensors` (`<optimizer>.<index>.<state>`) and `meta.json` (version,
+algorithm, policy spec, the resolved config, optimizer scalars, the sha256 of both tensor files, checked on every
+load), written to a temporary folder and renamed into place (atomic); `latest` names the newest. Any
+algorithm's checkpoint holds a module named `policy`: what inference serves.
+`published.json` beside them notes the newest version the learner published: should a version ever be published
+past the newest checkpoint, the resumed learner numbers its policies past it (so no version number names two
+different policies) and counts the updates between as lost.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import hashlib
 import json
 import os
 import shutil
+from dataclasses import dataclass
 from pathlib import Path
 
 import torch
@@ -33,30 +35,53 @@ class CheckpointError(ValueError):
     """A checkpoint that cannot be used; the message says which and why."""
 
 
-def save_checkpoint(directory: Path, modules: dict[str, nn.Module], optimizers: dict[str, torch.optim.Optimizer],
-                    version: int, extra: dict) -> Path:
-    directory = Path(directory)
-    directory.mkdir(parents=True, exist_ok=True)
-    final = directory / f"update-{version:07d}"
-    tmp = directory / f".tmp-{version:07d}-{os.getpid()}"
-    shutil.rmtree(tmp, ignore_errors=True)
-    tmp.mkdir()
-    save_file({f"{name}.{k}": v.detach().cpu().contiguous() for name, m in modules.items()
-               for k, v in m.state_dict().items()}, tmp / "model.safetensors")
+@dataclass
+class State:
+    """A learner's tensors and optimizer scalars, copied: written on another thread while training goes on."""
+    model: dict[str, torch.Tensor]
+    optimizer: dict[str, torch.Tensor]
+    scalars: dict
+    modules: list[str]
+
+
+def capture(modules: dict[str, nn.Module], optimizers: dict[str, torch.optim.Optimizer]) -> State:
+    model = {f"{name}.{k}": v.detach().to("cpu", copy=True).contiguous() for name, m in modules.items()
+             for k, v in m.state_dict().items()}
     tensors, scalars = {}, {}
     for name, optimizer in optimizers.items():
         t, s = _flatten_optimizer(optimizer)
-        tensors.update({f"{name}.{k}": v for k, v in t.items()})
+        tensors.update({f"{name}.{k}": v.clone() for k, v in t.items()})
         scalars[name] = s
-    save_file(tensors, tmp / "optimizer.safetensors")
+    return State(model, tensors, scalars, sorted(modules))
+
+
+def write_checkpoint(directory: Path, state: State, version: int, extra: dict, kind: str = "update") -> Path:
+    """`state` as the folder `<kind>-<version>` (kind update: the run's history; resume: kept until a newer
+    checkpoint replaces it), renamed into place, then named by `latest`; older resume folders are removed."""
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    final = directory / f"{kind}-{version:07d}"
+    tmp = directory / f".tmp-{version:07d}-{os.getpid()}"
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir()
+    save_file(state.model, tmp / "model.safetensors")
+    save_file(state.optimizer, tmp / "optimizer.safetensors")
     digests = {name: hashlib.sha256((tmp / name).read_bytes()).hexdigest() for name in TENSOR_FILES}
-    meta = {"version": version, "modules": sorted(modules), "optimizers": scalars, "sha256": digests, **extra}
+    meta = {"version": version, "modules": state.modules, "optimizers": state.scalars, "sha256": digests, **extra}
     (tmp / "meta.json").write_text(json.dumps(meta, indent=2))
     if final.exists():
         shutil.rmtree(final)
     os.replace(tmp, final)
     write_atomic(directory / "latest", final.name)
+    for old in directory.glob("resume-*"):
+        if old != final:
+            shutil.rmtree(old, ignore_errors=True)
     return final
+
+
+def save_checkpoint(directory: Path, modules: dict[str, nn.Module], optimizers: dict[str, torch.optim.Optimizer],
+                    version: int, extra: dict) -> Path:
+    return write_checkpoint(directory, capture(modules, optimizers), version, extra)
 
 
 def record_published(directory: Path, version: int, updates_lost: int) -> None:

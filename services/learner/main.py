@@ -1,4 +1,5 @@
-"""Learner: the configured algorithm's updates on batches from the buffer; rank 0 publishes each new version.
+"""Learner: the configured algorithm's updates on batches from the buffer; rank 0 saves each new version, then
+publishes it (services/learner/outputs.py: a learner killed at any moment has lost no published update).
 
 Several learners (`learner.instances`) form a torch.distributed group (gloo on CPU, nccl on GPU); each asks
 the buffer for its own share and gradients are summed across ranks (optima/algos/common.py). Every rank
@@ -160,9 +161,8 @@ def train(config: OptimaConfig, ctx: ServiceContext, learner, device, progress: 
         if outputs is not None:
             with progress.clock("publish"):
                 counters, version = progress.snapshot()
-                outputs.publish(version, lost)
+                outputs.publish(version, lost, int(counters["updates"]))
                 outputs.plot(counters, int(counters["samples"]) * world)
-                outputs.checkpoint_if_due(version, int(counters["updates"]))
 
 
 def main(config: OptimaConfig, ctx: ServiceContext) -> None:
@@ -177,13 +177,12 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
     if outputs is not None:
         if start.renumbered:
             outputs.checkpoint(start.version, start.updates)  # under the new version: a second fault counts from here
-        outputs.publish(start.version, start.lost)
+        outputs.publish(start.version, start.lost, start.updates)
     say_start(config, ctx, learner, device, start.version)
     train(config, ctx, learner, device, progress, outputs, start.lost)
     counters, version = progress.snapshot()
     if outputs is not None:
-        log.info("final checkpoint %s", outputs.checkpoint(version, int(counters["updates"])))
-        outputs.close()
+        log.info("final checkpoint %s", outputs.close(version, int(counters["updates"])))
     ctx.publish_status("stopping", counters, policy_version=version)
     if config.learner.instances > 1:
         dist.destroy_process_group()

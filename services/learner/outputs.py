@@ -3,17 +3,37 @@ TensorBoard, checkpoints, and the resolved config where nobody wrote it."""
 
 from __future__ import annotations
 
+import logging
+import threading
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 from optima.algos import spec_for
 from optima.config import OptimaConfig, dump_config, save_config
-from optima.rl.checkpoint import record_published, save_checkpoint
+from optima.rl.checkpoint import State, capture, record_published, write_checkpoint
 from optima.runtime import ServiceContext
 from optima.weights import weights_messages
 from optima.wire.codec import encode
 from optima.wire.keys import publisher
 from optima.wire.telemetry import board_scalars
+
+log = logging.getLogger("optima.learner")
+
+
+SAVE_SHARE = 0.1  # of one core, at most, for the saves before publishing (newer versions replace a waiting one)
+
+
+@dataclass
+class Pending:
+    """A version waiting for the writer: its state, then its weights to publish once that state is on disk."""
+    state: State
+    version: int
+    updates: int
+    lost: int
+    history: bool  # written as update-N (the run's history) rather than resume-N
+    blob: bytes
+    announcement: bytes
 
 
 class RankZero:
@@ -30,7 +50,11 @@ class RankZero:
         if not (out_dir / "config.yaml").exists():  # the launcher wrote it; under compose or Kubernetes nobody did
             save_config(out_dir / "config.yaml", config)
         self.board = SummaryWriter(str(out_dir / "tensorboard"))
-        self.saved_updates, self.saved_at = updates, time.monotonic()  # the last checkpoint's
+        self.saved_updates, self.saved_at = updates, time.monotonic()  # the last history checkpoint's
+        self._pending: Pending | None = None
+        self._wake, self._closing = threading.Condition(), threading.Event()
+        self._writer = threading.Thread(target=self._write_loop, daemon=True, name="checkpoints")
+        self._writer.start()
 
     def _serve_latest(self, query) -> None:
         if self.latest:
@@ -39,30 +63,74 @@ class RankZero:
             query.reply_err(b"no weights yet")
         query.drop()
 
-    def publish(self, version: int, lost: int) -> None:
-        record_published(self.checkpoints, version, lost)  # before the weights leave: a restart never reuses it
+    def publish(self, version: int, lost: int, updates: int) -> None:
+        """Save `version`, then publish it: its state is on disk before its weights leave, so a learner killed at
+        any moment has lost no published update. Both run on the writer thread; a newer version replaces one
+        still waiting there (and inherits its place in the history)."""
+        cfg = self.config.learner
+        history = (updates - self.saved_updates >= cfg.checkpoint_every
+                   or time.monotonic() - self.saved_at >= cfg.checkpoint_every_s)
+        if history:
+            self.saved_updates, self.saved_at = updates, time.monotonic()
         blob, announcement = weights_messages(self.learner.policy, version, self.ctx.sender, self.config.algo.name)
-        self.latest = encode(blob, self.ctx.max_bytes)
-        self.blobs.put(self.latest)
-        self.announcements.put(encode(announcement, self.ctx.max_bytes))
+        item = Pending(capture(self.learner.modules, self.learner.optimizers), version, updates, lost, history,
+                       encode(blob, self.ctx.max_bytes), encode(announcement, self.ctx.max_bytes))
+        with self._wake:
+            if self._pending is not None:
+                item.history |= self._pending.history
+            self._pending = item
+            self._wake.notify()
+
+    def _write_loop(self) -> None:
+        while True:
+            with self._wake:
+                while self._pending is None and not self._closing.is_set():
+                    self._wake.wait()
+                if self._closing.is_set():
+                    return
+                item, self._pending = self._pending, None
+            started = time.monotonic()
+            try:
+                self._save_and_publish(item)
+            except Exception as exc:  # a learner that cannot save must not go on publishing nothing
+                log.exception("checkpoint writer")
+                self.ctx.failure = f"cannot write the checkpoint of version {item.version}: {exc}"
+                self.ctx.stop.set()
+                return
+            self._closing.wait((time.monotonic() - started) * (1 / SAVE_SHARE - 1))
+
+    def _save_and_publish(self, item: Pending) -> None:
+        write_checkpoint(self.checkpoints, item.state, item.version, self._extra(item.updates),
+                         "update" if item.history else "resume")
+        record_published(self.checkpoints, item.version, item.lost)  # a restart never reuses the number
+        self.latest = item.blob
+        self.blobs.put(item.blob)
+        self.announcements.put(item.announcement)
 
     def plot(self, counters: dict[str, float], consumed: int) -> None:
         """The learner's numbers its telemetry marks for the board, against samples consumed (the RL x-axis)."""
         for tag, value in board_scalars("learner", counters):
             self.board.add_scalar(tag, value, consumed)
 
+    def _extra(self, updates: int) -> dict:
+        return {"algo": self.config.algo.name, "policy": self.config.algo.policy, "updates": updates,
+                "spec": {**spec_for(self.config).__dict__}, "config": dump_config(self.config)}
+
     def checkpoint(self, version: int, updates: int) -> Path:
+        """A history checkpoint now, on the caller's thread (at the start; the writer has nothing yet)."""
         self.saved_updates, self.saved_at = updates, time.monotonic()
-        extra = {"algo": self.config.algo.name, "policy": self.config.algo.policy, "updates": updates,
-                 "spec": {**spec_for(self.config).__dict__}, "config": dump_config(self.config)}
-        return save_checkpoint(self.checkpoints, self.learner.modules, self.learner.optimizers, version, extra)
+        return write_checkpoint(self.checkpoints, capture(self.learner.modules, self.learner.optimizers), version,
+                                self._extra(updates))
 
-    def checkpoint_if_due(self, version: int, updates: int) -> None:
-        cfg = self.config.learner
-        if (updates - self.saved_updates >= cfg.checkpoint_every
-                or time.monotonic() - self.saved_at >= cfg.checkpoint_every_s):
-            self.checkpoint(version, updates)
-
-    def close(self) -> None:
+    def close(self, version: int, updates: int) -> Path:
+        """Stop the writer (a version still waiting is dropped: it was never published), then the final
+        checkpoint."""
+        with self._wake:
+            self._closing.set()
+            self._pending = None
+            self._wake.notify()
+        self._writer.join()
+        final = self.checkpoint(version, updates)
         self.board.close()
         self.queryable.undeclare()
+        return final
