@@ -127,13 +127,15 @@ def test_each_service_killed_mid_run_is_restarted_and_what_was_lost_is_counted(t
         assert monitor.wait_for(lambda m: learner_version(m) >= version + 3, WAIT)
 
         # learner: freeze it; every version it published is saved (it saves, then publishes); kill it
+        old_learners = {s.header.instance for s in monitor.of("learner")}
         os.kill(learner, signal.SIGSTOP)
         published = read_published(run / "checkpoints")["version"]
         newest = latest_checkpoint(run / "checkpoints")
         checkpointed = read_meta(newest)["version"] if newest is not None else 0
         assert checkpointed >= published > 0
         os.kill(learner, signal.SIGKILL)
-        assert monitor.wait_for(lambda m: learner_version(m) > published + 3, WAIT)
+        assert monitor.wait_for(lambda m: any(s.policy_version > published + 3
+                                              for s in serving(m, "learner", old_learners)), WAIT)
         launcher.send_signal(signal.SIGINT)
         assert launcher.wait(timeout=300) == 0, (tmp_path / "train.log").read_text()[-3000:]
     finally:

@@ -97,8 +97,8 @@ def agree(flag: bool, op=dist.ReduceOp.MAX) -> bool:
 class Progress:
     """This rank's counters (its telemetry), under the lock that keeps a status to one update's numbers."""
 
-    def __init__(self, start: Start):
-        self.version = start.version
+    def __init__(self, start: Start, publishes: bool):
+        self.version, self.publishes = start.version, publishes  # rank 0's policy_version: the latest published
         self.counters = {"updates": float(start.updates), "samples": 0.0, "policy_version": float(start.version),
                          "mean_version_gap": 0.0, "version_gap_sum": 0.0, "updates_lost": float(start.lost),
                          "batch_wait_s": 0.0, "update_s": 0.0}
@@ -115,7 +115,8 @@ class Progress:
             c["update_s"] += updating
             c["updates"] += 1
             c["samples"] += samples
-            c["policy_version"] = float(self.version)
+            if not self.publishes:
+                c["policy_version"] = float(self.version)
             c["mean_version_gap"] = float(gap)
             c["version_gap_sum"] += float(gap) * samples  # a window's mean: per sample
             c.update({f"loss_{k}": float(v) for k, v in stats.items()})
@@ -124,6 +125,14 @@ class Progress:
     def snapshot(self) -> tuple[dict[str, float], int]:
         with self.lock:
             return dict(self.counters), self.version
+
+    def published(self, version: int) -> None:
+        with self.lock:
+            self.counters["policy_version"] = float(version)
+
+    def status(self) -> tuple[dict[str, float], int]:
+        with self.lock:
+            return dict(self.counters), int(self.counters["policy_version"])
 
 
 def train(config: OptimaConfig, ctx: ServiceContext, learner, device, progress: Progress,
@@ -171,9 +180,9 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
     out_dir = run_dir(config)
     learner = make_learner(config, device, seed=config.run.seed + ctx.index)
     start = starting_point(config, ctx, learner, out_dir / "checkpoints", device)
-    progress = Progress(start)
-    outputs = RankZero(config, ctx, learner, out_dir, start.updates) if ctx.index == 0 else None
-    ctx.every(config.transport.status_interval_s, lambda: ctx.publish_status("serving", *progress.snapshot()))
+    progress = Progress(start, publishes=ctx.index == 0)
+    outputs = RankZero(config, ctx, learner, out_dir, start.updates, progress.published) if ctx.index == 0 else None
+    ctx.every(config.transport.status_interval_s, lambda: ctx.publish_status("serving", *progress.status()))
     if outputs is not None:
         if start.renumbered:
             outputs.checkpoint(start.version, start.updates)  # under the new version: a second fault counts from here

@@ -37,10 +37,11 @@ class Pending:
 
 
 class RankZero:
-    def __init__(self, config: OptimaConfig, ctx: ServiceContext, learner, out_dir: Path, updates: int):
+    def __init__(self, config: OptimaConfig, ctx: ServiceContext, learner, out_dir: Path, updates: int,
+                 on_published=lambda version: None):
         from torch.utils.tensorboard import SummaryWriter  # tensorboard's import is slow; rank 0 alone needs it
 
-        self.config, self.ctx, self.learner = config, ctx, learner
+        self.config, self.ctx, self.learner, self.on_published = config, ctx, learner, on_published
         self.checkpoints = out_dir / "checkpoints"
         self.latest = b""
         self.blobs = publisher(ctx.session, ctx.keys, "weights")
@@ -106,6 +107,7 @@ class RankZero:
         self.latest = item.blob
         self.blobs.put(item.blob)
         self.announcements.put(item.announcement)
+        self.on_published(item.version)
 
     def plot(self, counters: dict[str, float], consumed: int) -> None:
         """The learner's numbers its telemetry marks for the board, against samples consumed (the RL x-axis)."""
