@@ -3,7 +3,7 @@ paper: II
 description: >
   The paper's Table II. The same scenario, reward and budget for the three algorithms; each algorithm's own
   settings are the defaults of its config section (ppo, sac, ddpg).
-budget: 20m
+budget: 20M
 set:
   algo.policy: ctde
 variants:

@@ -3,7 +3,7 @@ paper: IV
 description: >
   The paper's Table IV. CTDE: each vehicle's actor sees its own observation, the critic the global state;
   CTCE: the actor's per-vehicle features are pooled over the vehicles of an environment and given back to each.
-budget: 20m
+budget: 20M
 set:
   algo.name: ppo
 variants:

@@ -1,15 +1,17 @@
-title: "Safety levers: the crash penalty alone vs safety as a constraint (PPO-CTDE)"
+title: "Safety levers: the staged recipe (the default) against its parts (PPO-CTDE)"
 description: >
-  The safe-policies screen. baseline: the reward's crash and out-of-road penalties alone. pid: the same reward
-  with constrained PPO, the PID Lagrangian (Stooke et al. 2020) holding the episode cost (crash vehicle-steps
-  plus exits) to ppo.cost_limit, the limit on a curriculum from 200 down to 25 over the first half of the
-  budget (held at 25 from the start, the policy learns to stand still: docs/training.md). smooth: the baseline
-  reward plus 0.05 x the squared change of the action per step.
-budget: 4M
+  recipe: the default (optima/configs/local.yaml): the crash penalty on a contact's onset with safe distance and
+  right-of-way alone for the first half of the budget, then the PID Lagrangian (Stooke et al. 2020) holds the
+  episode cost (crash vehicle-steps plus 10 per out-of-road step) to a limit falling from 1000 to 50 over the
+  next 15 %. no_constraint: the same reward, ppo.constraint off. per_step: the paper's baseline reward (the
+  crash penalty on every vehicle-step in contact, no safe distance or right-of-way), no constraint. smooth: the
+  recipe plus 0.05 x the squared change of the action per step.
+budget: 20M
 set:
   algo.name: ppo
   algo.policy: ctde
 variants:
-  baseline: {ppo.constraint: "off"}
-  pid: {ppo.constraint: pid, ppo.cost_limit: 25.0, ppo.cost_limit_start: 200.0, ppo.cost_limit_anneal: 0.5}
-  smooth: {ppo.constraint: "off", scenario.penalty_action_change: 0.05}
+  recipe: {}
+  no_constraint: {ppo.constraint: "off"}
+  per_step: {ppo.constraint: "off", scenario.crash_penalty_unit: vehicle_step, scenario.safe_distance: false, scenario.right_of_way: false}
+  smooth: {scenario.penalty_action_change: 0.05}

@@ -2,7 +2,7 @@ title: "Social value orientation: the SVO angle phi from egoistic (0) to prosoci
 description: >
   Each vehicle's reward mixed with its neighbours' (within scenario.svo_radius):
   r' = cos(phi) r + sin(phi) mean of the neighbours' r. The paper sweeps phi but prints no table for it.
-budget: 20m
+budget: 20M
 set:
   algo.name: ppo
   algo.policy: ctde
