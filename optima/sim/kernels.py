@@ -368,6 +368,16 @@ def _apply_contact(x, y, speed, touched, e, i, j, push, nx, ny, vi, vj):
     speed[e, j] = vj
 
 
+@njit(cache=True, inline="always")
+def _resolve_pair(x, y, speed, touched, cos_h, sin_h, e, i, j, half_length, half_width, restitution, friction, skin):
+    """Vehicles i and j of environment e: their contact, applied when they touch; its push (< 0: none)."""
+    push, nx, ny, vi, vj = _contact(x[e, i], y[e, i], cos_h[i], sin_h[i], speed[e, i], x[e, j], y[e, j], cos_h[j],
+                                    sin_h[j], speed[e, j], half_length, half_width, restitution, friction, skin)
+    if push >= 0.0:
+        _apply_contact(x, y, speed, touched, e, i, j, push, nx, ny, vi, vj)
+    return push
+
+
 @njit(cache=True)
 def resolve_contacts(x, y, heading, speed, solid, length, width, restitution, friction, iterations, skin,
                      touched):
@@ -402,12 +412,10 @@ def resolve_contacts(x, y, heading, speed, solid, length, width, restitution, fr
                     dx, dy = x[e, j] - x[e, i], y[e, j] - y[e, i]
                     if dx * dx + dy * dy > reach2:
                         continue
-                    push, nx, ny, vi, vj = _contact(x[e, i], y[e, i], cos_h[i], sin_h[i], speed[e, i], x[e, j],
-                                                    y[e, j], cos_h[j], sin_h[j], speed[e, j], half_length,
-                                                    half_width, restitution, friction, skin)
+                    push = _resolve_pair(x, y, speed, touched, cos_h, sin_h, e, i, j, half_length, half_width,
+                                         restitution, friction, skin)
                     if push < 0.0:
                         continue
-                    _apply_contact(x, y, speed, touched, e, i, j, push, nx, ny, vi, vj)
                     moved = True
                     shift[i] += push
                     shift[j] += push
@@ -434,12 +442,10 @@ def resolve_contacts(x, y, heading, speed, solid, length, width, restitution, fr
                         count += 1
                     if dist2 > reach2:
                         continue
-                    push, nx, ny, vi, vj = _contact(x[e, i], y[e, i], cos_h[i], sin_h[i], speed[e, i], x[e, j],
-                                                    y[e, j], cos_h[j], sin_h[j], speed[e, j], half_length,
-                                                    half_width, restitution, friction, skin)
+                    push = _resolve_pair(x, y, speed, touched, cos_h, sin_h, e, i, j, half_length, half_width,
+                                         restitution, friction, skin)
                     if push < 0.0:
                         continue
-                    _apply_contact(x, y, speed, touched, e, i, j, push, nx, ny, vi, vj)
                     moved = True
                     if building:
                         shift[i] += push
