@@ -4,8 +4,9 @@ Dumb and restartable (SEED RL): it holds no policy. Its environments' segments e
 groups at evenly spaced steps, so its data reaches the buffer in pieces that stay fresh rather than in one lump
 that the learner takes several versions to consume. It spreads requests over the live inference replicas
 (liveliness) and fails over when one disappears; it waits while the buffer reports it is full
-(backpressure) instead of producing data only to have it discarded, and while no buffer is alive (its
-liveliness token is gone), so segments are never sent into a restart.
+(backpressure) instead of producing data only to have it discarded, while the buffer has not yet taken
+FLOW_WINDOW boundaries of its segments (so it cannot flood a buffer whose loop is behind), and while no buffer
+is alive (its liveliness token is gone), so segments are never sent into a restart.
 """
 
 from __future__ import annotations
