@@ -90,7 +90,7 @@ class RankZero:
                 if self._closing.is_set():
                     return
                 item, self._pending = self._pending, None
-            started = time.monotonic()
+            started = time.thread_time()  # CPU, not wall-clock: on a busy machine a save waits, it does not cost
             try:
                 self._save_and_publish(item)
             except Exception as exc:  # a learner that cannot save must not go on publishing nothing
@@ -98,7 +98,7 @@ class RankZero:
                 self.ctx.failure = f"cannot write the checkpoint of version {item.version}: {exc}"
                 self.ctx.stop.set()
                 return
-            self._closing.wait((time.monotonic() - started) * (1 / SAVE_SHARE - 1))
+            self._closing.wait((time.thread_time() - started) * (1 / SAVE_SHARE - 1))
 
     def _save_and_publish(self, item: Pending) -> None:
         write_checkpoint(self.checkpoints, item.state, item.version, self._extra(item.updates),
