@@ -1,6 +1,7 @@
 """Flow control between actors and the buffer over a real Zenoh session: an actor holds at most its window of
 segments in the buffer's intake, however late the buffer's 'wait' reaches it (before: an actor outran the flag
-while the buffer's loop was starved of CPU, and the intake dropped honest segments)."""
+while the buffer's loop was starved of CPU, and the intake dropped honest segments); a successor buffer is sent
+again what its predecessor had not taken."""
 
 from __future__ import annotations
 
@@ -44,11 +45,11 @@ class HonestActor:
 
     def __init__(self, cfg: OptimaConfig, session):
         self.ctx = context(cfg, session, "actor", "actor-0-t")
-        self.counters = {"segments_unacknowledged": 0.0}
-        self.flow = Backpressure(self.ctx.sender.instance, FLOW_WINDOW * ENVS, self.counters)
+        self.counters = {"segments_resent": 0.0, "segments_unacknowledged": 0.0}
+        self.segments = publisher(session, self.ctx.keys, "segments")
+        self.flow = Backpressure(self.ctx.sender.instance, FLOW_WINDOW * ENVS, self.counters, self.segments.put)
         self.subscriber = session.declare_subscriber(self.ctx.keys.key("flow"),
                                                      lambda s: self.flow.on_flow(self.ctx, s))
-        self.segments = publisher(session, self.ctx.keys, "segments")
         self.message, self.boundaries = valid_segment(cfg), 0
         self.thread = threading.Thread(target=self.run, daemon=True)
 
@@ -60,8 +61,7 @@ class HonestActor:
             for _ in range(ENVS):
                 header = self.ctx.sender.header()
                 self.message.header.CopyFrom(header)
-                self.flow.sent(header.sequence)
-                self.segments.put(encode(self.message, MAX))
+                self.flow.send(header.sequence, encode(self.message, MAX))
             self.boundaries += 1
 
 
@@ -89,15 +89,22 @@ def test_an_actor_never_outruns_a_starved_buffer(tmp_path):
         assert actor.boundaries == BOUNDARIES and buffer.work.dropped == 0 and buffer.ctx.rejections.total == 0
         assert buffer.store.counters["segments_received"] == BOUNDARIES * ENVS
 
-        successor, actor = buffer_on(cfg, session, "buffer-1-t"), HonestActor(cfg, session)
+        first, actor = buffer_on(cfg, session, "buffer-1-t"), HonestActor(cfg, session)
         actor.thread.start()
-        successor.publish()
+        first.publish()
         assert until(lambda: actor.boundaries == FLOW_WINDOW)
-        time.sleep(0.3)  # held at its window; the successor's flag forgets it and counts it
+        time.sleep(0.3)  # held at its window: the first buffer took nothing, then it is gone
         assert actor.boundaries == FLOW_WINDOW
-        buffer_on(cfg, session, "buffer-2-t").publish()
-        assert until(lambda: actor.counters["segments_unacknowledged"] == FLOW_WINDOW * ENVS)
-        assert until(lambda: actor.boundaries == 2 * FLOW_WINDOW)
+        successor = buffer_on(cfg, session, "buffer-2-t")
+        successor.publish()  # another instance: the window is sent again, headers unchanged
+        assert until(lambda: successor.work.pending_segments == FLOW_WINDOW * ENVS)
+        assert actor.counters["segments_resent"] == FLOW_WINDOW * ENVS and actor.boundaries == FLOW_WINDOW
+        deadline = time.monotonic() + 30
+        while actor.boundaries < 2 * FLOW_WINDOW and time.monotonic() < deadline:
+            successor.step(timeout=0.05)  # what it takes, it acknowledges: the actor goes on
+        assert actor.boundaries >= 2 * FLOW_WINDOW and actor.counters["segments_unacknowledged"] == 0
+        assert successor.work.dropped == 0 and successor.ctx.rejections.total == 0
         actor.ctx.stop.set()
+        actor.thread.join(timeout=10)
     finally:
         session.close()

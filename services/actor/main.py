@@ -5,8 +5,9 @@ groups at evenly spaced steps, so its data reaches the buffer in pieces that sta
 that the learner takes several versions to consume. It spreads requests over the live inference replicas
 (liveliness) and fails over when one disappears; it waits while the buffer reports it is full
 (backpressure) instead of producing data only to have it discarded, while the buffer has not yet taken
-FLOW_WINDOW boundaries of its segments (so it cannot flood a buffer whose loop is behind), and while no buffer
-is alive (its liveliness token is gone), so segments are never sent into a restart.
+FLOW_WINDOW boundaries of its segments (so it cannot flood a buffer whose loop is behind; it keeps them and sends
+them again to a successor buffer), and while no buffer is alive (its liveliness token is gone), so segments are
+never sent into a restart.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import time
 import zlib
 from collections import deque
 from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
 import zenoh
@@ -66,14 +68,16 @@ STALL_S = 30.0  # a full window with no segment taken this long while the buffer
 
 
 class Backpressure:
-    """The buffer's latest flow flag and this actor's window: it waits at segment boundaries while the buffer is
-    not accepting, or while FLOW_WINDOW boundaries of its segments are not yet taken off the buffer's intake (the
-    flag acknowledges them), so however late the flag arrives it cannot flood the intake."""
+    """The buffer's latest flow flag and this actor's window of segments: it sends them, and waits at segment
+    boundaries while the buffer is not accepting or while FLOW_WINDOW boundaries of them are not yet taken off
+    the buffer's intake (the flag acknowledges them), so however late the flag arrives it cannot flood the
+    intake. A successor buffer (another instance in the flag) is sent again what the previous one had not taken,
+    headers unchanged, so a buffer restart loses none of what was in flight or waiting in its intake."""
 
-    def __init__(self, instance: str, window: int, counters: dict):
-        self.instance, self.window, self.counters = instance, window, counters
-        self.accepting, self.buffer, self.acked = False, "", -1
-        self.in_flight: deque[int] = deque()  # header sequences of the segments not yet taken
+    def __init__(self, instance: str, window: int, counters: dict, publish: Callable[[bytes], None]):
+        self.instance, self.window, self.counters, self.publish = instance, window, counters, publish
+        self.accepting, self.buffer, self.acked, self.resend_due = False, "", -1, False
+        self.in_flight: deque[tuple[int, bytes]] = deque()  # (header sequence, payload) of segments not yet taken
         self.progress_at = time.monotonic()
         self.cond = threading.Condition()
 
@@ -82,13 +86,12 @@ class Backpressure:
         if flow is None:
             return
         with self.cond:
-            if flow.header.instance != self.buffer:  # a successor: what the previous one had not taken is lost
-                self.buffer = flow.header.instance
-                self.forget()
+            if flow.header.instance != self.buffer:  # a successor: it gets what the previous one had not taken
+                self.buffer, self.resend_due = flow.header.instance, bool(self.in_flight)
             self.accepting = flow.accepting
             if self.instance in flow.taken:
                 self.acked = max(self.acked, flow.taken[self.instance])
-                while self.in_flight and self.in_flight[0] <= self.acked:
+                while self.in_flight and self.in_flight[0][0] <= self.acked:
                     self.in_flight.popleft()
                     self.progress_at = time.monotonic()
             self.cond.notify_all()
@@ -99,26 +102,40 @@ class Backpressure:
             with self.cond:
                 self.accepting = False
 
-    def sent(self, sequence: int) -> None:
+    def send(self, sequence: int, payload: bytes) -> None:
         with self.cond:
             if sequence > self.acked:  # (its acknowledgement may already be here)
                 if not self.in_flight:
                     self.progress_at = time.monotonic()
-                self.in_flight.append(sequence)
-
-    def forget(self) -> None:
-        self.counters["segments_unacknowledged"] += len(self.in_flight)
-        self.in_flight.clear()
+                self.in_flight.append((sequence, payload))
+        self.publish(payload)
 
     def wait(self, ctx: ServiceContext) -> None:
         with self.cond:
-            while not ctx.stop.is_set() and (not self.accepting or len(self.in_flight) >= self.window):
+            while not ctx.stop.is_set():
+                if self.accepting and self.resend_due:
+                    self._resend()
+                if self.accepting and len(self.in_flight) < self.window:
+                    return
                 ctx.health.beat()  # held back, not stuck
                 if self.accepting and time.monotonic() - self.progress_at > STALL_S:
                     log.warning("the buffer took none of %d segments in %.0f s: counted as unacknowledged, "
                                 "going on", len(self.in_flight), STALL_S)
-                    self.forget()
+                    self.counters["segments_unacknowledged"] += len(self.in_flight)
+                    self.in_flight.clear()
                 self.cond.wait(timeout=0.5)
+
+    def _resend(self) -> None:
+        """(Holding the condition.) The window again, to a successor; the lock is let go while sending."""
+        payloads, self.resend_due = [p for _, p in self.in_flight], False
+        self.cond.release()
+        try:
+            for payload in payloads:
+                self.publish(payload)
+        finally:
+            self.cond.acquire()
+        self.counters["segments_resent"] += len(payloads)
+        self.progress_at = time.monotonic()
 
 
 def parse_reply(config: OptimaConfig, payload: bytes, expected: dict[str, tuple[int, ...]],
@@ -184,7 +201,6 @@ class Segments:
         self.schema = record_schema(config)
         self.groups = staggered_groups(cfg.num_envs, cfg.segment_horizon, cfg.segment_stagger)
         self.recorders = [SegmentRecorder(self.schema, envs) for envs, _ in self.groups]
-        self.publisher = publisher(ctx.session, ctx.keys, "segments")
 
     def full(self) -> list[int]:
         return [g for g, recorder in enumerate(self.recorders) if len(recorder) == self.horizon]
@@ -197,8 +213,7 @@ class Segments:
                 header = self.ctx.sender.header()
                 payload = encode(segment_message(messages_pb2, header, self.config.algo.name, e, steps, tail_e,
                                                  self.schema), self.ctx.max_bytes)
-                self.backpressure.sent(header.sequence)
-                self.publisher.put(payload)
+                self.backpressure.send(header.sequence, payload)
                 self.counters["segments_published"] += 1
                 self.counters["sequences_published"] += int(steps["mask"].any(axis=0).sum())
                 self.counters["segment_bytes"] += len(payload)
@@ -252,9 +267,10 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
     res = env.reset(seed=int(seed.generate_state(1)[0]))
     counters = {"env_steps": 0.0, "agent_steps": 0.0, "segments_published": 0.0, "sequences_published": 0.0,
                 "segment_bytes": 0.0, "episodes": 0.0, "inference_errors": 0.0, "failovers": 0.0,
-                "segments_unacknowledged": 0.0, "policy_version": 0.0}
+                "segments_resent": 0.0, "segments_unacknowledged": 0.0, "policy_version": 0.0}
     replicas = Replicas()
-    backpressure = Backpressure(ctx.sender.instance, FLOW_WINDOW * cfg.num_envs, counters)
+    backpressure = Backpressure(ctx.sender.instance, FLOW_WINDOW * cfg.num_envs, counters,
+                                publisher(ctx.session, ctx.keys, "segments").put)
     subscriptions = [
         ctx.session.liveliness().declare_subscriber(ctx.keys.key("alive", service="inference"), replicas.on_token,
                                                     history=True),
