@@ -8,7 +8,7 @@ BUDGET ?= 60m
 IMAGE ?= optima:latest
 ENGINE ?= $(shell command -v docker >/dev/null && docker info >/dev/null 2>&1 && echo docker || echo podman)
 
-.PHONY: install test test-experiments test-compose image train bench clean
+.PHONY: install test test-experiments test-compose image train bench soak clean
 
 install: $(STAMP)
 
@@ -47,6 +47,11 @@ bench: install
 	$(PY) -m optima.cli bench learner --json
 	$(PY) -m optima.cli bench inference --json
 	$(PY) -m optima.cli bench pipeline --json
+
+# The chaos soak (not in CI): the default run for 60 minutes, a random service killed -9 every 5, a fuzzer
+# throughout; runs/soak/soak.json says which checks held (tools/soak.py).
+soak: install
+	$(PY) tools/soak.py --minutes $(or $(SOAK_MINUTES),60) --every $(or $(SOAK_EVERY),5) --out runs/soak
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache

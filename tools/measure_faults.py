@@ -31,7 +31,7 @@ for service in ("actor", "inference", "buffer", "learner"):
     if service == "learner":
         os.kill(pid, signal.SIGSTOP)
         pub = read_published(run / "checkpoints")["version"]; ck = latest_checkpoint(run / "checkpoints")
-        lost["updates"] = pub - (read_meta(ck)["version"] if ck else 0)
+        lost["updates"] = max(0, pub - (read_meta(ck)["version"] if ck else 0))  # saved before published: 0
     if service == "buffer":
         b = serving(m, "buffer")[0].counters; lost["sequences (last status)"] = b["sequences_queued"]
     v0 = learner_version(m)
