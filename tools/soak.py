@@ -80,7 +80,8 @@ def main() -> int:
     while launcher.poll() is None:
         time.sleep(SAMPLE_S)
         now = time.monotonic()
-        memory.append((now - start, rss_mib(children(launcher.pid))))
+        if all(children(launcher.pid, s) for s in SERVICES):  # training (not restarting one, not evaluating)
+            memory.append((now - start, rss_mib(children(launcher.pid))))
         if next_kill <= now <= last_kill:
             service = rng.choice(SERVICES)
             found = children(launcher.pid, service)
@@ -94,7 +95,8 @@ def main() -> int:
     run_dir = args.out / name
     report = json.loads((run_dir / "eval.json").read_text())["run"]
     warm = [mib for t, mib in memory if 60 * min(5.0, args.every) <= t < 60 * min(10.0, 2 * args.every)]
-    late = [mib for t, mib in memory if t >= 60 * (args.minutes - min(5.0, args.every))]
+    trained = memory[-1][0] if memory else 0.0
+    late = [mib for t, mib in memory if t >= trained - 60 * min(5.0, args.every)]
     baseline, final = (statistics.median(warm) if warm else 0.0), (statistics.median(late) if late else 0.0)
     expected = {}
     for kill in kills:
