@@ -50,7 +50,7 @@ def capture(modules: dict[str, nn.Module], optimizers: dict[str, torch.optim.Opt
     tensors, scalars = {}, {}
     for name, optimizer in optimizers.items():
         t, s = _flatten_optimizer(optimizer)
-        tensors.update({f"{name}.{k}": v.clone() for k, v in t.items()})
+        tensors.update({f"{name}.{k}": v for k, v in t.items()})
         scalars[name] = s
     return State(model, tensors, scalars, sorted(modules))
 
@@ -232,7 +232,7 @@ def _flatten_optimizer(optimizer: torch.optim.Optimizer) -> tuple[dict[str, torc
     for index, values in sd["state"].items():
         for name, v in values.items():
             if torch.is_tensor(v) and (v.dim() > 0 or name != "step"):
-                tensors[f"{index}.{name}"] = v.detach().cpu().contiguous()
+                tensors[f"{index}.{name}"] = v.detach().to("cpu", copy=True).contiguous()  # a copy: Adam steps on
             else:
                 scalar_state.setdefault(str(index), {})[name] = float(v)
     return tensors, {"state": scalar_state, "param_groups": sd["param_groups"]}

@@ -51,6 +51,8 @@ class RankZero:
         if not (out_dir / "config.yaml").exists():  # the launcher wrote it; under compose or Kubernetes nobody did
             save_config(out_dir / "config.yaml", config)
         self.board = SummaryWriter(str(out_dir / "tensorboard"))
+        self._meta = {"algo": config.algo.name, "policy": config.algo.policy,  # what every checkpoint's meta.json
+                      "spec": {**spec_for(config).__dict__}, "config": dump_config(config)}  # repeats
         self.saved_updates, self.saved_at = updates, time.monotonic()  # the last history checkpoint's
         self._pending: Pending | None = None
         self._wake, self._closing = threading.Condition(), threading.Event()
@@ -115,8 +117,7 @@ class RankZero:
             self.board.add_scalar(tag, value, consumed)
 
     def _extra(self, updates: int) -> dict:
-        return {"algo": self.config.algo.name, "policy": self.config.algo.policy, "updates": updates,
-                "spec": {**spec_for(self.config).__dict__}, "config": dump_config(self.config)}
+        return {**self._meta, "updates": updates}
 
     def checkpoint(self, version: int, updates: int) -> Path:
         """A history checkpoint now, on the caller's thread (at the start; the writer has nothing yet)."""
