@@ -16,6 +16,7 @@ import subprocess
 import sys
 import threading
 import time
+from collections import Counter
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
@@ -98,9 +99,7 @@ def main() -> int:
     trained = memory[-1][0] if memory else 0.0
     late = [mib for t, mib in memory if t >= trained - 60 * min(5.0, args.every)]
     baseline, final = (statistics.median(warm) if warm else 0.0), (statistics.median(late) if late else 0.0)
-    expected = {}
-    for kill in kills:
-        expected[f"{kill['service']}-0"] = expected.get(f"{kill['service']}-0", 0) + 1
+    expected = dict(Counter(f"{kill['service']}-0" for kill in kills))
     tracebacks = [p.name for p in (run_dir / "logs").glob("*.log") if "Traceback" in p.read_text(errors="replace")]
     checks = {
         "completed": launcher.returncode == 0 and not report["failure"],
