@@ -315,7 +315,7 @@ def train_args(train: argparse.ArgumentParser) -> None:
     train.add_argument("--budget", default=None, help="training budget: wall-clock (20m, 1h) or samples (8M, 500K) (run.budget)")
     train.add_argument("--name", default=None, help="run name (run.name)")
     algo_args(train)
-    train.add_argument("--resume", action="store_true", help="continue the named run from its last checkpoint")
+    train.add_argument("--resume", action="store_true", help="continue the named run from its last checkpoint to the end of its budget")
 
 
 def serve_args(serve: argparse.ArgumentParser) -> None:

@@ -106,8 +106,16 @@ def test_rerun_resumes_and_report_rebuilds(catalog_runs, forked_cli):
     assert (out / "curves-CTDE.png").is_file()
 
 
+def training(root, name, run) -> bool:
+    """The run is training: its learner has written a checkpoint, its launcher a row of its curve."""
+    runs = list(root.glob(f"{name}/*/runs/{run}"))
+    return bool(runs) and (runs[0] / "checkpoints" / "latest").is_file() and (runs[0] / "curves.csv").is_file() \
+        and len((runs[0] / "curves.csv").read_text().splitlines()) > 1
+
+
 def test_user_declared_experiment_interrupted_then_resumed(tmp_path, forked_cli):
-    """A few lines of YAML make an experiment; Ctrl-C keeps the finished runs and the rerun does the rest."""
+    """A few lines of YAML make an experiment; Ctrl-C keeps the finished runs and the rerun does the rest, the
+    unfinished one from its checkpoint."""
     (tmp_path / "lr.yaml").write_text("title: two learning rates\nset: {algo.name: ppo}\n"
                                       "variants:\n  slow: {ppo.lr: 1.0e-4}\n  fast: {ppo.lr: 1.0e-3}\n")
     listed = experiment(forked_cli, "list", "--dir", str(tmp_path))
@@ -116,9 +124,8 @@ def test_user_declared_experiment_interrupted_then_resumed(tmp_path, forked_cli)
     proc = subprocess.Popen([sys.executable, "-m", "optima.cli", "experiment", *args], stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)
     deadline = time.monotonic() + 240
-    while not list(tmp_path.glob("lr/*/jobs/slow-s0/result.json")) and time.monotonic() < deadline:
-        time.sleep(0.5)
-    time.sleep(2)  # the second run is starting or training now
+    while not training(tmp_path, "lr", "fast-s0") and time.monotonic() < deadline:
+        time.sleep(0.2)
     proc.send_signal(signal.SIGINT)
     output, _ = proc.communicate(timeout=240)
     assert proc.returncode == 130, output[-3000:]
@@ -126,9 +133,14 @@ def test_user_declared_experiment_interrupted_then_resumed(tmp_path, forked_cli)
     out = run_folder(tmp_path, "lr")
     assert not (out / "jobs" / "fast-s0" / "result.json").exists()
     assert [r["variant"] for r in json.loads((out / "results.json").read_text())["runs"]] == ["slow"]
+    first_rows = (out / "runs" / "fast-s0" / "curves.csv").read_text().splitlines()
     again = experiment(forked_cli, *args)
     assert again.returncode == 0, again.stdout[-3000:] + again.stderr[-3000:]
     assert "1 of 2 runs finished before" in again.stdout
+    # the unfinished run goes on from its checkpoint: its learner resumed, its curve kept what it had
+    assert "going on from their checkpoints: fast-s0" in again.stdout
+    assert "resumed from" in (out / "runs" / "fast-s0" / "logs" / "learner-0.log").read_text()
+    assert (out / "runs" / "fast-s0" / "curves.csv").read_text().splitlines()[:len(first_rows)] == first_rows
     assert sorted(r["variant"] for r in json.loads((out / "results.json").read_text())["runs"]) == ["fast", "slow"]
 
 

@@ -158,11 +158,14 @@ def test_learner_resumes_its_version_counter(system):
     meta = read_meta(latest_checkpoint(deployment.run_dir / "checkpoints"))
     version = meta["version"]
     assert version >= 3 and meta["algo"] == "ppo"
+    assert meta["samples"] > 0 and meta["seconds"] > 0 and meta["updates"] >= version
     deployment.spawn("learner", 0, resume=True)
     assert monitor.wait_for(lambda m: max((s.policy_version for s in m.of("learner")), default=0) >= version + 2,
                             WAIT)
     newest = [s for s in monitor.of("learner") if s.state == "serving"]
     assert newest and min(s.policy_version for s in newest) >= version
+    # the budget goes on from the checkpoint (its schedules read these), it does not start over
+    assert newest[0].counters["samples"] > meta["samples"]
 
 
 def test_buffer_owns_and_restores_its_statistics(system):

@@ -16,8 +16,13 @@ class CurveLog:
     COLUMNS = ("seconds", "samples", "generated", "updates", "version", "version_gap", "discarded", "success_rate",
                "crash_vehicle", "episode_return", "episodes") + CURVES
 
-    def __init__(self, path: Path):
+    def __init__(self, path: Path, keep: bool = False):
+        """keep: a resumed run appends to the rows it has (when they have these columns)."""
         self.path = path
+        if keep and path.is_file():
+            with open(path, newline="") as f:
+                if tuple(next(csv.reader(f), ())) == self.COLUMNS:
+                    return
         with open(path, "w", newline="") as f:
             csv.writer(f).writerow(self.COLUMNS)
 

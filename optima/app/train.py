@@ -24,7 +24,7 @@ from optima.app.curves import CurveLog, plot_curves
 from optima.process import Interrupts
 from optima.wire.telemetry import RUN_VIEW
 from optima.app.evaluate import load_policy
-from optima.rl.checkpoint import latest_checkpoint
+from optima.rl.checkpoint import latest_checkpoint, read_meta
 from optima.sim.core import IntersectionVecEnv
 from optima.sim.render import record_episode
 
@@ -71,6 +71,13 @@ def resumed_config(config: OptimaConfig) -> OptimaConfig:
     return dataclasses.replace(config, **{s: getattr(saved, s) for s in RUN_DEFINING})
 
 
+def spent_seconds(run_dir: Path) -> float:
+    """The training seconds the run's newest checkpoint had spent: a resumed run's budget counts them, as its
+    learner's schedules do (0 for a checkpoint from before they were recorded)."""
+    found = latest_checkpoint(run_dir / "checkpoints")
+    return float(read_meta(found).get("seconds", 0.0)) if found is not None else 0.0
+
+
 def train(config: OptimaConfig, resume: bool = False, console: Console | None = None) -> Path:
     console = console or Console()
     config, run_dir = prepare(config, resume)
@@ -96,13 +103,13 @@ def train(config: OptimaConfig, resume: bool = False, console: Console | None = 
             # the budget is training time: its clock starts once a learner reports, not while processes import
             monitor.wait_for(lambda m: bool(m.of("learner")) or deployment.exited.is_set(), STARTUP_WAIT_S)
             interrupts.check()
-            start = time.monotonic()
+            start = time.monotonic() - (spent_seconds(run_dir) if resume else 0.0)
             if config.metrics.port and monitor.wait_for(lambda m: metrics_ports(m, deployment) or asked(m), 120):
                 interrupts.check()
                 console.print(f"  metrics (/metrics, /livez, /readyz) on {config.metrics.bind}: "
                               f"{metrics_ports(monitor, deployment)}")
-            watch(console, config, budget, deployment, monitor, CurveLog(run_dir / "curves.csv"), board, start,
-                  interrupts)
+            watch(console, config, budget, deployment, monitor, CurveLog(run_dir / "curves.csv", keep=resume), board,
+                  start, interrupts)
         except KeyboardInterrupt:
             interrupted = True
             console.print("[yellow]interrupted: stopping services, writing the final checkpoint[/yellow]")

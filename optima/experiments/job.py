@@ -2,8 +2,9 @@
 
 `python -m optima.experiments.job JOB_DIR` reads JOB_DIR/job.json (written by the runner: the resolved config
 and the episode counts), trains through `optima train`'s own code (the same local services, the run folder
-run.runs_dir/run.name) and writes JOB_DIR/result.json last, atomically: a run is finished exactly when that
-file exists. Its phase goes to JOB_DIR/phase.json for the runner's display, what it prints to JOB_DIR/job.log.
+run.runs_dir/run.name; a folder with a checkpoint, left by an interrupted attempt, is resumed like `optima train
+--resume`: its budget and schedules go on from the checkpoint) and writes JOB_DIR/result.json last,
+atomically: a run is finished exactly when that file exists. Its phase goes to JOB_DIR/phase.json for the runner's display, what it prints to JOB_DIR/job.log.
 
 "Best": the checkpoints the learner wrote (at most `candidates` of them, evenly spaced, the last always among
 them) each drive `selection_episodes` episodes from seeds of their own (run.seed + SELECTION_SEED); the one with
@@ -25,6 +26,7 @@ from optima.app.evaluate import evaluate, summarize
 from optima.config import load_config
 from optima.experiments.report import CURVE_KEYS
 from optima.files import write_atomic
+from optima.rl.checkpoint import latest_checkpoint
 
 SELECTION_SEED = 500_000
 EVAL_SEED = 1000
@@ -73,8 +75,9 @@ def run_job(job_dir: Path, console: Console) -> int:
     config = load_config(text=job["config"])
     phase = lambda text: write_json(job_dir / "phase.json", {"phase": text})
     phase("training")
+    resume = latest_checkpoint(Path(config.run.runs_dir) / config.run.name / "checkpoints") is not None
     try:
-        run_dir = train(config, console=console)
+        run_dir = train(config, resume=resume, console=console)
     except ServiceFailed as exc:
         console.print(f"training failed: {exc}")
         return 1

@@ -33,6 +33,7 @@ from optima.experiments import report
 from optima.experiments.job import write_json
 from optima.experiments.spec import Experiment, paper_table, resolve
 from optima.process import Interrupts
+from optima.rl.checkpoint import latest_checkpoint
 
 
 @dataclass(frozen=True)
@@ -116,10 +117,12 @@ def plan(experiment: Experiment, settings: Settings, out: Path) -> list[Job]:
 
 
 def start(job: Job, settings: Settings) -> None:
-    """A fresh attempt: what an unfinished earlier attempt left is removed first."""
-    shutil.rmtree(job.run_dir, ignore_errors=True)
-    shutil.rmtree(job.job_dir, ignore_errors=True)
-    job.job_dir.mkdir(parents=True)
+    """The next attempt: one an earlier attempt left a checkpoint for goes on from it (the experiment's
+    fingerprint matched, so the config is the same); otherwise what it left is removed first."""
+    if latest_checkpoint(job.run_dir / "checkpoints") is None:
+        shutil.rmtree(job.run_dir, ignore_errors=True)
+        shutil.rmtree(job.job_dir, ignore_errors=True)
+    job.job_dir.mkdir(parents=True, exist_ok=True)
     write_json(job.job_dir / "job.json", {
         "variant": job.variant, "config": dump_config(job.config), "eval_episodes": settings.eval_episodes,
         "selection_episodes": settings.selection_episodes, "candidates": settings.candidates})
@@ -151,6 +154,9 @@ def run_experiment(experiment: Experiment, settings: Settings, root: Path, paral
                   f"{parallel} at a time -> {out}")
     if len(todo) < len(jobs):
         console.print(f"  resuming: {len(jobs) - len(todo)} of {len(jobs)} runs finished before, not repeated")
+    unfinished = [j.name for j in todo if latest_checkpoint(j.run_dir / "checkpoints") is not None]
+    if unfinished:
+        console.print(f"  going on from their checkpoints: {', '.join(unfinished)}")
     interrupted = supervise(jobs, todo, settings, parallel, console)
     results = collect(experiment, settings, jobs, out)
     report.write_all(results, out, console)

@@ -97,9 +97,12 @@ def agree(flag: bool, op=dist.ReduceOp.MAX) -> bool:
 class Progress:
     """This rank's counters (its telemetry), under the lock that keeps a status to one update's numbers."""
 
-    def __init__(self, start: Start, publishes: bool):
-        self.version, self.publishes = start.version, publishes  # rank 0's policy_version: the latest published
-        self.counters = {"updates": float(start.updates), "samples": 0.0, "policy_version": float(start.version),
+    def __init__(self, start: Start, publishes: bool, world: int):
+        self.version, self.publishes, self.world = start.version, publishes, world  # rank 0's policy_version: the
+        # latest published; the budget's clock and count go on from the checkpoint's
+        self.started = time.monotonic() - start.seconds
+        self.counters = {"updates": float(start.updates), "samples": start.samples / world,
+                         "policy_version": float(start.version),
                          "mean_version_gap": 0.0, "version_gap_sum": 0.0, "updates_lost": float(start.lost),
                          "batch_wait_s": 0.0, "update_s": 0.0}
         self.clock = PhaseClock(self.counters, "update", "publish")  # the loop's thread; batches decode on another
@@ -126,6 +129,17 @@ class Progress:
         with self.lock:
             return dict(self.counters), self.version
 
+    def spent(self) -> dict[str, float]:
+        """How far the run is, as a checkpoint keeps it: updates, the agent-steps all ranks trained on, and the
+        seconds on the budget's clock."""
+        with self.lock:
+            return {"updates": int(self.counters["updates"]), "samples": self.counters["samples"] * self.world,
+                    "seconds": round(time.monotonic() - self.started, 3)}
+
+    def budget_fraction(self, budget) -> float:
+        with self.lock:
+            return budget.fraction(time.monotonic() - self.started, self.counters["samples"] * self.world)
+
     def published(self, version: int) -> None:
         with self.lock:
             self.counters["policy_version"] = float(version)
@@ -141,7 +155,7 @@ def train(config: OptimaConfig, ctx: ServiceContext, learner, device, progress: 
     and ask for the next, agree every rank has one, update, count, and (rank 0) publish and record."""
     world = config.learner.instances
     schema, dims = batch_schema(config), Dims.of(config.scenario)
-    budget, started = parse_budget(config.run.budget), time.monotonic()
+    budget = parse_budget(config.run.budget)
     retry = Backoff(ctx.stop)
     # the next batch is asked for as soon as one is taken: the buffer assembles and sends it, and a thread here
     # decodes it, while this one trains (one batch ahead, so one more version of gap)
@@ -159,7 +173,7 @@ def train(config: OptimaConfig, ctx: ServiceContext, learner, device, progress: 
         retry.reset()
         agent, env, gap, episode_cost = fetched
         # the learning-rate schedule follows the budget: wall-clock, or the samples all ranks consumed
-        fraction = torch.tensor([budget.fraction(time.monotonic() - started, progress.counters["samples"] * world)])
+        fraction = torch.tensor([progress.budget_fraction(budget)])
         if world > 1:
             dist.broadcast(fraction, src=0)  # rank 0's clock, so the ranks stay identical
         updating = time.monotonic()
@@ -170,7 +184,7 @@ def train(config: OptimaConfig, ctx: ServiceContext, learner, device, progress: 
         if outputs is not None:
             with progress.clock("publish"):
                 counters, version = progress.snapshot()
-                outputs.publish(version, lost, int(counters["updates"]))
+                outputs.publish(version, lost, progress.spent())
                 outputs.plot(counters, int(counters["samples"]) * world)
 
 
@@ -180,18 +194,19 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
     out_dir = run_dir(config)
     learner = make_learner(config, device, seed=config.run.seed + ctx.index)
     start = starting_point(config, ctx, learner, out_dir / "checkpoints", device)
-    progress = Progress(start, publishes=ctx.index == 0)
+    progress = Progress(start, publishes=ctx.index == 0, world=config.learner.instances)
     outputs = RankZero(config, ctx, learner, out_dir, start.updates, progress.published) if ctx.index == 0 else None
     ctx.every(config.transport.status_interval_s, lambda: ctx.publish_status("serving", *progress.status()))
     if outputs is not None:
         if start.renumbered:
-            outputs.checkpoint(start.version, start.updates)  # under the new version: a second fault counts from here
-        outputs.publish(start.version, start.lost, start.updates)
+            outputs.checkpoint(start.version, progress.spent())  # under the new version: a second fault counts
+            # from here
+        outputs.publish(start.version, start.lost, progress.spent())
     say_start(config, ctx, learner, device, start.version)
     train(config, ctx, learner, device, progress, outputs, start.lost)
     counters, version = progress.snapshot()
     if outputs is not None:
-        log.info("final checkpoint %s", outputs.close(version, int(counters["updates"])))
+        log.info("final checkpoint %s", outputs.close(version, progress.spent()))
     ctx.publish_status("stopping", counters, policy_version=version)
     if config.learner.instances > 1:
         dist.destroy_process_group()

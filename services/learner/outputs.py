@@ -29,7 +29,7 @@ class Pending:
     """A version waiting for the writer: its state, then its weights to publish once that state is on disk."""
     state: State
     version: int
-    updates: int
+    spent: dict[str, float]  # updates, samples, seconds (Progress.spent)
     lost: int
     history: bool  # written as update-N (the run's history) rather than resume-N
     blob: bytes
@@ -66,17 +66,17 @@ class RankZero:
             query.reply_err(b"no weights yet")
         query.drop()
 
-    def publish(self, version: int, lost: int, updates: int) -> None:
+    def publish(self, version: int, lost: int, spent: dict[str, float]) -> None:
         """Save `version`, then publish it: its state is on disk before its weights leave, so a learner killed at
         any moment has lost no published update. Both run on the writer thread; a newer version replaces one
         still waiting there (and inherits its place in the history)."""
         cfg = self.config.learner
-        history = (updates - self.saved_updates >= cfg.checkpoint_every
+        history = (spent["updates"] - self.saved_updates >= cfg.checkpoint_every
                    or time.monotonic() - self.saved_at >= cfg.checkpoint_every_s)
         if history:
-            self.saved_updates, self.saved_at = updates, time.monotonic()
+            self.saved_updates, self.saved_at = spent["updates"], time.monotonic()
         blob, announcement = weights_messages(self.learner.policy, version, self.ctx.sender, self.config.algo.name)
-        item = Pending(capture(self.learner.modules, self.learner.optimizers), version, updates, lost, history,
+        item = Pending(capture(self.learner.modules, self.learner.optimizers), version, spent, lost, history,
                        encode(blob, self.ctx.max_bytes), encode(announcement, self.ctx.max_bytes))
         with self._wake:
             if self._pending is not None:
@@ -103,7 +103,7 @@ class RankZero:
             self._closing.wait((time.thread_time() - started) * (1 / SAVE_SHARE - 1))
 
     def _save_and_publish(self, item: Pending) -> None:
-        write_checkpoint(self.checkpoints, item.state, item.version, self._extra(item.updates),
+        write_checkpoint(self.checkpoints, item.state, item.version, {**self._meta, **item.spent},
                          "update" if item.history else "resume")
         record_published(self.checkpoints, item.version, item.lost)  # a restart never reuses the number
         self.latest = item.blob
@@ -116,16 +116,13 @@ class RankZero:
         for tag, value in board_scalars("learner", counters):
             self.board.add_scalar(tag, value, consumed)
 
-    def _extra(self, updates: int) -> dict:
-        return {**self._meta, "updates": updates}
-
-    def checkpoint(self, version: int, updates: int) -> Path:
+    def checkpoint(self, version: int, spent: dict[str, float]) -> Path:
         """A history checkpoint now, on the caller's thread (at the start; the writer has nothing yet)."""
-        self.saved_updates, self.saved_at = updates, time.monotonic()
+        self.saved_updates, self.saved_at = spent["updates"], time.monotonic()
         return write_checkpoint(self.checkpoints, capture(self.learner.modules, self.learner.optimizers), version,
-                                self._extra(updates))
+                                {**self._meta, **spent})
 
-    def close(self, version: int, updates: int) -> Path:
+    def close(self, version: int, spent: dict[str, float]) -> Path:
         """Stop the writer (a version still waiting is dropped: it was never published), then the final
         checkpoint."""
         with self._wake:
@@ -133,7 +130,7 @@ class RankZero:
             self._pending = None
             self._wake.notify()
         self._writer.join()
-        final = self.checkpoint(version, updates)
+        final = self.checkpoint(version, spent)
         self.board.close()
         self.queryable.undeclare()
         return final

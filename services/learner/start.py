@@ -20,12 +20,16 @@ log = logging.getLogger("optima.learner")
 
 @dataclass
 class Start:
-    """The numbering a learner continues from (every rank holds rank 0's)."""
+    """Where a learner continues from (every rank holds rank 0's): its numbering, and how much of the budget
+    its checkpoint had spent, so that the schedules that follow the budget (learning rate, the constraint's
+    delay and limit) go on where they were instead of starting over after a restart."""
     version: int = 0
     updates: int = 0
     lost: int = 0  # updates published and never checkpointed, over all restarts
     renumbered: bool = False  # versions were published past the checkpoint: it continues past them
     found: bool = False  # a checkpoint of this run's own was loaded
+    samples: float = 0.0  # agent-steps all ranks trained on, up to the checkpoint
+    seconds: float = 0.0  # on the learner's budget clock, up to the checkpoint
 
 
 def join(config: OptimaConfig, ctx: ServiceContext) -> torch.device:
@@ -53,6 +57,7 @@ def resume(learner, checkpoints: Path, device) -> Start:
         raise SystemExit(f"error: learner cannot resume: {exc}") from None
     version = int(meta["version"])
     updates = int(meta.get("updates", version))
+    samples, seconds = float(meta.get("samples", 0.0)), float(meta.get("seconds", 0.0))
     lost, renumbered = published["updates_lost"], published["version"] > version
     if renumbered:
         lost += published["version"] - version
@@ -61,7 +66,7 @@ def resume(learner, checkpoints: Path, device) -> Start:
         version = published["version"] + 1
     elif found is not None:
         log.info("resumed from %s at version %d", found, version)
-    return Start(version, updates, lost, renumbered, found is not None)
+    return Start(version, updates, lost, renumbered, found is not None, samples, seconds)
 
 
 def start_from(learner, source: str, device) -> None:
@@ -83,9 +88,11 @@ def starting_point(config: OptimaConfig, ctx: ServiceContext, learner, checkpoin
         start_from(learner, config.learner.init_from, device)
     broadcast_parameters(learner.modules.values())
     if config.learner.instances > 1:  # rank 0 holds the run's folder; the ranks agree on its numbering
-        shared = torch.tensor([start.version, start.updates, start.lost, int(start.renumbered), int(start.found)])
+        shared = torch.tensor([start.version, start.updates, start.lost, int(start.renumbered), int(start.found),
+                               start.samples, start.seconds], dtype=torch.float64)
         dist.broadcast(shared, src=0)
-        start = Start(*(int(v) for v in shared[:3]), *(bool(v) for v in shared[3:]))
+        v = shared.tolist()
+        start = Start(*(int(x) for x in v[:3]), *(bool(x) for x in v[3:5]), *v[5:])
     return start
 
 
