@@ -1,0 +1,88 @@
+"""The human driver model against highway-env's IDMVehicle on the same states (its acceleration and its
+steering_control), on every route of the intersection: entry lanes, turns and exits."""
+
+import numpy as np
+import pytest
+from highway_env.road.road import Road
+from highway_env.vehicle.behavior import IDMVehicle
+
+from optima.sim.config import ScenarioConfig
+from optima.sim.human import IDMParameters, idm_acceleration, lane_steering, not_zero
+
+
+def lane_index(network, lane):
+    """The (from, to, id) under which highway-env's network holds this lane object."""
+    for start, ends in network.graph.items():
+        for end, lanes in ends.items():
+            for i, candidate in enumerate(lanes):
+                if candidate is lane:
+                    return start, end, i
+    raise KeyError(lane)
+
+
+def states_on_routes(geo, rng, n):
+    """n vehicles near random points of random routes: off the centre line, off the lane's heading, at speeds
+    from reversing to fast."""
+    routes = rng.integers(0, len(geo.routes.lanes), n)
+    segment = rng.integers(0, 3, n)
+    out = []
+    for r, k in zip(routes, segment):
+        lane = geo.routes.lanes[r][k]
+        s = rng.uniform(0, lane.length)
+        x, y = lane.position(s, rng.uniform(-1.5, 1.5))
+        out.append((r, k, lane, x, y, lane.heading_at(s) + rng.uniform(-0.6, 0.6), rng.uniform(-2, 14)))
+    return out
+
+
+def test_parameters_are_highway_envs():
+    p = IDMParameters()
+    assert (p.acc_max, p.comfort_acc_max, p.comfort_acc_min) == (IDMVehicle.ACC_MAX, IDMVehicle.COMFORT_ACC_MAX,
+                                                                 IDMVehicle.COMFORT_ACC_MIN)
+    assert (p.distance_wanted, p.time_wanted, p.delta) == (IDMVehicle.DISTANCE_WANTED, IDMVehicle.TIME_WANTED,
+                                                           IDMVehicle.DELTA)
+    assert tuple(p.delta_range) == tuple(IDMVehicle.DELTA_RANGE)
+    assert (p.tau_pursuit, p.kp_lateral, p.kp_heading, p.max_steering) == pytest.approx(
+        (IDMVehicle.TAU_PURSUIT, IDMVehicle.KP_LATERAL, IDMVehicle.KP_HEADING, IDMVehicle.MAX_STEERING_ANGLE))
+    assert not_zero(np.array([0.0, 1e-3, -1e-3, 0.5])).tolist() == [1e-2, 1e-2, -1e-2, 0.5]
+
+
+def test_steering_matches_steering_control_on_every_kind_of_lane(geo, rng):
+    road = Road(network=geo.network)
+    states = states_on_routes(geo, rng, 400)
+    ours = lane_steering(np.array([s[3] for s in states]), np.array([s[4] for s in states]),
+                         np.array([s[5] for s in states]), np.array([s[6] for s in states]),
+                         np.array([s[0] for s in states]), geo.routes.segments, ScenarioConfig().vehicle_length)
+    reference = []
+    for r, k, lane, x, y, heading, speed in states:
+        vehicle = IDMVehicle(road, [x, y], heading, speed)
+        reference.append(vehicle.steering_control(lane_index(geo.network, lane)))
+    np.testing.assert_allclose(ours, reference, atol=1e-9)
+    assert np.abs(ours).max() == pytest.approx(IDMVehicle.MAX_STEERING_ANGLE)  # the bound was reached too
+
+
+def test_acceleration_matches_idm_with_and_without_a_front_vehicle(geo, rng):
+    road = Road(network=geo.network)
+    p = IDMParameters()
+    n = 300
+    rows = []
+    for _ in range(n):
+        r = rng.integers(0, len(geo.routes.lanes))
+        lane = geo.routes.lanes[r][0]  # the entry lane: where queues form
+        s = rng.uniform(0, lane.length - 30)
+        ego = IDMVehicle(road, lane.position(s, 0.0), lane.heading_at(s), rng.uniform(-1, 14),
+                         target_speed=rng.uniform(0, 12))
+        ego.DELTA = rng.uniform(*p.delta_range)  # as randomize_behavior sets it, per driver
+        ahead = rng.uniform(3, 30)
+        front = IDMVehicle(road, lane.position(s + ahead, rng.uniform(-0.5, 0.5)),
+                           lane.heading_at(s) + rng.uniform(-0.3, 0.3), rng.uniform(-1, 14))
+        has_front = rng.random() < 0.8
+        ego.lane, ego.lane_index = lane, lane_index(geo.network, lane)
+        reference = np.clip(ego.acceleration(ego, front if has_front else None), -p.acc_max, p.acc_max)
+        distance = ego.lane_distance_to(front) if has_front else np.nan
+        rows.append((ego.speed, ego.target_speed, ego.DELTA, distance, front.speed, front.heading, ego.heading,
+                     reference))
+    a = np.array(rows)
+    ours = idm_acceleration(*(a[:, i] for i in range(7)))
+    np.testing.assert_allclose(ours, a[:, 7], rtol=1e-12, atol=1e-9)
+    assert (np.abs(a[:, 7]) == p.acc_max).any() and (np.abs(a[:, 7]) < p.acc_max).any()
+    assert np.isnan(a[:, 3]).any() and (a[:, 7][~np.isnan(a[:, 3])] < 0).any()  # both cases, braking included
