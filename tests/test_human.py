@@ -7,7 +7,7 @@ from highway_env.road.road import Road
 from highway_env.vehicle.behavior import IDMVehicle
 
 from optima.sim.config import ScenarioConfig
-from optima.sim.human import IDMParameters, idm_acceleration, lane_steering, not_zero
+from optima.sim.human import IDMParameters, front_vehicles, idm_acceleration, lane_steering, not_zero
 
 
 def lane_index(network, lane):
@@ -86,3 +86,33 @@ def test_acceleration_matches_idm_with_and_without_a_front_vehicle(geo, rng):
     np.testing.assert_allclose(ours, a[:, 7], rtol=1e-12, atol=1e-9)
     assert (np.abs(a[:, 7]) == p.acc_max).any() and (np.abs(a[:, 7]) < p.acc_max).any()
     assert np.isnan(a[:, 3]).any() and (a[:, 7][~np.isnan(a[:, 3])] < 0).any()  # both cases, braking included
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_front_vehicle_is_the_one_neighbour_vehicles_finds(geo, seed):
+    """A crowded scene (60 vehicles on the routes' lanes, some absent): each one's front vehicle and the
+    distance to it, against highway-env's Road.neighbour_vehicles on the lane it was placed on."""
+    rng = np.random.default_rng(seed)
+    cfg = ScenarioConfig()
+    states = states_on_routes(geo, rng, 60)
+    present = rng.random(60) < 0.9
+    road = Road(network=geo.network)
+    vehicles = [IDMVehicle(road, [x, y], heading, speed) for _, _, _, x, y, heading, speed in states]
+    road.vehicles = [v for v, here in zip(vehicles, present) if here]
+    x, y = np.array([s[3] for s in states]), np.array([s[4] for s in states])
+    route, segment = np.array([s[0] for s in states]), np.array([s[1] for s in states])
+    front, distance = np.empty(60, dtype=np.int64), np.empty(60)
+    front_vehicles(x, y, present, route, segment, geo.routes.segments, cfg.lane_width, cfg.vehicle_length,
+                   front, distance)
+    found = 0
+    for i, (_, _, lane, *_) in enumerate(states):
+        if not present[i]:
+            assert front[i] == -1 and np.isnan(distance[i])
+            continue
+        index = lane_index(geo.network, lane)
+        reference, _ = road.neighbour_vehicles(vehicles[i], index)
+        assert front[i] == (vehicles.index(reference) if reference is not None else -1), i
+        if reference is not None:
+            found += 1
+            assert distance[i] == pytest.approx(vehicles[i].lane_distance_to(reference, lane), abs=1e-9)
+    assert found >= 10  # the scene had queues to look into

@@ -8,8 +8,9 @@ offset to lateral speed to heading to heading rate to steering angle, on the lan
 commands in physical units (rad, m/s^2) with highway-env's own bounds; `tests/test_human.py` checks them
 against highway-env's classes on the same states.
 
-Which vehicle is in front, and whom a vehicle yields to at the box, are the scene's questions (where the
-drivers are wired into the step); this module is the model's arithmetic alone.
+`front_vehicles` finds each driver's front vehicle as highway-env's `Road.neighbour_vehicles` does (every
+other vehicle on the driver's lane, within a metre of its edges, nearest ahead). Whom a driver yields to at the
+box is the scene's question, where the drivers are wired into the step.
 """
 
 from __future__ import annotations
@@ -18,9 +19,10 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from optima.sim.geometry import SEGMENT_CIRCLE
-from optima.sim.kernels import route_coordinates
+from optima.sim.kernels import _segment_local, route_coordinates
 
 
 @dataclass(frozen=True)
@@ -110,3 +112,31 @@ def lane_steering(x: np.ndarray, y: np.ndarray, heading: np.ndarray, speed: np.n
     heading_rate = p.kp_heading * (((heading_ref - heading) + math.pi) % (2 * math.pi) - math.pi)
     slip = np.arcsin(np.clip(length / 2 / not_zero(speed) * heading_rate, -1, 1))
     return np.clip(np.arctan(2 * np.tan(slip)), -p.max_steering, p.max_steering)
+
+
+@njit(cache=True)
+def front_vehicles(x, y, present, route, segment, segments, lane_width, vehicle_length, out_front, out_distance):
+    """For each vehicle m of one scene [N]: the nearest other present vehicle ahead on m's lane (segment
+    `segment[m]` of route `route[m]`), as highway-env's `Road.neighbour_vehicles` finds it: one whose lane
+    coordinates put it within lane_width / 2 + 1 m of the centre line and within a vehicle length of the
+    lane's ends, at or ahead of m's own coordinate. out_front: its index or -1; out_distance: the difference of
+    lane coordinates (`lane_distance_to`), NaN where none."""
+    n = x.shape[0]
+    for m in range(n):
+        out_front[m] = -1
+        out_distance[m] = np.nan
+        if not present[m]:
+            continue
+        seg = segments[route[m], segment[m]]
+        own, _, _ = _segment_local(seg, x[m], y[m])
+        best = np.inf
+        for j in range(n):
+            if j == m or not present[j]:
+                continue
+            s, lateral, _ = _segment_local(seg, x[j], y[j])
+            if abs(lateral) > lane_width / 2 + 1.0 or not (-vehicle_length <= s < seg[6] + vehicle_length):
+                continue
+            if own <= s <= best:  # a tie goes to the later vehicle, as in highway-env
+                best = s
+                out_front[m] = j
+                out_distance[m] = s - own
