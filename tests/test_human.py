@@ -3,11 +3,15 @@ steering_control), on every route of the intersection: entry lanes, turns and ex
 
 import numpy as np
 import pytest
+from highway_env import utils
+from highway_env.road.regulation import RegulatedRoad
 from highway_env.road.road import Road
 from highway_env.vehicle.behavior import IDMVehicle
 
 from optima.sim.config import ScenarioConfig
-from optima.sim.human import IDMParameters, front_vehicles, idm_acceleration, lane_steering, not_zero
+from optima.sim.kernels import boxes_overlap
+from optima.sim.human import (PREDICTION_TIMES, IDMParameters, conflict_possible, front_vehicles, idm_acceleration,
+                               lane_steering, not_zero, yielders)
 
 
 def lane_index(network, lane):
@@ -116,3 +120,72 @@ def test_front_vehicle_is_the_one_neighbour_vehicles_finds(geo, seed):
             found += 1
             assert distance[i] == pytest.approx(vehicles[i].lane_distance_to(reference, lane), abs=1e-9)
     assert found >= 10  # the scene had queues to look into
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_yield_decisions_are_regulated_roads(geo, seed):
+    """A scene of 40 drivers on every kind of lane, spread over the box: who yields, against highway-env's
+    RegulatedRoad.enforce_road_rules (each vehicle's route given from the lane it is on)."""
+    rng = np.random.default_rng(seed)
+    cfg = ScenarioConfig()
+    n = 40
+    states = []
+    for _ in range(n):  # near the box, close to the lane's heading, so that predictions cross
+        r = int(rng.integers(0, len(geo.routes.lanes)))
+        k = int(rng.choice([0, 1, 1, 2]))
+        lane = geo.routes.lanes[r][k]
+        s = rng.uniform(max(0.0, lane.length - 25) if k == 0 else 0.0, lane.length if k else lane.length - 1)
+        x, y = lane.position(s, rng.uniform(-0.5, 0.5))
+        states.append((r, k, lane, x, y, lane.heading_at(s) + rng.uniform(-0.1, 0.1), rng.uniform(0, 10)))
+    road = RegulatedRoad(network=geo.network)
+    vehicles = []
+    for r, k, lane, x, y, heading, speed in states:
+        v = IDMVehicle(road, [x, y], heading, speed, route=[lane_index(geo.network, ln)
+                                                             for ln in geo.routes.lanes[r][k:]])
+        v.lane, v.lane_index = lane, lane_index(geo.network, lane)
+        vehicles.append(v)
+    road.vehicles = vehicles
+    road.enforce_road_rules()
+    reference = np.array([getattr(v, "is_yielding", False) for v in vehicles])
+
+    x, y = np.array([s[3] for s in states]), np.array([s[4] for s in states])
+    heading, speed = np.array([s[5] for s in states]), np.array([s[6] for s in states])
+    route, segment = np.array([s[0] for s in states]), np.array([s[1] for s in states])
+    s_route = np.array([geo.routes.segments[r, k, 7] + lane.local_coordinates([x_, y_])[0]
+                        for (r, k, lane, x_, y_, *_) in states])
+    ours = np.empty(n, dtype=np.bool_)
+    yielders(x, y, heading, speed, np.ones(n, dtype=np.bool_), route, s_route, geo.routes.segments,
+             PREDICTION_TIMES, cfg.vehicle_length, cfg.vehicle_width, ours)
+    np.testing.assert_array_equal(ours, reference)
+    assert 0 < reference.sum() < n  # some yield, some do not
+
+
+def test_conflict_test_keeps_highway_envs_corner_rule():
+    """Two rectangles crossing like a plus sign with no corner, edge midpoint or centre of either inside the
+    other: an exact overlap test says they intersect, highway-env's test says they do not, and so does ours."""
+    a, b = ([0.0, 0.0], 0.0), ([2.0, 1.0], np.pi / 2)
+    length, width = 5.0, 0.4  # rectangles of 7.5 x 0.36 m
+    assert boxes_overlap(*a[0], a[1], *b[0], b[1], 0.75 * length, 0.45 * width)
+    assert not utils.rotated_rectangles_intersect((a[0], 7.5, 0.36, a[1]), (b[0], 7.5, 0.36, b[1]))
+    pose = lambda p: (np.full(1, p[0][0]), np.full(1, p[0][1]), np.full(1, p[1]))
+    assert not conflict_possible(*pose(a), *pose(b), length, width)
+    assert conflict_possible(*pose(a), *pose(([1.0, 0.0], 0.3)), length, width)  # a corner inside: yes
+
+
+def test_conflict_test_is_highway_envs_on_random_poses(rng):
+    """2,000 pairs of poses within a vehicle length, any headings: the same answers as highway-env's
+    rotated_rectangles_intersect (its rotation by +heading included), which differ from an exact overlap test
+    on some of them."""
+    length, width = 5.0, 2.0
+    differ = 0
+    for _ in range(2000):
+        a = rng.uniform(-1, 1, 2), rng.uniform(-np.pi, np.pi)
+        b = a[0] + rng.uniform(-3.5, 3.5, 2), rng.uniform(-np.pi, np.pi)
+        if np.hypot(*(b[0] - a[0])) > length:
+            continue
+        reference = utils.rotated_rectangles_intersect((a[0], 1.5 * length, 0.9 * width, a[1]),
+                                                       (b[0], 1.5 * length, 0.9 * width, b[1]))
+        pose = lambda p: (np.full(1, p[0][0]), np.full(1, p[0][1]), np.full(1, p[1]))
+        assert conflict_possible(*pose(a), *pose(b), length, width) == reference
+        differ += reference != boxes_overlap(*a[0], a[1], *b[0], b[1], 0.75 * length, 0.45 * width)
+    assert differ > 0

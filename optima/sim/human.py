@@ -9,8 +9,15 @@ commands in physical units (rad, m/s^2) with highway-env's own bounds; `tests/te
 against highway-env's classes on the same states.
 
 `front_vehicles` finds each driver's front vehicle as highway-env's `Road.neighbour_vehicles` does (every
-other vehicle on the driver's lane, within a metre of its edges, nearest ahead). Whom a driver yields to at the
-box is the scene's question, where the drivers are wired into the step.
+other vehicle on the driver's lane, within a metre of its edges, nearest ahead). `yielders` decides who yields
+as `RegulatedRoad.enforce_road_rules` does: every pair whose constant-speed predictions along their routes
+come into conflict, the one behind yields (all our lanes have highway-env's default priority, 0); a yielding
+driver's target speed is 0 until the next regulation tick.
+
+One deliberate difference: highway-env never drops the lanes a vehicle has passed from its route, so a vehicle
+past its entry lane predicts itself from the route's start with its current lane's coordinate, metres behind
+where it is. We predict along the route from where the vehicle is (the parity test gives highway-env's
+vehicles their route from their current lane, where the two agree).
 """
 
 from __future__ import annotations
@@ -140,3 +147,74 @@ def front_vehicles(x, y, present, route, segment, segments, lane_width, vehicle_
                 best = s
                 out_front[m] = j
                 out_distance[m] = s - own
+
+
+PREDICTION_TIMES = np.arange(0.25, 3.0, 0.25)
+"""`RegulatedRoad.is_conflict_possible`'s horizon: 0.25 s to 2.75 s ahead"""
+
+
+@njit(cache=True, inline="always")
+def _along_route(segs, s):
+    """(x, y, heading) at route coordinate s, lateral 0, as `position_heading_along_route` walks the lanes: past
+    a lane's end onto the next one, and past the last lane's end along its continuation."""
+    k = 0
+    while k < segs.shape[0] - 1 and s > segs[k, 7] + segs[k, 6]:
+        k += 1
+    seg = segs[k]
+    local = s - seg[7]
+    if seg[0] == SEGMENT_CIRCLE:
+        phi = seg[5] * local / seg[3] + seg[4]
+        return seg[1] + seg[3] * math.cos(phi), seg[2] + seg[3] * math.sin(phi), phi + math.pi / 2 * seg[5]
+    return seg[1] + local * seg[3], seg[2] + local * seg[4], math.atan2(seg[4], seg[3])
+
+
+@njit(cache=True, inline="always")
+def _corner_inside(ax, ay, ah, bx, by, bh, length, width):
+    """highway-env's `has_corner_inside`: one of a's corners, edge midpoints or centre inside b. Like
+    `point_in_rotated_rectangle` it turns the point's offset by +b's heading (not -), which decides some
+    diagonal cases differently from an exact test; kept, so that the decisions are highway-env's."""
+    ca, sa, cb, sb = math.cos(ah), math.sin(ah), math.cos(bh), math.sin(bh)
+    hl, hw = length / 2, width / 2
+    for u, v in ((-hl, -hw), (-hl, hw), (hl, hw), (hl, -hw), (0.0, 0.0), (-hl, 0.0), (hl, 0.0), (0.0, -hw),
+                 (0.0, hw)):
+        dx, dy = ax + ca * u - sa * v - bx, ay + sa * u + ca * v - by
+        ru, rv = cb * dx - sb * dy, sb * dx + cb * dy
+        if -hl <= ru <= hl and -hw <= rv <= hw:
+            return True
+    return False
+
+
+@njit(cache=True)
+def conflict_possible(xa, ya, ha, xb, yb, hb, length, width):
+    """`is_conflict_possible` on predicted poses [T] of two vehicles: at some time they are within a vehicle
+    length and their rectangles, 1.5 lengths by 0.9 widths, intersect (corners, either way)."""
+    for t in range(xa.shape[0]):
+        if math.hypot(xb[t] - xa[t], yb[t] - ya[t]) > length:
+            continue
+        if _corner_inside(xa[t], ya[t], ha[t], xb[t], yb[t], hb[t], 1.5 * length, 0.9 * width) or \
+                _corner_inside(xb[t], yb[t], hb[t], xa[t], ya[t], ha[t], 1.5 * length, 0.9 * width):
+            return True
+    return False
+
+
+@njit(cache=True)
+def yielders(x, y, heading, speed, present, route, s, segments, times, length, width, out_yield):
+    """One scene [N]: out_yield[m] is True where vehicle m must yield (`enforce_road_rules`, equal priorities):
+    for every pair of present vehicles whose constant-speed predictions conflict, the one farther behind the
+    other along its own heading (`front_distance_to`) yields. Whether m obeys (a human does, a learning agent
+    is not told) is the caller's."""
+    n, steps = x.shape[0], times.shape[0]
+    px, py, ph = np.empty((n, steps)), np.empty((n, steps)), np.empty((n, steps))
+    for m in range(n):
+        out_yield[m] = False
+        for t in range(steps):
+            px[m, t], py[m, t], ph[m, t] = _along_route(segments[route[m]], s[m] + speed[m] * times[t])
+    for i in range(n - 1):
+        if not present[i]:
+            continue
+        for j in range(i + 1, n):
+            if not present[j] or not conflict_possible(px[i], py[i], ph[i], px[j], py[j], ph[j], length, width):
+                continue
+            ahead_of_i = math.cos(heading[i]) * (x[j] - x[i]) + math.sin(heading[i]) * (y[j] - y[i])
+            ahead_of_j = math.cos(heading[j]) * (x[i] - x[j]) + math.sin(heading[j]) * (y[i] - y[j])
+            out_yield[i if ahead_of_i > ahead_of_j else j] = True
