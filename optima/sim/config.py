@@ -85,6 +85,19 @@ class ScenarioConfig:
     """whether leaving the road ends the vehicle's episode (penalty_out_of_road once; it then leaves the scene).
     Off here, as the paper's authors ran it; the embedded training default (configs/local.yaml) turns it on, as
     MetaDrive's multi-agent environments do, because PPO learns far more reliably with it (docs/training.md)"""
+    human_vehicles: In[int, 0, 200] = 0
+    """vehicles per episode driven by the human model (highway-env's IDMVehicle: IDM, lane-following steering,
+    RegulatedRoad's yielding; optima/sim/human.py), drawn at each reset among the spawned slots; the others
+    are the policy's agents. Humans are obstacles to the lidar, parties to contacts and counted in the metrics,
+    never agents"""
+    human_target_speed: In[float, 0, 100, 'open'] = 10.0
+    """the humans' desired speed [m/s] (the speed limit of highway-env's intersection lanes)"""
+    human_lateral_acceleration: In[float, 0, 100, 'open'] = 3.0
+    """the lateral acceleration a human accepts in a turn [m/s^2]: it takes a turn of radius R at most at
+    sqrt(this x R) and brakes for it on the approach. highway-env's IDM takes every turn at the lane's speed
+    limit, which on this intersection's right turn (8.75 m) runs over the kerb"""
+    human_randomize: bool = True
+    """each human draws its IDM exponent from highway-env's DELTA_RANGE at reset (`randomize_behavior`)"""
     lidar_beams: In[int, 1, 1024] = 72
     """lidar beams, evenly spaced, beam 0 straight ahead, counter-clockwise"""
     lidar_range: In[float, 0, 1000, 'open'] = 50.0
@@ -171,6 +184,9 @@ class ScenarioConfig:
             raise ConfigError(
                 f"scenario.num_vehicles={self.num_vehicles} exceeds the spawn slots "
                 f"({self.num_entry_lanes} entry lanes x vehicles_per_lane={self.vehicles_per_lane} = {capacity})")
+        if self.human_vehicles > self.num_vehicles:
+            raise ConfigError(f"scenario.human_vehicles={self.human_vehicles} exceeds num_vehicles="
+                              f"{self.num_vehicles}")
         last_slot = self.spawn_first_gap + (self.vehicles_per_lane - 1) * self.spawn_spacing + self.spawn_jitter
         if last_slot + self.vehicle_length / 2 > self.approach_length:
             raise ConfigError(

@@ -16,7 +16,8 @@ import numpy as np
 
 from optima.sim.config import ScenarioConfig
 from optima.sim import kernels, obs
-from optima.sim.drivers import POLICY, checked_drivers, drive
+from optima.sim.drivers import HUMAN, POLICY, checked_drivers, drive
+from optima.sim.human import HumanDrivers
 from optima.sim.geometry import Intersection, build_intersection, sample_spawn
 from optima.sim.metrics import EpisodeMetrics
 from optima.sim.physics import FastPhysics, Geometry, VehicleState, throttle_acceleration
@@ -106,8 +107,12 @@ class IntersectionVecEnv:
         self._s_route = np.zeros((num_envs, cfg.num_vehicles))
         self._earned = np.zeros((num_envs, cfg.num_vehicles))  # progress reward so far this episode (the forfeit)
         self._front = _front_beams(cfg)
-        self._drivers = np.full((num_envs, cfg.num_vehicles), POLICY, dtype=np.int8)
+        self._set_drivers = np.full((num_envs, cfg.num_vehicles), POLICY, dtype=np.int8)
+        self._drivers = self._set_drivers.copy()  # this episode's: the set codes, and its humans drawn at reset
         self._agent_slots = self._drivers == POLICY
+        self.humans = HumanDrivers(self.geo.routes.segments, num_envs, cfg.num_vehicles, cfg.policy_frequency,
+                                   cfg.human_target_speed, cfg.human_lateral_acceleration, cfg.vehicle_length,
+                                   cfg.vehicle_width, cfg.lane_width, cfg.human_randomize)
         self._observation: np.ndarray | None = None  # the latest, which the simulator's own drivers read
         self._started = False
 
@@ -145,15 +150,18 @@ class IntersectionVecEnv:
 
     @property
     def drivers(self) -> np.ndarray:
-        """Who drives each slot [E, N] (optima.sim.drivers: POLICY, the default, makes it an agent; SCRIPTED the
-        route follower). Set with one code, one per slot [N] or [E, N]; it holds across resets (read-only view)."""
+        """Who drives each slot [E, N] this episode (optima.sim.drivers: POLICY, the default, makes it an agent;
+        SCRIPTED the route follower; HUMAN the IDM driver). Set with one code, one per slot [N] or [E, N]; it
+        holds across resets, where scenario.human_vehicles of the spawned policy slots are drawn to be human
+        for the episode (read-only view)."""
         view = self._drivers.view()
         view.flags.writeable = False
         return view
 
     @drivers.setter
     def drivers(self, codes) -> None:
-        self._drivers = checked_drivers(codes, self.num_envs, self.num_vehicles).copy()
+        self._set_drivers = checked_drivers(codes, self.num_envs, self.num_vehicles).copy()
+        self._drivers = self._set_drivers.copy()
         self._agent_slots = self._drivers == POLICY
 
     # api -------------------------------------------------------------------------------------------
@@ -171,6 +179,7 @@ class IntersectionVecEnv:
         if not self._started:
             raise RuntimeError("call reset() before step()")
         cfg, st = self.config, self.state
+        stepped = self._agent_slots.copy()  # whose step this is: a reset below draws the next episode's
         action = drive(cfg, self.layout, self._drivers, self._validate(actions), self._observation)
         acted = st.alive.copy()  # every vehicle that moves this step, agent or traffic
         previous_s = self._s_route
@@ -178,6 +187,12 @@ class IntersectionVecEnv:
         st.last_action[acted] = action[acted]
         st.steering = np.where(acted, action[..., 0] * cfg.max_steering, st.steering)
         st.acceleration = np.where(acted, throttle_acceleration(cfg, action[..., 1], st.speed), 0.0)
+        human = acted & (self._drivers == HUMAN)
+        if human.any():  # in physical units, from the scene: not through the action's scaling
+            steering, acceleration = self.humans.commands(st.x, st.y, st.heading, st.speed, st.route, st.present,
+                                                          human, self.steps)
+            st.steering = np.where(human, steering, st.steering)
+            st.acceleration = np.where(human, acceleration, st.acceleration)
         touched = np.zeros((self.num_envs, self.num_vehicles, self.num_vehicles), dtype=bool)
 
         def rigid_contacts(state) -> None:
@@ -248,7 +263,7 @@ class IntersectionVecEnv:
                                   truncated=truncated, env_done=env_done)
             for name in ("observation", "neighbours", "neighbour_index", "global_state", "active"):
                 getattr(result, name)[env_done] = getattr(fresh, name)[env_done]
-        return self._kept(result)
+        return self._kept(result, stepped)
 
     def place(self, env: int, *, x, y, heading, speed, route, present=None) -> StepResult:
         """Hand-build the scene of environment `env` (tests, scripted scenarios); absent slots leave it.
@@ -270,6 +285,8 @@ class IntersectionVecEnv:
         inside = (np.abs(st.x[env]) <= self.geo.box_half) & (np.abs(st.y[env]) <= self.geo.box_half)
         st.zone_entry[env] = np.where(inside & present, 0.0, np.inf)
         self.steps[env] = 0
+        if (self._drivers[env] == HUMAN).any():
+            self.humans.reset(env, self._rngs[env])
         self.metrics.clear(env)
         self.metrics.vehicles[env] = int(present.sum())
         self.physics.spawn(st, env)
@@ -293,15 +310,16 @@ class IntersectionVecEnv:
                              f"first at env {e}, vehicle {i}: {a[e, i].tolist()}")
         return np.clip(np.where(np.isfinite(a), a, 0.0), -1.0, 1.0).astype(np.float64)
 
-    def _kept(self, result: StepResult) -> StepResult:
+    def _kept(self, result: StepResult, stepped: np.ndarray | None = None) -> StepResult:
         """The result as the policy sees it: traffic's slots are not agents (no activity, ends, rewards or
-        costs), and the latest observation kept for the simulator's own drivers."""
-        if self._agent_slots.all():
+        costs), and the latest observation kept for the simulator's own drivers. `stepped`: the agent slots of
+        the step just taken (an env that reset drew its next episode's drivers; `active` is theirs)."""
+        agents = self._agent_slots if stepped is None else stepped
+        if agents.all() and self._agent_slots.all():
             self._observation = result.observation
             return result
         self._observation = result.observation.copy()  # the caller may change its arrays
-        agents = self._agent_slots
-        result.active &= agents
+        result.active &= self._agent_slots
         result.terminated, result.truncated = result.terminated & agents, result.truncated & agents
         only = lambda v: np.where(agents, v, np.zeros_like(v))
         result.reward, result.cost = only(result.reward), only(result.cost)
@@ -321,7 +339,21 @@ class IntersectionVecEnv:
         self._earned[e] = 0.0
         st.zone_entry[e] = np.inf
         self.steps[e] = 0
+        self._draw_humans(e)
         self.physics.spawn(st, e)
+
+    def _draw_humans(self, e: int) -> None:
+        """This episode's drivers of env e: the set codes, with scenario.human_vehicles of the spawned policy
+        slots made human (no draw at 0, so that an all-agent scene's episodes are what they were)."""
+        count = self.config.human_vehicles
+        self._drivers[e] = self._set_drivers[e]
+        if count:
+            candidates = np.flatnonzero((self._set_drivers[e] == POLICY) & self.state.present[e])
+            chosen = self._rngs[e].choice(candidates, size=min(count, candidates.size), replace=False)
+            self._drivers[e, chosen] = HUMAN
+        if (self._drivers[e] == HUMAN).any():
+            self.humans.reset(e, self._rngs[e])
+        self._agent_slots[e] = self._drivers[e] == POLICY
 
     def _crashes(self, contact: np.ndarray, geo: Geometry, acted: np.ndarray):
         """Others in contact per agent, contacting pairs per env, crash penalty per agent and rule counts.

@@ -12,9 +12,10 @@ import numpy as np
 from optima.sim.config import ScenarioConfig
 from optima.sim.obs import ObservationLayout
 
-POLICY, SCRIPTED = 0, 1
-DRIVERS = ("policy", "scripted")
-"""the codes' names, by code; the human driver model comes next (mixed traffic)"""
+POLICY, SCRIPTED, HUMAN = 0, 1, 2
+DRIVERS = ("policy", "scripted", "human")
+"""the codes' names, by code. A human slot is driven by highway-env's IDM model (optima/sim/human.py), whose
+commands the step computes from the scene itself, in physical units"""
 
 
 def checked_drivers(drivers, num_envs: int, num_vehicles: int) -> np.ndarray:
@@ -66,6 +67,6 @@ def drive(cfg: ScenarioConfig, layout: ObservationLayout, drivers: np.ndarray, p
           observation: np.ndarray) -> np.ndarray:
     """Every slot's action: the policy's where it drives, each controller's (from the slot's latest
     observation) elsewhere."""
-    if not (drivers != POLICY).any():
+    if not (drivers == SCRIPTED).any():
         return policy_action
     return np.where((drivers == SCRIPTED)[..., None], follow_route(cfg, layout, observation), policy_action)

@@ -218,3 +218,74 @@ def yielders(x, y, heading, speed, present, route, s, segments, times, length, w
             ahead_of_i = math.cos(heading[i]) * (x[j] - x[i]) + math.sin(heading[i]) * (y[j] - y[i])
             ahead_of_j = math.cos(heading[j]) * (x[i] - x[j]) + math.sin(heading[j]) * (y[i] - y[j])
             out_yield[i if ahead_of_i > ahead_of_j else j] = True
+
+
+REGULATION_FREQUENCY = 2.0
+"""`RegulatedRoad.REGULATION_FREQUENCY` [Hz]: yields are decided this often (and last until the next tick, its
+YIELD_DURATION being 0)"""
+
+
+class HumanDrivers:
+    """The human slots of E scenes across steps: each driver's IDM exponent (drawn at its reset) and who is
+    yielding (decided every regulation tick). Humans decide at the policy frequency, when the agents do;
+    highway-env's IDM vehicles decide every simulation step."""
+
+    def __init__(self, segments: np.ndarray, num_envs: int, num_vehicles: int, policy_frequency: float,
+                 target_speed: float, lateral_acceleration: float, length: float, width: float, lane_width: float,
+                 randomize: bool, p: IDMParameters = IDMParameters()):
+        self.segments, self.p, self.randomize = segments, p, randomize
+        connector = segments[:, 1]
+        # each route's speed through its connector: sqrt(a_lat R) on a turn, the target speed straight on
+        self.turn_speed = np.where(connector[:, 0] == SEGMENT_CIRCLE,
+                                   np.minimum(target_speed, np.sqrt(lateral_acceleration * np.abs(connector[:, 3]))),
+                                   target_speed)
+        self.target_speed, self.length, self.width, self.lane_width = target_speed, length, width, lane_width
+        self.delta = np.full((num_envs, num_vehicles), p.delta)
+        self.yielding = np.zeros((num_envs, num_vehicles), dtype=bool)
+        self.every = max(1, round(policy_frequency / REGULATION_FREQUENCY))
+        self.policy_frequency = policy_frequency
+
+    def reset(self, e: int, rng: np.random.Generator) -> None:
+        n = self.delta.shape[1]
+        self.delta[e] = self.p.randomized_delta(rng, n) if self.randomize else self.p.delta
+        self.yielding[e] = False
+
+    def targets(self, s, segment, speed, route) -> np.ndarray:
+        """Each driver's desired speed: its turn's on the connector, and on the approach from where braking
+        at comfort_acc_max brings it down to that by the box; the target speed elsewhere."""
+        turn = self.turn_speed[route]
+        to_box = self.segments[route, 0, 6] - s
+        braking = (np.square(np.maximum(speed, 0.0)) - turn * turn) / (2 * self.p.comfort_acc_max)
+        slow = (segment == 1) | ((segment == 0) & (to_box <= np.maximum(braking, 0.0) + self.length / 2))
+        return np.where(slow, turn, self.target_speed)
+
+    def commands(self, x, y, heading, speed, route, present, drive, steps) -> tuple[np.ndarray, np.ndarray]:
+        """(steering [rad], acceleration [m/s^2]) [E, N] for the slots in `drive` (0 elsewhere), from the scene as
+        it is now; `steps` [E], each scene's policy steps so far, times its regulation."""
+        e_count, n = x.shape
+        s, lateral, _, segment = (np.empty(x.size), np.empty(x.size), np.empty(x.size),
+                                  np.empty(x.size, dtype=np.int64))
+        route_coordinates(x.ravel(), y.ravel(), route.ravel(), self.segments, s, lateral, _, segment)
+        s, segment = s.reshape(x.shape), segment.reshape(x.shape)
+        front, distance = np.full(x.shape, -1, dtype=np.int64), np.full(x.shape, np.nan)
+        decide = np.zeros(n, dtype=np.bool_)
+        for e in np.flatnonzero(drive.any(axis=1)):
+            front_vehicles(x[e], y[e], present[e], route[e], segment[e], self.segments, self.lane_width,
+                           self.length, front[e], distance[e])
+            if steps[e] % self.every == 0:
+                yielders(x[e], y[e], heading[e], speed[e], present[e], route[e], s[e], self.segments,
+                         PREDICTION_TIMES, self.length, self.width, decide)
+                self.yielding[e] = decide & drive[e]
+        steering, acceleration = np.zeros(x.shape), np.zeros(x.shape)
+        if drive.any():
+            steering[drive] = lane_steering(x[drive], y[drive], heading[drive], speed[drive], route[drive],
+                                            self.segments, self.length, self.p)
+            ahead = np.maximum(front, 0)
+            take = lambda a: np.take_along_axis(a, ahead, axis=1)[drive]
+            target = np.where(self.yielding[drive], 0.0, self.targets(s, segment, speed, route)[drive])
+            idm = idm_acceleration(speed[drive], target, self.delta[drive], distance[drive], take(speed),
+                                   take(heading), heading[drive], self.p)
+            # a human at rest closer than its jam distance waits; highway-env's IDM would reverse there (its own
+            # scenes never start inside the jam distance, ours do: 10 m spawn spacing, +-1 m)
+            acceleration[drive] = np.maximum(idm, -np.maximum(speed[drive], 0.0) * self.policy_frequency)
+        return steering, acceleration

@@ -1,0 +1,104 @@
+"""Human drivers in the scene: drawn at reset, never agents, and driving as the IDM model does (stopping in a
+queue, yielding at the box, following every kind of route)."""
+
+import numpy as np
+import pytest
+
+from optima.sim.core import IntersectionVecEnv
+from optima.sim.drivers import HUMAN, POLICY
+from optima.sim.geometry import TURN_NAMES
+from tests.conftest import route_id
+
+
+def on_route(env, route, s):
+    """(x, y, heading) at route coordinate s on its entry lane."""
+    lane = env.geo.routes.lanes[route][0]
+    x, y = lane.position(s, 0.0)
+    return x, y, lane.heading_at(s)
+
+
+def test_humans_are_drawn_among_the_spawned_slots_and_are_never_agents():
+    env = IntersectionVecEnv(num_envs=3, num_vehicles=24, human_vehicles=10, horizon=30)
+    result = env.reset(seed=4)
+    humans = env.drivers == HUMAN
+    assert humans.sum(axis=1).tolist() == [10, 10, 10]
+    assert not (result.active & humans).any() and (result.active == (env.drivers == POLICY)).all()
+    first = humans.copy()
+    assert not (first == first[0]).all()  # each env draws its own
+    for _ in range(30):
+        result = env.step(np.zeros((3, 24, 2)))
+        done = set(result.episode_metrics)
+        if not done:
+            assert not result.reward[humans].any() and not result.cost[humans].any()
+    assert done == {0, 1, 2}
+    assert (env.drivers == HUMAN).sum(axis=1).tolist() == [10, 10, 10]
+    assert not ((env.drivers == HUMAN) == first).all()  # the next episode draws again
+    assert (result.active == (env.drivers == POLICY)).all()  # its agents are the new episode's
+
+
+def test_a_human_stops_behind_a_standing_vehicle_without_touching_it(geo):
+    env = IntersectionVecEnv(num_envs=1, num_vehicles=2, crash_mode="rigid")
+    env.reset(seed=0)
+    env.drivers = np.array([POLICY, HUMAN])
+    route = route_id(env.geo, 0, 1, "straight")
+    (x0, y0, h0), (x1, y1, h1) = on_route(env, route, 55.0), on_route(env, route, 10.0)
+    env.place(0, x=[x0, x1], y=[y0, y1], heading=[h0, h1], speed=[0.0, 8.0], route=route)
+    gaps, contacts = [], 0
+    for _ in range(150):
+        result = env.step(np.zeros((1, 2, 2)))  # the agent stands: throttle 0 at 0 m/s
+        contacts += int(result.events["crash"][0, 0])
+        gaps.append(np.hypot(env.state.x[0, 0] - env.state.x[0, 1], env.state.y[0, 0] - env.state.y[0, 1]))
+    assert contacts == 0 and min(gaps) > env.config.vehicle_length
+    assert abs(env.state.speed[0, 1]) < 0.05 and gaps[-1] < 12.0  # it closed up, and waits
+    assert env.state.speed[0, 1] >= 0.0  # never reverses
+
+
+@pytest.mark.parametrize("turn", TURN_NAMES)
+def test_a_lone_human_follows_every_kind_of_route_to_its_end(turn):
+    env = IntersectionVecEnv(num_envs=1, num_vehicles=1, horizon=400)
+    env.reset(seed=0)
+    env.drivers = np.array([HUMAN])
+    lane = 0 if turn == "left" else 1
+    route = route_id(env.geo, 2, lane, turn)
+    x, y, h = on_route(env, route, 20.0)
+    env.place(0, x=[x], y=[y], heading=[h], speed=[5.0], route=route)
+    top, slowest, metrics = 0.0, np.inf, None
+    for _ in range(400):
+        result = env.step(np.zeros((1, 1, 2)))
+        top = max(top, float(env.state.speed[0, 0]))
+        if env.physics.measure(env.state).segment[0, 0] == 1:
+            slowest = min(slowest, float(env.state.speed[0, 0]))
+        if result.episode_metrics:
+            metrics = result.episode_metrics[0]
+            break
+    assert metrics is not None and metrics["success"] == 1, metrics
+    # highway-env's steering_control steers the heading, not the course (heading + slip angle): on the 8.75 m
+    # right turn its centre runs 0.65 m inside the lane's and the rear inner corner crosses the kerb for
+    # about 15 steps, at any speed or decision rate; elsewhere it stays on the road
+    assert metrics["out_of_road"] <= (20 if turn == "right" else 0), metrics
+    assert top == pytest.approx(env.config.human_target_speed, abs=0.3)
+    if turn != "straight":  # it slowed for the turn
+        turn_speed = env.humans.turn_speed[route]
+        assert turn_speed < env.config.human_target_speed and slowest <= turn_speed + 0.5
+
+
+def test_humans_on_crossing_routes_let_one_go_first():
+    """Two humans that would meet in the box: one yields (its target speed 0 until the conflict is gone); no
+    contact, both arrive."""
+    env = IntersectionVecEnv(num_envs=1, num_vehicles=2, horizon=400)
+    env.reset(seed=0)
+    env.drivers = np.array([HUMAN, HUMAN])
+    a, b = route_id(env.geo, 0, 1, "straight"), route_id(env.geo, 1, 1, "straight")
+    # the same distance from where their paths cross
+    (xa, ya, ha), (xb, yb, hb) = on_route(env, a, 45.0), on_route(env, b, 34.6)
+    env.place(0, x=[xa, xb], y=[ya, yb], heading=[ha, hb], speed=[8.0, 8.0], route=[a, b])
+    yielded, contacts, metrics = 0, 0, None
+    for _ in range(400):
+        result = env.step(np.zeros((1, 2, 2)))
+        yielded += int(env.humans.yielding[0].any())
+        contacts += int((env.state.touching[0]).any())
+        if result.episode_metrics:
+            metrics = result.episode_metrics[0]
+            break
+    assert yielded > 0 and contacts == 0
+    assert metrics is not None and metrics["success"] == 2, metrics
