@@ -102,3 +102,25 @@ def test_humans_on_crossing_routes_let_one_go_first():
             break
     assert yielded > 0 and contacts == 0
     assert metrics is not None and metrics["success"] == 2, metrics
+
+
+def test_metrics_split_by_class_add_up_to_the_scenes():
+    env = IntersectionVecEnv(num_envs=2, num_vehicles=24, human_vehicles=10, horizon=120)
+    env.reset(seed=3)
+    rng = np.random.default_rng(0)
+    finished = []
+    while len(finished) < 2:
+        result = env.step(rng.uniform(-1, 1, (2, 24, 2)) * [0.3, 1.0])
+        finished += list(result.episode_metrics.values())
+    for m in finished:
+        for key in ("success", "crash_vehicle", "out_of_road", "crashed_vehicles"):
+            assert m[f"cav_{key}"] + m[f"human_{key}"] == m[key], key
+        assert sum(m[f"crash_pairs_{p}"] for p in ("cav_cav", "cav_human", "human_human")) == m["crash_pairs"]
+        assert m["cav_success_rate"] == m["cav_success"] / 14 and m["human_success_rate"] == m["human_success"] / 10
+        assert m["cav_episode_steps"] == m["human_episode_steps"] == m["episode_steps"]
+    assert sum(m["crash_pairs"] for m in finished) > 0 and sum(m["human_success"] for m in finished) > 0
+    plain = IntersectionVecEnv(num_envs=1, num_vehicles=8, horizon=5)
+    plain.reset(seed=0)
+    for _ in range(5):
+        result = plain.step(np.zeros((1, 8, 2)))
+    assert not any(k.startswith(("cav_", "human_")) for k in result.episode_metrics[0])  # only with humans

@@ -19,7 +19,7 @@ from optima.sim import kernels, obs
 from optima.sim.drivers import HUMAN, POLICY, checked_drivers, drive
 from optima.sim.human import HumanDrivers
 from optima.sim.geometry import Intersection, build_intersection, sample_spawn
-from optima.sim.metrics import EpisodeMetrics
+from optima.sim.metrics import ClassMetrics, EpisodeMetrics
 from optima.sim.physics import FastPhysics, Geometry, VehicleState, throttle_acceleration
 from optima.sim.rules import RULES, PairState, assign_fault
 
@@ -101,6 +101,7 @@ class IntersectionVecEnv:
         self.physics = _make_physics(backend, self.geo, num_envs)
         self.state = VehicleState.empty(num_envs, cfg.num_vehicles)
         self.metrics = EpisodeMetrics(num_envs, cfg.num_vehicles)
+        self.class_metrics = ClassMetrics(num_envs, cfg.num_vehicles)  # mixed traffic: per class, when humans drive
         self.steps = np.zeros(num_envs, dtype=np.int64)
         self._spawn_vehicles = cfg.num_vehicles
         self._rngs = [np.random.default_rng(s) for s in np.random.SeedSequence().spawn(num_envs)]
@@ -168,6 +169,7 @@ class IntersectionVecEnv:
     def reset(self, seed: int | None = None) -> StepResult:
         self._rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(self.num_envs)]
         self.metrics.clear()  # an interrupted episode's sums must not leak into the next one
+        self.class_metrics.clear()
         for e in range(self.num_envs):
             self._reset_env(e)
         self._started = True
@@ -248,16 +250,22 @@ class IntersectionVecEnv:
         result.reward_terms = {k: v.astype(np.float32) for k, v in terms.items()}
         result.reward = sum(terms.values()).astype(np.float32)
         result.cost = cost_of(cfg, acted & (crash_events > 0), off_road)
-        self.metrics.record_step(
+        measured = dict(
             acted=acted, speed=st.speed, acceleration=st.acceleration, in_zone=in_zone, present=st.present | leaving,
             front=lidar_norm[..., self._front].min(axis=-1), limited=(lidar_norm >= 1.0).mean(axis=-1),
-            in_contact=crash_events > 0, crash_pairs=crash_pairs, off_road=off_road, arrived_now=arrived, steps_now=self.steps,
-            distance=geo.distance, rule_counts=rule_counts)
+            in_contact=crash_events > 0, crash_pairs=crash_pairs, off_road=off_road, arrived_now=arrived,
+            steps_now=self.steps, distance=geo.distance, rule_counts=rule_counts)
+        self.metrics.record_step(**measured)
+        human = self._drivers == HUMAN
+        if human.any():
+            self.class_metrics.record_step(human, contact & (acted[:, :, None] | acted[:, None, :]), **measured)
         result.events = {"arrived": arrived, "crash": crash_events, "out_of_road": off_road}
         if env_done.any():
             result.final_observation = result.observation.copy()
             for e in np.flatnonzero(env_done):
                 result.episode_metrics[int(e)] = self.metrics.finish(e)
+                if human[e].any():
+                    result.episode_metrics[int(e)].update(self.class_metrics.finish(e))
                 self._reset_env(e)
             fresh = self._observe(self.physics.measure(st), st.alive, terminated=terminated,
                                   truncated=truncated, env_done=env_done)
@@ -289,6 +297,7 @@ class IntersectionVecEnv:
             self.humans.reset(env, self._rngs[env])
         self.metrics.clear(env)
         self.metrics.vehicles[env] = int(present.sum())
+        self.class_metrics.start(env, self._drivers[env] == HUMAN, present)
         self.physics.spawn(st, env)
         zb = np.zeros((self.num_envs, n), dtype=bool)
         return self._kept(self._observe(self.physics.measure(st), st.alive, terminated=zb, truncated=zb,
@@ -354,6 +363,7 @@ class IntersectionVecEnv:
         if (self._drivers[e] == HUMAN).any():
             self.humans.reset(e, self._rngs[e])
         self._agent_slots[e] = self._drivers[e] == POLICY
+        self.class_metrics.start(e, self._drivers[e] == HUMAN, self.state.present[e])
 
     def _crashes(self, contact: np.ndarray, geo: Geometry, acted: np.ndarray):
         """Others in contact per agent, contacting pairs per env, crash penalty per agent and rule counts.

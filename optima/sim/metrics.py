@@ -155,3 +155,48 @@ class EpisodeMetrics:
         }
         out.update({f"right_of_way_{r}": ratio(s[f"rule_{r}"], rule_total) for r in RULES})
         return {k: float(v) for k, v in out.items()}
+
+
+CLASSES = ("cav", "human")
+CLASS_PAIRS = ("cav_cav", "cav_human", "human_human")
+
+
+class ClassMetrics:
+    """Mixed traffic: every metric again for the CAVs (the policy's vehicles) and for the humans, as
+    `<class>_<metric>`, and the contacting pairs per step between and within the classes
+    (`crash_pairs_<pair>`), beside the scene's metrics over every vehicle."""
+
+    def __init__(self, num_envs: int, num_vehicles: int):
+        self.of = {c: EpisodeMetrics(num_envs, num_vehicles) for c in CLASSES}
+        self.pairs = np.zeros((num_envs, len(CLASS_PAIRS)))
+
+    def clear(self, env: int | None = None) -> None:
+        for m in self.of.values():
+            m.clear(env)
+        self.pairs[slice(None) if env is None else env] = 0.0
+
+    def start(self, env: int, human: np.ndarray, spawned: np.ndarray) -> None:
+        """Env `env`'s episode begins with these humans [N] among its spawned vehicles [N]."""
+        self.clear(env)
+        self.of["cav"].vehicles[env] = int((spawned & ~human).sum())
+        self.of["human"].vehicles[env] = int((spawned & human).sum())
+
+    def record_step(self, human: np.ndarray, contact: np.ndarray, **step) -> None:
+        """EpisodeMetrics.record_step's arrays, and who is human [E, N] and who touches whom [E, N, N]."""
+        upper = np.triu(contact, 1)
+        h_i, h_j = human[:, :, None], human[:, None, :]
+        pairs = np.stack([(upper & between).sum((1, 2)) for between in (~h_i & ~h_j, h_i != h_j, h_i & h_j)], 1)
+        self.pairs += pairs
+        per_vehicle = ("acted", "in_contact", "off_road", "arrived_now")
+        for name, mask, involving in (("cav", ~human, pairs[:, 0] + pairs[:, 1]),
+                                      ("human", human, pairs[:, 2] + pairs[:, 1])):
+            masked = {k: (v & mask if k in per_vehicle else v) for k, v in step.items()}
+            masked["present"] = step["present"] & mask  # the class's vehicles in the zone and in pair distances
+            masked["crash_pairs"] = involving  # the contacting pairs it is part of
+            self.of[name].record_step(**masked)
+
+    def finish(self, env: int) -> dict[str, float]:
+        out = {f"{c}_{k}": v for c in CLASSES for k, v in self.of[c].finish(env).items()}
+        out.update({f"crash_pairs_{p}": float(self.pairs[env, k]) for k, p in enumerate(CLASS_PAIRS)})
+        self.pairs[env] = 0.0
+        return out
