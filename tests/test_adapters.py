@@ -6,10 +6,20 @@ import pytest
 from pettingzoo.test import parallel_api_test
 
 import optima.sim as sim
+from optima.sim.drivers import HUMAN
 
 
 def test_pettingzoo_parallel_api_test():
     parallel_api_test(sim.parallel_env(num_vehicles=8, horizon=60), num_cycles=200)
+
+
+def test_pettingzoo_agents_are_the_cavs_among_human_drivers():
+    env = sim.parallel_env(num_vehicles=12, horizon=40, human_vehicles=5)
+    parallel_api_test(env, num_cycles=100)
+    observations, _ = env.reset(seed=2)
+    humans = {f"vehicle_{i}" for i in np.flatnonzero(env.core.drivers[0] == HUMAN)}
+    assert len(humans) == 5 and len(env.agents) == 7 and set(env.agents) == set(observations)
+    assert not humans & set(env.agents)
 
 
 def test_pettingzoo_episode_runs_to_the_end_and_reports_metrics():

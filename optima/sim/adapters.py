@@ -46,7 +46,8 @@ class IntersectionParallelEnv(ParallelEnv):
 
     def reset(self, seed: int | None = None, options: dict | None = None):
         self._last = self.core.reset(seed=seed)
-        self.agents = list(self.possible_agents)
+        # the policy's vehicles of this episode: not the humans, not the slots a smaller spawn leaves empty
+        self.agents = [a for a in self.possible_agents if self._last.active[0, self._index[a]]]
         obs = {a: self._last.observation[0, self._index[a]] for a in self.agents}
         return obs, {a: {} for a in self.agents}
 
