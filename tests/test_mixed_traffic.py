@@ -124,3 +124,22 @@ def test_metrics_split_by_class_add_up_to_the_scenes():
     for _ in range(5):
         result = plain.step(np.zeros((1, 8, 2)))
     assert not any(k.startswith(("cav_", "human_")) for k in result.episode_metrics[0])  # only with humans
+
+
+def test_observe_human_marks_human_neighbours_in_one_more_feature():
+    from optima.algos.schema import Dims
+    from optima.sim.obs import NEIGHBOUR_FEATURES
+
+    env = IntersectionVecEnv(num_envs=2, num_vehicles=16, human_vehicles=6, observe_human=True)
+    result = env.reset(seed=1)
+    f = len(NEIGHBOUR_FEATURES)
+    assert env.neighbour_shape == (env.config.neighbours, f + 1) == result.neighbours.shape[2:]
+    assert Dims.of(env.config).F == f + 1
+    index = result.neighbour_index
+    valid = index >= 0
+    expected = np.take_along_axis(env.drivers == HUMAN, np.maximum(index, 0).reshape(2, -1), 1).reshape(index.shape)
+    np.testing.assert_array_equal(result.neighbours[..., f], (expected & valid).astype(np.float32))
+    assert result.neighbours[..., f][valid].any() and not result.neighbours[..., f][valid].all()
+    np.testing.assert_array_equal(result.neighbours[..., :f],  # the kinematic features are as without the flag
+                                  IntersectionVecEnv(num_envs=2, num_vehicles=16, human_vehicles=6).reset(seed=1)
+                                  .neighbours)

@@ -40,7 +40,7 @@ class Dims:
     @classmethod
     def of(cls, scenario) -> "Dims":
         return cls(N=scenario.num_vehicles, O=sim_obs.ObservationLayout.of(scenario).size, K=scenario.neighbours,
-                   F=len(sim_obs.NEIGHBOUR_FEATURES), G=scenario.num_vehicles * len(sim_obs.GLOBAL_FEATURES),
+                   F=len(sim_obs.neighbour_features(scenario)), G=scenario.num_vehicles * len(sim_obs.GLOBAL_FEATURES),
                    feature_bound=sim_obs.feature_bound(scenario), reward_bound=reward_bound(scenario),
                    cost_bound=cost_bound(scenario))
 

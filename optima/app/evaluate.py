@@ -17,7 +17,7 @@ from optima.config import ConfigError, ScenarioConfig, load_config, to_dict
 from optima.rl.checkpoint import CheckpointError, load_module, module_state, read_meta, resolve_checkpoint
 from optima.rl.nets import act_on_arrays
 from optima.sim.core import IntersectionVecEnv, StepResult
-from optima.sim.metrics import ALL_METRICS, TABLE_METRICS, UNITS
+from optima.sim.metrics import ALL_METRICS, CLASS_METRICS, CLASSES, TABLE_METRICS, UNITS
 
 
 def policy_actions(policy, res: StepResult, deterministic: bool = True) -> np.ndarray:
@@ -65,8 +65,10 @@ def evaluate(model, scenario: ScenarioConfig, episodes: int, num_envs: int = 10,
 
 
 def summarize(results: list[dict[str, float]]) -> dict[str, dict[str, float]]:
+    """Mean and std of every metric over the episodes (and of the per-class ones, where humans drove in all)."""
     out = {}
-    for key in ALL_METRICS:
+    mixed = bool(results) and all("cav_success" in r for r in results)
+    for key in ALL_METRICS + (CLASS_METRICS if mixed else ()):
         values = np.array([r[key] for r in results], dtype=float)
         finite = values[np.isfinite(values)]
         out[key] = {"mean": float(finite.mean()) if finite.size else math.nan,
@@ -74,19 +76,30 @@ def summarize(results: list[dict[str, float]]) -> dict[str, dict[str, float]]:
     return out
 
 
+def _rows(summary: dict[str, dict[str, float]]) -> tuple[list[str], list[list[str]]]:
+    """The report's columns and rows: every table metric's mean and std, and its CAV and human means where
+    humans drove."""
+    classes = [c for c in CLASSES if f"{c}_success" in summary]
+    columns = ["metric", "unit", "mean", "std"] + [f"{c} mean" for c in classes]
+    rows = [[key, UNITS[key], f"{summary[key]['mean']:.3f}", f"{summary[key]['std']:.3f}"]
+            + [f"{summary[f'{c}_{key}']['mean']:.3f}" for c in classes] for key in TABLE_METRICS]
+    return columns, rows
+
+
 def table(summary: dict[str, dict[str, float]], title: str) -> Table:
     t = Table(title=title)
-    for col in ("metric", "unit", "mean", "std"):
-        t.add_column(col, justify="right" if col in ("mean", "std") else "left")
-    for key in TABLE_METRICS:
-        t.add_row(key, UNITS[key], f"{summary[key]['mean']:.3f}", f"{summary[key]['std']:.3f}")
+    columns, rows = _rows(summary)
+    for col in columns:
+        t.add_column(col, justify="left" if col in ("metric", "unit") else "right")
+    for row in rows:
+        t.add_row(*row)
     return t
 
 
 def markdown(summary: dict[str, dict[str, float]], title: str) -> str:
-    lines = [f"# {title}", "", "| metric | unit | mean | std |", "|---|---|---|---|"]
-    for key in TABLE_METRICS:
-        lines.append(f"| {key} | {UNITS[key]} | {summary[key]['mean']:.3f} | {summary[key]['std']:.3f} |")
+    columns, rows = _rows(summary)
+    lines = [f"# {title}", "", "| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
+    lines += ["| " + " | ".join(row) + " |" for row in rows]
     return "\n".join(lines) + "\n"
 
 

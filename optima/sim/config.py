@@ -96,6 +96,9 @@ class ScenarioConfig:
     """the lateral acceleration a human accepts in a turn [m/s^2]: it takes a turn of radius R at most at
     sqrt(this x R) and brakes for it on the approach. highway-env's IDM takes every turn at the lane's speed
     limit, which on this intersection's right turn (8.75 m) runs over the kerb"""
+    observe_human: bool = False
+    """the CAVs' neighbour features carry one more, 1 for a neighbour the human model drives (the policy's input
+    grows by `neighbours`; a checkpoint trained with it needs it)"""
     human_randomize: bool = True
     """each human draws its IDM exponent from highway-env's DELTA_RANGE at reset (`randomize_behavior`)"""
     lidar_beams: In[int, 1, 1024] = 72

@@ -128,7 +128,7 @@ class IntersectionVecEnv:
 
     @property
     def neighbour_shape(self) -> tuple[int, int]:
-        return (self.config.neighbours, len(obs.NEIGHBOUR_FEATURES))
+        return (self.config.neighbours, len(obs.neighbour_features(self.config)))
 
     @property
     def spawn_vehicles(self) -> int:
@@ -451,9 +451,13 @@ class IntersectionVecEnv:
         index = np.empty((self.num_envs, self.num_vehicles, cfg.neighbours), dtype=np.int64)
         kernels.nearest_neighbours(dist, cfg.neighbour_radius, index)
         index[~st.alive] = -1
-        neighbours = np.empty(index.shape + (len(obs.NEIGHBOUR_FEATURES),), dtype=np.float32)
+        neighbours = np.empty(index.shape + (len(obs.neighbour_features(cfg)),), dtype=np.float32)
         kernels.neighbour_features(index, st.x, st.y, st.heading, st.speed, cfg.neighbour_radius, cfg.max_speed,
                                    neighbours)
+        if cfg.observe_human:  # the column after the kinematic ones, which the kernel left at 0 for no neighbour
+            human = np.take_along_axis(self._drivers == HUMAN, np.maximum(index, 0).reshape(self.num_envs, -1),
+                                       axis=1).reshape(index.shape)
+            neighbours[..., len(obs.NEIGHBOUR_FEATURES)] = human & (index >= 0)
         global_state = obs.build_global_state(cfg, x=st.x, y=st.y, heading=st.heading, speed=st.speed,
                                               turn=routes.turn[st.route], s_route=s,
                                               route_length=routes.length[st.route], present=st.present)

@@ -159,6 +159,8 @@ class EpisodeMetrics:
 
 CLASSES = ("cav", "human")
 CLASS_PAIRS = ("cav_cav", "cav_human", "human_human")
+CLASS_METRICS = tuple(f"{c}_{m}" for c in CLASSES for m in ALL_METRICS) + tuple(f"crash_pairs_{p}" for p in CLASS_PAIRS)
+"""What an episode with human drivers reports beside ALL_METRICS"""
 
 
 class ClassMetrics:

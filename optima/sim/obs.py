@@ -16,6 +16,14 @@ EGO_FEATURES = ("speed", "steering", "yaw_rate", "heading_error_sin", "heading_e
                 "left_edge_distance", "right_edge_distance", "last_steering", "last_throttle")
 NAV_FEATURES = ("turn_left", "turn_straight", "turn_right", "progress", "remaining_distance")
 NEIGHBOUR_FEATURES = ("dx", "dy", "dvx", "dvy", "heading_cos", "heading_sin", "valid")
+HUMAN_FEATURE = "human"  # scenario.observe_human: 1 for a neighbour the human model drives
+
+
+def neighbour_features(cfg: ScenarioConfig) -> tuple[str, ...]:
+    """The neighbour features of this scenario: NEIGHBOUR_FEATURES, and the human flag where it is observed."""
+    return NEIGHBOUR_FEATURES + ((HUMAN_FEATURE,) if cfg.observe_human else ())
+
+
 GLOBAL_FEATURES = ("x", "y", "heading_cos", "heading_sin", "speed", "turn_left", "turn_straight", "turn_right",
                    "progress", "present")
 POSITION_SCALE = 100.0  # metres, global state positions
