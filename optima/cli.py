@@ -177,16 +177,22 @@ def cmd_train(args) -> int:
 def cmd_eval(args) -> int:
     from rich.console import Console
 
-    from optima.app.evaluate import load_policy
-    from optima.app.evaluate import evaluate, summarize, table
+    from optima.app.evaluate import evaluate, load_mix, load_policy, summarize, table
     from optima.rl.checkpoint import resolve_checkpoint
 
     if args.episodes < 1 or (args.envs is not None and args.envs < 1):
         raise SystemExit("error: --episodes and --envs must be >= 1")
     if args.record and not args.record.parent.is_dir():
         raise SystemExit(f"error: --record {args.record}: folder {args.record.parent} does not exist")
-    path = resolve_checkpoint(args.checkpoint)
-    model, meta, config = load_policy(path, overrides=tuple(args.set))
+    if (args.checkpoint is None) == (not args.mix):
+        raise SystemExit("error: give --checkpoint, or --mix PATH=VEHICLES for each policy of a mixed scene")
+    groups: tuple = ()
+    if args.mix:
+        model, groups, config = load_mix(args.mix, tuple(args.set))
+        path, meta = " + ".join(f"{name}={count}" for name, count in groups), {"version": "mixed"}
+    else:
+        path = resolve_checkpoint(args.checkpoint)
+        model, meta, config = load_policy(path, overrides=tuple(args.set))
     recorder = None
     if args.record:
         from optima.sim.recording import McapRecorder
@@ -195,7 +201,7 @@ def cmd_eval(args) -> int:
     try:
         results = evaluate(model, config.scenario, args.episodes, num_envs=args.envs or args.episodes,
                            seed=args.seed, recorder=recorder, progress=not args.json,
-                           deterministic=not args.stochastic)
+                           deterministic=not args.stochastic, groups=groups)
     finally:
         if recorder is not None:
             recorder.close()
@@ -343,7 +349,10 @@ def secrets_args(secrets_cmd: argparse.ArgumentParser) -> None:
 
 
 def eval_args(evaluate: argparse.ArgumentParser) -> None:
-    evaluate.add_argument("--checkpoint", type=Path, required=True, help="checkpoint, checkpoints or run folder")
+    evaluate.add_argument("--checkpoint", type=Path, default=None, help="checkpoint, checkpoints or run folder")
+    evaluate.add_argument("--mix", action="append", default=[], metavar="PATH=VEHICLES",
+                          help="several policies in one scene: each checkpoint (or run folder) drives this many "
+                               "vehicles, dealt out at random every episode; metrics per group")
     evaluate.add_argument("--episodes", type=int, default=100)
     evaluate.add_argument("--seed", type=int, default=1000)
     evaluate.add_argument("--envs", type=int, default=None,

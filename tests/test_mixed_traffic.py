@@ -143,3 +143,53 @@ def test_observe_human_marks_human_neighbours_in_one_more_feature():
     np.testing.assert_array_equal(result.neighbours[..., :f],  # the kinematic features are as without the flag
                                   IntersectionVecEnv(num_envs=2, num_vehicles=16, human_vehicles=6).reset(seed=1)
                                   .neighbours)
+
+
+def test_policy_groups_are_dealt_out_every_episode_and_measured_apart():
+    env = IntersectionVecEnv(num_envs=2, num_vehicles=12, human_vehicles=2, horizon=40)
+    env.policy_groups = [("a", 6), ("b", 4)]
+    env.reset(seed=5)
+    counts = lambda: [np.bincount(env.groups[e], minlength=3).tolist() for e in range(2)]
+    assert counts() == [[6, 4, 2], [6, 4, 2]]
+    assert ((env.groups == 2) == (env.drivers == HUMAN)).all()
+    first, finished = env.groups.copy(), []
+    while len(finished) < 2:
+        finished += list(env.step(np.random.default_rng(1).uniform(-1, 1, (2, 12, 2)) * [0.3, 1]).episode_metrics
+                         .values())
+    assert counts() == [[6, 4, 2], [6, 4, 2]] and not (env.groups == first).all()
+    for m in finished:
+        assert m["a_success"] + m["b_success"] + m["human_success"] == m["success"]
+        pairs = ("a_a", "a_b", "a_human", "b_b", "b_human", "human_human")
+        assert sum(m[f"crash_pairs_{p}"] for p in pairs) == m["crash_pairs"]
+    with pytest.raises(ValueError, match="add up to 9"):
+        env.policy_groups = [("a", 5), ("b", 4)]
+
+
+def test_eval_mixes_checkpoints_of_different_algorithms(tmp_path, forked_cli):
+    import json
+
+    import torch
+
+    from optima.algos import make_learner
+    from optima.config import OptimaConfig, dump_config, from_dict
+    from optima.rl.checkpoint import save_checkpoint
+
+    def checkpoint(name, **sections):
+        config = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 6, "horizon": 30}, "algo": {"hidden": [8, 8]},
+                                          **sections})
+        learner = make_learner(config, torch.device("cpu"))
+        save_checkpoint(tmp_path / name / "checkpoints", learner.modules, learner.optimizers, 1,
+                        {"config": dump_config(config)})
+        return tmp_path / name
+
+    ppo = checkpoint("ppo")
+    sac = checkpoint("sac", algo={"name": "sac", "policy": "ctce", "hidden": [8, 8]})
+    done = forked_cli(["eval", "--mix", f"{ppo}=4", "--mix", f"{sac}=2", "--episodes", "2", "--envs", "2", "--json"])
+    assert done.returncode == 0, done.stderr[-2000:]
+    summary = json.loads(done.stdout.strip().splitlines()[-1])["summary"]
+    assert summary["ppo_success"]["episodes"] == summary["sac_success"]["episodes"] == 2
+    assert "crash_pairs_ppo_sac" in summary
+    other = checkpoint("other", scenario={"num_vehicles": 6, "horizon": 30, "observe_human": True})
+    refused = forked_cli(["eval", "--mix", f"{ppo}=4", "--mix", f"{other}=2", "--episodes", "2"])
+    assert refused.returncode != 0 and "trained on another observation: F 8 (the scene's 7)" in refused.stderr
+    assert len(refused.stderr.strip().splitlines()) == 1

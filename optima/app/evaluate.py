@@ -13,21 +13,35 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, Ti
 from rich.table import Table
 
 from optima.algos import make_policy, spec_for
-from optima.config import ConfigError, ScenarioConfig, load_config, to_dict
+from optima.algos.schema import Dims
+from optima.config import ConfigError, OptimaConfig, ScenarioConfig, load_config, to_dict
 from optima.rl.checkpoint import CheckpointError, load_module, module_state, read_meta, resolve_checkpoint
 from optima.rl.nets import act_on_arrays
 from optima.sim.core import IntersectionVecEnv, StepResult
-from optima.sim.metrics import ALL_METRICS, CLASS_METRICS, CLASSES, TABLE_METRICS, UNITS
+from optima.sim.metrics import ALL_METRICS, TABLE_METRICS, UNITS
 
 
-def policy_actions(policy, res: StepResult, deterministic: bool = True) -> np.ndarray:
-    """Any algorithm's policy (deterministic by default, as evaluation always is) on a StepResult."""
-    out = act_on_arrays(policy, res.observation, res.neighbours, res.global_state, res.active, deterministic)
+def policy_actions(policy, res: StepResult, deterministic: bool = True, active=None) -> np.ndarray:
+    """Any algorithm's policy (deterministic by default, as evaluation always is) on a StepResult (on the rows
+    of `active`, res.active by default)."""
+    out = act_on_arrays(policy, res.observation, res.neighbours, res.global_state,
+                        res.active if active is None else active, deterministic)
     return np.clip(out["action"], -1.0, 1.0)
 
 
+def mixed_actions(policies: list, env: IntersectionVecEnv, res: StepResult, deterministic: bool) -> np.ndarray:
+    """Several policies in one scene: each acts for the slots `env.groups` gives its group."""
+    actions = np.zeros(res.observation.shape[:2] + (2,))
+    for g, policy in enumerate(policies):
+        mine = (env.groups == g) & res.active
+        if mine.any():
+            actions = np.where(mine[..., None], policy_actions(policy, res, deterministic, mine), actions)
+    return actions
+
+
 def evaluate(model, scenario: ScenarioConfig, episodes: int, num_envs: int = 10, seed: int = 1000,
-             recorder=None, progress: bool = True, deterministic: bool = True) -> list[dict[str, float]]:
+             recorder=None, progress: bool = True, deterministic: bool = True,
+             groups: tuple[tuple[str, int], ...] = ()) -> list[dict[str, float]]:
     """Run until `episodes` episodes have finished; returns their metrics in order of completion.
 
     Deterministic (the policy's mean action, the paper's evaluation) unless told otherwise: a policy that
@@ -36,11 +50,17 @@ def evaluate(model, scenario: ScenarioConfig, episodes: int, num_envs: int = 10,
     `num_envs` environments step together with one forward pass per step for all of them (the default
     evaluates every episode at once). The display counts finished episodes and steps: episodes end near the
     horizon or all at once, so the estimate is the time to the horizon, an upper bound.
+
+    With `groups` ((name, vehicles) per policy), `model` is a list of policies, one per group: each drives
+    its group's vehicles, dealt out at random every episode, and the metrics come per group as well.
     """
-    model.eval()
+    policies = list(model) if groups else [model]
+    for policy in policies:
+        policy.eval()
     if not deterministic:
         torch.manual_seed(seed)  # the sampled actions, like the episodes, repeat with the seed
     env = IntersectionVecEnv(scenario, num_envs=min(num_envs, episodes))
+    env.policy_groups = groups
     res = env.reset(seed=seed)
     results: list[dict[str, float]] = []
     rounds = -(-episodes // env.num_envs)
@@ -49,7 +69,8 @@ def evaluate(model, scenario: ScenarioConfig, episodes: int, num_envs: int = 10,
     with Progress(*columns, disable=not progress, expand=True) as bar:
         task = bar.add_task("eval", total=rounds * scenario.horizon, done=f"0/{episodes} episodes")
         while len(results) < episodes:
-            actions = policy_actions(model, res, deterministic)
+            actions = mixed_actions(policies, env, res, deterministic) if groups else \
+                policy_actions(model, res, deterministic)
             if recorder is not None:
                 recorder.before_step(env, actions)
             res = env.step(actions)
@@ -67,8 +88,8 @@ def evaluate(model, scenario: ScenarioConfig, episodes: int, num_envs: int = 10,
 def summarize(results: list[dict[str, float]]) -> dict[str, dict[str, float]]:
     """Mean and std of every metric over the episodes (and of the per-class ones, where humans drove in all)."""
     out = {}
-    mixed = bool(results) and all("cav_success" in r for r in results)
-    for key in ALL_METRICS + (CLASS_METRICS if mixed else ()):
+    per_class = sorted(set.intersection(*(set(r) for r in results)) - set(ALL_METRICS)) if results else []
+    for key in ALL_METRICS + tuple(per_class):
         values = np.array([r[key] for r in results], dtype=float)
         finite = values[np.isfinite(values)]
         out[key] = {"mean": float(finite.mean()) if finite.size else math.nan,
@@ -79,7 +100,7 @@ def summarize(results: list[dict[str, float]]) -> dict[str, dict[str, float]]:
 def _rows(summary: dict[str, dict[str, float]]) -> tuple[list[str], list[list[str]]]:
     """The report's columns and rows: every table metric's mean and std, and its CAV and human means where
     humans drove."""
-    classes = [c for c in CLASSES if f"{c}_success" in summary]
+    classes = [k[:-len("_success")] for k in summary if k.endswith("_success") and k != "success"]
     columns = ["metric", "unit", "mean", "std"] + [f"{c} mean" for c in classes]
     rows = [[key, UNITS[key], f"{summary[key]['mean']:.3f}", f"{summary[key]['std']:.3f}"]
             + [f"{summary[f'{c}_{key}']['mean']:.3f}" for c in classes] for key in TABLE_METRICS]
@@ -135,3 +156,34 @@ def load_policy(path, device="cpu", overrides: tuple[str, ...] = ()):
     policy = make_policy(config).to(device)
     load_module(policy, module_state(path, "policy", device), f"{path} (policy)")
     return policy.eval(), meta, config
+
+
+def load_mix(entries: list[str], overrides: tuple[str, ...] = ()) -> tuple[list, tuple, OptimaConfig]:
+    """`optima eval --mix PATH=VEHICLES ...`: (policies, groups, config) — each checkpoint's policy (any
+    algorithm and policy kind), the groups named after their run folders, and the first one's config, whose
+    scenario the scene is (with `overrides`). Every policy must read that scenario's observation as it was
+    trained on it; one that cannot is named with the sizes that differ."""
+    policies, groups, config = [], [], None
+    for entry in entries:
+        path, sep, count = entry.rpartition("=")
+        if not sep or not count.isdigit() or int(count) < 1:
+            raise ConfigError(f"--mix {entry!r}: expected PATH=VEHICLES, VEHICLES a whole number >= 1")
+        found = resolve_checkpoint(path)
+        policy, _, own = load_policy(found, overrides=overrides if config is None else ())
+        config = config or own
+        scene, trained = Dims.of(config.scenario), Dims.of(own.scenario)
+        differ = [f"{k} {getattr(trained, k)} (the scene's {getattr(scene, k)})" for k in ("O", "K", "F", "G")
+                  if getattr(trained, k) != getattr(scene, k)]
+        if differ:
+            raise ConfigError(f"--mix {path}: trained on another observation: {', '.join(differ)}")
+        name = Path(path).resolve().name
+        while name in [g for g, _ in groups]:
+            name += "+"
+        policies.append(policy)
+        groups.append((name, int(count)))
+    agents = config.scenario.num_vehicles - config.scenario.human_vehicles
+    if sum(count for _, count in groups) != agents:
+        raise ConfigError(f"--mix: the vehicles add up to {sum(c for _, c in groups)}, but the scene has {agents} "
+                          f"for policies (scenario.num_vehicles {config.scenario.num_vehicles} - human_vehicles "
+                          f"{config.scenario.human_vehicles})")
+    return policies, tuple(groups), config

@@ -16,10 +16,10 @@ import numpy as np
 
 from optima.sim.config import ScenarioConfig
 from optima.sim import kernels, obs
-from optima.sim.drivers import HUMAN, POLICY, checked_drivers, drive
+from optima.sim.drivers import HUMAN, Roster, drive
 from optima.sim.human import HumanDrivers
 from optima.sim.geometry import Intersection, build_intersection, sample_spawn
-from optima.sim.metrics import ClassMetrics, EpisodeMetrics
+from optima.sim.metrics import CLASSES, ClassMetrics, EpisodeMetrics
 from optima.sim.physics import FastPhysics, Geometry, VehicleState, throttle_acceleration
 from optima.sim.rules import RULES, PairState, assign_fault
 
@@ -108,9 +108,7 @@ class IntersectionVecEnv:
         self._s_route = np.zeros((num_envs, cfg.num_vehicles))
         self._earned = np.zeros((num_envs, cfg.num_vehicles))  # progress reward so far this episode (the forfeit)
         self._front = _front_beams(cfg)
-        self._set_drivers = np.full((num_envs, cfg.num_vehicles), POLICY, dtype=np.int8)
-        self._drivers = self._set_drivers.copy()  # this episode's: the set codes, and its humans drawn at reset
-        self._agent_slots = self._drivers == POLICY
+        self.roster = Roster(num_envs, cfg.num_vehicles, cfg.human_vehicles)
         self.humans = HumanDrivers(self.geo.routes.segments, num_envs, cfg.num_vehicles, cfg.policy_frequency,
                                    cfg.human_target_speed, cfg.human_lateral_acceleration, cfg.vehicle_length,
                                    cfg.vehicle_width, cfg.lane_width, cfg.human_randomize)
@@ -155,15 +153,33 @@ class IntersectionVecEnv:
         SCRIPTED the route follower; HUMAN the IDM driver). Set with one code, one per slot [N] or [E, N]; it
         holds across resets, where scenario.human_vehicles of the spawned policy slots are drawn to be human
         for the episode (read-only view)."""
-        view = self._drivers.view()
+        view = self.roster.codes.view()
         view.flags.writeable = False
         return view
 
     @drivers.setter
     def drivers(self, codes) -> None:
-        self._set_drivers = checked_drivers(codes, self.num_envs, self.num_vehicles).copy()
-        self._drivers = self._set_drivers.copy()
-        self._agent_slots = self._drivers == POLICY
+        self.roster.assign(codes)
+
+    @property
+    def policy_groups(self) -> tuple[tuple[str, int], ...]:
+        """Several policies in one scene: (name, vehicles) per group; at each reset the episode's policy slots
+        are dealt out at random in these numbers (`groups` tells which slot is whose), and the metrics come per
+        group (`<name>_<metric>`, and the humans'). Empty (the default): one policy, its class `cav`."""
+        return self.roster.groups
+
+    @policy_groups.setter
+    def policy_groups(self, groups) -> None:
+        names = self.roster.set_groups(groups)
+        self.class_metrics = ClassMetrics(self.num_envs, self.num_vehicles, names or CLASSES)
+
+    @property
+    def groups(self) -> np.ndarray:
+        """Each slot's class this episode [E, N]: its policy group's index in `policy_groups` (or 0, the CAVs,
+        without groups), the humans' after them, -1 for scripted traffic (read-only view)."""
+        view = self.roster.labels.view()
+        view.flags.writeable = False
+        return view
 
     # api -------------------------------------------------------------------------------------------
     def reset(self, seed: int | None = None) -> StepResult:
@@ -181,15 +197,16 @@ class IntersectionVecEnv:
         if not self._started:
             raise RuntimeError("call reset() before step()")
         cfg, st = self.config, self.state
-        stepped = self._agent_slots.copy()  # whose step this is: a reset below draws the next episode's
-        action = drive(cfg, self.layout, self._drivers, self._validate(actions), self._observation)
+        stepped = self.roster.agents.copy()  # whose step this is: a reset below draws the next episode's
+        measured_classes = self.roster.classes_measured
+        action = drive(cfg, self.layout, self.roster.codes, self._validate(actions), self._observation)
         acted = st.alive.copy()  # every vehicle that moves this step, agent or traffic
         previous_s = self._s_route
         change = np.square(action - st.last_action).sum(axis=-1)  # before last_action is overwritten
         st.last_action[acted] = action[acted]
         st.steering = np.where(acted, action[..., 0] * cfg.max_steering, st.steering)
         st.acceleration = np.where(acted, throttle_acceleration(cfg, action[..., 1], st.speed), 0.0)
-        human = acted & (self._drivers == HUMAN)
+        human = acted & (self.roster.codes == HUMAN)
         if human.any():  # in physical units, from the scene: not through the action's scaling
             steering, acceleration = self.humans.commands(st.x, st.y, st.heading, st.speed, st.route, st.present,
                                                           human, self.steps)
@@ -256,15 +273,15 @@ class IntersectionVecEnv:
             in_contact=crash_events > 0, crash_pairs=crash_pairs, off_road=off_road, arrived_now=arrived,
             steps_now=self.steps, distance=geo.distance, rule_counts=rule_counts)
         self.metrics.record_step(**measured)
-        human = self._drivers == HUMAN
-        if human.any():
-            self.class_metrics.record_step(human, contact & (acted[:, :, None] | acted[:, None, :]), **measured)
+        if measured_classes:
+            self.class_metrics.record_step(self.roster.labels, contact & (acted[:, :, None] | acted[:, None, :]),
+                                           **measured)
         result.events = {"arrived": arrived, "crash": crash_events, "out_of_road": off_road}
         if env_done.any():
             result.final_observation = result.observation.copy()
             for e in np.flatnonzero(env_done):
                 result.episode_metrics[int(e)] = self.metrics.finish(e)
-                if human[e].any():
+                if measured_classes:
                     result.episode_metrics[int(e)].update(self.class_metrics.finish(e))
                 self._reset_env(e)
             fresh = self._observe(self.physics.measure(st), st.alive, terminated=terminated,
@@ -293,11 +310,12 @@ class IntersectionVecEnv:
         inside = (np.abs(st.x[env]) <= self.geo.box_half) & (np.abs(st.y[env]) <= self.geo.box_half)
         st.zone_entry[env] = np.where(inside & present, 0.0, np.inf)
         self.steps[env] = 0
-        if (self._drivers[env] == HUMAN).any():
+        if (self.roster.codes[env] == HUMAN).any():
             self.humans.reset(env, self._rngs[env])
+        self.roster.label(env, self._rngs[env])
         self.metrics.clear(env)
         self.metrics.vehicles[env] = int(present.sum())
-        self.class_metrics.start(env, self._drivers[env] == HUMAN, present)
+        self.class_metrics.start(env, self.roster.labels[env], present)
         self.physics.spawn(st, env)
         zb = np.zeros((self.num_envs, n), dtype=bool)
         return self._kept(self._observe(self.physics.measure(st), st.alive, terminated=zb, truncated=zb,
@@ -312,7 +330,7 @@ class IntersectionVecEnv:
                              f"got {a.shape}")
         if not np.issubdtype(a.dtype, np.floating):
             raise TypeError(f"actions must be a floating-point array, got dtype {a.dtype}")
-        bad = ~np.isfinite(a).all(axis=-1) & self.state.alive & self._agent_slots  # traffic's rows are not read
+        bad = ~np.isfinite(a).all(axis=-1) & self.state.alive & self.roster.agents  # traffic's rows are not read
         if bad.any():
             e, i = np.argwhere(bad)[0]
             raise ValueError(f"actions contain NaN or inf for {int(bad.sum())} active agent(s), "
@@ -323,12 +341,12 @@ class IntersectionVecEnv:
         """The result as the policy sees it: traffic's slots are not agents (no activity, ends, rewards or
         costs), and the latest observation kept for the simulator's own drivers. `stepped`: the agent slots of
         the step just taken (an env that reset drew its next episode's drivers; `active` is theirs)."""
-        agents = self._agent_slots if stepped is None else stepped
-        if agents.all() and self._agent_slots.all():
+        agents = self.roster.agents if stepped is None else stepped
+        if agents.all() and self.roster.agents.all():
             self._observation = result.observation
             return result
         self._observation = result.observation.copy()  # the caller may change its arrays
-        result.active &= self._agent_slots
+        result.active &= self.roster.agents
         result.terminated, result.truncated = result.terminated & agents, result.truncated & agents
         only = lambda v: np.where(agents, v, np.zeros_like(v))
         result.reward, result.cost = only(result.reward), only(result.cost)
@@ -348,22 +366,15 @@ class IntersectionVecEnv:
         self._earned[e] = 0.0
         st.zone_entry[e] = np.inf
         self.steps[e] = 0
-        self._draw_humans(e)
+        self._draw_drivers(e)
         self.physics.spawn(st, e)
 
-    def _draw_humans(self, e: int) -> None:
-        """This episode's drivers of env e: the set codes, with scenario.human_vehicles of the spawned policy
-        slots made human (no draw at 0, so that an all-agent scene's episodes are what they were)."""
-        count = self.config.human_vehicles
-        self._drivers[e] = self._set_drivers[e]
-        if count:
-            candidates = np.flatnonzero((self._set_drivers[e] == POLICY) & self.state.present[e])
-            chosen = self._rngs[e].choice(candidates, size=min(count, candidates.size), replace=False)
-            self._drivers[e, chosen] = HUMAN
-        if (self._drivers[e] == HUMAN).any():
+    def _draw_drivers(self, e: int) -> None:
+        """Env e's drivers and classes for its episode (the roster's draw), the humans' state, the class sums."""
+        self.roster.draw(e, self.state.present[e], self._rngs[e])
+        if (self.roster.codes[e] == HUMAN).any():
             self.humans.reset(e, self._rngs[e])
-        self._agent_slots[e] = self._drivers[e] == POLICY
-        self.class_metrics.start(e, self._drivers[e] == HUMAN, self.state.present[e])
+        self.class_metrics.start(e, self.roster.labels[e], self.state.present[e])
 
     def _crashes(self, contact: np.ndarray, geo: Geometry, acted: np.ndarray):
         """Others in contact per agent, contacting pairs per env, crash penalty per agent and rule counts.
@@ -455,7 +466,7 @@ class IntersectionVecEnv:
         kernels.neighbour_features(index, st.x, st.y, st.heading, st.speed, cfg.neighbour_radius, cfg.max_speed,
                                    neighbours)
         if cfg.observe_human:  # the column after the kinematic ones, which the kernel left at 0 for no neighbour
-            human = np.take_along_axis(self._drivers == HUMAN, np.maximum(index, 0).reshape(self.num_envs, -1),
+            human = np.take_along_axis(self.roster.codes == HUMAN, np.maximum(index, 0).reshape(self.num_envs, -1),
                                        axis=1).reshape(index.shape)
             neighbours[..., len(obs.NEIGHBOUR_FEATURES)] = human & (index >= 0)
         global_state = obs.build_global_state(cfg, x=st.x, y=st.y, heading=st.heading, speed=st.speed,

@@ -70,3 +70,63 @@ def drive(cfg: ScenarioConfig, layout: ObservationLayout, drivers: np.ndarray, p
     if not (drivers == SCRIPTED).any():
         return policy_action
     return np.where((drivers == SCRIPTED)[..., None], follow_route(cfg, layout, observation), policy_action)
+
+
+class Roster:
+    """Who drives which slot, episode by episode, for E scenes of N slots: the codes set from outside (they
+    hold across resets), each episode's codes (with `human_vehicles` of the spawned policy slots drawn human
+    at its reset), the agents among them, and each slot's class for the per-class metrics: its policy group
+    (several policies in one scene, dealt out at random each episode; one group, `cav`, by default), then the
+    humans, -1 for scripted traffic."""
+
+    def __init__(self, num_envs: int, num_vehicles: int, human_vehicles: int):
+        self.num_envs, self.num_vehicles, self.human_vehicles = num_envs, num_vehicles, human_vehicles
+        self.set_codes = np.full((num_envs, num_vehicles), POLICY, dtype=np.int8)
+        self.codes = self.set_codes.copy()
+        self.agents = self.codes == POLICY
+        self.labels = np.zeros((num_envs, num_vehicles), dtype=np.int64)
+        self.groups: tuple[tuple[str, int], ...] = ()
+
+    def assign(self, codes) -> None:
+        self.set_codes = checked_drivers(codes, self.num_envs, self.num_vehicles).copy()
+        self.codes = self.set_codes.copy()
+        self.agents = self.codes == POLICY
+
+    def set_groups(self, groups) -> tuple[str, ...]:
+        """(name, vehicles) per policy group, their counts adding up to the episode's policy vehicles; returns
+        the class names (the groups', then 'human'; none: ())."""
+        groups = tuple((str(name), int(count)) for name, count in groups)
+        names = [name for name, _ in groups]
+        agents = self.num_vehicles - self.human_vehicles
+        if len(set(names)) < len(names) or "human" in names or any(c < 1 for _, c in groups):
+            raise ValueError(f"policy_groups: names must be distinct and not 'human', counts >= 1; got {groups}")
+        if groups and sum(c for _, c in groups) != agents:
+            raise ValueError(f"policy_groups: the counts add up to {sum(c for _, c in groups)}, but an episode "
+                             f"has {agents} policy vehicles ({self.num_vehicles} - scenario.human_vehicles)")
+        self.groups = groups
+        return tuple(names) + ("human",) if groups else ()
+
+    @property
+    def classes_measured(self) -> bool:
+        """Whether the per-class metrics are kept: humans drive somewhere, or several policies do."""
+        return bool(self.groups) or bool((self.codes == HUMAN).any())
+
+    def draw(self, e: int, present: np.ndarray, rng: np.random.Generator) -> None:
+        """Env e's episode: the set codes, `human_vehicles` of its present policy slots made human (no draw at
+        0, so that an all-agent scene's episodes are what they were), then its classes."""
+        self.codes[e] = self.set_codes[e]
+        if self.human_vehicles:
+            candidates = np.flatnonzero((self.set_codes[e] == POLICY) & present)
+            chosen = rng.choice(candidates, size=min(self.human_vehicles, candidates.size), replace=False)
+            self.codes[e, chosen] = HUMAN
+        self.agents[e] = self.codes[e] == POLICY
+        self.label(e, rng)
+
+    def label(self, e: int, rng: np.random.Generator) -> None:
+        codes, labels = self.codes[e], self.labels[e]
+        labels[:] = np.where(codes == HUMAN, max(len(self.groups), 1), np.where(codes == POLICY, 0, -1))
+        if self.groups:
+            slots = rng.permutation(np.flatnonzero(codes == POLICY))
+            edges = np.cumsum([0] + [count for _, count in self.groups])
+            for g in range(len(self.groups)):
+                labels[slots[edges[g]:edges[g + 1]]] = g

@@ -158,47 +158,55 @@ class EpisodeMetrics:
 
 
 CLASSES = ("cav", "human")
-CLASS_PAIRS = ("cav_cav", "cav_human", "human_human")
-CLASS_METRICS = tuple(f"{c}_{m}" for c in CLASSES for m in ALL_METRICS) + tuple(f"crash_pairs_{p}" for p in CLASS_PAIRS)
-"""What an episode with human drivers reports beside ALL_METRICS"""
+"""The classes of a scene with human drivers: the policy's vehicles, and the humans"""
+
+
+def class_pairs(names: tuple[str, ...]) -> tuple[tuple[int, int], ...]:
+    """Every unordered pair of classes, each with itself first: (0, 0), (0, 1), ... (1, 1), ..."""
+    return tuple((a, b) for a in range(len(names)) for b in range(a, len(names)))
 
 
 class ClassMetrics:
-    """Mixed traffic: every metric again for the CAVs (the policy's vehicles) and for the humans, as
-    `<class>_<metric>`, and the contacting pairs per step between and within the classes
-    (`crash_pairs_<pair>`), beside the scene's metrics over every vehicle."""
+    """Mixed traffic: every metric again per class of vehicle, as `<class>_<metric>` (the classes: the CAVs
+    and the humans, or the groups of several policies and the humans), and the contacting pairs per step
+    between and within the classes (`crash_pairs_<class>_<class>`), beside the scene's metrics over every
+    vehicle. `labels` [E, N] give each slot's class, -1 for none."""
 
-    def __init__(self, num_envs: int, num_vehicles: int):
-        self.of = {c: EpisodeMetrics(num_envs, num_vehicles) for c in CLASSES}
-        self.pairs = np.zeros((num_envs, len(CLASS_PAIRS)))
+    def __init__(self, num_envs: int, num_vehicles: int, names: tuple[str, ...] = CLASSES):
+        self.names = tuple(names)
+        self.of = [EpisodeMetrics(num_envs, num_vehicles) for _ in self.names]
+        self.pair_index = class_pairs(self.names)
+        self.pairs = np.zeros((num_envs, len(self.pair_index)))
 
     def clear(self, env: int | None = None) -> None:
-        for m in self.of.values():
+        for m in self.of:
             m.clear(env)
         self.pairs[slice(None) if env is None else env] = 0.0
 
-    def start(self, env: int, human: np.ndarray, spawned: np.ndarray) -> None:
-        """Env `env`'s episode begins with these humans [N] among its spawned vehicles [N]."""
+    def start(self, env: int, labels: np.ndarray, spawned: np.ndarray) -> None:
+        """Env `env`'s episode begins with these classes [N] among its spawned vehicles [N]."""
         self.clear(env)
-        self.of["cav"].vehicles[env] = int((spawned & ~human).sum())
-        self.of["human"].vehicles[env] = int((spawned & human).sum())
+        for c, m in enumerate(self.of):
+            m.vehicles[env] = int((spawned & (labels == c)).sum())
 
-    def record_step(self, human: np.ndarray, contact: np.ndarray, **step) -> None:
-        """EpisodeMetrics.record_step's arrays, and who is human [E, N] and who touches whom [E, N, N]."""
+    def record_step(self, labels: np.ndarray, contact: np.ndarray, **step) -> None:
+        """EpisodeMetrics.record_step's arrays, each slot's class [E, N] and who touches whom [E, N, N]."""
         upper = np.triu(contact, 1)
-        h_i, h_j = human[:, :, None], human[:, None, :]
-        pairs = np.stack([(upper & between).sum((1, 2)) for between in (~h_i & ~h_j, h_i != h_j, h_i & h_j)], 1)
+        li, lj = labels[:, :, None], labels[:, None, :]
+        pairs = np.stack([(upper & (((li == a) & (lj == b)) | ((li == b) & (lj == a)))).sum((1, 2))
+                          for a, b in self.pair_index], 1)
         self.pairs += pairs
         per_vehicle = ("acted", "in_contact", "off_road", "arrived_now")
-        for name, mask, involving in (("cav", ~human, pairs[:, 0] + pairs[:, 1]),
-                                      ("human", human, pairs[:, 2] + pairs[:, 1])):
+        for c, metrics in enumerate(self.of):
+            mask = labels == c
             masked = {k: (v & mask if k in per_vehicle else v) for k, v in step.items()}
             masked["present"] = step["present"] & mask  # the class's vehicles in the zone and in pair distances
-            masked["crash_pairs"] = involving  # the contacting pairs it is part of
-            self.of[name].record_step(**masked)
+            masked["crash_pairs"] = pairs[:, [k for k, ab in enumerate(self.pair_index) if c in ab]].sum(1)
+            metrics.record_step(**masked)
 
     def finish(self, env: int) -> dict[str, float]:
-        out = {f"{c}_{k}": v for c in CLASSES for k, v in self.of[c].finish(env).items()}
-        out.update({f"crash_pairs_{p}": float(self.pairs[env, k]) for k, p in enumerate(CLASS_PAIRS)})
+        out = {f"{name}_{k}": v for name, m in zip(self.names, self.of) for k, v in m.finish(env).items()}
+        out.update({f"crash_pairs_{self.names[a]}_{self.names[b]}": float(self.pairs[env, k])
+                    for k, (a, b) in enumerate(self.pair_index)})
         self.pairs[env] = 0.0
         return out
