@@ -35,6 +35,10 @@ def test_bench_sim_json_last_line():
     assert result["optima"]["num_envs"] in (1, 64)
     assert result["speedup"] == result["optima"]["agent_steps_per_s"] / result["highway_env"]["agent_steps_per_s"]
     assert result["highway_env"]["agent_steps_per_s"] > 0
+    humans = result["human_traffic"]  # the human drivers' cost, beside the all-CAV scene in the same spell
+    rates = humans["vehicle_steps_per_s"]
+    assert humans["mixed_over_all_cav"] == rates["mixed"] / rates["all_cav"]
+    assert rates["mixed"] > 0 and humans["human_vehicles"] > 0
     modes = result["crash_modes"]["by_workload"]  # both contact modes in both workloads, in the same run
     assert set(modes) == {"random", "route_follower"}
     for workload in modes.values():

@@ -92,6 +92,10 @@ def bench_sim(seconds: float = 5.0, reference_seconds: float = 10.0, env_counts:
             pair = timed(f"optima E={max(env_counts)} rigid | continue {workload}",
                          [("optima", max(env_counts), config.replace(crash_mode=m), workload) for m in modes], seconds)
             contact_runs.update({(workload, m): run for m, run in zip(modes, pair)})
+        humans = config.num_vehicles // 2  # the IDM drivers' cost: half the scene human, in the same spell
+        mixed = timed(f"optima E={max(env_counts)} all CAVs | {humans} humans",
+                      [("optima", max(env_counts), c, "random") for c in (config, config.replace(human_vehicles=humans))],
+                      seconds)
     ours = [r for r in runs if r.backend == "optima"]
     best = max(ours, key=lambda r: r.agent_steps_per_s)
     reference = runs[-1]
@@ -109,8 +113,14 @@ def bench_sim(seconds: float = 5.0, reference_seconds: float = 10.0, env_counts:
         by_workload[workload] = {"agent_steps_per_s": rate, "rigid_over_continue": rate["rigid"] / rate["continue"]}
         console.print(f"E={max(env_counts)} {workload}: rigid {rate['rigid']:,.0f} agent-steps/s, continue "
                       f"(pass through) {rate['continue']:,.0f} ({rate['rigid'] / rate['continue']:.2f}x)")
+    cav_rate, mixed_rate = (r.agent_steps_per_s for r in mixed)
+    console.print(f"E={max(env_counts)} random: all CAVs {cav_rate:,.0f} vehicle-steps/s, {humans} of them human "
+                  f"{mixed_rate:,.0f} ({mixed_rate / cav_rate:.2f}x)")
     return {
         "agents": config.num_vehicles,
+        "human_traffic": {"num_envs": max(env_counts), "human_vehicles": humans,
+                          "vehicle_steps_per_s": {"all_cav": cav_rate, "mixed": mixed_rate},
+                          "mixed_over_all_cav": mixed_rate / cav_rate},
         "crash_mode": config.crash_mode,
         "optima": {"agent_steps_per_s": best.agent_steps_per_s, "num_envs": best.num_envs, "threads": 1,
                    "by_num_envs": {str(r.num_envs): r.agent_steps_per_s for r in ours}},
