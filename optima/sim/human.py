@@ -220,6 +220,24 @@ def yielders(x, y, heading, speed, present, route, s, segments, times, length, w
             out_yield[i if ahead_of_i > ahead_of_j else j] = True
 
 
+@njit(cache=True)
+def scenes_front_and_yield(x, y, heading, speed, present, route, s, segment, segments, lane_width, length, width,
+                           times, drive, regulate, out_front, out_distance, out_yield):
+    """`front_vehicles` of every scene with a driver [E] and, where `regulate[e]`, its `yielders` (out_yield
+    keeps the last decision elsewhere), in one compiled loop over the scenes."""
+    decide = np.zeros(x.shape[1], dtype=np.bool_)
+    for e in range(x.shape[0]):
+        if not drive[e].any():
+            continue
+        front_vehicles(x[e], y[e], present[e], route[e], segment[e], segments, lane_width, length, out_front[e],
+                       out_distance[e])
+        if regulate[e]:
+            yielders(x[e], y[e], heading[e], speed[e], present[e], route[e], s[e], segments, times, length, width,
+                     decide)
+            for m in range(x.shape[1]):
+                out_yield[e, m] = decide[m] and drive[e, m]
+
+
 REGULATION_FREQUENCY = 2.0
 """`RegulatedRoad.REGULATION_FREQUENCY` [Hz]: yields are decided this often (and last until the next tick, its
 YIELD_DURATION being 0)"""
@@ -262,20 +280,14 @@ class HumanDrivers:
     def commands(self, x, y, heading, speed, route, present, drive, steps) -> tuple[np.ndarray, np.ndarray]:
         """(steering [rad], acceleration [m/s^2]) [E, N] for the slots in `drive` (0 elsewhere), from the scene as
         it is now; `steps` [E], each scene's policy steps so far, times its regulation."""
-        e_count, n = x.shape
         s, lateral, _, segment = (np.empty(x.size), np.empty(x.size), np.empty(x.size),
                                   np.empty(x.size, dtype=np.int64))
         route_coordinates(x.ravel(), y.ravel(), route.ravel(), self.segments, s, lateral, _, segment)
         s, segment = s.reshape(x.shape), segment.reshape(x.shape)
         front, distance = np.full(x.shape, -1, dtype=np.int64), np.full(x.shape, np.nan)
-        decide = np.zeros(n, dtype=np.bool_)
-        for e in np.flatnonzero(drive.any(axis=1)):
-            front_vehicles(x[e], y[e], present[e], route[e], segment[e], self.segments, self.lane_width,
-                           self.length, front[e], distance[e])
-            if steps[e] % self.every == 0:
-                yielders(x[e], y[e], heading[e], speed[e], present[e], route[e], s[e], self.segments,
-                         PREDICTION_TIMES, self.length, self.width, decide)
-                self.yielding[e] = decide & drive[e]
+        scenes_front_and_yield(x, y, heading, speed, present, route, s, segment, self.segments, self.lane_width,
+                               self.length, self.width, PREDICTION_TIMES, drive, steps % self.every == 0, front,
+                               distance, self.yielding)
         steering, acceleration = np.zeros(x.shape), np.zeros(x.shape)
         if drive.any():
             steering[drive] = lane_steering(x[drive], y[drive], heading[drive], speed[drive], route[drive],
