@@ -176,7 +176,8 @@ def load_mix(entries: list[str], overrides: tuple[str, ...] = ()) -> tuple[list,
                   if getattr(trained, k) != getattr(scene, k)]
         if differ:
             raise ConfigError(f"--mix {path}: trained on another observation: {', '.join(differ)}")
-        name = Path(path).resolve().name
+        # the run's name: the folder holding checkpoints/ (a checkpoint's own folder is update-<version>)
+        name = found.parent.parent.name if found.parent.name == "checkpoints" else Path(path).resolve().name
         while name in [g for g, _ in groups]:
             name += "+"
         policies.append(policy)
