@@ -84,6 +84,13 @@ def test_tiny_run_writes_every_output(catalog_runs, name):
     for metric in TABLE_METRICS:
         assert re.search(rf"^\| {metric} \|", table, re.M), metric
     assert len((out / "table.csv").read_text().splitlines()) == 1 + len(TABLE_METRICS)
+    if declared.evaluate_on:  # each run's policy again on every declared scene, tabled in cross.md
+        for run in results["runs"]:
+            assert sorted(run["evaluations"]) == sorted(declared.evaluate_on)
+        cross = (out / "cross.md").read_text()
+        for variant in declared.variants:
+            for setting in declared.evaluate_on:
+                assert f"| {variant} | {setting} | 1 |" in cross, (variant, setting)
 
 
 def test_rerun_resumes_and_report_rebuilds(catalog_runs, forked_cli):
@@ -142,6 +149,29 @@ def test_user_declared_experiment_interrupted_then_resumed(tmp_path, forked_cli)
     assert "resumed from" in (out / "runs" / "fast-s0" / "logs" / "learner-0.log").read_text()
     assert (out / "runs" / "fast-s0" / "curves.csv").read_text().splitlines()[:len(first_rows)] == first_rows
     assert sorted(r["variant"] for r in json.loads((out / "results.json").read_text())["runs"]) == ["fast", "slow"]
+
+
+def test_each_policy_is_evaluated_again_on_the_declared_scenes(tmp_path, forked_cli):
+    """evaluate_on: the trained policy on scenes with human drivers too (the same episode seeds); the per-class
+    metrics appear where humans drove, and a setting that changes what the policy observes is refused."""
+    (tmp_path / "mix.yaml").write_text("title: humans\nset: {algo.name: ppo}\nvariants:\n  plain: {}\n"
+                                       "evaluate_on:\n  none: {scenario.human_vehicles: 0}\n"
+                                       "  half: {scenario.human_vehicles: 0.5}\n")
+    done = experiment(forked_cli, "run", "mix", *SMALL, "--dir", str(tmp_path), *TINY)
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    out = run_folder(tmp_path, "mix")
+    (run,) = json.loads((out / "results.json").read_text())["runs"]
+    assert set(run["evaluations"]) == {"none", "half"}
+    assert "human_success_rate" in run["evaluations"]["half"] and "human_success" not in run["evaluations"]["none"]
+    assert run["evaluations"]["none"]["success"] == run["summary"]["success"]  # the same scene, the same seeds
+    cross = (out / "cross.md").read_text()
+    assert "| plain | none | 1 |" in cross and "| plain | half | 1 |" in cross
+    (tmp_path / "bad.yaml").write_text("title: b\nvariants: {a: {}}\nevaluate_on: {x: {scenario.observe_human: true}}\n")
+    refused = experiment(forked_cli, "run", "bad", *SMALL, "--dir", str(tmp_path), *TINY)
+    assert refused.returncode != 0 and "changes what the policy observes" in refused.stderr
+    (tmp_path / "bad2.yaml").write_text("title: b\nvariants: {a: {}}\nevaluate_on: {x: {ppo.lr: 0.1}}\n")
+    refused = experiment(forked_cli, "run", "bad2", *SMALL, "--dir", str(tmp_path), *TINY)
+    assert refused.returncode != 0 and "only scenario.* keys" in refused.stderr
 
 
 def hand_made(values: dict[str, dict[str, list[float]]]) -> dict:

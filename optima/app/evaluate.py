@@ -182,9 +182,9 @@ def load_mix(entries: list[str], overrides: tuple[str, ...] = ()) -> tuple[list,
             name += "+"
         policies.append(policy)
         groups.append((name, int(count)))
-    agents = config.scenario.num_vehicles - config.scenario.human_vehicles
+    agents = config.scenario.num_vehicles - config.scenario.human_count
     if sum(count for _, count in groups) != agents:
         raise ConfigError(f"--mix: the vehicles add up to {sum(c for _, c in groups)}, but the scene has {agents} "
                           f"for policies (scenario.num_vehicles {config.scenario.num_vehicles} - human_vehicles "
-                          f"{config.scenario.human_vehicles})")
+                          f"{config.scenario.human_count})")
     return policies, tuple(groups), config

@@ -25,6 +25,7 @@ from rich.console import Console
 from optima.app.evaluate import evaluate, summarize
 from optima.config import load_config
 from optima.experiments.report import CURVE_KEYS
+from optima.experiments.spec import evaluation_scenario
 from optima.files import write_atomic
 from optima.rl.checkpoint import latest_checkpoint
 
@@ -102,11 +103,18 @@ def run_job(job_dir: Path, console: Console) -> int:
     phase("evaluating")
     episodes = evaluate(models[best], config.scenario, job["eval_episodes"], num_envs=config.run.eval_envs,
                         seed=config.run.seed + EVAL_SEED, progress=False)
+    evaluations = {}
+    for name, overrides in job.get("evaluate_on", {}).items():  # the same policy on other scenes, same seeds
+        phase(f"evaluating on {name}")
+        scenario = evaluation_scenario(config, overrides, f"evaluate_on {name!r}")
+        evaluations[name] = summarize(evaluate(models[best], scenario, job["eval_episodes"],
+                                               num_envs=config.run.eval_envs, seed=config.run.seed + EVAL_SEED,
+                                               progress=False))
     write_json(job_dir / "result.json", {
         "variant": job["variant"], "seed": config.run.seed, "run": run_dir.name, "checkpoint": picks[best].name,
         "version": selection[best]["version"], "selection": selection, "summary": summarize(episodes),
         "training": {k: trained[k] for k in ("seconds", "samples", "updates", "restarts")},
-        "curve": curve(run_dir / "curves.csv")})
+        "curve": curve(run_dir / "curves.csv"), **({"evaluations": evaluations} if evaluations else {})})
     phase("done")
     return 0
 

@@ -21,6 +21,7 @@ from rich.console import Console
 from rich.table import Table
 
 from optima.config import ConfigError
+from optima.experiments import crosseval
 from optima.experiments.spec import slug
 from optima.experiments.stats import difference, interval
 from optima.sim.metrics import BETTER, TABLE_METRICS, UNITS
@@ -64,6 +65,8 @@ def check(results) -> str:
             return f"settings.{key} is missing"
     if not isinstance(results["paper"].get("columns"), dict):
         return "paper.columns is missing"
+    if not isinstance(results["experiment"].get("evaluate_on", {}), dict):
+        return "experiment.evaluate_on is not a mapping"
     for i, run in enumerate(results["runs"]):
         if not isinstance(run, dict) or run.get("variant") not in results["experiment"]["variants"]:
             return f"runs[{i}]: variant missing or not one of the experiment's"
@@ -73,6 +76,11 @@ def check(results) -> str:
             value = run["summary"].get(metric)
             if not isinstance(value, dict) or not isinstance(value.get("mean"), (int, float)):
                 return f"runs[{i}].summary.{metric}.mean is missing or not a number"
+        evaluations = run.get("evaluations", {})
+        if not isinstance(evaluations, dict) or not all(
+                isinstance(summary, dict) and all(isinstance(m, dict) and isinstance(m.get("mean"), (int, float))
+                                                  for m in summary.values()) for summary in evaluations.values()):
+            return f"runs[{i}].evaluations: each setting's summary must map metrics to {{mean: number}}"
         curve = run.get("curve")
         if not isinstance(curve, dict) or not all(isinstance(curve.get(k), list) for k in CURVE_KEYS):
             return f"runs[{i}].curve needs lists {list(CURVE_KEYS)}"
@@ -346,6 +354,8 @@ def write_all(results: dict, out: Path, console: Console | None = None) -> None:
         writer.writerows(comparisons(results))
     plot_metrics(results, out / "metrics.png")
     plot_curves(results, out)
+    cross = crosseval.write(results, out)
     if console is not None:
         console.print(console_table(results))
-        console.print(f"wrote {out}/table.md, table.csv, comparisons.csv, results.json, metrics.png, curves-*.png")
+        console.print(f"wrote {out}/table.md, table.csv, comparisons.csv, results.json, metrics.png, curves-*.png"
+                      + (", cross.md, cross.csv" if cross else ""))

@@ -70,6 +70,8 @@ class Job:
     job_dir: Path
     run_dir: Path
     config: OptimaConfig
+    evaluate_on: dict | None = None
+    """setting name -> scenario overrides its chosen policy is evaluated on again"""
     process: subprocess.Popen | None = None
     state: str = "queued"
     evaluation: dict | None = None
@@ -112,7 +114,8 @@ def plan(experiment: Experiment, settings: Settings, out: Path) -> list[Job]:
             config = resolve(experiment, variant, seed, settings.budget, str(out / "runs"),
                              base=list(settings.base) or None, user_set=settings.user_set)
             name = config.run.name
-            jobs.append(Job(variant, seed, name, out / "jobs" / name, out / "runs" / name, config))
+            jobs.append(Job(variant, seed, name, out / "jobs" / name, out / "runs" / name, config,
+                            evaluate_on=experiment.evaluate_on))
     return jobs
 
 
@@ -123,9 +126,12 @@ def start(job: Job, settings: Settings) -> None:
         shutil.rmtree(job.run_dir, ignore_errors=True)
         shutil.rmtree(job.job_dir, ignore_errors=True)
     job.job_dir.mkdir(parents=True, exist_ok=True)
+    for stale in ("phase.json", "result.json"):  # the earlier attempt's: this one writes its own
+        (job.job_dir / stale).unlink(missing_ok=True)
     write_json(job.job_dir / "job.json", {
         "variant": job.variant, "config": dump_config(job.config), "eval_episodes": settings.eval_episodes,
-        "selection_episodes": settings.selection_episodes, "candidates": settings.candidates})
+        "selection_episodes": settings.selection_episodes, "candidates": settings.candidates,
+        "evaluate_on": job.evaluate_on or {}})
     with open(job.job_dir / "job.log", "a") as log:
         # its own session: Ctrl-C reaches the runner alone, which passes it on once, to each job
         job.process = subprocess.Popen([sys.executable, "-m", "optima.experiments.job", str(job.job_dir)],

@@ -11,6 +11,8 @@ which takes precedence):
     variants:                            # column name -> overrides (section.key: value)
       PPO: {algo.name: ppo}
       SAC: {algo.name: sac}
+    evaluate_on:                         # optional: each variant's policy evaluated again on these scenes
+      half_human: {scenario.human_vehicles: 0.5}
 """
 
 from __future__ import annotations
@@ -23,11 +25,12 @@ from pathlib import Path
 
 import yaml
 
+from optima.algos.schema import Dims
 from optima.budget import parse_budget
 from optima.config import ConfigError, OptimaConfig, load_config
 
 PAPER_FILE = "paper.yaml"
-KEYS = {"title", "paper", "description", "budget", "set", "variants"}
+KEYS = {"title", "paper", "description", "budget", "set", "variants", "evaluate_on"}
 _OVERRIDE_KEY = re.compile(r"^[a-z_]+\.[a-z_0-9]+$")
 RUN_KEYS = {"run.name", "run.runs_dir", "run.seed", "run.budget", "run.evaluate"}
 """Keys the experiment runner sets per variant x seed; declarations and --set may not."""
@@ -47,11 +50,13 @@ class Experiment:
     budget: str = "20m"
     source: str = ""
     """the file it was read from"""
+    evaluate_on: dict[str, dict] = field(default_factory=dict)
+    """setting name -> scenario overrides: each run's chosen policy is evaluated again on each (crosseval.py)"""
 
     def declaration(self) -> dict:
         """What defines its results (compared when a rerun resumes)."""
         return {"name": self.name, "title": self.title, "paper": self.paper, "set": self.shared,
-                "variants": self.variants}
+                "variants": self.variants, **({"evaluate_on": self.evaluate_on} if self.evaluate_on else {})}
 
 
 def builtin_dir() -> Path:
@@ -109,13 +114,42 @@ def parse(path: Path) -> Experiment:
         description=" ".join(str(data.get("description", "")).split()), budget=budget, source=where,
         shared=_overrides(data.get("set") or {}, f"experiment {where}: set"),
         variants={str(name): _overrides(over or {}, f"experiment {where}: variant {name!r}")
-                  for name, over in variants.items()})
+                  for name, over in variants.items()},
+        evaluate_on=_settings(data.get("evaluate_on") or {}, where))
     folders = [slug(v) for v in experiment.variants]
     if len(set(folders)) < len(folders):
         raise ConfigError(f"experiment {where}: two variant names give the same folder name {folders}; rename one")
     for variant in experiment.variants:  # every variant resolves to a valid config, or the file is refused
-        resolve(experiment, variant, seed=0, budget=budget, runs_dir="runs")
+        config = resolve(experiment, variant, seed=0, budget=budget, runs_dir="runs")
+        for name in experiment.evaluate_on:
+            evaluation_scenario(config, experiment.evaluate_on[name], f"experiment {where}: evaluate_on {name!r}")
     return experiment
+
+
+def _settings(data, where: str) -> dict[str, dict]:
+    if not isinstance(data, dict):
+        raise ConfigError(f"experiment {where}: evaluate_on must be a mapping of name -> scenario overrides")
+    out = {}
+    for name, over in data.items():
+        over = _overrides(over or {}, f"experiment {where}: evaluate_on {name!r}")
+        if any(not key.startswith("scenario.") for key in over):
+            raise ConfigError(f"experiment {where}: evaluate_on {name!r}: only scenario.* keys (the policy is the "
+                              f"trained one), got {sorted(over)}")
+        out[str(name)] = over
+    return out
+
+
+def evaluation_scenario(config: OptimaConfig, overrides: dict, where: str = "evaluate_on"):
+    """The scenario a trained policy is evaluated on again: its own with these overrides, observed alike."""
+    try:
+        scenario = config.scenario.replace(**{k.partition(".")[2]: v for k, v in overrides.items()})
+    except ConfigError as exc:
+        raise ConfigError(f"{where}: {exc}") from None
+    own, other = Dims.of(config.scenario), Dims.of(scenario)
+    if (own.O, own.K, own.F, own.G) != (other.O, other.K, other.F, other.G):
+        raise ConfigError(f"{where}: changes what the policy observes (its input sizes); evaluate on scenes it "
+                          "can read")
+    return scenario
 
 
 def _overrides(data, where: str) -> dict:

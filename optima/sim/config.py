@@ -85,11 +85,12 @@ class ScenarioConfig:
     """whether leaving the road ends the vehicle's episode (penalty_out_of_road once; it then leaves the scene).
     Off here, as the paper's authors ran it; the embedded training default (configs/local.yaml) turns it on, as
     MetaDrive's multi-agent environments do, because PPO learns far more reliably with it (docs/training.md)"""
-    human_vehicles: In[int, 0, 200] = 0
+    human_vehicles: In[float, 0, 200] = 0
     """vehicles per episode driven by the human model (highway-env's IDMVehicle: IDM, lane-following steering,
     RegulatedRoad's yielding; optima/sim/human.py), drawn at each reset among the spawned slots; the others
-    are the policy's agents. Humans are obstacles to the lidar, parties to contacts and counted in the metrics,
-    never agents"""
+    are the policy's agents: a whole number, or a fraction of num_vehicles below 1 (0.25: a quarter, rounded),
+    so that a share holds at any scene size. Humans are obstacles to the lidar, parties to contacts and counted
+    in the metrics, never agents"""
     human_target_speed: In[float, 0, 100, 'open'] = 10.0
     """the humans' desired speed [m/s] (the speed limit of highway-env's intersection lanes)"""
     human_lateral_acceleration: In[float, 0, 100, 'open'] = 3.0
@@ -165,6 +166,12 @@ class ScenarioConfig:
         return 1.0 / self.policy_frequency / self.physics_substeps
 
     @property
+    def human_count(self) -> int:
+        """human_vehicles as a number of vehicles (a fraction of num_vehicles, rounded, where below 1)."""
+        share = self.human_vehicles
+        return int(round(share * self.num_vehicles)) if share < 1 else int(share)
+
+    @property
     def num_entry_lanes(self) -> int:
         return 4 * self.lanes_per_direction
 
@@ -187,7 +194,10 @@ class ScenarioConfig:
             raise ConfigError(
                 f"scenario.num_vehicles={self.num_vehicles} exceeds the spawn slots "
                 f"({self.num_entry_lanes} entry lanes x vehicles_per_lane={self.vehicles_per_lane} = {capacity})")
-        if self.human_vehicles > self.num_vehicles:
+        if self.human_vehicles >= 1 and self.human_vehicles != int(self.human_vehicles):
+            raise ConfigError(f"scenario.human_vehicles={self.human_vehicles}: a whole number of vehicles, or a "
+                              "fraction of num_vehicles below 1")
+        if self.human_count > self.num_vehicles:
             raise ConfigError(f"scenario.human_vehicles={self.human_vehicles} exceeds num_vehicles="
                               f"{self.num_vehicles}")
         last_slot = self.spawn_first_gap + (self.vehicles_per_lane - 1) * self.spawn_spacing + self.spawn_jitter

@@ -108,7 +108,7 @@ class IntersectionVecEnv:
         self._s_route = np.zeros((num_envs, cfg.num_vehicles))
         self._earned = np.zeros((num_envs, cfg.num_vehicles))  # progress reward so far this episode (the forfeit)
         self._front = _front_beams(cfg)
-        self.roster = Roster(num_envs, cfg.num_vehicles, cfg.human_vehicles)
+        self.roster = Roster(num_envs, cfg.num_vehicles, cfg.human_count)
         self.humans = HumanDrivers(self.geo.routes.segments, num_envs, cfg.num_vehicles, cfg.policy_frequency,
                                    cfg.human_target_speed, cfg.human_lateral_acceleration, cfg.vehicle_length,
                                    cfg.vehicle_width, cfg.lane_width, cfg.human_randomize)
