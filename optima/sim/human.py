@@ -29,7 +29,8 @@ import numpy as np
 from numba import njit
 
 from optima.sim.geometry import SEGMENT_CIRCLE
-from optima.sim.kernels import _segment_local, route_coordinates
+from optima.sim.kernels import (_route_segment, _segment_heading, _segment_local, _segment_point,
+                                route_coordinates)
 
 
 @dataclass(frozen=True)
@@ -92,13 +93,12 @@ def idm_acceleration(speed: np.ndarray, target_speed: np.ndarray, delta: np.ndar
     return np.clip(free - interaction, -p.acc_max, p.acc_max)
 
 
-def heading_along(segment: np.ndarray, local_s: np.ndarray) -> np.ndarray:
-    """The lane's heading at longitudinal coordinate local_s of its segment rows [..., SEGMENT_FIELDS],
-    continued past its ends as highway-env's `heading_at` continues a straight or circular lane."""
-    circle = segment[..., 0] == SEGMENT_CIRCLE
-    radius = np.where(circle, segment[..., 3], 1.0)
-    along_circle = segment[..., 5] * local_s / radius + segment[..., 4] + math.pi / 2 * segment[..., 5]
-    return np.where(circle, along_circle, np.arctan2(segment[..., 4], segment[..., 3]))
+@njit(cache=True)
+def heading_along(segment, local_s, out):
+    """The lane's heading at longitudinal coordinate local_s[m] of segment row segment[m], continued past its
+    ends (kernels' `_segment_heading`), into out[m]."""
+    for m in range(local_s.shape[0]):
+        out[m] = _segment_heading(segment[m], local_s[m])
 
 
 def lane_steering(x: np.ndarray, y: np.ndarray, heading: np.ndarray, speed: np.ndarray, route: np.ndarray,
@@ -112,7 +112,8 @@ def lane_steering(x: np.ndarray, y: np.ndarray, heading: np.ndarray, speed: np.n
                       segment)
     rows = segments[route, segment]
     local = s - rows[:, 7]
-    future_heading = heading_along(rows, local + speed * p.tau_pursuit)
+    future_heading = np.empty(m)
+    heading_along(rows, local + speed * p.tau_pursuit, future_heading)
     lateral_speed_command = -p.kp_lateral * lateral  # lateral as highway-env's lanes measure it
     heading_command = np.arcsin(np.clip(lateral_speed_command / not_zero(speed), -1, 1))
     heading_ref = future_heading + np.clip(heading_command, -math.pi / 4, math.pi / 4)
@@ -155,17 +156,10 @@ PREDICTION_TIMES = np.arange(0.25, 3.0, 0.25)
 
 @njit(cache=True, inline="always")
 def _along_route(segs, s):
-    """(x, y, heading) at route coordinate s, lateral 0, as `position_heading_along_route` walks the lanes: past
-    a lane's end onto the next one, and past the last lane's end along its continuation."""
-    k = 0
-    while k < segs.shape[0] - 1 and s > segs[k, 7] + segs[k, 6]:
-        k += 1
-    seg = segs[k]
-    local = s - seg[7]
-    if seg[0] == SEGMENT_CIRCLE:
-        phi = seg[5] * local / seg[3] + seg[4]
-        return seg[1] + seg[3] * math.cos(phi), seg[2] + seg[3] * math.sin(phi), phi + math.pi / 2 * seg[5]
-    return seg[1] + local * seg[3], seg[2] + local * seg[4], math.atan2(seg[4], seg[3])
+    """(x, y, heading) at route coordinate s, lateral 0, as `position_heading_along_route` walks the lanes."""
+    k, local = _route_segment(segs, s)
+    x, y = _segment_point(segs[k], local)
+    return x, y, _segment_heading(segs[k], local)
 
 
 @njit(cache=True, inline="always")

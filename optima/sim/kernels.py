@@ -21,6 +21,34 @@ def _wrap_to_pi(x):
 
 
 @njit(cache=True, inline="always")
+def _segment_heading(seg, local):
+    """The lane's heading at longitudinal coordinate `local` of one segment, continued past its ends as
+    highway-env's `heading_at` continues a straight or circular lane."""
+    if seg[0] == SEGMENT_CIRCLE:
+        return seg[5] * local / seg[3] + seg[4] + math.pi / 2 * seg[5]
+    return math.atan2(seg[4], seg[3])
+
+
+@njit(cache=True, inline="always")
+def _segment_point(seg, local):
+    """World position at longitudinal coordinate `local` of one segment, lateral 0, continued past its ends."""
+    if seg[0] == SEGMENT_CIRCLE:
+        phi = seg[5] * local / seg[3] + seg[4]
+        return seg[1] + seg[3] * math.cos(phi), seg[2] + seg[3] * math.sin(phi)
+    return seg[1] + local * seg[3], seg[2] + local * seg[4]
+
+
+@njit(cache=True, inline="always")
+def _route_segment(segs, s):
+    """(segment index, coordinate on it) of route coordinate s: past a segment's end onto the next one, past
+    the last one's end along its continuation."""
+    k = 0
+    while k < segs.shape[0] - 1 and s > segs[k, 7] + segs[k, 6]:
+        k += 1
+    return k, s - segs[k, 7]
+
+
+@njit(cache=True, inline="always")
 def _segment_local(seg, x, y):
     """(longitudinal, lateral, heading) of a point on one segment, as highway-env's lanes compute them."""
     if seg[0] == SEGMENT_CIRCLE:
@@ -31,11 +59,10 @@ def _segment_local(seg, x, y):
         r = math.sqrt(dx * dx + dy * dy)
         s = direction * (phi - phase0) * radius
         lat = direction * (radius - r)
-        heading = direction * s / radius + phase0 + math.pi / 2 * direction
-        return s, lat, heading
+        return s, lat, _segment_heading(seg, s)
     dx, dy = x - seg[1], y - seg[2]
     ux, uy = seg[3], seg[4]
-    return dx * ux + dy * uy, -dx * uy + dy * ux, math.atan2(uy, ux)
+    return dx * ux + dy * uy, -dx * uy + dy * ux, _segment_heading(seg, 0.0)
 
 
 @njit(cache=True)
@@ -65,19 +92,8 @@ def route_points(route, s_query, segments, route_length, out_x, out_y):
     for m in range(route.shape[0]):
         segs = segments[route[m]]
         for j in range(s_query.shape[1]):
-            s = min(max(s_query[m, j], 0.0), route_length[route[m]])
-            k = 0
-            while k < segs.shape[0] - 1 and s > segs[k, 7] + segs[k, 6]:
-                k += 1
-            seg = segs[k]
-            local = s - seg[7]
-            if seg[0] == SEGMENT_CIRCLE:
-                phi = seg[5] * local / seg[3] + seg[4]
-                out_x[m, j] = seg[1] + seg[3] * math.cos(phi)
-                out_y[m, j] = seg[2] + seg[3] * math.sin(phi)
-            else:
-                out_x[m, j] = seg[1] + local * seg[3]
-                out_y[m, j] = seg[2] + local * seg[4]
+            k, local = _route_segment(segs, min(max(s_query[m, j], 0.0), route_length[route[m]]))
+            out_x[m, j], out_y[m, j] = _segment_point(segs[k], local)
 
 
 ATAN2_ERROR = 2.5e-4
