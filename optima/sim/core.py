@@ -105,7 +105,7 @@ class IntersectionVecEnv:
         self.steps = np.zeros(num_envs, dtype=np.int64)
         self._spawn_vehicles = cfg.num_vehicles
         self._rngs = [np.random.default_rng(s) for s in np.random.SeedSequence().spawn(num_envs)]
-        self._s_route = np.zeros((num_envs, cfg.num_vehicles))
+        self._geo: Geometry | None = None  # the latest observation's geometry: the state as it is until a step
         self._earned = np.zeros((num_envs, cfg.num_vehicles))  # progress reward so far this episode (the forfeit)
         self._front = _front_beams(cfg)
         self.roster = Roster(num_envs, cfg.num_vehicles, cfg.human_count)
@@ -201,7 +201,7 @@ class IntersectionVecEnv:
         measured_classes = self.roster.classes_measured
         action = drive(cfg, self.layout, self.roster.codes, self._validate(actions), self._observation)
         acted = st.alive.copy()  # every vehicle that moves this step, agent or traffic
-        previous_s = self._s_route
+        previous_s = self._geo.s_route
         change = np.square(action - st.last_action).sum(axis=-1)  # before last_action is overwritten
         st.last_action[acted] = action[acted]
         st.steering = np.where(acted, action[..., 0] * cfg.max_steering, st.steering)
@@ -209,7 +209,7 @@ class IntersectionVecEnv:
         human = acted & (self.roster.codes == HUMAN)
         if human.any():  # in physical units, from the scene: not through the action's scaling
             steering, acceleration = self.humans.commands(st.x, st.y, st.heading, st.speed, st.route, st.present,
-                                                          human, self.steps)
+                                                          self._geo, human, self.steps)
             st.steering = np.where(human, steering, st.steering)
             st.acceleration = np.where(human, acceleration, st.acceleration)
         touched = np.zeros((self.num_envs, self.num_vehicles, self.num_vehicles), dtype=bool)
@@ -448,7 +448,7 @@ class IntersectionVecEnv:
         """Observations of the current state; lidar also for `observers` that just finished (metrics)."""
         cfg, st, routes = self.config, self.state, self.geo.routes
         s, lat, lane_heading = geo.s_route, geo.lateral, geo.lane_heading
-        self._s_route = s
+        self._geo = geo
         px, py = self.physics.route_points(st, s)
         lidar = self.physics.lidar(st, observers | st.alive)
         self._lidar_normalized = lidar / cfg.lidar_range

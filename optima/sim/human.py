@@ -110,9 +110,17 @@ def lane_steering(x: np.ndarray, y: np.ndarray, heading: np.ndarray, speed: np.n
     route = np.asarray(route, dtype=np.int64)
     route_coordinates(np.asarray(x, np.float64), np.asarray(y, np.float64), route, segments, s, lateral, _,
                       segment)
+    return steering_control(s, lateral, segment, heading, speed, route, segments, length, p)
+
+
+def steering_control(s: np.ndarray, lateral: np.ndarray, segment: np.ndarray, heading: np.ndarray,
+                     speed: np.ndarray, route: np.ndarray, segments: np.ndarray, length: float,
+                     p: IDMParameters = IDMParameters()) -> np.ndarray:
+    """`lane_steering` from the vehicles' route coordinates, lateral offsets and segments (where the scene
+    has them already)."""
     rows = segments[route, segment]
     local = s - rows[:, 7]
-    future_heading = np.empty(m)
+    future_heading = np.empty(s.shape[0])
     heading_along(rows, local + speed * p.tau_pursuit, future_heading)
     lateral_speed_command = -p.kp_lateral * lateral  # lateral as highway-env's lanes measure it
     heading_command = np.arcsin(np.clip(lateral_speed_command / not_zero(speed), -1, 1))
@@ -271,21 +279,19 @@ class HumanDrivers:
         slow = (segment == 1) | ((segment == 0) & (to_box <= np.maximum(braking, 0.0) + self.length / 2))
         return np.where(slow, turn, self.target_speed)
 
-    def commands(self, x, y, heading, speed, route, present, drive, steps) -> tuple[np.ndarray, np.ndarray]:
+    def commands(self, x, y, heading, speed, route, present, geo, drive, steps) -> tuple[np.ndarray, np.ndarray]:
         """(steering [rad], acceleration [m/s^2]) [E, N] for the slots in `drive` (0 elsewhere), from the scene as
-        it is now; `steps` [E], each scene's policy steps so far, times its regulation."""
-        s, lateral, _, segment = (np.empty(x.size), np.empty(x.size), np.empty(x.size),
-                                  np.empty(x.size, dtype=np.int64))
-        route_coordinates(x.ravel(), y.ravel(), route.ravel(), self.segments, s, lateral, _, segment)
-        s, segment = s.reshape(x.shape), segment.reshape(x.shape)
+        it is now (`geo`: its route coordinates, lateral offsets and segments, as the step measured them); `steps`
+        [E], each scene's policy steps so far, times its regulation."""
+        s, segment = geo.s_route, geo.segment
         front, distance = np.full(x.shape, -1, dtype=np.int64), np.full(x.shape, np.nan)
         scenes_front_and_yield(x, y, heading, speed, present, route, s, segment, self.segments, self.lane_width,
                                self.length, self.width, PREDICTION_TIMES, drive, steps % self.every == 0, front,
                                distance, self.yielding)
         steering, acceleration = np.zeros(x.shape), np.zeros(x.shape)
         if drive.any():
-            steering[drive] = lane_steering(x[drive], y[drive], heading[drive], speed[drive], route[drive],
-                                            self.segments, self.length, self.p)
+            steering[drive] = steering_control(s[drive], geo.lateral[drive], segment[drive], heading[drive],
+                                               speed[drive], route[drive], self.segments, self.length, self.p)
             ahead = np.maximum(front, 0)
             take = lambda a: np.take_along_axis(a, ahead, axis=1)[drive]
             target = np.where(self.yielding[drive], 0.0, self.targets(s, segment, speed, route)[drive])
