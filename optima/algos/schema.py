@@ -44,6 +44,11 @@ class Dims:
                    feature_bound=sim_obs.feature_bound(scenario), reward_bound=reward_bound(scenario),
                    cost_bound=cost_bound(scenario))
 
+    def observation_differences(self, other: "Dims", other_name: str) -> list[str]:
+        """The policy-input sizes (O, K, F, G) in which `other` differs, as 'F 8 (the <other_name>'s 7)'."""
+        return [f"{k} {getattr(self, k)} (the {other_name}'s {getattr(other, k)})" for k in ("O", "K", "F", "G")
+                if getattr(self, k) != getattr(other, k)]
+
     def resolve(self, shape: tuple) -> tuple[int, ...]:
         return tuple(getattr(self, s) if isinstance(s, str) else int(s) for s in shape)
 

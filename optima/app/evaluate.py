@@ -171,9 +171,7 @@ def load_mix(entries: list[str], overrides: tuple[str, ...] = ()) -> tuple[list,
         found = resolve_checkpoint(path)
         policy, _, own = load_policy(found, overrides=overrides if config is None else ())
         config = config or own
-        scene, trained = Dims.of(config.scenario), Dims.of(own.scenario)
-        differ = [f"{k} {getattr(trained, k)} (the scene's {getattr(scene, k)})" for k in ("O", "K", "F", "G")
-                  if getattr(trained, k) != getattr(scene, k)]
+        differ = Dims.of(own.scenario).observation_differences(Dims.of(config.scenario), "scene")
         if differ:
             raise ConfigError(f"--mix {path}: trained on another observation: {', '.join(differ)}")
         # the run's name: the folder holding checkpoints/ (a checkpoint's own folder is update-<version>)

@@ -145,10 +145,10 @@ def evaluation_scenario(config: OptimaConfig, overrides: dict, where: str = "eva
         scenario = config.scenario.replace(**{k.partition(".")[2]: v for k, v in overrides.items()})
     except ConfigError as exc:
         raise ConfigError(f"{where}: {exc}") from None
-    own, other = Dims.of(config.scenario), Dims.of(scenario)
-    if (own.O, own.K, own.F, own.G) != (other.O, other.K, other.F, other.G):
-        raise ConfigError(f"{where}: changes what the policy observes (its input sizes); evaluate on scenes it "
-                          "can read")
+    differ = Dims.of(scenario).observation_differences(Dims.of(config.scenario), "trained policy")
+    if differ:
+        raise ConfigError(f"{where}: changes what the policy observes (its input sizes: {', '.join(differ)}); "
+                          "evaluate on scenes it can read")
     return scenario
 
 
