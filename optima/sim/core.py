@@ -310,12 +310,9 @@ class IntersectionVecEnv:
         inside = (np.abs(st.x[env]) <= self.geo.box_half) & (np.abs(st.y[env]) <= self.geo.box_half)
         st.zone_entry[env] = np.where(inside & present, 0.0, np.inf)
         self.steps[env] = 0
-        if (self.roster.codes[env] == HUMAN).any():
-            self.humans.reset(env, self._rngs[env])
-        self.roster.label(env, self._rngs[env])
         self.metrics.clear(env)
         self.metrics.vehicles[env] = int(present.sum())
-        self.class_metrics.start(env, self.roster.labels[env], present)
+        self._start_drivers(env, draw=False)  # the codes as set: a hand-built scene draws no humans
         self.physics.spawn(st, env)
         zb = np.zeros((self.num_envs, n), dtype=bool)
         return self._kept(self._observe(self.physics.measure(st), st.alive, terminated=zb, truncated=zb,
@@ -366,12 +363,16 @@ class IntersectionVecEnv:
         self._earned[e] = 0.0
         st.zone_entry[e] = np.inf
         self.steps[e] = 0
-        self._draw_drivers(e)
+        self._start_drivers(e, draw=True)
         self.physics.spawn(st, e)
 
-    def _draw_drivers(self, e: int) -> None:
-        """Env e's drivers and classes for its episode (the roster's draw), the humans' state, the class sums."""
-        self.roster.draw(e, self.state.present[e], self._rngs[e])
+    def _start_drivers(self, e: int, draw: bool) -> None:
+        """Env e's drivers and classes for its episode (the roster's draw, or with `draw` off its classes for
+        the codes as they are), the humans' state, the class sums."""
+        if draw:
+            self.roster.draw(e, self.state.present[e], self._rngs[e])
+        else:
+            self.roster.label(e, self._rngs[e])
         if (self.roster.codes[e] == HUMAN).any():
             self.humans.reset(e, self._rngs[e])
         self.class_metrics.start(e, self.roster.labels[e], self.state.present[e])
