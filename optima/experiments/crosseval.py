@@ -8,7 +8,7 @@ from __future__ import annotations
 import csv
 from pathlib import Path
 
-from optima.experiments.stats import interval
+from optima.experiments.stats import cell, interval
 
 METRICS = ("success", "success_rate", "crash_vehicle", "out_of_road", "velocity_mean", "cav_success_rate",
            "human_success_rate", "crash_pairs_cav_human")
@@ -36,13 +36,6 @@ def table(results: dict) -> list[dict]:
     return out
 
 
-def _cell(stats: dict) -> str:
-    if stats["mean"] != stats["mean"]:
-        return "–"
-    bounds = f" [{stats['low']:.2f}, {stats['high']:.2f}]" if stats["low"] == stats["low"] else ""
-    return f"{stats['mean']:.2f}{bounds}"
-
-
 def write(results: dict, out: Path) -> list[Path]:
     """cross.md and cross.csv (nothing when the declaration has no evaluate_on)."""
     if not settings(results):
@@ -56,7 +49,7 @@ def write(results: dict, out: Path) -> list[Path]:
              "| variant | evaluated on | seeds | " + " | ".join(metrics) + " |",
              "|---|---|---:|" + "---:|" * len(metrics)]
     lines += [f"| {r['variant']} | {r['evaluated on']} | {r['seeds']} | "
-              + " | ".join(_cell(r[m]) if m in r else "–" for m in metrics) + " |" for r in rows]
+              + " | ".join(cell(r[m]) if m in r else "–" for m in metrics) + " |" for r in rows]
     (out / "cross.md").write_text("\n".join(lines) + "\n")
     with open(out / "cross.csv", "w", newline="") as f:
         writer = csv.writer(f)

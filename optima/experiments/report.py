@@ -23,7 +23,7 @@ from rich.table import Table
 from optima.config import ConfigError
 from optima.experiments import crosseval
 from optima.experiments.spec import slug
-from optima.experiments.stats import difference, interval
+from optima.experiments.stats import cell, difference, fmt, interval
 from optima.sim.metrics import BETTER, TABLE_METRICS, UNITS
 
 KEY_METRICS = ("success", "crash_vehicle", "out_of_road", "velocity_mean", "arrive_steps", "episode_steps")
@@ -169,22 +169,6 @@ def best_columns(row: dict[str, float], better: str) -> set[str]:
         return set()
     target = max(finite.values()) if better == "higher" else min(finite.values())
     return {k for k, v in finite.items() if math.isclose(v, target, rel_tol=1e-9, abs_tol=1e-12)}
-
-
-def fmt(value: float) -> str:
-    if value != value:
-        return "–"
-    if abs(value) >= 1000:
-        return f"{value:,.0f}"
-    return f"{value:.1f}" if abs(value) >= 100 else f"{value:.2f}"
-
-
-def cell(stats: dict[str, float]) -> str:
-    """'mean [low, high]' (the 95 % interval over seeds), the mean alone for one seed."""
-    if stats["mean"] != stats["mean"]:
-        return "–"
-    return fmt(stats["mean"]) + (f" [{fmt(stats['low'])}, {fmt(stats['high'])}]" if stats["low"] == stats["low"]
-                                 else "")
 
 
 def rows(results: dict) -> list[dict]:

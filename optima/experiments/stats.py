@@ -57,3 +57,20 @@ def difference(baseline, variant, confidence: float = CONFIDENCE, seed: int = 0)
         low, high = float(res.confidence_interval.low), float(res.confidence_interval.high)
     verdict = "higher" if low > 0 else "lower" if high < 0 else "no difference"
     return {"difference": delta, "low": low, "high": high, "verdict": verdict}
+
+
+def fmt(value: float) -> str:
+    """A table's number: thousands grouped, one decimal from 100, two below; '–' for NaN."""
+    if value != value:
+        return "–"
+    if abs(value) >= 1000:
+        return f"{value:,.0f}"
+    return f"{value:.1f}" if abs(value) >= 100 else f"{value:.2f}"
+
+
+def cell(summary: dict[str, float]) -> str:
+    """'mean [low, high]' of an `interval` (the 95 % interval over seeds), the mean alone for one seed."""
+    if summary["mean"] != summary["mean"]:
+        return "–"
+    bounds = f" [{fmt(summary['low'])}, {fmt(summary['high'])}]" if summary["low"] == summary["low"] else ""
+    return fmt(summary["mean"]) + bounds
