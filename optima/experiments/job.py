@@ -4,7 +4,8 @@
 and the episode counts), trains through `optima train`'s own code (the same local services, the run folder
 run.runs_dir/run.name; a folder with a checkpoint, left by an interrupted attempt, is resumed like `optima train
 --resume`: its budget and schedules go on from the checkpoint) and writes JOB_DIR/result.json last,
-atomically: a run is finished exactly when that file exists. Its phase goes to JOB_DIR/phase.json for the runner's display, what it prints to JOB_DIR/job.log.
+atomically: a run is finished exactly when that file exists. Its phase goes to JOB_DIR/phase.json for the
+runner's display, what it prints to JOB_DIR/job.log.
 
 "Best": the checkpoints the learner wrote (at most `candidates` of them, evenly spaced, the last always among
 them) each drive `selection_episodes` episodes from seeds of their own (run.seed + SELECTION_SEED); the one with

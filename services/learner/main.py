@@ -198,9 +198,8 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
     outputs = RankZero(config, ctx, learner, out_dir, start.updates, progress.published) if ctx.index == 0 else None
     ctx.every(config.transport.status_interval_s, lambda: ctx.publish_status("serving", *progress.status()))
     if outputs is not None:
-        if start.renumbered:
-            outputs.checkpoint(start.version, progress.spent())  # under the new version: a second fault counts
-            # from here
+        if start.renumbered:  # a checkpoint under the new version: a second fault counts from here
+            outputs.checkpoint(start.version, progress.spent())
         outputs.publish(start.version, start.lost, progress.spent())
     say_start(config, ctx, learner, device, start.version)
     train(config, ctx, learner, device, progress, outputs, start.lost)
