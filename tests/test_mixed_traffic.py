@@ -193,3 +193,43 @@ def test_eval_mixes_checkpoints_of_different_algorithms(tmp_path, forked_cli):
     refused = forked_cli(["eval", "--mix", f"{ppo}=4", "--mix", f"{other}=2", "--episodes", "2"])
     assert refused.returncode != 0 and "trained on another observation: F 8 (the scene's 7)" in refused.stderr
     assert len(refused.stderr.strip().splitlines()) == 1
+
+
+def test_pictures_and_recordings_mark_who_drives_each_vehicle(tmp_path):
+    from optima.sim.recording import McapRecorder, read_frames
+    from optima.sim.render import COLOURS, GROUP_COLOURS, _to_px, draw_frame, gif_from_mcap, scene_of
+
+    env = IntersectionVecEnv(num_envs=1, num_vehicles=12, human_vehicles=3, horizon=60)
+    env.policy_groups = [("a", 5), ("b", 4)]
+    env.reset(seed=2)
+    recorder = McapRecorder(tmp_path / "mixed.mcap")
+    for _ in range(25):
+        actions = np.zeros((1, 12, 2)) + [0.0, 0.4]
+        recorder.before_step(env, actions)
+        recorder.after_step(env, env.step(actions))
+    recorder.close()
+    scene = scene_of(env)
+    marks, legend = scene.marks()
+    present = np.flatnonzero(env.state.present[0])
+    assert set(marks) == set(present)  # two groups and humans: every vehicle says who drives it
+    humans = [i for i in present if env.drivers[0, i] == HUMAN]
+    assert humans and all(marks[i] == COLOURS["human"] for i in humans)
+    assert {label for _, label in legend} == {"a", "b", "human"}
+    for i in present:
+        if env.drivers[0, i] == POLICY:
+            assert marks[i] == GROUP_COLOURS[env.groups[0, i]]
+    image = np.asarray(draw_frame(env, size=640))
+    extent = scene.box_half + scene.arm_length - 8.0
+    centre = lambda i: tuple(int(v) for v in _to_px(np.array([[scene.x[i], scene.y[i]]]), 640 / (2 * extent), 640)[0])
+    shown = [i for i in humans if abs(scene.x[i]) < extent and abs(scene.y[i]) < extent]
+    hits = sum(tuple(image[centre(i)[1], centre(i)[0]]) == COLOURS["human"] for i in shown)
+    assert shown and hits >= len(shown) - 1  # a disc may lie under a vehicle drawn after it
+
+    frames = list(read_frames(tmp_path / "mixed.mcap"))
+    assert list(frames[-1].driver) == env.drivers[0].tolist() and list(frames[-1].class_names) == ["a", "b", "human"]
+    assert list(frames[-1].class_label) == env.groups[0].tolist()
+    assert gif_from_mcap(tmp_path / "mixed.mcap", tmp_path / "mixed.gif") == (len(frames) + 1) // 2
+
+    plain = IntersectionVecEnv(num_envs=1, num_vehicles=12, horizon=60)
+    plain.reset(seed=2)
+    assert scene_of(plain).marks() == ({}, [])  # one policy and no humans: drawn as before

@@ -181,6 +181,11 @@ class IntersectionVecEnv:
         view.flags.writeable = False
         return view
 
+    @property
+    def class_names(self) -> tuple[str, ...]:
+        """The classes `groups` indexes: the policy groups', then 'human' (without groups: 'cav', 'human')."""
+        return self.class_metrics.names
+
     # api -------------------------------------------------------------------------------------------
     def reset(self, seed: int | None = None) -> StepResult:
         self._rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(self.num_envs)]

@@ -1,10 +1,11 @@
 """MCAP recordings of evaluation episodes that Foxglove plays.
 
 Three topics, each with its protobuf schema embedded: `/scene` (`foxglove.SceneUpdate`: a cube per vehicle
-coloured by state, the lidar of vehicle 0 as a line list; the road as line strips in the first update),
-`/tf` (`foxglove.FrameTransform`, world -> intersection) for the 3D panel, and `/optima/scene` (our own
-`optima.v1.SceneFrame` with every per-vehicle array, which `optima render --mcap` draws). Timestamps are real:
-the recording's start time plus the simulated time.
+coloured by state in one entity per driver, the policy's `vehicles`, `human` and `scripted`; the lidar of
+vehicle 0 as a line list; the road as line strips in the first update), `/tf` (`foxglove.FrameTransform`,
+world -> intersection) for the 3D panel, and `/optima/scene` (our own `optima.v1.SceneFrame` with every
+per-vehicle array and who drives each slot, which `optima render --mcap` draws). Timestamps are real: the
+recording's start time plus the simulated time.
 """
 
 from __future__ import annotations
@@ -30,13 +31,15 @@ from mcap_protobuf.decoder import DecoderFactory
 from mcap_protobuf.writer import Writer
 
 from optima.sim.core import IntersectionVecEnv, StepResult
+from optima.sim.drivers import DRIVERS, POLICY
 from optima.v1 import scene_pb2
 
 TOPIC = "/optima/scene"
 SCENE_TOPIC = "/scene"
 TF_TOPIC = "/tf"
 FRAME = "intersection"
-COLOURS = {"driving": (0.2, 0.45, 0.9), "crashed": (0.9, 0.15, 0.15), "halted": (0.5, 0.5, 0.5)}
+COLOURS = {"driving": (0.2, 0.45, 0.9), "crashed": (0.9, 0.15, 0.15), "halted": (0.5, 0.5, 0.5),
+           "human": (0.8, 0.27, 0.9), "scripted": (0.7, 0.7, 0.7)}
 
 
 def _stamp(ns: int) -> Timestamp:
@@ -101,7 +104,8 @@ class McapRecorder:
             throttle=self._actions[:, 1], lidar=lidar.ravel(), lidar_beams=cfg.lidar_beams, box_half=geo.box_half,
             road_half_width=geo.road_half_width, arm_length=geo.arm_length, corner_radius=cfg.corner_radius,
             lane_width=cfg.lane_width, vehicle_length=cfg.vehicle_length, vehicle_width=cfg.vehicle_width,
-            lidar_range=cfg.lidar_range)
+            lidar_range=cfg.lidar_range, driver=env.drivers[0], class_label=env.groups[0],
+            class_names=env.class_names)
         for name, values in res.reward_terms.items():
             frame.reward_terms[name].values.extend(values[0].tolist())
         self._write(TOPIC, frame, now)
@@ -113,13 +117,19 @@ class McapRecorder:
 
     def _scene(self, env: IntersectionVecEnv, crashed: np.ndarray, lidar: np.ndarray, now: int) -> SceneUpdate:
         st, cfg = env.state, env.config
-        cubes = []
+        # one entity per driver (`vehicles` the policy's, `human`, `scripted`), so that a panel can show or hide
+        # each; a human or scripted vehicle that drives has its own colour, a crashed or halted one the state's
+        cubes: dict[str, list[CubePrimitive]] = {"vehicles": [], "human": [], "scripted": []}  # sent empty too:
+        # an entity left out of an update would keep its last cubes
         for i in np.flatnonzero(st.present[0]):
-            state = "crashed" if crashed[i] else "halted" if st.halted[0, i] else "driving"
-            cubes.append(CubePrimitive(pose=_pose(st.x[0, i], st.y[0, i], 0.75, st.heading[0, i]),
-                                       size=Vector3(x=cfg.vehicle_length, y=cfg.vehicle_width, z=1.5),
-                                       color=_colour(COLOURS[state])))
-        entities = [SceneEntity(timestamp=_stamp(now), frame_id=FRAME, id="vehicles", cubes=cubes)]
+            code = int(env.drivers[0, i])
+            driver = "vehicles" if code == POLICY else DRIVERS[code]
+            state = "crashed" if crashed[i] else "halted" if st.halted[0, i] else \
+                "driving" if code == POLICY else DRIVERS[code]
+            cubes[driver].append(CubePrimitive(
+                pose=_pose(st.x[0, i], st.y[0, i], 0.75, st.heading[0, i]),
+                size=Vector3(x=cfg.vehicle_length, y=cfg.vehicle_width, z=1.5), color=_colour(COLOURS[state])))
+        entities = [SceneEntity(timestamp=_stamp(now), frame_id=FRAME, id=name, cubes=c) for name, c in cubes.items()]
         if st.present[0, 0]:
             angles = st.heading[0, 0] + 2 * np.pi * np.arange(cfg.lidar_beams) / cfg.lidar_beams
             reach = lidar[0] * cfg.lidar_range

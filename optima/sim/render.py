@@ -9,10 +9,14 @@ import numpy as np
 from PIL import Image, ImageDraw
 
 from optima.sim.core import IntersectionVecEnv
+from optima.sim.drivers import HUMAN, POLICY, SCRIPTED
 
 COLOURS = {"road": (70, 70, 76), "grass": (44, 88, 52), "line": (235, 235, 235), "centre": (240, 200, 40),
            "zone": (92, 84, 60), "driving": (60, 130, 235), "crashed": (225, 50, 50), "in_zone": (245, 160, 40),
-           "halted": (140, 40, 40), "arrived": (90, 230, 90), "lidar": (120, 255, 160)}
+           "halted": (140, 40, 40), "arrived": (90, 230, 90), "lidar": (120, 255, 160), "human": (205, 70, 230),
+           "scripted": (175, 175, 175)}
+GROUP_COLOURS = ((255, 255, 255), (20, 20, 20), (0, 225, 225), (255, 150, 40), (150, 255, 90), (255, 120, 170))
+"""the disc that marks each policy group's vehicles when several policies share the scene (cycled beyond six)"""
 
 
 def _to_px(points: np.ndarray, scale: float, size: int) -> list[tuple[float, float]]:
@@ -40,6 +44,35 @@ class Scene:
     lidar_origin: int | None = None
     lidar_metres: np.ndarray | None = None  # [beams] of the lidar_origin vehicle
     title: str = ""
+    driver: np.ndarray | None = None  # [N] optima.sim.drivers codes; None: the policy drives every slot
+    label: np.ndarray | None = None  # [N] each slot's class, an index into class_names (-1: scripted)
+    class_names: tuple[str, ...] = ()  # the policy groups', then "human"
+
+    def marks(self) -> tuple[dict[int, tuple[int, int, int]], list[tuple[tuple[int, int, int], str]]]:
+        """Who drives which vehicle, as a disc colour per marked slot and the legend entries of the classes in
+        the scene: humans and scripted traffic are marked; the policy's own vehicles only when several policy
+        groups share the scene (one colour each). An all-policy scene is drawn unmarked."""
+        if self.driver is None:
+            return {}, []
+        driver = np.asarray(self.driver)
+        groups = [name for name in self.class_names if name != "human"]
+        colour_of = {HUMAN: COLOURS["human"], SCRIPTED: COLOURS["scripted"]}
+        marks, seen = {}, set()
+        for i in np.flatnonzero(self.present):
+            code = int(driver[i])
+            if code == POLICY and len(groups) > 1 and self.label is not None:
+                key = ("group", int(self.label[i]))
+                marks[i] = GROUP_COLOURS[key[1] % len(GROUP_COLOURS)]
+            elif code in colour_of:
+                key, marks[i] = ("driver", code), colour_of[code]
+            else:
+                continue
+            seen.add(key)
+        legend = [(GROUP_COLOURS[g % len(GROUP_COLOURS)], groups[g]) for g in range(len(groups))
+                  if ("group", g) in seen]
+        legend += [(COLOURS[name], name) for code, name in ((HUMAN, "human"), (SCRIPTED, "scripted"))
+                   if ("driver", code) in seen]
+        return marks, legend
 
 
 def scene_of(env: IntersectionVecEnv, env_index: int = 0, lidar_vehicle: int | None = None,
@@ -50,7 +83,8 @@ def scene_of(env: IntersectionVecEnv, env_index: int = 0, lidar_vehicle: int | N
         observers = np.zeros_like(st.alive)
         observers[e, lidar_vehicle] = True
         lidar = env.physics.lidar(st, observers)[e, lidar_vehicle]
-    return Scene(box_half=geo.box_half, road_half_width=geo.road_half_width, arm_length=geo.arm_length,
+    return Scene(driver=env.drivers[e].copy(), label=env.groups[e].copy(), class_names=env.class_names,
+                 box_half=geo.box_half, road_half_width=geo.road_half_width, arm_length=geo.arm_length,
                  corner_radius=cfg.corner_radius, lane_width=cfg.lane_width, vehicle_length=cfg.vehicle_length,
                  vehicle_width=cfg.vehicle_width, x=st.x[e], y=st.y[e], heading=st.heading[e], present=st.present[e],
                  halted=st.halted[e], crashed=np.zeros_like(st.present[e]) if crashed is None else crashed,
@@ -96,6 +130,7 @@ def draw_scene(sc: Scene, size: int = 640) -> Image.Image:
             tip = origin + r * np.array([np.cos(a), np.sin(a)])
             d.line(_to_px(np.array([origin, tip]), scale, size), fill=COLOURS["lidar"], width=1)
     in_zone = (np.abs(sc.x) <= box) & (np.abs(sc.y) <= box)
+    marks, driver_legend = sc.marks()
     hl, hwv = sc.vehicle_length / 2, sc.vehicle_width / 2
     for i in np.flatnonzero(sc.arrived & ~sc.present):  # where each arrived vehicle left the scene
         c, s = np.cos(sc.heading[i]), np.sin(sc.heading[i])
@@ -115,18 +150,23 @@ def draw_scene(sc: Scene, size: int = 640) -> Image.Image:
         d.line(_to_px(nose, scale, size), fill=(255, 255, 255), width=2)
         if sc.crashed[i]:  # a contact this step: ringed, so it shows on any background
             d.polygon(_to_px(corners * 1.0, scale, size), outline=(255, 230, 60))
+        if i in marks:  # who drives it: a disc in the middle, the fill keeps showing the vehicle's state
+            px, py = _to_px(np.array([[sc.x[i], sc.y[i]]]), scale, size)[0]
+            r = max(2.5, 0.75 * sc.vehicle_width / 2 * scale)
+            d.ellipse([px - r, py - r, px + r, py + r], fill=marks[i], outline=(10, 10, 10))
     # vehicles beyond the drawn extent (reversing out, or off the road far away): a marker at the edge
     outside = sc.present & ((np.abs(sc.x) > extent) | (np.abs(sc.y) > extent))
     for i in np.flatnonzero(outside):
         px, py = _to_px(np.clip([[sc.x[i], sc.y[i]]], -extent, extent), scale, size)[0]
         px, py = min(max(px, 4), size - 5), min(max(py, 22), size - 22)
         d.polygon([(px - 4, py), (px, py - 4), (px + 4, py), (px, py + 4)], fill=COLOURS["crashed"])
-    counts = (f"arrived {int(sc.arrived.sum())}  in contact {int((sc.present & sc.crashed).sum())}  "
+    humans = 0 if sc.driver is None else int((sc.present & (np.asarray(sc.driver) == HUMAN)).sum())
+    counts = (f"{f'humans {humans}  ' if humans else ''}arrived {int(sc.arrived.sum())}  in contact {int((sc.present & sc.crashed).sum())}  "
               f"halted {int((sc.present & sc.halted).sum())}  in zone {int((sc.present & in_zone).sum())}  "
               f"off canvas {int(outside.sum())}")
     d.rectangle([0, 0, size, 18], fill=(0, 0, 0))
     d.text((6, 3), f"{sc.title}   {counts}", fill=(255, 255, 255))
-    _legend(d, size)
+    _legend(d, size, driver_legend)
     return img
 
 
@@ -134,13 +174,24 @@ LEGEND = (("driving", "driving"), ("in_zone", "in conflict zone"), ("crashed", "
           ("halted", "halted (stop mode)"), ("arrived", "arrived (outline)"), ("lidar", "lidar"))
 
 
-def _legend(d: ImageDraw.ImageDraw, size: int) -> None:
-    d.rectangle([0, size - 18, size, size], fill=(0, 0, 0))
-    x = 6
-    for key, label in LEGEND:
-        d.rectangle([x, size - 13, x + 9, size - 4], fill=COLOURS[key])
-        d.text((x + 13, size - 15), label, fill=(255, 255, 255))
-        x += 13 + int(d.textlength(label)) + 14
+def _legend(d: ImageDraw.ImageDraw, size: int, drivers: list[tuple[tuple[int, int, int], str]] = ()) -> None:
+    """The states' colours (squares), then who drives (discs), in as many rows of the footer as they need."""
+    entries = [(COLOURS[key], label, False) for key, label in LEGEND]
+    entries += [(colour, f"driven by: {label}" if k == 0 else label, True) for k, (colour, label) in enumerate(drivers)]
+    rows, x = [[]], 6
+    for colour, label, disc in entries:
+        width = 13 + int(d.textlength(label)) + 14
+        if x + width > size and rows[-1]:
+            rows, x = rows + [[]], 6
+        rows[-1].append((x, colour, label, disc))
+        x += width
+    top = size - 18 * len(rows)
+    d.rectangle([0, top, size, size], fill=(0, 0, 0))
+    for r, row in enumerate(rows):
+        y = top + 18 * r
+        for x, colour, label, disc in row:
+            (d.ellipse if disc else d.rectangle)([x, y + 5, x + 9, y + 14], fill=colour)
+            d.text((x + 13, y + 3), label, fill=(255, 255, 255))
 
 
 def gif_from_frames(frames: list[Image.Image], path: Path, fps: float) -> None:
@@ -165,7 +216,10 @@ def gif_from_mcap(mcap_path: Path, gif_path: Path, every: int = 2, lidar_vehicle
                    vehicle_width=f.vehicle_width, x=np.asarray(f.x), y=np.asarray(f.y), heading=np.asarray(f.heading),
                    present=np.asarray(f.present, bool), halted=np.asarray(f.halted, bool),
                    crashed=np.asarray(f.crashed, bool), arrived=np.asarray(f.arrived, bool), lidar_origin=lidar_vehicle if lidar is not None else None,
-                   lidar_metres=lidar, title=f"episode {f.episode} step {f.step}")
+                   lidar_metres=lidar, title=f"episode {f.episode} step {f.step}",
+                   driver=np.asarray(f.driver) if len(f.driver) == n else None,
+                   label=np.asarray(f.class_label) if len(f.class_label) == n else None,
+                   class_names=tuple(f.class_names))
         images.append(draw_scene(sc))
     if not images:
         raise ValueError(f"{mcap_path} holds no scene frames")

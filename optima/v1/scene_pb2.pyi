@@ -7,7 +7,7 @@ from typing import ClassVar as _ClassVar, Optional as _Optional, Union as _Union
 DESCRIPTOR: _descriptor.FileDescriptor
 
 class SceneFrame(_message.Message):
-    __slots__ = ("episode", "step", "x", "y", "heading", "speed", "present", "halted", "crashed", "steering", "throttle", "reward_terms", "lidar", "lidar_beams", "box_half", "road_half_width", "arm_length", "corner_radius", "lane_width", "vehicle_length", "vehicle_width", "lidar_range", "arrived")
+    __slots__ = ("episode", "step", "x", "y", "heading", "speed", "present", "halted", "crashed", "steering", "throttle", "reward_terms", "lidar", "lidar_beams", "box_half", "road_half_width", "arm_length", "corner_radius", "lane_width", "vehicle_length", "vehicle_width", "lidar_range", "arrived", "driver", "class_label", "class_names")
     class RewardTermsEntry(_message.Message):
         __slots__ = ("key", "value")
         KEY_FIELD_NUMBER: _ClassVar[int]
@@ -38,6 +38,9 @@ class SceneFrame(_message.Message):
     VEHICLE_WIDTH_FIELD_NUMBER: _ClassVar[int]
     LIDAR_RANGE_FIELD_NUMBER: _ClassVar[int]
     ARRIVED_FIELD_NUMBER: _ClassVar[int]
+    DRIVER_FIELD_NUMBER: _ClassVar[int]
+    CLASS_LABEL_FIELD_NUMBER: _ClassVar[int]
+    CLASS_NAMES_FIELD_NUMBER: _ClassVar[int]
     episode: int
     step: int
     x: _containers.RepeatedScalarFieldContainer[float]
@@ -61,7 +64,10 @@ class SceneFrame(_message.Message):
     vehicle_width: float
     lidar_range: float
     arrived: _containers.RepeatedScalarFieldContainer[bool]
-    def __init__(self, episode: _Optional[int] = ..., step: _Optional[int] = ..., x: _Optional[_Iterable[float]] = ..., y: _Optional[_Iterable[float]] = ..., heading: _Optional[_Iterable[float]] = ..., speed: _Optional[_Iterable[float]] = ..., present: _Optional[_Iterable[bool]] = ..., halted: _Optional[_Iterable[bool]] = ..., crashed: _Optional[_Iterable[bool]] = ..., steering: _Optional[_Iterable[float]] = ..., throttle: _Optional[_Iterable[float]] = ..., reward_terms: _Optional[_Mapping[str, FloatList]] = ..., lidar: _Optional[_Iterable[float]] = ..., lidar_beams: _Optional[int] = ..., box_half: _Optional[float] = ..., road_half_width: _Optional[float] = ..., arm_length: _Optional[float] = ..., corner_radius: _Optional[float] = ..., lane_width: _Optional[float] = ..., vehicle_length: _Optional[float] = ..., vehicle_width: _Optional[float] = ..., lidar_range: _Optional[float] = ..., arrived: _Optional[_Iterable[bool]] = ...) -> None: ...
+    driver: _containers.RepeatedScalarFieldContainer[int]
+    class_label: _containers.RepeatedScalarFieldContainer[int]
+    class_names: _containers.RepeatedScalarFieldContainer[str]
+    def __init__(self, episode: _Optional[int] = ..., step: _Optional[int] = ..., x: _Optional[_Iterable[float]] = ..., y: _Optional[_Iterable[float]] = ..., heading: _Optional[_Iterable[float]] = ..., speed: _Optional[_Iterable[float]] = ..., present: _Optional[_Iterable[bool]] = ..., halted: _Optional[_Iterable[bool]] = ..., crashed: _Optional[_Iterable[bool]] = ..., steering: _Optional[_Iterable[float]] = ..., throttle: _Optional[_Iterable[float]] = ..., reward_terms: _Optional[_Mapping[str, FloatList]] = ..., lidar: _Optional[_Iterable[float]] = ..., lidar_beams: _Optional[int] = ..., box_half: _Optional[float] = ..., road_half_width: _Optional[float] = ..., arm_length: _Optional[float] = ..., corner_radius: _Optional[float] = ..., lane_width: _Optional[float] = ..., vehicle_length: _Optional[float] = ..., vehicle_width: _Optional[float] = ..., lidar_range: _Optional[float] = ..., arrived: _Optional[_Iterable[bool]] = ..., driver: _Optional[_Iterable[int]] = ..., class_label: _Optional[_Iterable[int]] = ..., class_names: _Optional[_Iterable[str]] = ...) -> None: ...
 
 class FloatList(_message.Message):
     __slots__ = ("values",)
