@@ -279,7 +279,7 @@ def cmd_experiment(args) -> int:
     from optima.experiments.runner import Settings, run_experiment
 
     experiment = spec.find(args.target, args.dir)
-    settings = Settings(budget=args.budget or experiment.budget, seeds=args.seeds, user_set=tuple(args.set),
+    settings = Settings(budget=args.budget or experiment.budget, seeds=args.seeds, first_seed=args.first_seed, user_set=tuple(args.set),
                         base=tuple(args.config or ()), eval_episodes=args.eval_episodes,
                         selection_episodes=args.selection_episodes, candidates=args.candidates)
     try:
@@ -373,7 +373,9 @@ def experiment_args(experiment: argparse.ArgumentParser) -> None:
     config_args(experiment)
     experiment.add_argument("--budget", default=None, help="training budget per variant x seed (default: the "
                                                            "declaration's)")
-    experiment.add_argument("--seeds", type=int, default=3, help="seeds 0..N-1 per variant")
+    experiment.add_argument("--seeds", type=int, default=3, help="seeds per variant: FIRST..FIRST+N-1")
+    experiment.add_argument("--first-seed", type=int, default=0, metavar="FIRST",
+                            help="the first seed (default 0); `report --with` merges folders of other seeds")
     experiment.add_argument("--parallel", type=int, default=1, help="variant x seed runs at a time")
     experiment.add_argument("--fresh", action="store_true", help="start over instead of resuming")
     experiment.add_argument("--with", dest="merge", action="append", default=[], type=Path, metavar="DIR",

@@ -261,6 +261,12 @@ def test_changed_settings_start_a_new_folder(tmp_path):
     (first / "experiment.json").write_text(json.dumps({"fingerprint": fingerprint(rules, settings)}))
     assert choose_dir(rules, settings, tmp_path, fresh=False, console=Console(quiet=True)) == first
     assert choose_dir(rules, Settings(budget="1m", seeds=5), tmp_path, False, Console(quiet=True)) == first
+    later = Settings(budget="1m", seeds=2, first_seed=1)  # other seeds of the same experiment: the same folder
+    assert choose_dir(rules, later, tmp_path, False, Console(quiet=True)) == first
+    from optima.experiments.runner import plan
+
+    assert sorted({job.seed for job in plan(rules, later, first)}) == [1, 2]
+    assert {job.config.run.seed for job in plan(rules, later, first)} == {1, 2}
     assert choose_dir(rules, Settings(budget="2m"), tmp_path, False, Console(quiet=True)) != first
     assert choose_dir(rules, settings, tmp_path, fresh=True, console=Console(quiet=True)) != first
 

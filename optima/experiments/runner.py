@@ -43,7 +43,11 @@ class Settings:
     budget: str
     """training budget of each variant x seed"""
     seeds: int = 3
-    """seeds 0 .. seeds-1 per variant (run.seed: model initialization, actors, evaluation episodes)"""
+    """how many seeds per variant, first_seed .. first_seed + seeds - 1 (run.seed: model initialization, actors,
+    evaluation episodes)"""
+    first_seed: int = 0
+    """the first of them: a later session runs seeds 1-2 of an experiment whose seed 0 it has, and `optima
+    experiment report --with` merges the two folders"""
     user_set: tuple[str, ...] = ()
     """--set overrides for every variant (keys the variants set are refused)"""
     base: tuple[str, ...] = ()
@@ -60,6 +64,12 @@ class Settings:
         for name in ("seeds", "eval_episodes", "selection_episodes", "candidates"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(self, name)}")
+        if not 0 <= self.first_seed <= 1_000_000:
+            raise ConfigError(f"--first-seed must be in [0, 1000000], got {self.first_seed}")
+
+    @property
+    def seed_list(self) -> range:
+        return range(self.first_seed, self.first_seed + self.seeds)
 
 
 @dataclass
@@ -83,9 +93,9 @@ class Job:
 
 
 def fingerprint(experiment: Experiment, settings: Settings) -> dict:
-    """What must match for a rerun to resume: the declaration and the settings but the seed count (more seeds
+    """What must match for a rerun to resume: the declaration and the settings but which seeds (more seeds
     extend a run), as the JSON experiment.json keeps."""
-    defining = {k: v for k, v in asdict(settings).items() if k != "seeds"}
+    defining = {k: v for k, v in asdict(settings).items() if k not in ("seeds", "first_seed")}
     return json.loads(json.dumps({"experiment": experiment.declaration(), "settings": defining}))
 
 
@@ -109,7 +119,7 @@ def plan(experiment: Experiment, settings: Settings, out: Path) -> list[Job]:
     """Seed-major order, so that an interrupted run already has every column; configs resolved up front, so
     that a bad override stops the run before anything trains."""
     jobs = []
-    for seed in range(settings.seeds):
+    for seed in settings.seed_list:
         for variant in experiment.variants:
             config = resolve(experiment, variant, seed, settings.budget, str(out / "runs"),
                              base=list(settings.base) or None, user_set=settings.user_set)
@@ -156,7 +166,8 @@ def run_experiment(experiment: Experiment, settings: Settings, root: Path, paral
             job.state = "done before"
     todo = [j for j in jobs if j.state == "queued"]
     console.print(f"[bold]experiment {experiment.name}[/bold]: {experiment.title}")
-    console.print(f"  {len(experiment.variants)} variants x {settings.seeds} seeds, {settings.budget} each, "
+    seeds = settings.seed_list
+    console.print(f"  {len(experiment.variants)} variants x seeds {seeds[0]}-{seeds[-1]}, {settings.budget} each, "
                   f"{parallel} at a time -> {out}")
     if len(todo) < len(jobs):
         console.print(f"  resuming: {len(jobs) - len(todo)} of {len(jobs)} runs finished before, not repeated")
