@@ -329,5 +329,15 @@ def test_a_later_screening_round_merges_beside_the_first(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "optima.cli", "experiment", "report", str(tmp_path / "first"),
                            "--with", str(tmp_path / "later"), "--out", str(out)], capture_output=True, text=True)
     assert proc.returncode != 0 and "settings.budget differs" in proc.stderr and "Traceback" not in proc.stderr
-    with pytest.raises(ConfigError, match="variant 'baseline' is in both"):
+    with pytest.raises(ConfigError, match="variant 'baseline' seed 0 is in both"):
         report.merge([first, first])
+    other_seeds = hand_made({"baseline": {"crash_vehicle": [170, 175]}})  # a later session's seeds 3-4
+    for run in other_seeds["runs"]:
+        run["seed"] += 3
+    joined = report.merge([first, other_seeds])
+    assert report.variants(joined) == ["baseline"] and sorted(r["seed"] for r in joined["runs"]) == [0, 1, 2, 3, 4]
+    assert joined["experiment"]["name"] == "hand"
+    assert report.aggregate(joined)["baseline"]["crash_vehicle"]["seeds"] == 5
+    other_seeds["experiment"]["variants"]["baseline"] = {"ppo.lr": 0.1}
+    with pytest.raises(ConfigError, match="variant 'baseline' is in both, declared otherwise"):
+        report.merge([first, other_seeds])

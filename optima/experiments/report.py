@@ -94,9 +94,10 @@ MERGE_KEYS = ("budget", "eval_episodes", "selection_episodes", "candidates", "ba
 
 
 def merge(parts: list[dict]) -> dict:
-    """One results dict from experiments run with the same settings (a screen's later rounds beside its first):
-    their variants side by side, the first's first; a variant name in two of them, or a setting that differs,
-    is an error naming it."""
+    """One results dict from experiments run with the same settings: a screen's later rounds beside its first
+    (their variants side by side, the first's first), or other seeds of the same variants (a later session's
+    `--first-seed`; their runs join the variant's). A variant declared otherwise in two of them, a variant x
+    seed in two of them, or a setting that differs is an error naming it."""
     first = parts[0]
     merged = {**first, "experiment": {**first["experiment"], "variants": dict(first["experiment"]["variants"])},
               "paper": {"table": first["paper"].get("table", ""), "columns": dict(first["paper"]["columns"])},
@@ -108,13 +109,22 @@ def merge(parts: list[dict]) -> dict:
                                   f"settings.{key} differs ({part['settings'].get(key)!r} against "
                                   f"{first['settings'].get(key)!r})")
         for name, overrides in part["experiment"]["variants"].items():
-            if name in merged["experiment"]["variants"]:
-                raise ConfigError(f"cannot merge {part['experiment']['name']!r}: variant {name!r} is in both")
-            merged["experiment"]["variants"][name] = overrides
+            known = merged["experiment"]["variants"].setdefault(name, overrides)
+            if known != overrides:
+                raise ConfigError(f"cannot merge {part['experiment']['name']!r}: variant {name!r} is in both, "
+                                  f"declared otherwise ({overrides} against {known})")
+        have = {(r["variant"], r["seed"]) for r in merged["runs"]}
+        twice = sorted({(r["variant"], r["seed"]) for r in part["runs"]} & have)
+        if twice:
+            raise ConfigError(f"cannot merge {part['experiment']['name']!r}: variant {twice[0][0]!r} seed "
+                              f"{twice[0][1]} is in both")
         merged["paper"]["columns"].update(part["paper"]["columns"])
         merged["runs"] += part["runs"]
-        merged["unfinished"] += part.get("unfinished", [])
-        merged["experiment"]["name"] += f"+{part['experiment']['name']}"
+        done = {(r["variant"], r["seed"]) for r in merged["runs"]}
+        merged["unfinished"] = [u for u in merged["unfinished"] + part.get("unfinished", [])
+                                if (u.get("variant"), u.get("seed")) not in done]
+        if part["experiment"]["name"] not in merged["experiment"]["name"].split("+"):
+            merged["experiment"]["name"] += f"+{part['experiment']['name']}"
     return merged
 
 
