@@ -84,6 +84,14 @@ def test_tiny_run_writes_every_output(catalog_runs, name):
     for metric in TABLE_METRICS:
         assert re.search(rf"^\| {metric} \|", table, re.M), metric
     assert len((out / "table.csv").read_text().splitlines()) == 1 + len(TABLE_METRICS)
+    if declared.mixes:  # the variants' policies of each seed in one scene, tabled beside each alone
+        assert sorted((m["mix"], m["seed"]) for m in results["mixes"]) == [(m, 0) for m in sorted(declared.mixes)]
+        mix = (out / "mix.md").read_text()
+        for name, shares in declared.mixes.items():
+            for variant in shares:
+                assert re.search(rf"^\| alone \| {variant} \| 4 \| 1 \|", mix, re.M), variant
+                assert re.search(rf"^\| {name} \| {variant} \| 2 \| 1 \|", mix, re.M), (name, variant)
+        assert "| half_and_half | baseline – safe | 1 |" in mix
     if declared.evaluate_on:  # each run's policy again on every declared scene, tabled in cross.md
         for run in results["runs"]:
             assert sorted(run["evaluations"]) == sorted(declared.evaluate_on)
@@ -229,6 +237,12 @@ def test_selection_and_evaluation_episodes_differ_and_candidates_span_the_run(tm
     ("title: x\nvariants: {a: {lr: 3}}\n", "not a section.key override"),
     ("title: x\nvariants: {a b: {}, a-b: {}}\n", "same folder name"),
     ("title: x\nbudget: soon\nvariants: {a: {}}\n", "budget"),
+    ("title: x\nvariants: {a: {}, b: {}}\nmixes: {m: {a: 0.5, c: 0.5}}\n", "mixes 'm': 'c' is not a variant"),
+    ("title: x\nvariants: {a: {}, b: {}}\nmixes: {m: {a: 0.5, b: 0.4}}\n", "the shares add up to 0.9, not 1"),
+    ("title: x\nvariants: {a: {}, b: {}}\nmixes: {m: {a: 1}}\n", "give two variants or more"),
+    ("title: x\nvariants: {a: {}, b: {}}\nmixes: {m: {a: 0.99, b: 0.01}}\n", "give a group none"),
+    ("title: x\nvariants: {a: {}, b: {scenario.observe_human: true}}\nmixes: {m: {a: 0.5, b: 0.5}}\n",
+     "variant 'b' observes another scene"),
 ])
 def test_bad_declarations_are_refused_naming_the_key(tmp_path, text, expected):
     path = tmp_path / "bad.yaml"
@@ -341,3 +355,33 @@ def test_a_later_screening_round_merges_beside_the_first(tmp_path):
     other_seeds["experiment"]["variants"]["baseline"] = {"ppo.lr": 0.1}
     with pytest.raises(ConfigError, match="variant 'baseline' is in both, declared otherwise"):
         report.merge([first, other_seeds])
+
+
+def test_mix_table_puts_each_policy_alone_beside_its_group_per_vehicle(tmp_path):
+    from optima.experiments import mixes
+
+    results = hand_made({"base": {"success": [36, 38], "crash_vehicle": [80, 120]},
+                         "safe": {"success": [40, 40], "crash_vehicle": [40, 20]}})
+    for run in results["runs"]:
+        run["summary"]["success_rate"] = {"mean": run["summary"]["success"]["mean"] / 40}
+    results["experiment"]["mixes"] = {"half": {"base": 0.5, "safe": 0.5}}
+    results["scenario"] = {"num_vehicles": [40]}
+    m = lambda v: {"mean": v, "std": 0.0, "episodes": 100}
+    results["mixes"] = [{"mix": "half", "seed": s, "groups": [["base", 20], ["safe", 20]], "summary": {
+        "base_success_rate": m(0.9), "base_crash_vehicle": m(30.0 + 10 * s), "safe_success_rate": m(1.0),
+        "safe_crash_vehicle": m(10.0), "crash_pairs_base_safe": m(7.0 + s), "crash_pairs_base_base": m(2.0),
+        "crash_pairs_safe_safe": m(0.0)}} for s in (0, 1)]
+    assert report.check(results) == ""
+    rows, contacts = mixes.table(results)
+    by = {(r["scene"], r["policy"]): r for r in rows}
+    assert by[("alone", "base")]["vehicles"] == 40 and by[("half", "safe")]["vehicles"] == 20
+    assert by[("alone", "base")]["crash vehicle-steps / vehicle"]["mean"] == pytest.approx(100 / 40)
+    assert by[("half", "base")]["crash vehicle-steps / vehicle"]["mean"] == pytest.approx(35 / 20)
+    assert by[("half", "base")]["success %"]["mean"] == pytest.approx(90.0)
+    assert by[("alone", "safe")]["success %"]["mean"] == pytest.approx(100.0)
+    assert [(c["pair"], c["value"]["mean"]) for c in contacts] == [
+        ("base – base", 2.0), ("base – safe", 7.5), ("safe – safe", 0.0)]  # no humans drove: no human rows
+    mixes.write(results, tmp_path)
+    assert "| half | base | 20 | 2 | 90.00 [90.00, 90.00] |" in (tmp_path / "mix.md").read_text()
+    results["mixes"][0]["groups"] = [["base", 0]]
+    assert report.check(results) == "mixes[0].groups must be [variant, vehicles] pairs"

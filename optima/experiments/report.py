@@ -21,7 +21,7 @@ from rich.console import Console
 from rich.table import Table
 
 from optima.config import ConfigError
-from optima.experiments import crosseval
+from optima.experiments import crosseval, mixes
 from optima.experiments.spec import slug
 from optima.experiments.stats import cell, difference, fmt, interval
 from optima.sim.metrics import BETTER, TABLE_METRICS, UNITS
@@ -67,6 +67,19 @@ def check(results) -> str:
         return "paper.columns is missing"
     if not isinstance(results["experiment"].get("evaluate_on", {}), dict):
         return "experiment.evaluate_on is not a mapping"
+    if not isinstance(results["experiment"].get("mixes", {}), dict):
+        return "experiment.mixes is not a mapping"
+    for i, mix in enumerate(results.get("mixes", [])):
+        if not isinstance(mix, dict) or not isinstance(mix.get("mix"), str) or not isinstance(mix.get("seed"), int):
+            return f"mixes[{i}]: mix or seed missing"
+        groups = mix.get("groups")
+        if not isinstance(groups, list) or not all(isinstance(g, list) and len(g) == 2 and isinstance(g[0], str)
+                                                   and isinstance(g[1], int) and g[1] > 0 for g in groups):
+            return f"mixes[{i}].groups must be [variant, vehicles] pairs"
+        summary = mix.get("summary")
+        if not isinstance(summary, dict) or not all(isinstance(m, dict) and isinstance(m.get("mean"), (int, float))
+                                                    for m in summary.values()):
+            return f"mixes[{i}].summary must map metrics to {{mean: number}}"
     for i, run in enumerate(results["runs"]):
         if not isinstance(run, dict) or run.get("variant") not in results["experiment"]["variants"]:
             return f"runs[{i}]: variant missing or not one of the experiment's"
@@ -120,6 +133,11 @@ def merge(parts: list[dict]) -> dict:
                               f"{twice[0][1]} is in both")
         merged["paper"]["columns"].update(part["paper"]["columns"])
         merged["runs"] += part["runs"]
+        if part["experiment"].get("mixes"):  # a mix x seed evaluated in both is the same scene: kept once
+            merged["experiment"]["mixes"] = {**merged["experiment"].get("mixes", {}), **part["experiment"]["mixes"]}
+            seen = {(m["mix"], m["seed"]) for m in merged.get("mixes", [])}
+            merged["mixes"] = merged.get("mixes", []) + [m for m in part.get("mixes", [])
+                                                         if (m["mix"], m["seed"]) not in seen]
         done = {(r["variant"], r["seed"]) for r in merged["runs"]}
         merged["unfinished"] = [u for u in merged["unfinished"] + part.get("unfinished", [])
                                 if (u.get("variant"), u.get("seed")) not in done]
@@ -349,7 +367,8 @@ def write_all(results: dict, out: Path, console: Console | None = None) -> None:
     plot_metrics(results, out / "metrics.png")
     plot_curves(results, out)
     cross = crosseval.write(results, out)
+    mixed = mixes.write(results, out)
     if console is not None:
         console.print(console_table(results))
         console.print(f"wrote {out}/table.md, table.csv, comparisons.csv, results.json, metrics.png, curves-*.png"
-                      + (", cross.md, cross.csv" if cross else ""))
+                      + (", cross.md, cross.csv" if cross else "") + (", mix.md, mix.csv" if mixed else ""))

@@ -4,8 +4,9 @@ Folder of one experiment run (experiments/<name>/<timestamp>/):
     experiment.json   the declaration and the settings; a rerun resumes here when they are the same
     jobs/<run>/       job.json (the resolved config), job.log, phase.json, result.json once finished
     runs/<run>/       the training run (`optima train`'s outputs: config.yaml, checkpoints, curves.csv, logs)
+    mixes/<mix>-s<seed>.json   a declaration's mixes: the variants' policies of one seed in one scene (mixes.py)
     results.json      every finished run's evaluation, the paper's numbers: the report is rebuilt from it alone
-    table.md, table.csv, metrics.png, curves-<variant>.png   (report.py)
+    table.md, table.csv, metrics.png, curves-<variant>.png   (report.py); cross.md, mix.md where declared
 """
 
 from __future__ import annotations
@@ -29,8 +30,8 @@ from rich.text import Text
 
 from optima.budget import parse_budget
 from optima.config import ConfigError, OptimaConfig, dump_config
-from optima.experiments import report
-from optima.experiments.job import write_json
+from optima.experiments import mixes, report
+from optima.experiments.job import EVAL_SEED, write_json
 from optima.experiments.spec import Experiment, paper_table, resolve
 from optima.process import Interrupts
 from optima.rl.checkpoint import latest_checkpoint
@@ -175,6 +176,8 @@ def run_experiment(experiment: Experiment, settings: Settings, root: Path, paral
     if unfinished:
         console.print(f"  going on from their checkpoints: {', '.join(unfinished)}")
     interrupted = supervise(jobs, todo, settings, parallel, console)
+    if experiment.mixes and not interrupted:
+        mixes.evaluate_mixes(experiment, jobs, out, settings.eval_episodes, EVAL_SEED, console)
     results = collect(experiment, settings, jobs, out)
     report.write_all(results, out, console)
     failed = [j for j in jobs if j.state.startswith("failed")]
@@ -309,6 +312,7 @@ def collect(experiment: Experiment, settings: Settings, jobs: list[Job], out: Pa
         "runs": [json.loads(j.result_path.read_text()) for j in jobs if j.result_path.is_file()],
         "unfinished": [{"variant": j.variant, "seed": j.seed, "state": j.state}
                        for j in jobs if not j.result_path.is_file()],
+        **({"mixes": mixes.collect(out)} if experiment.mixes else {}),
     }
     write_json(out / "results.json", results)
     return results

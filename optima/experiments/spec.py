@@ -13,6 +13,8 @@ which takes precedence):
       SAC: {algo.name: sac}
     evaluate_on:                         # optional: each variant's policy evaluated again on these scenes
       half_human: {scenario.human_vehicles: 0.5}
+    mixes:                               # optional: several variants' policies in one scene (mixes.py)
+      half_and_half: {PPO: 0.5, SAC: 0.5}  # variant -> its share of the policy vehicles
 """
 
 from __future__ import annotations
@@ -30,7 +32,7 @@ from optima.budget import parse_budget
 from optima.config import ConfigError, OptimaConfig, load_config
 
 PAPER_FILE = "paper.yaml"
-KEYS = {"title", "paper", "description", "budget", "set", "variants", "evaluate_on"}
+KEYS = {"title", "paper", "description", "budget", "set", "variants", "evaluate_on", "mixes"}
 _OVERRIDE_KEY = re.compile(r"^[a-z_]+\.[a-z_0-9]+$")
 RUN_KEYS = {"run.name", "run.runs_dir", "run.seed", "run.budget", "run.evaluate"}
 """Keys the experiment runner sets per variant x seed; declarations and --set may not."""
@@ -52,11 +54,14 @@ class Experiment:
     """the file it was read from"""
     evaluate_on: dict[str, dict] = field(default_factory=dict)
     """setting name -> scenario overrides: each run's chosen policy is evaluated again on each (crosseval.py)"""
+    mixes: dict[str, dict[str, float]] = field(default_factory=dict)
+    """mix name -> variant -> share of the policy vehicles: the variants' policies of one seed in one scene"""
 
     def declaration(self) -> dict:
         """What defines its results (compared when a rerun resumes)."""
         return {"name": self.name, "title": self.title, "paper": self.paper, "set": self.shared,
-                "variants": self.variants, **({"evaluate_on": self.evaluate_on} if self.evaluate_on else {})}
+                "variants": self.variants, **({"evaluate_on": self.evaluate_on} if self.evaluate_on else {}),
+                **({"mixes": self.mixes} if self.mixes else {})}
 
 
 def builtin_dir() -> Path:
@@ -115,15 +120,54 @@ def parse(path: Path) -> Experiment:
         shared=_overrides(data.get("set") or {}, f"experiment {where}: set"),
         variants={str(name): _overrides(over or {}, f"experiment {where}: variant {name!r}")
                   for name, over in variants.items()},
-        evaluate_on=_settings(data.get("evaluate_on") or {}, where))
+        evaluate_on=_settings(data.get("evaluate_on") or {}, where),
+        mixes=_mixes(data.get("mixes") or {}, list(variants), where))
     folders = [slug(v) for v in experiment.variants]
     if len(set(folders)) < len(folders):
         raise ConfigError(f"experiment {where}: two variant names give the same folder name {folders}; rename one")
+    configs = {}
     for variant in experiment.variants:  # every variant resolves to a valid config, or the file is refused
-        config = resolve(experiment, variant, seed=0, budget=budget, runs_dir="runs")
+        config = configs[variant] = resolve(experiment, variant, seed=0, budget=budget, runs_dir="runs")
         for name in experiment.evaluate_on:
             evaluation_scenario(config, experiment.evaluate_on[name], f"experiment {where}: evaluate_on {name!r}")
+    for name, shares in experiment.mixes.items():
+        first = configs[next(iter(shares))].scenario
+        for variant in shares:
+            differ = Dims.of(configs[variant].scenario).observation_differences(Dims.of(first), "mix's scene")
+            if differ:
+                raise ConfigError(f"experiment {where}: mixes {name!r}: variant {variant!r} observes another "
+                                  f"scene ({', '.join(differ)}); a mix needs policies that read the same input")
+        mix_counts(shares, first.num_vehicles - first.human_count, f"experiment {where}: mixes {name!r}")
     return experiment
+
+
+def _mixes(data, variants: list[str], where: str) -> dict[str, dict[str, float]]:
+    if not isinstance(data, dict):
+        raise ConfigError(f"experiment {where}: mixes must be a mapping of name -> {{variant: share}}")
+    out = {}
+    for name, shares in data.items():
+        at = f"experiment {where}: mixes {name!r}"
+        if not isinstance(shares, dict) or len(shares) < 2:
+            raise ConfigError(f"{at}: give two variants or more, each with its share of the policy vehicles")
+        for variant, share in shares.items():
+            if variant not in variants:
+                raise ConfigError(f"{at}: {variant!r} is not a variant (the variants: {variants})")
+            if isinstance(share, bool) or not isinstance(share, (int, float)) or not 0 < share < 1:
+                raise ConfigError(f"{at}: {variant!r}: a share is a number between 0 and 1, got {share!r}")
+        if abs(sum(shares.values()) - 1.0) > 1e-6:
+            raise ConfigError(f"{at}: the shares add up to {sum(shares.values()):g}, not 1")
+        out[str(name)] = {str(v): float(x) for v, x in shares.items()}
+    return out
+
+
+def mix_counts(shares: dict[str, float], agents: int, where: str = "mix") -> tuple[tuple[str, int], ...]:
+    """(variant, vehicles) per group: each share of the scene's policy vehicles, rounded, the last taking what
+    is left; every group needs one vehicle at least."""
+    counts = [round(share * agents) for share in list(shares.values())[:-1]]
+    counts.append(agents - sum(counts))
+    if min(counts) < 1:
+        raise ConfigError(f"{where}: {agents} policy vehicles give a group none ({dict(zip(shares, counts))})")
+    return tuple(zip(shares, counts))
 
 
 def _settings(data, where: str) -> dict[str, dict]:
