@@ -58,8 +58,8 @@ def cmd_render(args) -> int:
     from optima.sim.scripted import random_policy, route_follower
 
     if args.checkpoint:  # a trained policy of any algorithm, on the scenario it was trained on
-        from optima.app.evaluate import load_policy
         from optima.app.evaluate import policy_actions
+        from optima.policies import load_policy
         from optima.rl.checkpoint import CheckpointError
 
         try:
@@ -177,7 +177,8 @@ def cmd_train(args) -> int:
 def cmd_eval(args) -> int:
     from rich.console import Console
 
-    from optima.app.evaluate import evaluate, load_mix, load_policy, summarize, table
+    from optima.app.evaluate import evaluate, load_mix, summarize, table
+    from optima.policies import load_policy
     from optima.rl.checkpoint import resolve_checkpoint
 
     if args.episodes < 1 or (args.envs is not None and args.envs < 1):

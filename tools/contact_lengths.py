@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from optima.app.evaluate import load_policy
+from optima.policies import load_policy
 from optima.rl.nets import act_on_arrays
 from optima.sim.core import IntersectionVecEnv
 

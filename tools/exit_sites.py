@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from optima.app.evaluate import load_policy
+from optima.policies import load_policy
 from optima.rl.nets import act_on_arrays
 from optima.sim.core import IntersectionVecEnv
 from optima.sim.geometry import TURN_LEFT, TURN_RIGHT, TURN_STRAIGHT

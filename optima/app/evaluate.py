@@ -12,10 +12,9 @@ from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
 
-from optima.algos import make_policy, spec_for
-from optima.algos.schema import Dims
-from optima.config import ConfigError, OptimaConfig, ScenarioConfig, load_config, to_dict
-from optima.rl.checkpoint import CheckpointError, load_module, module_state, read_meta, resolve_checkpoint
+from optima.config import ConfigError, OptimaConfig, ScenarioConfig
+from optima.policies import group_name, load_group, load_policy, parse_entry
+from optima.rl.checkpoint import resolve_checkpoint
 from optima.rl.nets import act_on_arrays
 from optima.sim.core import IntersectionVecEnv, StepResult
 from optima.sim.metrics import ALL_METRICS, TABLE_METRICS, UNITS
@@ -136,28 +135,6 @@ def write_reports(summary: dict, results: list[dict], out_dir: Path, title: str,
         console.print(table(summary, title))
 
 
-def load_policy(path, device="cpu", overrides: tuple[str, ...] = ()):
-    """(policy, meta, config) of a checkpoint of any algorithm; the config is the run's own, saved with it."""
-    path = resolve_checkpoint(path)
-    meta = read_meta(path)
-    if not isinstance(meta.get("config"), str):
-        raise CheckpointError(f"{path}/meta.json holds no run config (needed to rebuild the policy)")
-    try:
-        saved = load_config(None, [], text=meta["config"])
-    except ConfigError as exc:
-        raise CheckpointError(f"{path}/meta.json: the saved config is invalid ({exc})") from None
-    config = load_config(None, list(overrides), text=meta["config"]) if overrides else saved
-    if spec_for(config) != spec_for(saved):  # name the settings, not the tensor shapes they would mismatch
-        was, now = to_dict(saved), to_dict(config)
-        changed = [f"{section}.{key}={now[section][key]} (trained with {value})" for section, keys in was.items()
-                   if isinstance(keys, dict) for key, value in keys.items() if now[section][key] != value]
-        raise CheckpointError(f"{path}: {'; '.join(changed)} changes the policy's input or layer sizes; the "
-                              "checkpoint runs only on the sizes it was trained with")
-    policy = make_policy(config).to(device)
-    load_module(policy, module_state(path, "policy", device), f"{path} (policy)")
-    return policy.eval(), meta, config
-
-
 def load_mix(entries: list[str], overrides: tuple[str, ...] = ()) -> tuple[list, tuple, OptimaConfig]:
     """`optima eval --mix PATH=VEHICLES ...`: (policies, groups, config) — each checkpoint's policy (any
     algorithm and policy kind), the groups named after their run folders, and the first one's config, whose
@@ -165,21 +142,14 @@ def load_mix(entries: list[str], overrides: tuple[str, ...] = ()) -> tuple[list,
     trained on it; one that cannot is named with the sizes that differ."""
     policies, groups, config = [], [], None
     for entry in entries:
-        path, sep, count = entry.rpartition("=")
-        if not sep or not count.isdigit() or int(count) < 1:
-            raise ConfigError(f"--mix {entry!r}: expected PATH=VEHICLES, VEHICLES a whole number >= 1")
+        path, count = parse_entry(entry, "--mix")
         found = resolve_checkpoint(path)
-        policy, _, own = load_policy(found, overrides=overrides if config is None else ())
-        config = config or own
-        differ = Dims.of(own.scenario).observation_differences(Dims.of(config.scenario), "scene")
-        if differ:
-            raise ConfigError(f"--mix {path}: trained on another observation: {', '.join(differ)}")
-        # the run's name: the folder holding checkpoints/ (a checkpoint's own folder is update-<version>)
-        name = found.parent.parent.name if found.parent.name == "checkpoints" else Path(path).resolve().name
-        while name in [g for g, _ in groups]:
-            name += "+"
+        if config is None:
+            policy, _, config = load_policy(found, overrides=overrides)
+        else:
+            policy, _ = load_group(found, config)
         policies.append(policy)
-        groups.append((name, int(count)))
+        groups.append((group_name(found, [g for g, _ in groups]), count))
     agents = config.scenario.num_vehicles - config.scenario.human_count
     if sum(count for _, count in groups) != agents:
         raise ConfigError(f"--mix: the vehicles add up to {sum(c for _, c in groups)}, but the scene has {agents} "

@@ -23,7 +23,7 @@ from optima.app.monitor import Monitor
 from optima.app.curves import CurveLog, plot_curves
 from optima.process import Interrupts
 from optima.wire.telemetry import RUN_VIEW
-from optima.app.evaluate import load_policy
+from optima.policies import load_policy
 from optima.rl.checkpoint import latest_checkpoint, read_meta
 from optima.sim.core import IntersectionVecEnv
 from optima.sim.render import record_episode

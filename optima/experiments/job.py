@@ -28,6 +28,7 @@ from optima.config import load_config
 from optima.experiments.report import CURVE_KEYS
 from optima.experiments.spec import evaluation_scenario
 from optima.files import write_atomic
+from optima.policies import load_policy
 from optima.rl.checkpoint import latest_checkpoint
 
 SELECTION_SEED = 500_000
@@ -69,7 +70,6 @@ def curve(csv_path: Path) -> dict[str, list[float]]:
 
 
 def run_job(job_dir: Path, console: Console) -> int:
-    from optima.app.evaluate import load_policy
     from optima.app.launcher import ServiceFailed
     from optima.app.train import train
 

@@ -18,10 +18,11 @@ from pathlib import Path
 
 from rich.console import Console
 
-from optima.app.evaluate import evaluate, load_policy, summarize
+from optima.app.evaluate import evaluate, summarize
 from optima.experiments.spec import Experiment, mix_counts
 from optima.experiments.stats import cell, interval
 from optima.files import write_atomic
+from optima.policies import load_policy
 
 COLUMNS = (("success %", "success_rate", 100.0), ("crash vehicle-steps / vehicle", "crash_vehicle", None),
            ("out of road %", "out_of_road", None), ("velocity m/s", "velocity_mean", 1.0),
