@@ -90,10 +90,41 @@ class InferenceConfig:
     """auto (CUDA when present, else CPU), cpu, cuda, cuda:N"""
     threads: In[int, 1, 1024] = 1
     """torch intra-op threads on CPU"""
+    partners: tuple[str, ...] = ()
+    """policies that drive beside the learning one, each `PATH=VEHICLES` (a run, checkpoints or update-N
+    folder, and how many of each scene's policy vehicles it drives; frozen, any algorithm and policy kind that
+    reads this scenario's observation): every replica serves them with the learner's policy, the actor deals
+    each episode's vehicles out to the groups, and only the learning group's steps are training data"""
 
     def __post_init__(self) -> None:
         check_types(self)
         check_device("inference", self.device)
+        names: list[str] = []
+        for entry in self.partners:
+            path, _ = vehicles_entry(entry, "inference.partners")
+            names.append(group_name(path, names))
+
+
+LEARNING_GROUP = "learning"
+"""the policy group of the policy being trained, when partner policies drive beside it"""
+
+
+def vehicles_entry(entry: str, where: str) -> tuple[str, int]:
+    """'PATH=VEHICLES' -> (PATH, VEHICLES); raises ConfigError naming `where`."""
+    path, sep, count = str(entry).rpartition("=")
+    if not sep or not path or not count.isdigit() or int(count) < 1:
+        raise ConfigError(f"{where} {entry!r}: expected PATH=VEHICLES, VEHICLES a whole number >= 1")
+    return path, int(count)
+
+
+def group_name(path, taken=()) -> str:
+    """A policy group's name from its checkpoint's path: the run folder's (the one holding checkpoints/), with
+    '+' added until it differs from the names `taken` (and from the learning group's and the humans')."""
+    parts = [p for p in Path(path).parts if p not in ("checkpoints", "latest") and not p.startswith("update-")]
+    name = re.sub(r"[^A-Za-z0-9_.-]+", "_", parts[-1]) if parts else "policy"
+    while name in taken or name in (LEARNING_GROUP, "human"):
+        name += "+"
+    return name
 
 
 @dataclass(frozen=True)
@@ -265,9 +296,28 @@ class _Composed:
         if any(n > self.scenario.num_vehicles for n in self.actor.vehicle_curriculum):
             raise ConfigError(f"actor.vehicle_curriculum: at most scenario.num_vehicles "
                               f"({self.scenario.num_vehicles}) per stage, got {list(self.actor.vehicle_curriculum)}")
+        if self.inference.partners:
+            groups = self.policy_groups
+            if groups[0][1] < 1:
+                raise ConfigError(f"inference.partners drive {sum(c for _, c in groups[1:])} vehicles, leaving none of "
+                                  f"the scene's {groups[0][1] + sum(c for _, c in groups[1:])} policy vehicles "
+                                  "(scenario.num_vehicles - human_vehicles) to the learning policy")
         if self.learner.precision == "bf16" and not algorithm_of(self).bf16:
             with_bf16 = ", ".join(name for name, a in ALGORITHMS.items() if a.bf16)
             raise ConfigError(f"learner.precision bf16 is implemented for {with_bf16} only, not {self.algo.name}")
+
+    @property
+    def policy_groups(self) -> tuple[tuple[str, int], ...]:
+        """(name, vehicles) per policy group of a scene with inference.partners: the learning group (the policy
+        vehicles the partners leave), then each partner's; () without partners."""
+        if not self.inference.partners:
+            return ()
+        partners: list[tuple[str, int]] = []
+        for entry in self.inference.partners:
+            path, count = vehicles_entry(entry, "inference.partners")
+            partners.append((group_name(path, [n for n, _ in partners]), count))
+        agents = self.scenario.num_vehicles - self.scenario.human_count
+        return ((LEARNING_GROUP, agents - sum(c for _, c in partners)), *partners)
 
     @property
     def algorithm(self):

@@ -5,11 +5,9 @@ naming the settings, not the tensor shapes."""
 
 from __future__ import annotations
 
-from pathlib import Path
-
 from optima.algos import make_policy, spec_for
 from optima.algos.schema import Dims
-from optima.config import ConfigError, OptimaConfig, load_config, to_dict
+from optima.config import ConfigError, OptimaConfig, load_config, to_dict, vehicles_entry
 from optima.rl.checkpoint import CheckpointError, load_module, module_state, read_meta, resolve_checkpoint
 
 
@@ -35,25 +33,6 @@ def load_policy(path, device="cpu", overrides: tuple[str, ...] = ()):
     return policy.eval(), meta, config
 
 
-def group_name(path, taken: list[str] = ()) -> str:
-    """A policy group's name from its checkpoint's path: the run folder's (the one holding checkpoints/), with
-    '+' added until it differs from the names already `taken`."""
-    path = Path(path)
-    parts = [p for p in path.parts if p not in ("checkpoints", "latest") and not p.startswith("update-")]
-    name = parts[-1] if parts else "policy"
-    while name in taken or name == "human":
-        name += "+"
-    return name
-
-
-def parse_entry(entry: str, where: str) -> tuple[str, int]:
-    """'PATH=VEHICLES' -> (PATH, VEHICLES); raises ConfigError naming `where`."""
-    path, sep, count = str(entry).rpartition("=")
-    if not sep or not path or not count.isdigit() or int(count) < 1:
-        raise ConfigError(f"{where} {entry!r}: expected PATH=VEHICLES, VEHICLES a whole number >= 1")
-    return path, int(count)
-
-
 def load_group(path: str, scene: OptimaConfig, device="cpu", where: str = "--mix"):
     """(policy, its own config) of one group's checkpoint, refused when it was trained on another
     observation than the scene's."""
@@ -62,3 +41,14 @@ def load_group(path: str, scene: OptimaConfig, device="cpu", where: str = "--mix
     if differ:
         raise ConfigError(f"{where} {path}: trained on another observation: {', '.join(differ)}")
     return policy, own
+
+
+def with_partners(model, config: OptimaConfig, device="cpu"):
+    """(policies, groups) of the scenes `config` trains in, for evaluating `model` there: `model` alone and no
+    groups, or with inference.partners the list [model, partner, ...] and config.policy_groups (the learning
+    group first), as `evaluate` takes them."""
+    if not config.inference.partners:
+        return model, ()
+    partners = [load_group(vehicles_entry(entry, "inference.partners")[0], config, device, "inference.partners")[0]
+                for entry in config.inference.partners]
+    return [model, *partners], config.policy_groups

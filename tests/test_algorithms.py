@@ -181,7 +181,7 @@ def test_inference_batching_never_splits_or_mixes_environments():
         active = res.active.copy()
         active[0, 0] = False  # a slot out of the scene is not sent
         requests.append(request_of(res, active))
-    together, layouts = batch_rows(requests, "cpu")
+    together, layouts, _ = batch_rows(requests, "cpu")
     assert [a.shape for a in layouts] == [(2, 6), (3, 6), (1, 6)]
     assert len(together) == sum(int(a.sum()) for a in layouts) == 6 * 6 - 3
     assert together.env_row.tolist() == sorted(together.env_row.tolist())  # environment by environment
@@ -217,7 +217,7 @@ def test_a_request_of_the_active_slots_gives_the_full_pass_outputs(algo, kind):
     config, policy, res, active = policy_and_scene_with_empty_slots(algo, kind)
     every_slot = rows_from_arrays(res.observation, res.neighbours, res.global_state, active)
     full = {k: v.numpy().reshape(3, 6, *v.shape[1:]) for k, v in policy.act(every_slot, deterministic=True).items()}
-    rows, layouts = batch_rows([request_of(res, active)], "cpu")
+    rows, layouts, _ = batch_rows([request_of(res, active)], "cpu")
     passed = {k: v.float().numpy() for k, v in policy.act(rows, deterministic=True).items()}
     (payload,) = replies(Sender("inference", config.run.name), 0, passed, layouts, 1 << 24)
     reply = parse_reply(config, payload, expected_outputs(res, policy_outputs(config)), VersionGate(10, "reply"))

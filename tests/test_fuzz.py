@@ -97,7 +97,7 @@ def learner_receives_batch(cfg, payload: bytes) -> None:
 
 
 def inference_receives_request(cfg, policy, payload: bytes) -> None:
-    rows, _ = batch_rows([parse_request(payload, Dims.of(cfg.scenario), MAX, RUN).arrays], "cpu")
+    rows, _, _ = batch_rows([parse_request(payload, Dims.of(cfg.scenario), MAX, RUN).arrays], "cpu")
     with torch.no_grad():
         outputs = policy.act(rows)
     assert all(torch.isfinite(v).all() for v in outputs.values())

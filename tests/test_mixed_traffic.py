@@ -233,3 +233,90 @@ def test_pictures_and_recordings_mark_who_drives_each_vehicle(tmp_path):
     plain = IntersectionVecEnv(num_envs=1, num_vehicles=12, horizon=60)
     plain.reset(seed=2)
     assert scene_of(plain).marks() == ({}, [])  # one policy and no humans: drawn as before
+
+
+def partner_checkpoint(path, vehicles=6, **sections):
+    import torch
+
+    from optima.algos import make_learner
+    from optima.config import OptimaConfig, dump_config, from_dict
+    from optima.rl.checkpoint import save_checkpoint
+
+    config = from_dict(OptimaConfig, {"scenario": {"num_vehicles": vehicles, "horizon": 40},
+                                      "algo": {"hidden": [8, 8]}, **sections})
+    torch.manual_seed(1)
+    learner = make_learner(config, torch.device("cpu"))
+    save_checkpoint(path / "checkpoints", learner.modules, learner.optimizers, 1, {"config": dump_config(config)})
+    return path
+
+
+def test_inference_answers_each_row_with_the_policy_the_request_names(tmp_path):
+    """A pass over rows of the learning policy and of a partner: each policy on its own rows, as alone (a CTCE
+    partner pools over its own group), the partner's action deterministic, the learner's other outputs zero
+    on the partner's rows; a request naming a policy the replica does not serve is refused."""
+    import torch
+
+    from optima.algos.schema import Dims
+    from optima.policies import load_policy
+    from optima.rl.nets import rows_from_arrays
+    from optima.wire.codec import WireError
+    from optima.wire.codec import Sender
+    from optima.algos.schema import step_values
+    from services.actor.main import learning_only, observation_request
+    from services.inference.main import batch_rows, forward, parse_request
+
+    partner, _, _ = load_policy(partner_checkpoint(tmp_path / "sac", algo={"name": "sac", "policy": "ctce",
+                                                                            "hidden": [8, 8]}))
+    learning, _, config = load_policy(partner_checkpoint(tmp_path / "ppo"))
+    env = IntersectionVecEnv(config.scenario, num_envs=2)
+    env.policy_groups = [("learning", 4), ("sac", 2)]
+    res = env.reset(seed=3)
+    dims, payload = Dims.of(config.scenario), observation_request(Sender("actor", "r").header(), res, 1 << 24,
+                                                                  env.groups)
+    rows, _, who = batch_rows([parse_request(payload, dims, 1 << 24, "r", policies=2).arrays], "cpu")
+    assert sorted(who.tolist()) == sorted(env.groups[res.active].tolist()) and set(who.tolist()) == {0, 1}
+    out = forward([learning, partner], rows, who)
+    for k, policy in enumerate((learning, partner)):
+        mine = (env.groups == k) & res.active
+        alone = policy.act(rows_from_arrays(res.observation, res.neighbours, res.global_state, mine).select(
+            torch.as_tensor(np.flatnonzero(mine.ravel()))), deterministic=True)
+        if k == 1:
+            np.testing.assert_allclose(out["action"][who == 1], alone["action"].numpy(), atol=1e-6)
+            assert not out["log_prob"][who == 1].any() and not out["value"][who == 1].any()
+        else:
+            np.testing.assert_allclose(out["value"][who == 0], alone["value"].numpy(), atol=1e-6)
+    with pytest.raises(WireError, match="policy 1 named, this replica serves 1"):
+        parse_request(payload, dims, 1 << 24, "r", policies=1)
+    own = learning_only(res, env.groups == 0)  # what the actor records: the learning group's steps alone
+    assert (step_values(own, out, 0)["mask"] == (res.active & (env.groups == 0))).all()
+    assert (env.groups[res.active & ~own.active] == 1).all() and (~own.active & res.active).any()
+
+
+def test_training_beside_a_frozen_partner_policy(tmp_path):
+    """`inference.partners`: a frozen checkpoint drives some of every scene's vehicles through the services
+    while the learning policy trains on the rest; the evaluation measures both groups and the contacts
+    between them, and a partner that cannot read the scene is refused before anything starts."""
+    import json
+    import subprocess
+    import sys
+
+    partner = partner_checkpoint(tmp_path / "sac", algo={"name": "sac", "policy": "ctce", "hidden": [8, 8]})
+    tiny = ["--set", "scenario.num_vehicles=6", "--set", "scenario.horizon=40", "--set", "actor.num_envs=2",
+            "--set", "actor.segment_horizon=16", "--set", "buffer.batch_sequences=8", "--set", "ppo.epochs=1",
+            "--set", "algo.hidden=[16, 16]", "--set", "metrics.port=0", "--set", "run.eval_envs=2",
+            "--set", f"run.runs_dir={tmp_path}", "--set", "run.eval_episodes=2"]
+    train = lambda name, entry: subprocess.run(
+        [sys.executable, "-m", "optima.cli", "train", "--budget", "15s", "--name", name, *tiny,
+         "--set", f"inference.partners=[{json.dumps(entry)}]"], capture_output=True, text=True, timeout=600)
+    done = train("beside", f"{partner}=2")
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    summary = json.loads((tmp_path / "beside" / "eval.json").read_text())["summary"]
+    assert summary["learning_success"]["episodes"] == summary["sac_success"]["episodes"] == 2
+    assert "crash_pairs_learning_sac" in summary
+    log = (tmp_path / "beside" / "logs" / "inference-0.log").read_text()
+    assert "beside partner sac (2 vehicles)" in log
+    other = partner_checkpoint(tmp_path / "other", scenario={"num_vehicles": 6, "observe_human": True})
+    refused = train("refused", f"{other}=2")
+    assert refused.returncode != 0 and "inference.partners" in refused.stderr
+    assert "trained on another observation" in refused.stderr and "Traceback" not in refused.stderr
+    assert not (tmp_path / "refused").exists()

@@ -12,8 +12,8 @@ from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
 
-from optima.config import ConfigError, OptimaConfig, ScenarioConfig
-from optima.policies import group_name, load_group, load_policy, parse_entry
+from optima.config import ConfigError, OptimaConfig, ScenarioConfig, group_name, vehicles_entry
+from optima.policies import load_group, load_policy
 from optima.rl.checkpoint import resolve_checkpoint
 from optima.rl.nets import act_on_arrays
 from optima.sim.core import IntersectionVecEnv, StepResult
@@ -142,7 +142,7 @@ def load_mix(entries: list[str], overrides: tuple[str, ...] = ()) -> tuple[list,
     trained on it; one that cannot is named with the sizes that differ."""
     policies, groups, config = [], [], None
     for entry in entries:
-        path, count = parse_entry(entry, "--mix")
+        path, count = vehicles_entry(entry, "--mix")
         found = resolve_checkpoint(path)
         if config is None:
             policy, _, config = load_policy(found, overrides=overrides)

@@ -17,13 +17,13 @@ from rich.text import Text
 
 from optima.budget import parse_budget
 from optima.config import ALGORITHM_NAMES, ConfigError, OptimaConfig, load_config
-from optima.app.evaluate import evaluate, policy_actions, summarize, write_reports
+from optima.app.evaluate import evaluate, mixed_actions, policy_actions, summarize, write_reports
 from optima.app.launcher import LocalDeployment, ServiceFailed, free_port
 from optima.app.monitor import Monitor
 from optima.app.curves import CurveLog, plot_curves
 from optima.process import Interrupts
 from optima.wire.telemetry import RUN_VIEW
-from optima.policies import load_policy
+from optima.policies import load_policy, with_partners
 from optima.rl.checkpoint import latest_checkpoint, read_meta
 from optima.sim.core import IntersectionVecEnv
 from optima.sim.render import record_episode
@@ -36,6 +36,7 @@ def prepare(config: OptimaConfig, resume: bool) -> tuple[OptimaConfig, Path]:
     name = run.name
     if resume:
         config = resumed_config(config)
+    with_partners(None, config)  # partner checkpoints that cannot drive this scene: refused before anything starts
     if not resume and (Path(run.runs_dir) / name).exists():
         name = f"{name}-{datetime.now():%Y%m%d-%H%M%S}"
     transport = config.transport
@@ -259,11 +260,15 @@ def finish(config: OptimaConfig, run_dir: Path, console: Console, run_summary: d
         console.print("[red]no checkpoint was written; see the learner log[/red]")
         return
     model, meta, _ = load_policy(checkpoint)
-    results = evaluate(model, config.scenario, episodes, num_envs=config.run.eval_envs, seed=config.run.seed + 1000)
+    policies, groups = with_partners(model, config)  # in the scene it trained in: beside its partners, if any
+    results = evaluate(policies, config.scenario, episodes, num_envs=config.run.eval_envs,
+                       seed=config.run.seed + 1000, groups=groups)
     title = f"{config.run.name} @ version {meta['version']}, {episodes} evaluation episodes"
     write_reports(summarize(results), results, run_dir, title, console, run=run_summary)
     env = IntersectionVecEnv(config.scenario, num_envs=1)
-    record_episode(env, lambda e, r: policy_actions(model, r), steps=config.scenario.horizon,
+    env.policy_groups = groups
+    drive = (lambda e, r: mixed_actions(policies, e, r, True)) if groups else (lambda e, r: policy_actions(model, r))
+    record_episode(env, drive, steps=config.scenario.horizon,
                    seed=config.run.seed + 7, png=run_dir / "eval_step.png", gif=run_dir / "eval.gif",
                    frame_every=4)
     console.print(f"wrote {run_dir}/eval.json, eval.md, eval.gif, learning_curves.png, checkpoints/")

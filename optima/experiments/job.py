@@ -28,7 +28,7 @@ from optima.config import load_config
 from optima.experiments.report import CURVE_KEYS
 from optima.experiments.spec import evaluation_scenario
 from optima.files import write_atomic
-from optima.policies import load_policy
+from optima.policies import load_policy, with_partners
 from optima.rl.checkpoint import latest_checkpoint
 
 SELECTION_SEED = 500_000
@@ -94,16 +94,18 @@ def run_job(job_dir: Path, console: Console) -> int:
     for i, path in enumerate(picks):
         phase(f"selecting {i + 1}/{len(picks)}")
         model, meta, _ = load_policy(path)
-        summary = summarize(evaluate(model, config.scenario, job["selection_episodes"], progress=False,
+        scene, groups = with_partners(model, config)  # the scene it trained in: beside its partners, if any
+        summary = summarize(evaluate(scene, config.scenario, job["selection_episodes"], progress=False,
                                      num_envs=min(config.run.eval_envs, job["selection_episodes"]),
-                                     seed=config.run.seed + SELECTION_SEED))
+                                     seed=config.run.seed + SELECTION_SEED, groups=groups))
         models.append(model)
         selection.append({"checkpoint": path.name, "version": int(meta["version"]),
                           "success": summary["success"]["mean"], "crash_vehicle": summary["crash_vehicle"]["mean"]})
     best = max(range(len(picks)), key=lambda i: (score(selection[i]), i))
     phase("evaluating")
-    episodes = evaluate(models[best], config.scenario, job["eval_episodes"], num_envs=config.run.eval_envs,
-                        seed=config.run.seed + EVAL_SEED, progress=False)
+    scene, groups = with_partners(models[best], config)
+    episodes = evaluate(scene, config.scenario, job["eval_episodes"], num_envs=config.run.eval_envs,
+                        seed=config.run.seed + EVAL_SEED, progress=False, groups=groups)
     evaluations = {}
     for name, overrides in job.get("evaluate_on", {}).items():  # the same policy on other scenes, same seeds
         phase(f"evaluating on {name}")

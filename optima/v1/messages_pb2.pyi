@@ -8,18 +8,20 @@ from typing import ClassVar as _ClassVar, Optional as _Optional, Union as _Union
 DESCRIPTOR: _descriptor.FileDescriptor
 
 class ObservationBatch(_message.Message):
-    __slots__ = ("header", "observation", "neighbours", "global_state", "active")
+    __slots__ = ("header", "observation", "neighbours", "global_state", "active", "policy")
     HEADER_FIELD_NUMBER: _ClassVar[int]
     OBSERVATION_FIELD_NUMBER: _ClassVar[int]
     NEIGHBOURS_FIELD_NUMBER: _ClassVar[int]
     GLOBAL_STATE_FIELD_NUMBER: _ClassVar[int]
     ACTIVE_FIELD_NUMBER: _ClassVar[int]
+    POLICY_FIELD_NUMBER: _ClassVar[int]
     header: _common_pb2.Header
     observation: _common_pb2.Tensor
     neighbours: _common_pb2.Tensor
     global_state: _common_pb2.Tensor
     active: _common_pb2.Tensor
-    def __init__(self, header: _Optional[_Union[_common_pb2.Header, _Mapping]] = ..., observation: _Optional[_Union[_common_pb2.Tensor, _Mapping]] = ..., neighbours: _Optional[_Union[_common_pb2.Tensor, _Mapping]] = ..., global_state: _Optional[_Union[_common_pb2.Tensor, _Mapping]] = ..., active: _Optional[_Union[_common_pb2.Tensor, _Mapping]] = ...) -> None: ...
+    policy: _common_pb2.Tensor
+    def __init__(self, header: _Optional[_Union[_common_pb2.Header, _Mapping]] = ..., observation: _Optional[_Union[_common_pb2.Tensor, _Mapping]] = ..., neighbours: _Optional[_Union[_common_pb2.Tensor, _Mapping]] = ..., global_state: _Optional[_Union[_common_pb2.Tensor, _Mapping]] = ..., active: _Optional[_Union[_common_pb2.Tensor, _Mapping]] = ..., policy: _Optional[_Union[_common_pb2.Tensor, _Mapping]] = ...) -> None: ...
 
 class ActionReply(_message.Message):
     __slots__ = ("header", "policy_version", "outputs")

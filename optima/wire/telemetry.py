@@ -66,6 +66,7 @@ TELEMETRY: tuple[Metric, ...] = (
     _m("batches", "inference", COUNTER, "passes", "forward passes (each answers one or more requests)"),
     _m("swaps", "inference", COUNTER, "swaps", "policy weights swapped in"),
     _m("weights_not_newer", "inference", COUNTER, "blobs", "weights received that were not newer than in use"),
+    _m("partner_rows", "inference", COUNTER, "rows", "vehicle rows answered by inference.partners' policies"),
     # buffer (its own, then its store's: optima/algos/ppo/store.py, optima/algos/replay.py)
     _m("batch_bytes", "buffer", COUNTER, "bytes", "encoded bytes of the training batches served"),
     _m("state_restored", "buffer", GAUGE, "flag", "1 when this start restored the saved buffer state"),

@@ -12,6 +12,7 @@ never sent into a restart.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import threading
 import time
@@ -149,12 +150,16 @@ def parse_reply(config: OptimaConfig, payload: bytes, expected: dict[str, tuple[
     return {"outputs": arrays, "version": answer.policy_version}
 
 
-def observation_request(header, res: StepResult, max_bytes: int) -> bytes:
+def observation_request(header, res: StepResult, max_bytes: int, groups: np.ndarray | None = None) -> bytes:
     """The ObservationBatch of one step of the actor's environments, encoded: the active slots' observations
-    and neighbours, every environment's global state, and which slots are active."""
-    return encode(messages_pb2.ObservationBatch(
+    and neighbours, every environment's global state, which slots are active and, with partner policies in the
+    scene, each active slot's policy group (`groups` [E, N], 0 the learning one)."""
+    message = messages_pb2.ObservationBatch(
         header=header, observation=tensor(res.observation[res.active]), neighbours=tensor(res.neighbours[res.active]),
-        global_state=tensor(res.global_state), active=tensor(res.active)), max_bytes)
+        global_state=tensor(res.global_state), active=tensor(res.active))
+    if groups is not None:
+        message.policy.CopyFrom(tensor(groups[res.active].astype(np.uint8)))
+    return encode(message, max_bytes)
 
 
 def expected_outputs(res: StepResult, outputs: tuple[str, ...]) -> dict[str, tuple[int, ...]]:
@@ -163,9 +168,9 @@ def expected_outputs(res: StepResult, outputs: tuple[str, ...]) -> dict[str, tup
 
 
 def request_actions(ctx: ServiceContext, replicas: Replicas, res: StepResult, outputs: tuple[str, ...],
-                    counters: dict, versions: VersionGate) -> dict | None:
+                    counters: dict, versions: VersionGate, groups: np.ndarray | None = None) -> dict | None:
     """One ObservationBatch to a live replica, failing over to the others; None if stopping."""
-    payload = observation_request(ctx.sender.header(), res, ctx.max_bytes)
+    payload = observation_request(ctx.sender.header(), res, ctx.max_bytes, groups)
     expected = expected_outputs(res, outputs)
     retry, failed_rounds = Backoff(ctx.stop), 0
     while not ctx.stop.is_set():
@@ -231,11 +236,13 @@ class Episodes:
     def __init__(self, ctx: ServiceContext, env: IntersectionVecEnv, res: StepResult, counters: dict):
         self.ctx, self.env, self.counters = ctx, env, counters
         self.returns = np.zeros(res.active.shape)
-        self.vehicles = env.spawned.copy()  # of each environment's current episode
+        # of each environment's current episode: its vehicles, or with partner policies its learning group's
+        self.vehicles = (env.groups == 0).sum(axis=1) if env.policy_groups else env.spawned.copy()
         self.publisher = publisher(ctx.session, ctx.keys, "episode")
 
-    def after(self, step: StepResult, version: int) -> None:
-        self.returns += step.reward
+    def after(self, step: StepResult, version: int, learning: np.ndarray | None = None) -> None:
+        """`learning`: the learning group's slots of the step (partner policies' rewards are not its return)."""
+        self.returns += step.reward if learning is None else np.where(learning, step.reward, 0.0)
         for e, metrics in step.episode_metrics.items():
             self.counters["episodes"] += 1
             message = messages_pb2.EpisodeMetrics(header=self.ctx.sender.header(), policy_version=version,
@@ -243,7 +250,7 @@ class Episodes:
                                                   episode_return=float(self.returns[e].sum() / self.vehicles[e]))
             self.publisher.put(encode(message, self.ctx.max_bytes))
             self.returns[e] = 0.0
-            self.vehicles[e] = self.env.spawned[e]
+            self.vehicles[e] = self.env.spawned[e] if learning is None else max(int((self.env.groups[e] == 0).sum()), 1)
 
 
 class RoundTrips:
@@ -259,10 +266,18 @@ class RoundTrips:
                 1000 * float(q) for q in np.percentile(self.recent, [50, 99]))
 
 
+def learning_only(res: StepResult, learning: np.ndarray | None) -> StepResult:
+    """The step as training data sees it: with partner policies in the scene, only the learning group's slots
+    act in it (the partners' vehicles are traffic to the learner)."""
+    return res if learning is None else dataclasses.replace(res, active=res.active & learning)
+
+
 def main(config: OptimaConfig, ctx: ServiceContext) -> None:
     cfg = config.actor
     outputs = policy_outputs(config)
     env = IntersectionVecEnv(config.scenario, num_envs=cfg.num_envs)
+    env.policy_groups = config.policy_groups  # (): one policy; else the learning group and inference.partners'
+    partnered = bool(config.policy_groups)
     seed = np.random.SeedSequence([cfg.seed, ctx.index, zlib.crc32(ctx.sender.instance.encode())])
     res = env.reset(seed=int(seed.generate_state(1)[0]))
     counters = {"env_steps": 0.0, "agent_steps": 0.0, "segments_published": 0.0, "sequences_published": 0.0,
@@ -287,8 +302,10 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
     backpressure.wait(ctx)  # then again at every segment boundary
     while not ctx.stop.is_set():
         started = time.perf_counter()
+        learning = (env.groups == 0) if partnered else None  # this episode's deal, before a reset redraws it
         with clock("request"):
-            reply = request_actions(ctx, replicas, res, outputs, counters, versions)
+            reply = request_actions(ctx, replicas, res, outputs, counters, versions,
+                                    env.groups if partnered else None)
         if reply is None:
             break
         if not round_trips.recent:
@@ -296,19 +313,20 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
         round_trips.add(time.perf_counter() - started, steps_taken)
         env.spawn_vehicles = cfg.vehicles_at(reply["version"], config.scenario.num_vehicles)  # from next resets
         full = segments.full()
+        own = learning_only(res, learning)
         if full:
             with clock("segments"):
-                segments.publish(full, res, reply)
+                segments.publish(full, own, reply)
             backpressure.wait(ctx)
         with clock("sim"):
             after = env.step(np.clip(reply["outputs"]["action"], -1.0, 1.0))
         with clock("record"):
-            segments.record(step_values(res, reply["outputs"], reply["version"], after), steps_taken)
+            segments.record(step_values(own, reply["outputs"], reply["version"], after), steps_taken)
         steps_taken += 1
         counters["env_steps"] += cfg.num_envs
-        counters["agent_steps"] += int(res.active.sum())
+        counters["agent_steps"] += int(own.active.sum())
         counters["policy_version"] = float(reply["version"])
-        episodes.after(after, reply["version"])
+        episodes.after(after, reply["version"], learning)
         res = after
     ctx.publish_status("stopping", dict(counters))
     for subscription in subscriptions:

@@ -7,7 +7,7 @@ policy version used. A request is always answered
 whole: its E environments become E environment rows of the pass, so a CTCE pool never mixes or splits
 environments (`batch_rows`); it carries only its active vehicles, the rows the pass computes. The policy is
 the algorithm's inference side (PPO: actor and critic, since GAE needs behaviour values; SAC, DDPG, TD3: the actor
-only). New weights are checked (digest, names, shapes,
+only), and beside it the frozen partner policies of inference.partners for the rows a request names. New weights are checked (digest, names, shapes,
 finiteness) on the subscriber's thread and swapped in between batches.
 """
 
@@ -26,7 +26,8 @@ import torch
 
 from optima.algos import make_policy
 from optima.algos.schema import GLOBAL_STATE, NEIGHBOURS, OBSERVATION, Dims, Field, check_array, encode_fields
-from optima.config import OptimaConfig
+from optima.config import OptimaConfig, vehicles_entry
+from optima.policies import load_group
 from optima.rl.nets import Rows, resolve_device
 from optima.runtime import Backoff, PhaseClock, ServiceContext
 from optima.weights import check_digest, load_weights
@@ -73,7 +74,8 @@ class PolicySlot:
 
 @dataclass
 class Request:
-    """One checked ObservationBatch: its arrays and who sent it."""
+    """One checked ObservationBatch: its arrays (`policy` among them: who acts for each active slot, zeros when
+    the request named none) and who sent it."""
 
     arrays: dict[str, np.ndarray]
     sender: str
@@ -100,6 +102,7 @@ class Intake:
 
     def __init__(self, config: OptimaConfig, ctx: ServiceContext, clock: PhaseClock):
         self.cfg, self.ctx, self.clock, self.dims = config.inference, ctx, clock, Dims.of(config.scenario)
+        self.policies = 1 + len(config.inference.partners)
         self.pending: queue.Queue = queue.Queue()
         self.queryable = ctx.session.declare_queryable(ctx.keys.infer(ctx.index), self.pending.put)
         self.requesters = Requesters()
@@ -109,7 +112,7 @@ class Intake:
         with self.clock("decode"):
             try:
                 request = parse_request(query.payload.to_bytes() if query.payload is not None else None, self.dims,
-                                        self.ctx.max_bytes, self.ctx.keys.run)
+                                        self.ctx.max_bytes, self.ctx.keys.run, self.policies)
             except WireError as exc:
                 self.ctx.rejections.record("ObservationBatch", exc)
                 query.reply_err(str(exc).encode())
@@ -178,15 +181,23 @@ def first_weights(config: OptimaConfig, ctx: ServiceContext, slot: PolicySlot, o
             retry.wait()  # no learner yet (or no router): ask again, never in a busy loop
 
 
+def load_partners(config: OptimaConfig, device: torch.device) -> list[torch.nn.Module]:
+    """inference.partners' policies, frozen (each refused, naming it, unless it reads this scenario's input)."""
+    return [load_group(vehicles_entry(entry, "inference.partners")[0], config, device, "inference.partners")[0]
+            for entry in config.inference.partners]
+
+
 def main(config: OptimaConfig, ctx: ServiceContext) -> None:
     cfg = config.inference
     device = resolve_device(cfg.device)
     if device.type == "cpu":
         torch.set_num_threads(cfg.threads)
     slot = PolicySlot(make_policy(config).to(device).eval(), config.transport.max_version_jump)
+    partners = load_partners(config, device)
     batch_sizes = prom.Histogram("optima_inference_batch_requests", "requests per forward pass",
                                  buckets=(1, 2, 4, 8, 16, 32, 64), registry=ctx.registry)
-    counters = {"requests": 0.0, "batches": 0.0, "swaps": 0.0, "weights_not_newer": 0.0, "policy_version": 0.0}
+    counters = {"requests": 0.0, "batches": 0.0, "swaps": 0.0, "weights_not_newer": 0.0, "policy_version": 0.0,
+                "partner_rows": 0.0}
     on_weights = weights_receiver(config, ctx, slot, counters)
     weights_sub = ctx.session.declare_subscriber(ctx.keys.key("weights"), on_weights)
     clock = PhaseClock(counters, "decode", "forward", "reply")
@@ -196,7 +207,8 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
                                          policy_version=max(slot.version, 0)))
     log.info("device %s, waiting for weights", device)
     first_weights(config, ctx, slot, on_weights)
-    log.info("serving policy version %d on %s", slot.version, ctx.keys.infer(ctx.index))
+    log.info("serving policy version %d on %s%s", slot.version, ctx.keys.infer(ctx.index),
+             "".join(f", beside partner {name} ({count} vehicles)" for name, count in config.policy_groups[1:]))
     ctx.health.ready()
     while not ctx.stop.is_set():
         ctx.health.beat()
@@ -207,7 +219,7 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
             counters["swaps"] += 1
             counters["policy_version"] = float(slot.version)
         if batch:
-            answer(ctx, slot, batch, device, clock)
+            counters["partner_rows"] += answer(ctx, [slot.policy, *partners], slot.version, batch, device, clock)
         counters["requests"] += len(batch)
         counters["batches"] += 1
         batch_sizes.observe(len(batch))
@@ -215,9 +227,10 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
     weights_sub.undeclare()
 
 
-def parse_request(payload: bytes | None, dims: Dims, max_bytes: int, run: str) -> Request:
+def parse_request(payload: bytes | None, dims: Dims, max_bytes: int, run: str, policies: int = 1) -> Request:
     """One ObservationBatch, its arrays checked against the scenario's sizes (raises WireError): `active`
-    [E, N] first, then the A = active.sum() rows of observations and neighbours it announces."""
+    [E, N] first, then the A = active.sum() rows of observations and neighbours it announces, and which of the
+    `policies` served acts for each (absent: the learning policy, 0)."""
     if payload is None:
         raise WireError("malformed", "request without payload")
     request = decode(messages_pb2.ObservationBatch, payload, max_bytes, run)
@@ -228,14 +241,23 @@ def parse_request(payload: bytes | None, dims: Dims, max_bytes: int, run: str) -
     shapes = {"active": (envs, dims.N), "global_state": (envs, dims.G), "observation": (count, dims.O),
               "neighbours": (count, dims.K, dims.F)}
     fields = (Field("active", "bool"), OBSERVATION, NEIGHBOURS, GLOBAL_STATE)
-    return Request({f.name: check_array(f, array(getattr(request, f.name), f.name), shapes[f.name], "request", dims)
-                    for f in fields}, request.header.instance)
+    arrays = {f.name: check_array(f, array(getattr(request, f.name), f.name), shapes[f.name], "request", dims)
+              for f in fields}
+    if request.HasField("policy"):
+        who = check_array(Field("policy", "uint8"), array(request.policy, "policy"), (count,), "request", dims)
+        if who.size and int(who.max()) >= policies:
+            raise WireError("schema", f"request.policy: policy {int(who.max())} named, this replica serves "
+                                      f"{policies} (the learning one and inference.partners)")
+        arrays["policy"] = who
+    else:
+        arrays["policy"] = np.zeros(count, np.uint8)
+    return Request(arrays, request.header.instance)
 
 
-def batch_rows(requests: list[dict[str, np.ndarray]], device) -> tuple[Rows, list[np.ndarray]]:
+def batch_rows(requests: list[dict[str, np.ndarray]], device) -> tuple[Rows, list[np.ndarray], np.ndarray]:
     """One forward pass's rows from whole requests: request i's active vehicles, pointing at environment rows
-    of their own, so no environment is split or merged with another; returns the rows and each request's
-    active mask [E, N] (where its outputs go)."""
+    of their own, so no environment is split or merged with another; returns the rows, each request's
+    active mask [E, N] (where its outputs go) and which policy acts for each row."""
     obs = np.concatenate([r["observation"] for r in requests])
     nbr = np.concatenate([r["neighbours"] for r in requests])
     glob = np.concatenate([r["global_state"] for r in requests])
@@ -243,12 +265,31 @@ def batch_rows(requests: list[dict[str, np.ndarray]], device) -> tuple[Rows, lis
     offsets = np.cumsum([0] + [a.shape[0] for a in layouts[:-1]])
     env_row = np.concatenate([np.nonzero(a)[0] + offset for a, offset in zip(layouts, offsets)])
     t = lambda a: torch.as_tensor(a, device=device)
-    return Rows(t(obs), t(nbr), t(env_row), torch.ones(len(obs), dtype=torch.bool, device=device), t(glob)), layouts
+    who = np.concatenate([r["policy"] for r in requests])
+    return (Rows(t(obs), t(nbr), t(env_row), torch.ones(len(obs), dtype=torch.bool, device=device), t(glob)),
+            layouts, who)
 
 
-def forward(policy: torch.nn.Module, rows: Rows) -> dict[str, np.ndarray]:
-    """The policy's outputs for the rows of one pass, as numpy [M, ...]."""
-    return {k: v.float().cpu().numpy() for k, v in policy.act(rows).items()}
+def forward(policies: list[torch.nn.Module], rows: Rows, who: np.ndarray) -> dict[str, np.ndarray]:
+    """The outputs for the rows of one pass, as numpy [M, ...]: the learning policy's (policies[0]) where `who`
+    is 0; elsewhere the deterministic action (as evaluated) of the partner it names, each policy on its own rows
+    (a CTCE pool over its own group's vehicles), the learner's other outputs zero there: those vehicles are
+    nobody's training data."""
+    learning = policies[0]
+    if not who.any():
+        return {k: v.float().cpu().numpy() for k, v in learning.act(rows).items()}
+    out: dict[str, np.ndarray] = {}
+    for k in np.unique(who):
+        index = np.flatnonzero(who == k)
+        part = policies[k].act(rows.select(torch.as_tensor(index, device=rows.env_row.device)), bool(k))
+        for name, v in part.items():
+            if k == 0 or name == "action":
+                out.setdefault(name, np.zeros((len(who), *v.shape[1:]), np.float32))[index] = v.float().cpu().numpy()
+    if 0 not in who:  # no learning row in the pass: its outputs' names and shapes from an empty pass of its own
+        empty = learning.act(rows.select(torch.zeros(0, dtype=torch.long, device=rows.env_row.device)))
+        for name, v in empty.items():
+            out.setdefault(name, np.zeros((len(who), *v.shape[1:]), np.float32))
+    return out
 
 
 def replies(sender, version: int, outputs: dict[str, np.ndarray], layouts: list[np.ndarray],
@@ -269,13 +310,15 @@ def replies(sender, version: int, outputs: dict[str, np.ndarray], layouts: list[
     return encoded
 
 
-def answer(ctx: ServiceContext, slot: PolicySlot, batch: list[tuple], device: torch.device,
-           clock: PhaseClock) -> None:
-    """One forward pass over the (query, Request) pairs of a batch, one reply each."""
+def answer(ctx: ServiceContext, policies: list[torch.nn.Module], version: int, batch: list[tuple],
+           device: torch.device, clock: PhaseClock) -> int:
+    """One forward pass over the (query, Request) pairs of a batch, one reply each; returns the rows a partner
+    policy answered."""
     with clock("forward"):
-        rows, layouts = batch_rows([request.arrays for _, request in batch], device)
-        outputs = forward(slot.policy, rows)
+        rows, layouts, who = batch_rows([request.arrays for _, request in batch], device)
+        outputs = forward(policies, rows, who)
     with clock("reply"):
-        for (query, _), payload in zip(batch, replies(ctx.sender, slot.version, outputs, layouts, ctx.max_bytes)):
+        for (query, _), payload in zip(batch, replies(ctx.sender, version, outputs, layouts, ctx.max_bytes)):
             query.reply(query.key_expr, payload)
             query.drop()
+    return int(np.count_nonzero(who))
