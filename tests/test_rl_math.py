@@ -220,3 +220,28 @@ def test_two_learners_sum_to_one_learner_gradient(tmp_path, algo, policy, precis
     assert g_single and parts["policy_loss"] == pytest.approx(
         json.loads((tmp_path / "parts-world1-rank0.json").read_text())["policy_loss"],
         rel=1e-5 if precision == "fp32" else 0.02)
+
+
+def test_fused_adam_steps_as_the_per_tensor_adam():
+    """The learners' optimizer (torch's fused Adam kernel) against the per-tensor implementation, on the same
+    gradients of the PPO policy for 30 steps: the same parameters within float rounding."""
+    from optima.algos.common import adam
+
+    spec = PolicySpec(observation_size=5, neighbour_size=6, global_size=8, hidden=(16, 16))
+    torch.manual_seed(0)
+    fused, plain = PPOPolicy(spec), PPOPolicy(spec)
+    plain.load_state_dict(fused.state_dict())
+    start = [p.detach().clone() for p in fused.parameters()]
+    optimizers = adam(fused.parameters(), 3e-4, eps=1e-5), torch.optim.Adam(plain.parameters(), lr=3e-4, eps=1e-5,
+                                                                           foreach=False)
+    assert optimizers[0].defaults["fused"] and not optimizers[1].defaults["fused"]
+    generator = torch.Generator().manual_seed(1)
+    for _ in range(30):
+        for a, b in zip(fused.parameters(), plain.parameters()):
+            a.grad = torch.randn(a.shape, generator=generator)
+            b.grad = a.grad.clone()
+        for optimizer in optimizers:
+            optimizer.step()
+    for a, b in zip(fused.parameters(), plain.parameters()):
+        torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-6)
+    assert all(not torch.equal(a, b) for a, b in zip(fused.parameters(), start))  # every tensor moved

@@ -12,8 +12,8 @@ import math
 
 import torch
 
-from optima.algos.common import (TensorBatch, global_count, gaussian, replay_update, set_gradients, step_optimizers,
-                                 sum_scalars)
+from optima.algos.common import (TensorBatch, adam, gaussian, global_count, replay_update, set_gradients,
+                                 step_optimizers, sum_scalars)
 from optima.algos.ddpg.config import DDPGConfig
 from optima.algos.ddpg.policy import make_policy
 from optima.rl.nets import Critic, TwinQ, polyak
@@ -59,8 +59,8 @@ class DDPGLearner:
         self.actor_target = copy.deepcopy(self.actor)
         self.critic = (TwinQ(spec) if self.twin_critics else Critic(spec, with_action=True)).to(device)
         self.critic_target = copy.deepcopy(self.critic)
-        self.optimizers = {"policy": torch.optim.Adam(self.actor.parameters(), lr=self.cfg.actor_lr),
-                           "critic": torch.optim.Adam(self.critic.parameters(), lr=self.cfg.critic_lr)}
+        self.optimizers = {"policy": adam(self.actor.parameters(), self.cfg.actor_lr),
+                           "critic": adam(self.critic.parameters(), self.cfg.critic_lr)}
         self.modules = {"policy": self.actor, "policy_target": self.actor_target, "critic": self.critic,
                         "critic_target": self.critic_target}
         self.policy = self.actor

@@ -8,7 +8,7 @@ import math
 
 import torch
 
-from optima.algos.common import TensorBatch, clip_and_step, global_count, minibatches, sum_gradients, sum_scalars
+from optima.algos.common import TensorBatch, adam, clip_and_step, global_count, minibatches, sum_gradients, sum_scalars
 from optima.algos.ppo.config import PPOConfig
 from optima.algos.ppo.constraint import Multiplier
 from optima.algos.ppo.policy import make_policy
@@ -52,7 +52,7 @@ class PPOLearner:
         self.grouped = config.algo.policy == "ctce"
         self.precision = resolve_precision(config.learner.precision, torch.device(device))
         self.policy = make_policy(config, spec).to(device)
-        self.optimizer = torch.optim.Adam(self.policy.parameters(), lr=self.cfg.lr, eps=1e-5)
+        self.optimizer = adam(self.policy.parameters(), self.cfg.lr, eps=1e-5)
         self.multiplier = Multiplier(self.cfg)
         self.modules = {"policy": self.policy, "constraint": self.multiplier}
         self.optimizers = {"policy": self.optimizer}

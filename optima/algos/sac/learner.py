@@ -13,8 +13,8 @@ import math
 import torch
 from torch import nn
 
-from optima.algos.common import (TensorBatch, global_count, gaussian, replay_update, set_gradients, step_optimizers,
-                                 sum_scalars)
+from optima.algos.common import (TensorBatch, adam, gaussian, global_count, replay_update, set_gradients,
+                                 step_optimizers, sum_scalars)
 from optima.algos.sac.config import SACConfig
 from optima.algos.sac.policy import make_policy
 from optima.rl.nets import TwinQ, polyak
@@ -52,9 +52,9 @@ class SACLearner:
         self.critic = TwinQ(spec).to(device)
         self.critic_target = copy.deepcopy(self.critic)
         self.temperature = Temperature(self.cfg.init_alpha).to(device)
-        self.optimizers = {"policy": torch.optim.Adam(self.actor.parameters(), lr=self.cfg.actor_lr),
-                           "critic": torch.optim.Adam(self.critic.parameters(), lr=self.cfg.critic_lr),
-                           "temperature": torch.optim.Adam(self.temperature.parameters(), lr=self.cfg.alpha_lr)}
+        self.optimizers = {"policy": adam(self.actor.parameters(), self.cfg.actor_lr),
+                           "critic": adam(self.critic.parameters(), self.cfg.critic_lr),
+                           "temperature": adam(self.temperature.parameters(), self.cfg.alpha_lr)}
         self.modules = {"policy": self.actor, "critic": self.critic, "critic_target": self.critic_target,
                         "temperature": self.temperature}
         self.policy = self.actor
