@@ -99,10 +99,8 @@ class InferenceConfig:
     def __post_init__(self) -> None:
         check_types(self)
         check_device("inference", self.device)
-        names: list[str] = []
         for entry in self.partners:
-            path, _ = vehicles_entry(entry, "inference.partners")
-            names.append(group_name(path, names))
+            vehicles_entry(entry, "inference.partners")
 
 
 LEARNING_GROUP = "learning"

@@ -43,12 +43,17 @@ def load_group(path: str, scene: OptimaConfig, device="cpu", where: str = "--mix
     return policy, own
 
 
+def load_partners(config: OptimaConfig, device="cpu") -> list:
+    """inference.partners' policies, in their order (each refused, naming it, unless it reads this scenario's
+    observation)."""
+    return [load_group(vehicles_entry(entry, "inference.partners")[0], config, device, "inference.partners")[0]
+            for entry in config.inference.partners]
+
+
 def with_partners(model, config: OptimaConfig, device="cpu"):
     """(policies, groups) of the scenes `config` trains in, for evaluating `model` there: `model` alone and no
     groups, or with inference.partners the list [model, partner, ...] and config.policy_groups (the learning
     group first), as `evaluate` takes them."""
     if not config.inference.partners:
         return model, ()
-    partners = [load_group(vehicles_entry(entry, "inference.partners")[0], config, device, "inference.partners")[0]
-                for entry in config.inference.partners]
-    return [model, *partners], config.policy_groups
+    return [model, *load_partners(config, device)], config.policy_groups

@@ -277,7 +277,7 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
     outputs = policy_outputs(config)
     env = IntersectionVecEnv(config.scenario, num_envs=cfg.num_envs)
     env.policy_groups = config.policy_groups  # (): one policy; else the learning group and inference.partners'
-    partnered = bool(config.policy_groups)
+    partnered = bool(env.policy_groups)
     seed = np.random.SeedSequence([cfg.seed, ctx.index, zlib.crc32(ctx.sender.instance.encode())])
     res = env.reset(seed=int(seed.generate_state(1)[0]))
     counters = {"env_steps": 0.0, "agent_steps": 0.0, "segments_published": 0.0, "sequences_published": 0.0,

@@ -26,8 +26,8 @@ import torch
 
 from optima.algos import make_policy
 from optima.algos.schema import GLOBAL_STATE, NEIGHBOURS, OBSERVATION, Dims, Field, check_array, encode_fields
-from optima.config import OptimaConfig, vehicles_entry
-from optima.policies import load_group
+from optima.config import OptimaConfig
+from optima.policies import load_partners
 from optima.rl.nets import Rows, resolve_device
 from optima.runtime import Backoff, PhaseClock, ServiceContext
 from optima.weights import check_digest, load_weights
@@ -181,19 +181,13 @@ def first_weights(config: OptimaConfig, ctx: ServiceContext, slot: PolicySlot, o
             retry.wait()  # no learner yet (or no router): ask again, never in a busy loop
 
 
-def load_partners(config: OptimaConfig, device: torch.device) -> list[torch.nn.Module]:
-    """inference.partners' policies, frozen (each refused, naming it, unless it reads this scenario's input)."""
-    return [load_group(vehicles_entry(entry, "inference.partners")[0], config, device, "inference.partners")[0]
-            for entry in config.inference.partners]
-
-
 def main(config: OptimaConfig, ctx: ServiceContext) -> None:
     cfg = config.inference
     device = resolve_device(cfg.device)
     if device.type == "cpu":
         torch.set_num_threads(cfg.threads)
     slot = PolicySlot(make_policy(config).to(device).eval(), config.transport.max_version_jump)
-    partners = load_partners(config, device)
+    partners = load_partners(config, device)  # frozen: never swapped
     batch_sizes = prom.Histogram("optima_inference_batch_requests", "requests per forward pass",
                                  buckets=(1, 2, 4, 8, 16, 32, 64), registry=ctx.registry)
     counters = {"requests": 0.0, "batches": 0.0, "swaps": 0.0, "weights_not_newer": 0.0, "policy_version": 0.0,
