@@ -6,27 +6,15 @@ other present vehicle. Deterministic actions (or --stochastic, the policy's own 
 evaluation seeds from 2000, each environment's first episode only.
 Usage: python tools/contact_sites.py CHECKPOINT_DIR [EPISODES] [--stochastic]"""
 import collections
-import sys
-from pathlib import Path
 
 import numpy as np
-import torch
+from episodes import ZONES, open_episodes, zone
 
-from optima.policies import load_policy
 from optima.rl.nets import act_on_arrays
-from optima.sim.core import IntersectionVecEnv
 
-ZONES = ("approach", "box", "exit arm")
 KINDS = ("same direction", "crossing", "opposing")
 
-args = [a for a in sys.argv[1:] if not a.startswith("--")]
-checkpoint, episodes = Path(args[0]), int(args[1]) if len(args) > 1 else 10
-stochastic = "--stochastic" in sys.argv
-torch.set_num_threads(1)
-torch.manual_seed(0)
-policy, _, config = load_policy(checkpoint)
-env = IntersectionVecEnv(config.scenario, num_envs=episodes)
-res = env.reset(seed=2000)
+checkpoint, episodes, stochastic, policy, config, env, res = open_episodes()
 box = env.geo.box_half
 touching = np.zeros(res.active.shape, bool)
 onsets, steps = collections.Counter(), collections.Counter()
@@ -45,12 +33,10 @@ for t in range(1, config.scenario.horizon + 1):
         j = others[np.argmin(np.hypot(st.x[e, others] - st.x[e, i], st.y[e, others] - st.y[e, i]))]
         angle = abs((st.heading[e, i] - st.heading[e, j] + np.pi) % (2 * np.pi) - np.pi)
         kind = KINDS[0] if angle < np.pi / 6 else KINDS[2] if angle > 5 * np.pi / 6 else KINDS[1]
-        x, y, h = st.x[e, i], st.y[e, i], st.heading[e, i]
-        inbound = x * np.cos(h) + y * np.sin(h) < 0
-        zone = "box" if max(abs(x), abs(y)) <= box else ("approach" if inbound else "exit arm")
-        steps[zone, kind] += 1
+        where = zone(st.x[e, i], st.y[e, i], st.heading[e, i], box)
+        steps[where, kind] += 1
         if not touching[e, i]:
-            onsets[zone, kind] += 1
+            onsets[where, kind] += 1
             onset_speed[kind].append(float(st.speed[e, i]))
             onset_step.append(t)
             reversing += int(st.speed[e, i] < 0)
@@ -62,10 +48,10 @@ print(f"{episodes} episodes of {checkpoint} ({'sampled' if stochastic else 'dete
       f"{sum(steps.values())} contact vehicle-steps, {sum(onsets.values())} onsets")
 print("| where | " + " | ".join(f"{k}: onsets / steps" for k in KINDS) + " | all: onsets / steps |")
 print("|---|" + "---:|" * (len(KINDS) + 1))
-for zone in ZONES:
-    cells = [f"{onsets[zone, k]} / {steps[zone, k]}" for k in KINDS]
-    print(f"| {zone} | {' | '.join(cells)} | {sum(onsets[zone, k] for k in KINDS)} / "
-          f"{sum(steps[zone, k] for k in KINDS)} |")
+for place in ZONES:
+    cells = [f"{onsets[place, k]} / {steps[place, k]}" for k in KINDS]
+    print(f"| {place} | {' | '.join(cells)} | {sum(onsets[place, k] for k in KINDS)} / "
+          f"{sum(steps[place, k] for k in KINDS)} |")
 for kind in KINDS:
     if onset_speed[kind]:
         print(f"{kind}: median speed at onset {np.median(onset_speed[kind]):.1f} m/s "

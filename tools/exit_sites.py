@@ -4,28 +4,16 @@ reversing or to the left of the lane's centre. Deterministic actions, evaluation
 environment's first episode only.
 Usage: python tools/exit_sites.py CHECKPOINT_DIR [EPISODES] [--stochastic]"""
 import collections
-import sys
-from pathlib import Path
 
 import numpy as np
-import torch
+from episodes import ZONES, open_episodes, zone
 
-from optima.policies import load_policy
 from optima.rl.nets import act_on_arrays
-from optima.sim.core import IntersectionVecEnv
 from optima.sim.geometry import TURN_LEFT, TURN_RIGHT, TURN_STRAIGHT
 from optima.sim.obs import EGO_FEATURES
 
 TURNS = {TURN_LEFT: "left", TURN_STRAIGHT: "straight", TURN_RIGHT: "right"}
-ZONES = ("approach", "box", "exit arm")
-
-args = [a for a in sys.argv[1:] if not a.startswith("--")]
-checkpoint, episodes = Path(args[0]), int(args[1]) if len(args) > 1 else 10
-torch.set_num_threads(1)
-torch.manual_seed(0)
-policy, _, config = load_policy(checkpoint)
-env = IntersectionVecEnv(config.scenario, num_envs=episodes)
-res = env.reset(seed=2000)
+checkpoint, episodes, stochastic, policy, config, env, res = open_episodes()
 box = env.geo.box_half
 last_contact = np.full(res.active.shape, -99)
 exits, arrivals, distance = collections.Counter(), collections.Counter(), collections.defaultdict(list)
@@ -35,7 +23,7 @@ lateral = env.layout.ego.start + list(EGO_FEATURES).index("lateral_offset")
 finished = np.zeros(episodes, bool)
 for t in range(1, config.scenario.horizon + 1):
     out = act_on_arrays(policy, res.observation, res.neighbours, res.global_state, res.active,
-                        deterministic="--stochastic" not in sys.argv)
+                        deterministic=not stochastic)
     st = env.state
     x, y, heading, route, speed = st.x.copy(), st.y.copy(), st.heading.copy(), st.route.copy(), st.speed.copy()
     offset = res.observation[..., lateral].copy()
@@ -43,11 +31,10 @@ for t in range(1, config.scenario.horizon + 1):
     last_contact = np.where(res.events["crash"] > 0, t, last_contact)
     counted = ~finished[:, None]
     for e, i in zip(*np.nonzero(res.events["out_of_road"] & counted)):
-        inbound = x[e, i] * np.cos(heading[e, i]) + y[e, i] * np.sin(heading[e, i]) < 0  # heading to the centre
-        zone = "box" if max(abs(x[e, i]), abs(y[e, i])) <= box else ("approach" if inbound else "exit arm")
-        exits[zone, TURNS[int(env.geo.routes.turn[route[e, i]])]] += 1
-        distance[zone].append(float(np.hypot(x[e, i], y[e, i])))
-        if zone == "approach":
+        where = zone(x[e, i], y[e, i], heading[e, i], box)
+        exits[where, TURNS[int(env.geo.routes.turn[route[e, i]])]] += 1
+        distance[where].append(float(np.hypot(x[e, i], y[e, i])))
+        if where == "approach":
             approach.append((t, float(speed[e, i]), float(offset[e, i])))
         after_contact += int(t - last_contact[e, i] <= 10)
     for e, i in zip(*np.nonzero(res.events["arrived"] & counted)):
@@ -60,10 +47,10 @@ print(f"{episodes} episodes of {checkpoint}: {total} exits, {sum(arrivals.values
       f"({dict(arrivals)}); box half-width {box:.1f} m")
 print("| where | left | straight | right | all | median distance from the centre |")
 print("|---|---:|---:|---:|---:|---:|")
-for zone in ZONES:
-    row = [exits[zone, turn] for turn in TURNS.values()]
-    median = f"{np.median(distance[zone]):.1f} m" if distance[zone] else "-"
-    print(f"| {zone} | {' | '.join(map(str, row))} | {sum(row)} | {median} |")
+for place in ZONES:
+    row = [exits[place, turn] for turn in TURNS.values()]
+    median = f"{np.median(distance[place]):.1f} m" if distance[place] else "-"
+    print(f"| {place} | {' | '.join(map(str, row))} | {sum(row)} | {median} |")
 print(f"exits with a contact in the 10 steps before: {after_contact} of {total}")
 if approach:
     steps, speeds, offsets = (np.array(c) for c in zip(*approach))
