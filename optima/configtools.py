@@ -82,6 +82,16 @@ def _type_ok(value: Any, annotation: Any) -> bool:
     return True
 
 
+def _describe(annotation: Any) -> str:
+    """An annotation as an error message names it: a Literal as its choices, a tuple of them by element."""
+    origin, args = typing.get_origin(annotation), typing.get_args(annotation)
+    if origin is Literal:
+        return " | ".join(map(str, args))
+    if origin is tuple and len(args) == 2 and args[1] is Ellipsis and typing.get_origin(args[0]) is Literal:
+        return f"a list, each of {_describe(args[0])}"
+    return str(annotation)
+
+
 def check_types(instance: Any) -> None:
     """Every field's type, then its declared bounds (In[...])."""
     hints = typing.get_type_hints(type(instance))
@@ -91,9 +101,7 @@ def check_types(instance: Any) -> None:
         if isinstance(value, float) and not math.isfinite(value):
             raise ConfigError(f"{type(instance).__name__}.{f.name} must be finite, got {value!r}")
         if not _type_ok(value, hints[f.name]):
-            expected = hints[f.name]
-            if typing.get_origin(expected) is Literal:
-                expected = " | ".join(map(str, typing.get_args(expected)))
+            expected = _describe(hints[f.name])
             hint = " (YAML reads off/on/yes/no as booleans: quote the word)" if isinstance(value, bool) else ""
             raise ConfigError(f"{type(instance).__name__}.{f.name}: expected {expected}, got {value!r}{hint}")
         if f.name in bounds:

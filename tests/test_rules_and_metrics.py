@@ -8,8 +8,10 @@ import pytest
 from optima.sim.core import IntersectionVecEnv
 from optima.sim.geometry import TURN_LEFT, TURN_STRAIGHT
 from optima.sim.metrics import PAPER_METRICS
-from optima.sim.rules import (FIRST_IN_ZONE, LEFT_TURN_YIELDS, OFF_ROUTE, REAR_END, UNDETERMINED, YIELD_TO_RIGHT,
-                              PairState, assign_fault)
+from optima.configtools import ConfigError
+from optima.sim.config import ScenarioConfig
+from optima.sim.rules import (DEFAULT_ORDER, FIRST_IN_ZONE, LEFT_TURN_YIELDS, OFF_ROUTE, REAR_END, RULE_TESTS,
+                              RULES, UNDETERMINED, YIELD_TO_RIGHT, PairState, assign_fault)
 from conftest import route_id
 from test_lidar import slow_lidar
 
@@ -56,8 +58,38 @@ def test_rule_table(name):
     assert (int(got_fault[0]), int(got_rule[0])) == (fault, rule)
 
 
-def test_rule_shares_are_metrics(geo):
-    env = IntersectionVecEnv(num_envs=1, num_vehicles=4, horizon=1)
+def test_the_rules_are_declared_once_in_their_default_order():
+    assert tuple(RULE_TESTS) == DEFAULT_ORDER == ScenarioConfig().right_of_way_rules == RULES[:-1]
+
+
+# a from the south entered the zone first (step 3); b comes from the east, a's right, at step 5
+RACE = (dict(zone_entry=3), dict(x=2.0, y=2.0, h=WEST, arm=1, zone_entry=5))
+
+
+@pytest.mark.parametrize("order, fault, rule", [
+    (DEFAULT_ORDER, 1, FIRST_IN_ZONE),  # the later entrant is at fault
+    (("rear_end", "off_route", "left_turn_yields", "yield_to_right", "first_in_zone"), 0, YIELD_TO_RIGHT),
+    (("first_in_zone",), 1, FIRST_IN_ZONE),
+    (("rear_end", "off_route"), -1, UNDETERMINED),  # the rules left out never decide
+    ((), -1, UNDETERMINED),
+])
+def test_rule_order_decides_a_race_into_the_box(order, fault, rule):
+    got_fault, got_rule = assign_fault(pair(*RACE), lane_width=3.5, vehicle_width=2.0, order=order)
+    assert (int(got_fault[0]), int(got_rule[0])) == (fault, rule)
+
+
+@pytest.mark.parametrize("rules, message", [
+    (["first_in_zone", "yield_to_right", "first_in_zone"], "right_of_way_rules names a rule twice"),
+    (["yield_to_left"], "right_of_way_rules"),
+])
+def test_bad_rule_orders_name_the_key(rules, message):
+    with pytest.raises(ConfigError, match=message):
+        ScenarioConfig().replace(right_of_way_rules=rules)
+
+
+@pytest.mark.parametrize("order, rear_end, undetermined", [(DEFAULT_ORDER, 0.5, 0.5), (("off_route",), 0.0, 1.0)])
+def test_rule_shares_are_metrics(geo, order, rear_end, undetermined):
+    env = IntersectionVecEnv(num_envs=1, num_vehicles=4, horizon=1, right_of_way_rules=order)
     env.reset(seed=0)
     r = route_id(env.geo, 0, 1, "straight")
     # a rear-end pair and a side-by-side pair (same arm, both in lane, no zone entry): undetermined
@@ -65,7 +97,7 @@ def test_rule_shares_are_metrics(geo):
               speed=0.0, route=[r, r, route_id(env.geo, 3, 1, "straight"), route_id(env.geo, 3, 0, "straight")])
     res = env.step(np.zeros((1, 4, 2)))
     m = res.episode_metrics[0]
-    assert m["right_of_way_rear_end"] == 0.5 and m["right_of_way_undetermined"] == 0.5
+    assert (m["right_of_way_rear_end"], m["right_of_way_undetermined"]) == (rear_end, undetermined)
 
 
 def test_metrics_by_hand(geo):

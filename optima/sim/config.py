@@ -4,12 +4,15 @@ without the rest of OPTIMA's config (which composes it as `scenario`)."""
 from __future__ import annotations
 
 import math
+import typing
 from dataclasses import dataclass
 from typing import Any, Literal
 
 from optima.configtools import ConfigError, In, check_types, from_dict, to_dict
 
 CRASH_MODES = ("rigid", "continue", "stop", "remove")
+RightOfWayRule = Literal["rear_end", "off_route", "first_in_zone", "left_turn_yields", "yield_to_right"]
+"""the right-of-way rules (optima/sim/rules.py), in their default order"""
 
 
 @dataclass(frozen=True)
@@ -153,6 +156,11 @@ class ScenarioConfig:
     """safe-distance penalty at distance 0"""
     right_of_way: bool = False
     """enable right-of-way responsibility: the at-fault vehicle pays 2x the crash penalty, the other 0"""
+    right_of_way_rules: tuple[RightOfWayRule, ...] = typing.get_args(RightOfWayRule)
+    """the rules that decide who is at fault in a colliding pair, in the order they are tried; the first that
+    decides a pair wins, one left out never decides, a pair none decides is undetermined (docs/simulator.md).
+    Whichever comes first of first_in_zone (a time the vehicles choose) and yield_to_right / left_turn_yields
+    (fixed by their routes) decides most crossing pairs"""
     svo: bool = False
     """enable neighbour reward mixing r' = cos(phi) r + sin(phi) mean of neighbours' r"""
     svo_phi: In[float, -math.pi, math.pi] = 0.15 * math.pi
@@ -177,6 +185,8 @@ class ScenarioConfig:
 
     def __post_init__(self) -> None:
         check_types(self)
+        if len(set(self.right_of_way_rules)) != len(self.right_of_way_rules):
+            raise ConfigError(f"scenario.right_of_way_rules names a rule twice: {list(self.right_of_way_rules)}")
         if self.crash_mode not in CRASH_MODES:
             raise ConfigError(f"scenario.crash_mode must be one of {CRASH_MODES}, got {self.crash_mode!r}")
         if self.lanes_per_direction != 2:

@@ -407,7 +407,7 @@ class IntersectionVecEnv:
                 lateral_a=geo.lateral[e, i], lateral_b=geo.lateral[e, j], speed_a=st.speed[e, i],
                 speed_b=st.speed[e, j], zone_entry_a=st.zone_entry[e, i], zone_entry_b=st.zone_entry[e, j],
                 arm_a=arm[e, i], arm_b=arm[e, j], turn_a=turn[e, i], turn_b=turn[e, j])
-            fault, rule = assign_fault(pairs, cfg.lane_width, cfg.vehicle_width)
+            fault, rule = assign_fault(pairs, cfg.lane_width, cfg.vehicle_width, cfg.right_of_way_rules)
             np.add.at(rule_counts, (e, rule), 1)
             if cfg.right_of_way:
                 penalty = np.zeros_like(penalty)
