@@ -213,6 +213,13 @@ class LearnerConfig:
     the small scenario"); the update ran 1.57x faster in bf16 on an AMX Xeon. On a CPU without those units
     torch emulates bf16 products, 20-60x slower than fp32 (an AVX2-only EPYC), so auto keeps fp32 there and
     an explicit bf16 makes the learner warn. `optima bench learner` measures both on this machine"""
+    compile: Literal["auto", "on", "off"] = "auto"
+    """torch.compile the update's forward pass and loss (PPO only): element-wise work fused into the products'
+    neighbours, 1.25-1.37x faster forward + backward on an AVX2 EPYC (`optima bench learner` measures it here),
+    for 30-60 s of compiling when a learner starts (a C++ compiler for CPU). auto: on for an algorithm that
+    implements it when the run's budget is long enough to win that back (COMPILE_MIN_BUDGET) and, on CPU, a C++
+    compiler is found; a compile that fails then warns and trains uncompiled. on: always (a failure stops the
+    learner). off: never"""
     init_from: str = ""
     """a run folder, checkpoints folder or checkpoint whose networks a run without checkpoints of its own starts
     from (fine-tuning: a constraint on a policy that already drives, a new reward on an old policy); its
@@ -300,6 +307,9 @@ class _Composed:
                 raise ConfigError(f"inference.partners drive {sum(c for _, c in groups[1:])} vehicles, leaving none of "
                                   f"the scene's {groups[0][1] + sum(c for _, c in groups[1:])} policy vehicles "
                                   "(scenario.num_vehicles - human_vehicles) to the learning policy")
+        if self.learner.compile == "on" and not algorithm_of(self).compiled:
+            with_compile = ", ".join(name for name, a in ALGORITHMS.items() if a.compiled)
+            raise ConfigError(f"learner.compile on is implemented for {with_compile} only, not {self.algo.name}")
         if self.learner.precision == "bf16" and not algorithm_of(self).bf16:
             with_bf16 = ", ".join(name for name, a in ALGORITHMS.items() if a.bf16)
             raise ConfigError(f"learner.precision bf16 is implemented for {with_bf16} only, not {self.algo.name}")

@@ -35,7 +35,7 @@ def config(tmp_path, algo: str, policy: str) -> OptimaConfig:
         "actor": {"instances": 2 if policy == "ctce" else 1, "num_envs": 2, "segment_horizon": 16},
         "inference": {"replicas": 2 if policy == "ctce" else 1, "max_batch": 4},
         "buffer": {"batch_sequences": 16, "replay_min": 512},
-        "learner": {"instances": 1, "dist_port": free_port(), "checkpoint_every": 5},
+        "learner": {"instances": 1, "dist_port": free_port(), "checkpoint_every": 5, "compile": "off"},
         "algo": {"name": algo, "policy": policy, "hidden": [32, 32]},
         "ppo": {"epochs": 4, "minibatches": 2, "lr": 1e-3, "vf_coef": 1.0},
         **{name: off_policy for name, a in ALGORITHMS.items() if not a.on_policy},

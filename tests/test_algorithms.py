@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 import torch
 
-from optima.algos import ALGORITHMS, REGISTERED, make_learner, make_store, policy_outputs
+from optima.algos import ALGORITHMS, REGISTERED, make_learner, make_store, policy_outputs, synthetic_batch
+from optima.algos.common import batch_from_arrays
 from optima.algos.ddpg.learner import actor_loss as dpg_loss
 from optima.algos.ddpg.learner import critic_target as ddpg_target
 from optima.algos.ddpg.learner import smoothed_target_action
@@ -247,8 +248,6 @@ def test_acting_on_active_rows_only_gives_the_full_pass_outputs(algo, kind):
 
 @pytest.mark.parametrize("algo", REGISTERED)
 def test_each_algorithm_updates_on_its_batch_schema(algo):
-    from optima.algos.common import batch_from_arrays
-    from optima.app.bench_parts import synthetic_batch
 
     config = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 4}, "algo": {"name": algo, "hidden": [16, 16]},
                                       **{name: {"batch_size": 16, "updates_per_batch": 2}
@@ -261,9 +260,7 @@ def test_each_algorithm_updates_on_its_batch_schema(algo):
 
 
 def test_td3_bootstraps_from_the_smaller_twin_and_delays_the_actor_and_targets():
-    from optima.algos.common import batch_from_arrays
     from optima.algos.ddpg.learner import smallest
-    from optima.app.bench_parts import synthetic_batch
 
     reward, done = torch.tensor([1.0, 0.5]), torch.tensor([False, True])
     next_q = smallest((torch.tensor([2.0, 3.0]), torch.tensor([1.0, 4.0])))
@@ -291,8 +288,6 @@ def test_a_bf16_update_follows_the_fp32_one_and_keeps_fp32_state():
     weights and Adam's moments stay fp32, and the update moves the parameters the same way."""
     import dataclasses
 
-    from optima.algos.common import batch_from_arrays
-    from optima.app.bench_parts import synthetic_batch
 
     base = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 4}, "algo": {"hidden": [64, 64]},
                                     "ppo": {"epochs": 1, "minibatches": 1, "target_kl": 0.0}})
@@ -398,7 +393,6 @@ def test_a_batch_from_read_only_arrays_owns_its_memory_and_warns_nothing():
     """Decoded batches view a message's read-only bytes: the tensors must be copies, not views torch warns about."""
     import warnings
 
-    from optima.algos.common import batch_from_arrays
 
     data = np.frombuffer(np.arange(6, dtype=np.float32).tobytes(), dtype=np.float32)
     with warnings.catch_warnings():

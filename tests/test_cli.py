@@ -81,25 +81,27 @@ def test_serve_router_carries_traffic_and_stops_on_sigterm(tmp_path):
 def test_bench_learner_compares_fp32_and_bf16_in_one_run():
     proc = run("bench", "learner", "--json", "--bf16", "--set", "scenario.num_vehicles=4", "--set",
                "algo.hidden=[16, 16]", "--set", "buffer.batch_sequences=8", "--set", "actor.segment_horizon=16",
-               "--set", "ppo.epochs=1")
+               "--set", "ppo.epochs=1", "--set", "learner.compile=off")
     assert proc.returncode == 0, proc.stderr
     result = json.loads(proc.stdout.strip().splitlines()[-1])
     assert len(result["rounds"]["fp32"]) == len(result["rounds"]["bf16"]) == 3 and result["bf16_skipped"] is None
     assert result["bf16_speedup"] == result["bf16_samples_per_s"] / result["fp32_samples_per_s"] > 0
+    assert result["compiled_samples_per_s"] == {} and "learner.compile off" in result["compile_skipped"]
 
 
-def test_bench_learner_leaves_bf16_out_where_the_cpu_would_emulate_it(monkeypatch):
+def test_bench_learner_leaves_bf16_out_where_the_cpu_would_emulate_it_and_times_the_compiled_update(monkeypatch):
     from optima.app import bench_parts
     from optima.config import OptimaConfig, from_dict
 
     monkeypatch.setattr(bench_parts, "cpu_has_bf16_units", lambda: False)
     config = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 4}, "algo": {"hidden": [16, 16]},
                                       "buffer": {"batch_sequences": 8}, "actor": {"segment_horizon": 16},
-                                      "ppo": {"epochs": 1}})
+                                      "ppo": {"epochs": 1}, "learner": {"compile": "on"}})
     result = bench_parts.bench_learner(config, rounds=1)
     assert result["bf16_samples_per_s"] is None and result["bf16_speedup"] is None
-    assert "no bf16 matrix units" in result["bf16_skipped"] and list(result["rounds"]) == ["fp32"]
-    assert result["fp32_samples_per_s"] > 0
+    assert "no bf16 matrix units" in result["bf16_skipped"] and list(result["rounds"]) == ["fp32", "fp32 compiled"]
+    assert result["fp32_samples_per_s"] > 0 and result["compile_skipped"] is None
+    assert result["compile_speedup"]["fp32"] == result["compiled_samples_per_s"]["fp32"] / result["fp32_samples_per_s"]
 
 
 def test_bench_inference_times_the_parts_and_the_round_trip_through_real_processes():

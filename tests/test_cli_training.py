@@ -16,7 +16,8 @@ from optima.sim.metrics import PAPER_METRICS
 
 TINY = ["--set", "scenario.num_vehicles=8", "--set", "scenario.horizon=60", "--set", "actor.num_envs=2",
         "--set", "actor.segment_horizon=16", "--set", "buffer.batch_sequences=16", "--set", "ppo.epochs=1",
-        "--set", "algo.hidden=[32, 32]", "--set", "metrics.port=0", "--set", "run.eval_envs=2"]
+        "--set", "algo.hidden=[32, 32]", "--set", "metrics.port=0", "--set", "run.eval_envs=2",
+        "--set", "learner.compile=off"]  # a bench at the default budget would compile (tests/test_compile.py)
 
 
 def optima(*args, timeout=600):

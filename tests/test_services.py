@@ -35,7 +35,7 @@ def tiny_config(tmp_path) -> OptimaConfig:
         "actor": {"instances": 1, "num_envs": 2, "segment_horizon": 16},
         "inference": {"replicas": 2, "max_batch": 4},
         "buffer": {"batch_sequences": 16, "capacity_batches": 2.0, "max_version_gap": 4.0},
-        "learner": {"instances": 1, "checkpoint_every": 5, "dist_port": free_port()},
+        "learner": {"instances": 1, "checkpoint_every": 5, "dist_port": free_port(), "compile": "off"},
         "algo": {"hidden": [32, 32]}, "ppo": {"epochs": 1, "minibatches": 2},
         "run": {"name": "itest", "runs_dir": str(tmp_path)}, "metrics": {"port": free_port()},
     })

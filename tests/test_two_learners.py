@@ -14,7 +14,7 @@ def test_two_learners_share_batches_and_agree_on_versions(tmp_path):
         "transport": {"router": f"tcp/127.0.0.1:{free_port()}", "query_timeout_s": 5.0, "status_interval_s": 0.2},
         "actor": {"instances": 1, "num_envs": 2, "segment_horizon": 16},
         "buffer": {"batch_sequences": 16},
-        "learner": {"instances": 2, "dist_port": free_port()},
+        "learner": {"instances": 2, "dist_port": free_port(), "compile": "off"},
         "algo": {"hidden": [32, 32]}, "ppo": {"epochs": 1, "minibatches": 2},
         "run": {"name": "two", "runs_dir": str(tmp_path)}, "metrics": {"port": 0},
     })

@@ -16,6 +16,8 @@ from __future__ import annotations
 import importlib
 from dataclasses import replace
 
+import numpy as np
+
 from optima.algos.plugin import Algorithm
 from optima.algos.schema import Dims, Field, RecordSchema
 
@@ -75,9 +77,33 @@ def make_policy(config):
     return _module(config, "policy").make_policy(config, spec_for(config))
 
 
+def synthetic_batch(config, rows: int, seed: int = 0) -> tuple[dict, dict]:
+    """Random arrays of the algorithm's batch schema: `rows` agent-steps, every vehicle of an environment-step
+    together, so there are rows / num_vehicles environment rows (for tests of every field's path)."""
+    rng = np.random.default_rng(seed)
+    dims = Dims.of(config.scenario)
+    env_rows = max(1, -(-rows // dims.N))
+    agent, env = {}, {}
+    for f in batch_schema(config):
+        count = rows if f.per == "agent" else env_rows
+        shape = (count, *dims.resolve(f.shape))
+        if f.name.endswith("env_row"):
+            a = np.minimum(np.arange(rows) // dims.N + (1 if f.name.startswith("next_") else 0), env_rows - 1)
+        elif f.dtype == "bool":
+            a = rng.random(shape) < 0.01
+        elif f.dtype == "int64":
+            a = np.zeros(shape, np.int64)
+        else:
+            a = rng.normal(size=shape).astype(f.dtype)
+        (agent if f.per == "agent" else env)[f.name] = a
+    if "action" in agent and algorithm_of(config).squashed_actions:
+        agent["action"] = np.tanh(agent["action"])
+    return agent, env
+
+
 def make_learner(config, device, seed: int = 0):
     return _module(config, "learner").Learner(config, spec_for(config), device, seed)
 
 
 __all__ = ["Dims", "Field", "RecordSchema", "record_schema", "batch_schema", "policy_outputs", "make_store",
-           "make_policy", "make_learner", "spec_for", "ALGORITHMS", "REGISTERED", "Algorithm", "algorithm_of"]
+           "make_policy", "make_learner", "synthetic_batch", "spec_for", "ALGORITHMS", "REGISTERED", "Algorithm", "algorithm_of"]

@@ -34,6 +34,9 @@ class Algorithm:
     """the recorded action lies in [-1, 1] (a tanh policy); PPO records its raw Gaussian sample instead"""
     bf16: bool = False
     """learner.precision bf16 (and its choice under auto) is implemented"""
+    compiled: bool = False
+    """learner.compile is implemented: the Learner has compile(batch), which compiles its minibatch's forward
+    pass and loss with torch.compile and warms it up on `batch`"""
     curves: dict[str, str] = field(default_factory=lambda: {"policy_loss": "policy_loss",
                                                             "critic_loss": "critic_loss"})
     """launcher curve (CURVES) -> the learner's loss part it shows"""

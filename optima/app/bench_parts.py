@@ -21,11 +21,12 @@ import torch
 from rich.console import Console
 from rich.table import Table
 
-from optima.algos import algorithm_of, batch_schema, make_learner, make_policy, make_store, policy_outputs, record_schema
+from optima.algos import algorithm_of, make_learner, make_policy, make_store, policy_outputs, record_schema, synthetic_batch
 from optima.algos.common import batch_from_arrays
-from optima.algos.schema import Dims, SegmentRecorder, step_values
+from optima.algos.schema import SegmentRecorder, step_values
 from optima.config import OptimaConfig
-from optima.rl.nets import act_on_arrays, cpu_has_bf16_units
+from optima.budget import parse_budget
+from optima.rl.nets import COMPILE_MIN_BUDGET, act_on_arrays, cpu_has_bf16_units, resolve_compile
 from optima.process import keep_freed_memory
 from optima.sim.core import IntersectionVecEnv
 
@@ -78,25 +79,34 @@ def simulated_batch(config: OptimaConfig, seed: int = 0) -> tuple[dict, dict]:
     raise RuntimeError("the buffer assembled no batch from 10,000 segments")
 
 
-def update_alone(config: OptimaConfig, updates: int = 3, batch: tuple[dict, dict] | None = None) -> float:
-    """CPU-seconds per sample of the algorithm's update (PPO: all configured epochs x minibatches) on one
-    learner's batch, one thread. KL early stopping is off here: one batch's epochs are what is measured."""
+def bench_learner_for(config: OptimaConfig, tensors, compiled: bool | None = None):
+    """The learner the update is timed on, one thread, KL early stopping off (one batch's epochs are what is
+    measured); compiled as the learner service would compile it (learner.compile with the run's budget), or as
+    `compiled` says. The first update is run here: the warm-up."""
     torch.set_num_threads(1)
     keep_freed_memory()  # as the learner service does
     config = dataclasses.replace(config, ppo=dataclasses.replace(config.ppo, target_kl=0.0))
     learner = make_learner(config, torch.device("cpu"))
+    if compiled is None:
+        compiled, _ = resolve_compile(config.learner.compile, algorithm_of(config).compiled,
+                                      parse_budget(config.run.budget), torch.device("cpu"))
+    if compiled:
+        learner.compile(tensors)
+    learner.update(tensors)
+    return learner
+
+
+def update_alone(config: OptimaConfig, updates: int = 3, batch: tuple[dict, dict] | None = None,
+                 learner=None) -> float:
+    """CPU-seconds per sample of the algorithm's update (PPO: all configured epochs x minibatches) on one
+    learner's batch, one thread, on `learner` or on one bench_learner_for builds."""
     agent, env = batch if batch is not None else simulated_batch(config)
     tensors = batch_from_arrays(agent, env, torch.device("cpu"))
-    learner.update(tensors)  # warm-up
+    learner = learner or bench_learner_for(config, tensors)
     start = time.thread_time()
     for _ in range(updates):
         learner.update(tensors)
     return (time.thread_time() - start) / (updates * len(tensors))
-
-
-def learner_alone(config: OptimaConfig, updates: int = 3, batch: tuple[dict, dict] | None = None) -> float:
-    """Samples/s of the update alone, every learner rank at this rate."""
-    return config.learner.instances / update_alone(config, updates, batch)
 
 
 def _keep_busy(config: OptimaConfig, stop) -> None:
@@ -132,64 +142,53 @@ def parts_under_load(config: OptimaConfig, seconds: float, batch: tuple[dict, di
 
 def bench_learner(config: OptimaConfig, rounds: int = 3, console: Console | None = None,
                   force_bf16: bool = False) -> dict:
-    """The update alone in fp32 and in bf16 (learner.precision), alternating `rounds` times on the same
-    batch so that the machine's other load hits both alike; medians and their ratio.
+    """The update alone in fp32 and in bf16 (learner.precision), each uncompiled and compiled
+    (learner.compile), alternating `rounds` times on the same batch so that the machine's other load hits
+    every variant alike; medians and their ratios to uncompiled fp32.
 
     bf16 is left out on a CPU without bf16 matrix units unless `force_bf16`: there torch emulates bf16 products
     (a 2,048 x 256 x 256 product took 213 ms against 3.5 ms in fp32 on an AVX2-only EPYC), and the rounds
-    would take many minutes to say only that."""
+    would take many minutes to say only that. The compiled variants are left out under learner.compile off,
+    and under auto where a long run would not compile (no C++ compiler); each compiles once, before the
+    rounds."""
     console = console or Console(stderr=True)
     skipped = None
     if not (force_bf16 or cpu_has_bf16_units()):
         skipped = "this CPU has no bf16 matrix units (AMX or AVX-512 bf16): bf16 would be emulated; --bf16 runs it"
-    rates: dict[str, list[float]] = {"fp32": []} if skipped else {"fp32": [], "bf16": []}
+    compiles, compile_why = resolve_compile(config.learner.compile, algorithm_of(config).compiled,
+                                            COMPILE_MIN_BUDGET, torch.device("cpu"))
     batch = simulated_batch(config)
+    tensors = batch_from_arrays(*batch, torch.device("cpu"))
+    learners = {}
+    for precision in ("fp32",) if skipped else ("fp32", "bf16"):
+        cfg = dataclasses.replace(config, learner=dataclasses.replace(config.learner, precision=precision))
+        for compiled in (False, True) if compiles else (False,):
+            learners[precision + (" compiled" if compiled else "")] = (cfg, bench_learner_for(cfg, tensors, compiled))
+    rates: dict[str, list[float]] = {name: [] for name in learners}
     for _ in range(rounds):
-        for precision in rates:
-            cfg = dataclasses.replace(config, learner=dataclasses.replace(config.learner, precision=precision))
-            rates[precision].append(learner_alone(cfg, batch=batch))
+        for name, (cfg, learner) in learners.items():
+            rates[name].append(cfg.learner.instances / update_alone(cfg, batch=batch, learner=learner))
     median = {k: statistics.median(v) for k, v in rates.items()}
-    bf16 = median.get("bf16")
-    result = {"fp32_samples_per_s": median["fp32"], "bf16_samples_per_s": bf16,
-              "bf16_speedup": None if bf16 is None else bf16 / median["fp32"], "bf16_skipped": skipped,
+    result = {"fp32_samples_per_s": median["fp32"], "bf16_samples_per_s": median.get("bf16"),
+              "bf16_speedup": median["bf16"] / median["fp32"] if "bf16" in median else None,
+              "bf16_skipped": skipped,
+              "compiled_samples_per_s": {k.split()[0]: v for k, v in median.items() if k.endswith("compiled")},
+              "compile_speedup": {k.split()[0]: v / median[k.split()[0]] for k, v in median.items()
+                                  if k.endswith("compiled")},
+              "compile_skipped": None if compiles else compile_why,
               "rounds": {k: [round(r) for r in v] for k, v in rates.items()},
               "config": {"algo": config.algo.name, "policy": config.algo.policy, "hidden": list(config.algo.hidden),
                          "batch_agent_steps": len(next(iter(batch[0].values()))),
                          "env_rows": len(batch[1]["global_state"]), "epochs": config.ppo.epochs,
                          "minibatches": config.ppo.minibatches, "threads": 1}}
     table = Table(title="learner alone: one update of one learner's batch, one thread")
-    for column in ("precision", "samples/s (median)", "rounds"):
+    for column in ("variant", "samples/s (median)", "/ fp32", "rounds"):
         table.add_column(column, justify="right")
-    for precision, values in rates.items():
-        table.add_row(precision, f"{median[precision]:,.0f}", " ".join(f"{v:,.0f}" for v in values))
+    for name, values in rates.items():
+        table.add_row(name, f"{median[name]:,.0f}", f"{median[name] / median['fp32']:.2f}x",
+                      " ".join(f"{v:,.0f}" for v in values))
     if skipped:
-        table.add_row("bf16", "not measured", "")
-        table.caption = skipped
-    else:
-        table.add_row("bf16 / fp32", f"{result['bf16_speedup']:.2f}x", "")
+        table.add_row("bf16", "not measured", "", "")
+    table.caption = "; ".join(x for x in (skipped, None if compiles else f"not compiled ({compile_why})") if x)
     console.print(table)
     return result
-
-
-def synthetic_batch(config: OptimaConfig, rows: int, seed: int = 0) -> tuple[dict, dict]:
-    """Random arrays of the algorithm's batch schema: `rows` agent-steps, every vehicle of an environment-step
-    together, so there are rows / num_vehicles environment rows (for tests of every field's path)."""
-    rng = np.random.default_rng(seed)
-    dims = Dims.of(config.scenario)
-    env_rows = max(1, -(-rows // dims.N))
-    agent, env = {}, {}
-    for f in batch_schema(config):
-        count = rows if f.per == "agent" else env_rows
-        shape = (count, *dims.resolve(f.shape))
-        if f.name.endswith("env_row"):
-            a = np.minimum(np.arange(rows) // dims.N + (1 if f.name.startswith("next_") else 0), env_rows - 1)
-        elif f.dtype == "bool":
-            a = rng.random(shape) < 0.01
-        elif f.dtype == "int64":
-            a = np.zeros(shape, np.int64)
-        else:
-            a = rng.normal(size=shape).astype(f.dtype)
-        (agent if f.per == "agent" else env)[f.name] = a
-    if "action" in agent and algorithm_of(config).squashed_actions:
-        agent["action"] = np.tanh(agent["action"])
-    return agent, env

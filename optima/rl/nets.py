@@ -9,11 +9,15 @@ from __future__ import annotations
 
 import contextlib
 import math
+import os
+import shutil
 from dataclasses import dataclass
 
 import numpy as np
 import torch
 from torch import nn
+
+from optima.budget import Budget
 
 
 @dataclass(frozen=True)
@@ -222,6 +226,30 @@ def resolve_precision(precision: str, device: torch.device) -> str:
     if device.type == "cuda":
         return "bf16" if torch.cuda.is_bf16_supported() else "fp32"
     return "bf16" if device.type == "cpu" and cpu_has_bf16_units() else "fp32"
+
+
+COMPILE_MIN_BUDGET = Budget(seconds=20 * 60, samples=10e6)
+"""learner.compile auto compiles for a budget of at least this much time or these many samples: a compile of
+30-60 s at each learner start is then a few percent of the run, against an update 20-30 % faster"""
+
+
+def resolve_compile(setting: str, implemented: bool, budget: Budget, device: torch.device) -> tuple[bool, str]:
+    """learner.compile as (compile?, why): auto compiles an algorithm that implements it for a long budget, on
+    CUDA or on a CPU where a C++ compiler is found (what torch.compile's CPU backend builds with)."""
+    if setting != "auto":
+        return setting == "on", f"learner.compile {setting}"
+    if not implemented:
+        return False, "auto: the algorithm has no compiled update"
+    long_enough = budget.seconds >= COMPILE_MIN_BUDGET.seconds if not budget.in_samples \
+        else budget.samples >= COMPILE_MIN_BUDGET.samples
+    if not long_enough:
+        return False, f"auto: a budget of {budget.describe()} is under {COMPILE_MIN_BUDGET.seconds / 60:g} minutes " \
+                      f"or {COMPILE_MIN_BUDGET.samples:,.0f} samples"
+    if device.type == "cpu" and not any(shutil.which(c) for c in (os.environ.get("CXX", ""), "g++", "clang++") if c):
+        return False, "auto: no C++ compiler (g++, clang++ or $CXX) for torch.compile's CPU backend"
+    if device.type not in ("cpu", "cuda"):
+        return False, f"auto: not on {device.type}"
+    return True, f"auto: a budget of {budget.describe()}"
 
 
 def matmul_precision(precision: str, device: torch.device):

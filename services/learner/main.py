@@ -26,7 +26,7 @@ from optima.budget import parse_budget
 from optima.config import OptimaConfig
 from optima.runtime import Backoff, PhaseClock, ServiceContext
 from .outputs import RankZero
-from .start import Start, join, say_start, starting_point
+from .start import Start, compile_update, join, say_start, starting_point
 from optima.wire.codec import WireError, decode, messages_pb2
 from optima.wire.keys import every_reply
 
@@ -201,6 +201,7 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
         if start.renumbered:  # a checkpoint under the new version: a second fault counts from here
             outputs.checkpoint(start.version, progress.spent())
         outputs.publish(start.version, start.lost, progress.spent())
+    compile_update(config, ctx, learner, device)  # after the first weights left: the actors start meanwhile
     say_start(config, ctx, learner, device, start.version)
     train(config, ctx, learner, device, progress, outputs, start.lost)
     counters, version = progress.snapshot()

@@ -3,16 +3,20 @@
 from __future__ import annotations
 
 import logging
+import threading
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import torch
 import torch.distributed as dist
 
-from optima.algos.common import broadcast_parameters
+from optima.algos import algorithm_of, synthetic_batch
+from optima.algos.common import batch_from_arrays, broadcast_parameters
+from optima.budget import parse_budget
 from optima.config import OptimaConfig
 from optima.rl.checkpoint import CheckpointError, latest_checkpoint, load_networks, read_published, restore
-from optima.rl.nets import cpu_has_bf16_units, resolve_device
+from optima.rl.nets import cpu_has_bf16_units, resolve_compile, resolve_device
 from optima.runtime import ServiceContext
 
 log = logging.getLogger("optima.learner")
@@ -103,3 +107,43 @@ def say_start(config: OptimaConfig, ctx: ServiceContext, learner, device, versio
     if precision == "bf16" and device.type == "cpu" and not cpu_has_bf16_units():
         log.warning("learner.precision bf16 on a CPU without bf16 matrix units (AMX or AVX-512 bf16): torch "
                     "emulates the products, many times slower than fp32; auto picks fp32 here")
+
+
+def compile_update(config: OptimaConfig, ctx: ServiceContext, learner, device: torch.device) -> bool:
+    """learner.compile: compile the update now, on a synthetic batch of this run's shapes, beating the liveness
+    probe while it runs (30-60 s on 2 cores; not ready meanwhile). Under auto a compile that fails is logged
+    and the learner trains uncompiled; under on the failure stops it. Every rank compiles (the warm-up sums
+    its gradients over the ranks like an update)."""
+    setting = config.learner.compile
+    wanted, why = resolve_compile(setting, algorithm_of(config).compiled, parse_budget(config.run.budget), device)
+    if not wanted:
+        log.info("update not compiled (%s)", why)
+        return False
+    ctx.health.not_ready("compiling the update (learner.compile)")
+    rows = max(64, config.batch_agent_steps // config.learner.instances)
+    batch = batch_from_arrays(*synthetic_batch(config, rows), device)
+    outcome: list[BaseException | None] = []
+    started = time.monotonic()
+    thread = threading.Thread(target=lambda: outcome.append(_attempt(learner.compile, batch)), daemon=True)
+    thread.start()
+    while thread.is_alive():
+        ctx.health.beat()  # a bounded start-up step, not a stalled loop
+        thread.join(timeout=1.0)
+    error = outcome[0] if outcome else RuntimeError("the compile thread ended without a result")
+    if error is None:
+        log.info("update compiled in %.0f s (%s)", time.monotonic() - started, why)
+        return True
+    if setting == "on":
+        raise SystemExit(f"error: learner.compile on: the update did not compile: {error}")
+    learner.uncompile()
+    log.warning("update not compiled: torch.compile failed (%s: %s); training uncompiled",
+                type(error).__name__, str(error).splitlines()[0] if str(error) else "")
+    return False
+
+
+def _attempt(function, *args) -> BaseException | None:
+    try:
+        function(*args)
+    except Exception as exc:  # any compiler failure: the caller decides whether it may train uncompiled
+        return exc
+    return None

@@ -15,7 +15,7 @@ from safetensors.torch import save_file
 
 from optima.algos import make_learner
 from optima.algos.common import batch_from_arrays
-from optima.app.bench_parts import synthetic_batch
+from optima.algos import synthetic_batch
 from optima.config import OptimaConfig, from_dict
 
 rank, world, port, out, algo, policy, precision = (int(sys.argv[1]), int(sys.argv[2]), sys.argv[3], Path(sys.argv[4]),

@@ -8,6 +8,6 @@ from optima.algos.ppo.config import PPOConfig
 ALGORITHM = Algorithm(
     name="ppo", config=PPOConfig, summary="PPO (on-policy queue, GAE in the buffer; constraint: Lagrangian or PID)",
     record="optima.algos.ppo.record", store="optima.algos.ppo.store", policy="optima.algos.ppo.policy",
-    learner="optima.algos.ppo.learner", on_policy=True, squashed_actions=False, bf16=True,
+    learner="optima.algos.ppo.learner", on_policy=True, squashed_actions=False, bf16=True, compiled=True,
     curves={"policy_loss": "policy_loss", "critic_loss": "value_loss", "entropy": "entropy",
             "episode_cost": "episode_cost", "cost_multiplier": "cost_multiplier", "cost_limit": "cost_limit"})

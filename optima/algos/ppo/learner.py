@@ -61,17 +61,36 @@ class PPOLearner:
         actor = [p for p in self.policy.parameters() if all(p is not c for c in critic)]
         self.clip_groups = [actor, critic] if self.cfg.clip_per_network else [list(self.policy.parameters())]
         """the parameter groups whose gradient norms are clipped, each to max_grad_norm"""
+        self.uncompile()
+
+    def minibatch_loss(self, rows, action, old_log_prob, old_value, advantage, returns, old_cost_value,
+                       cost_returns, normalizer: torch.Tensor):
+        """The forward pass and ppo_loss of one minibatch: what `compile` compiles (tensors in, no Python
+        number that changes between calls, so one compiled graph serves every minibatch)."""
+        with matmul_precision(self.precision, action.device):
+            new_log_prob, entropy, new_value, new_cost_value = self.policy.evaluate(rows, action)
+        return ppo_loss(new_log_prob, entropy, new_value, old_log_prob, old_value, advantage, returns, self.cfg,
+                        normalizer, new_cost_value, old_cost_value, cost_returns)
+
+    def compile(self, batch: TensorBatch) -> None:
+        """learner.compile: torch.compile `minibatch_loss` (sizes dynamic) and run one minibatch of `batch`
+        through it forward and backward, so the compile happens now rather than in the first update; the
+        gradients of that pass are dropped, nothing is stepped."""
+        self._minibatch_loss = torch.compile(self.minibatch_loss, dynamic=True)
+        index = next(iter(minibatches(batch, self.cfg.minibatches, torch.Generator().manual_seed(0), self.grouped)))
+        self.compute_gradients(batch.take(index))
+        self.policy.zero_grad(set_to_none=False)
+
+    def uncompile(self) -> None:
+        self._minibatch_loss = self.minibatch_loss
 
     def compute_gradients(self, batch: TensorBatch) -> dict[str, float]:
         """Backward pass of one minibatch, gradients summed over ranks (no optimizer step)."""
         a = batch.agent
-        normalizer = global_count(len(batch), a["log_prob"].device)
-        with matmul_precision(self.precision, a["log_prob"].device):
-            new_log_prob, entropy, new_value, new_cost_value = self.policy.evaluate(batch.rows(), a["action"])
+        normalizer = torch.tensor(global_count(len(batch), a["log_prob"].device), device=a["log_prob"].device)
         advantage = self.multiplier.combine(a["advantage"], a["cost_advantage"])
-        loss, parts = ppo_loss(new_log_prob, entropy, new_value, a["log_prob"], a["value"], advantage,
-                               a["returns"], self.cfg, normalizer, new_cost_value, a["cost_value"],
-                               a["cost_returns"])
+        loss, parts = self._minibatch_loss(batch.rows(), a["action"], a["log_prob"], a["value"], advantage,
+                                           a["returns"], a["cost_value"], a["cost_returns"], normalizer)
         self.policy.zero_grad(set_to_none=False)
         loss.backward()
         sum_gradients(self.policy.parameters())
