@@ -14,6 +14,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 import zenoh
 
@@ -22,6 +23,7 @@ from optima.app.bench_pipeline import cpu_seconds
 from optima.app.launcher import free_port
 from optima.app.monitor import Monitor
 from optima.rl.checkpoint import latest_checkpoint, read_meta, read_published
+from optima.services.buffer.main import Ledger
 from optima.wire.access import generate_credentials
 
 WAIT = 120.0
@@ -193,6 +195,36 @@ def test_no_service_outlives_its_launcher(tmp_path, how):
         assert (tmp_path / "orphans" / "eval.json").exists()
         assert "interrupted" in (tmp_path / "train.log").read_text()
     launcher.wait(timeout=60)
+
+
+def test_what_the_buffer_held_when_its_launcher_was_killed_is_counted_when_the_run_resumes(tmp_path):
+    """kill -9 of the launcher stops its services (they exit with it); the queue the buffer held then is not
+    the run ending: it stays in the buffer's ledger, and the run's next buffer counts it as lost."""
+    sets = overrides(tmp_path, "cut")
+    config = load_config(None, sets)
+    launcher = optima(["train", "--budget", "300s"], sets, tmp_path / "train.log")
+    monitor = until(lambda: _monitor(config), WAIT, "the launcher's router")
+    try:
+        assert monitor.wait_for(lambda m: learner_version(m) >= 2 and serving(m, "actor"), WAIT)
+        (learner,) = children(launcher.pid, "learner")
+        os.kill(learner, signal.SIGSTOP)  # the queue fills and holds still
+        assert monitor.wait_for(lambda m: any(b.counters.get("accepting") == 0.0 for b in serving(m, "buffer")), WAIT)
+        queued = steady(monitor, "buffer", "sequences_queued", seconds=1.5)
+        assert queued > 0
+    finally:
+        monitor.close()
+    services = children(launcher.pid)
+    launcher.kill()
+    launcher.wait(timeout=60)
+    os.kill(learner, signal.SIGCONT)  # to take the SIGTERM its launcher's death sent
+    until(lambda: not any(Path(f"/proc/{pid}").exists() for pid in services), 30.0, "every service to exit")
+    ledger = tmp_path / "cut" / "buffer" / "held.f64"
+    held_sequences, held_steps, lost_sequences, _ = np.fromfile(ledger, dtype="<f8")
+    assert held_sequences == queued and held_steps > 0 and lost_sequences == 0
+    assert "the launcher is gone" in (tmp_path / "cut" / "logs" / "buffer-0.log").read_text()
+    next_buffer = Ledger(ledger)  # what the buffer of `optima train --resume` finds
+    assert next_buffer.recovered == (held_sequences, held_steps)
+    assert next_buffer.lost == {"sequences_lost": held_sequences, "agent_steps_lost": held_steps}
 
 
 def test_services_ride_out_a_router_restart_and_leave_when_it_stays_away(tmp_path):

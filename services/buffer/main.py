@@ -4,14 +4,16 @@ central normalization; SAC, DDPG, TD3: the replay store), serves each learner it
 Segments arrive on a queue and are processed on this loop; learner requests wait (deferred replies) until
 the store can serve them. The buffer publishes a flow flag: actors hold back while it is not accepting. It owns
 its state: the store's statistics are saved under `<runs_dir>/<run>/buffer/` by the buffer itself and
-restored when it restarts (no learner folder is read). What it holds in memory is lost when it is killed;
-`Ledger` keeps that amount where a kill cannot erase it, so the next buffer counts it as lost.
+restored when it restarts (no learner folder is read). What it holds in memory is lost when it is killed, or
+when the launcher dies (its services stop with it); `Ledger` keeps that amount where a kill cannot erase it,
+so the next buffer of the run counts it as lost.
 """
 
 from __future__ import annotations
 
 import json
 import logging
+import os
 import queue
 import threading
 import time
@@ -77,9 +79,11 @@ class Ledger:
     def lost(self) -> dict[str, float]:
         return {"sequences_lost": float(self.values[2]), "agent_steps_lost": float(self.values[3])}
 
-    def close(self) -> None:
-        """A clean stop drops the queue on purpose (the run is ending): nothing held is counted as lost."""
-        self.values[:2] = 0.0
+    def close(self, run_ending: bool = True) -> None:
+        """A clean stop at the run's end drops the queue on purpose: nothing held is counted as lost. Otherwise
+        (the launcher died) what is held stays here, and the next buffer of the run (--resume) counts it."""
+        if run_ending:
+            self.values[:2] = 0.0
         self.values.flush()
 
 
@@ -271,6 +275,7 @@ class Buffer:
         self.requests = Requests(config, ctx, self.store, self.clock, self.counters)
         self.versions = VersionGate(config.transport.max_version_jump, "announced")
         self.lock = threading.Lock()
+        self.parent = os.getppid()  # the launcher, under optima train: if it dies, the run has not ended
 
     def on_segment(self, sample) -> None:
         if self.work.put_segment(sample.payload):
@@ -330,9 +335,13 @@ class Buffer:
         self.requests.close()
         save_state(self.path, self.store)
         held, _ = self.store.held()
-        if held:
+        orphaned = os.getppid() != self.parent
+        if held and orphaned:
+            log.warning("the launcher is gone: stopping with %d sequences queued, counted as lost when the run "
+                        "resumes", held)
+        elif held:
             log.info("stopping with %d sequences queued (the run is ending; not kept)", held)
-        self.ledger.close()
+        self.ledger.close(run_ending=not orphaned)
 
 
 def main(config: OptimaConfig, ctx: ServiceContext) -> None:
