@@ -8,6 +8,7 @@ import pytest
 from optima.sim.core import IntersectionVecEnv
 from optima.sim.geometry import TURN_LEFT, TURN_STRAIGHT
 from optima.sim.metrics import PAPER_METRICS
+from optima.sim.obs import NEIGHBOUR_FEATURES
 from optima.configtools import ConfigError
 from optima.sim.config import ScenarioConfig
 from optima.sim.rules import (DEFAULT_ORDER, FIRST_IN_ZONE, LEFT_TURN_YIELDS, OFF_ROUTE, REAR_END, RULE_TESTS,
@@ -141,3 +142,28 @@ def test_conflict_zone_when_crash_and_crash_count(geo):
     env.place(0, x=[5.25, 5.25, 1.75], y=[0.0, 3.0, -60.0], heading=NORTH, speed=0.0, route=r)
     m = env.step(np.zeros((1, 3, 2))).episode_metrics[0]
     assert m["crash_vehicle"] == 2 and m["conflict_zone_when_crash"] == 2.0
+
+
+ROUTES_FIRST = ("rear_end", "off_route", "left_turn_yields", "yield_to_right", "first_in_zone")
+
+
+@pytest.mark.parametrize("b_x, order, a_sees", [
+    (10.0, DEFAULT_ORDER, 1.0),  # both in the box since the start: b comes from a's right, a yields
+    (16.0, DEFAULT_ORDER, -1.0),  # a is in the box, b not yet: b entered later, b yields
+    (16.0, ROUTES_FIRST, 1.0),  # the routes first: a yields to its right whoever is in the box
+])
+def test_observed_priority_is_what_the_rules_would_say_if_the_two_touched_now(geo, b_x, order, a_sees):
+    """a from the south, b from the east (a's right), both going straight: each one's neighbour feature
+    `priority` is +1 where it would be at fault, -1 where the other would, as the configured rule order says."""
+    env = IntersectionVecEnv(num_envs=1, num_vehicles=2, horizon=5, observe_priority=True, right_of_way_rules=order)
+    assert env.neighbour_shape == (6, len(NEIGHBOUR_FEATURES) + 1)
+    res = env.place(0, x=[1.75, b_x], y=[-10.0, 1.75], heading=[NORTH, WEST], speed=0.0,
+                    route=[route_id(env.geo, 0, 0, "straight"), route_id(env.geo, 1, 0, "straight")])
+    priority = res.neighbours[0, :, :, -1]
+    assert list(res.neighbour_index[0, :, 0]) == [1, 0]  # each the other's nearest
+    assert (priority[0, 0], priority[1, 0]) == (a_sees, -a_sees)
+    assert not priority[:, 1:].any()  # no neighbour in the other slots: 0
+    without = IntersectionVecEnv(num_envs=1, num_vehicles=2, horizon=5, right_of_way_rules=order)
+    kinematic = without.place(0, x=[1.75, b_x], y=[-10.0, 1.75], heading=[NORTH, WEST], speed=0.0,
+                              route=[route_id(env.geo, 0, 0, "straight"), route_id(env.geo, 1, 0, "straight")])
+    np.testing.assert_array_equal(res.neighbours[..., :-1], kinematic.neighbours)

@@ -103,6 +103,11 @@ class ScenarioConfig:
     observe_human: bool = False
     """the CAVs' neighbour features carry one more, 1 for a neighbour the human model drives (the policy's input
     grows by `neighbours`; a checkpoint trained with it needs it)"""
+    observe_priority: bool = False
+    """the CAVs' neighbour features carry one more: +1 for a neighbour the right-of-way rules
+    (right_of_way_rules, in their order) would put this vehicle at fault against if the two touched now (this
+    one must yield), -1 for one that must yield to it, 0 where no rule decides (the policy's input grows by
+    `neighbours`; a checkpoint trained with it needs it)"""
     human_randomize: bool = True
     """each human draws its IDM exponent from highway-env's DELTA_RANGE at reset (`randomize_behavior`)"""
     lidar_beams: In[int, 1, 1024] = 72

@@ -401,13 +401,8 @@ class IntersectionVecEnv:
         e, i, j = e[keep], i[keep], j[keep]
         pair_count = np.bincount(e, minlength=self.num_envs)
         if e.size:
-            turn, arm = self.geo.routes.turn[st.route], self.geo.routes.entry_arm[st.route]
-            pairs = PairState(
-                xa=st.x[e, i], ya=st.y[e, i], ha=st.heading[e, i], xb=st.x[e, j], yb=st.y[e, j], hb=st.heading[e, j],
-                lateral_a=geo.lateral[e, i], lateral_b=geo.lateral[e, j], speed_a=st.speed[e, i],
-                speed_b=st.speed[e, j], zone_entry_a=st.zone_entry[e, i], zone_entry_b=st.zone_entry[e, j],
-                arm_a=arm[e, i], arm_b=arm[e, j], turn_a=turn[e, i], turn_b=turn[e, j])
-            fault, rule = assign_fault(pairs, cfg.lane_width, cfg.vehicle_width, cfg.right_of_way_rules)
+            fault, rule = assign_fault(self._pairs(e, i, j, geo), cfg.lane_width, cfg.vehicle_width,
+                                       cfg.right_of_way_rules)
             np.add.at(rule_counts, (e, rule), 1)
             if cfg.right_of_way:
                 penalty = np.zeros_like(penalty)
@@ -418,6 +413,28 @@ class IntersectionVecEnv:
                 np.add.at(penalty, (e, j), weight_j * cfg.penalty_crash)
         penalty = penalty + cfg.penalty_in_contact * (events > 0)
         return np.where(acted, events, 0), pair_count, np.where(acted, penalty, 0.0), rule_counts
+
+    def _pairs(self, e: np.ndarray, i: np.ndarray, j: np.ndarray, geo: Geometry) -> PairState:
+        """What the right-of-way rules read of vehicles i and j of environments e (a = i, b = j)."""
+        st = self.state
+        turn, arm = self.geo.routes.turn[st.route], self.geo.routes.entry_arm[st.route]
+        return PairState(
+            xa=st.x[e, i], ya=st.y[e, i], ha=st.heading[e, i], xb=st.x[e, j], yb=st.y[e, j], hb=st.heading[e, j],
+            lateral_a=geo.lateral[e, i], lateral_b=geo.lateral[e, j], speed_a=st.speed[e, i],
+            speed_b=st.speed[e, j], zone_entry_a=st.zone_entry[e, i], zone_entry_b=st.zone_entry[e, j],
+            arm_a=arm[e, i], arm_b=arm[e, j], turn_a=turn[e, i], turn_b=turn[e, j])
+
+    def _priority(self, index: np.ndarray, geo: Geometry) -> np.ndarray:
+        """scenario.observe_priority per agent and neighbour slot ([E, N, k]): +1 where the rules would put the
+        agent at fault if the two touched now, -1 the neighbour, 0 neither or no neighbour."""
+        cfg = self.config
+        e, i, k = np.nonzero(index >= 0)
+        out = np.zeros(index.shape, dtype=np.float32)
+        if e.size:
+            fault, _ = assign_fault(self._pairs(e, i, index[e, i, k], geo), cfg.lane_width, cfg.vehicle_width,
+                                    cfg.right_of_way_rules)
+            out[e, i, k] = np.where(fault == 0, 1.0, np.where(fault == 1, -1.0, 0.0))
+        return out
 
     def _rewards(self, geo: Geometry, previous_s, acted, arrived, off_road, exited, crash_penalty, lidar,
                  action_change) -> dict[str, np.ndarray]:
@@ -475,6 +492,8 @@ class IntersectionVecEnv:
             human = np.take_along_axis(self.roster.codes == HUMAN, np.maximum(index, 0).reshape(self.num_envs, -1),
                                        axis=1).reshape(index.shape)
             neighbours[..., len(obs.NEIGHBOUR_FEATURES)] = human & (index >= 0)
+        if cfg.observe_priority:  # the last column
+            neighbours[..., -1] = self._priority(index, geo)
         global_state = obs.build_global_state(cfg, x=st.x, y=st.y, heading=st.heading, speed=st.speed,
                                               turn=routes.turn[st.route], s_route=s,
                                               route_length=routes.length[st.route], present=st.present)

@@ -17,11 +17,14 @@ EGO_FEATURES = ("speed", "steering", "yaw_rate", "heading_error_sin", "heading_e
 NAV_FEATURES = ("turn_left", "turn_straight", "turn_right", "progress", "remaining_distance")
 NEIGHBOUR_FEATURES = ("dx", "dy", "dvx", "dvy", "heading_cos", "heading_sin", "valid")
 HUMAN_FEATURE = "human"  # scenario.observe_human: 1 for a neighbour the human model drives
+PRIORITY_FEATURE = "priority"  # scenario.observe_priority: +1 this vehicle must yield to the neighbour, -1 it to this
 
 
 def neighbour_features(cfg: ScenarioConfig) -> tuple[str, ...]:
-    """The neighbour features of this scenario: NEIGHBOUR_FEATURES, and the human flag where it is observed."""
-    return NEIGHBOUR_FEATURES + ((HUMAN_FEATURE,) if cfg.observe_human else ())
+    """The neighbour features of this scenario: NEIGHBOUR_FEATURES, then the human flag and the priority where
+    they are observed."""
+    return (NEIGHBOUR_FEATURES + ((HUMAN_FEATURE,) if cfg.observe_human else ())
+            + ((PRIORITY_FEATURE,) if cfg.observe_priority else ()))
 
 
 GLOBAL_FEATURES = ("x", "y", "heading_cos", "heading_sin", "speed", "turn_left", "turn_straight", "turn_right",
