@@ -143,6 +143,10 @@ class BufferConfig:
     """off-policy replay: agent-steps kept; the oldest segments are evicted beyond it"""
     replay_min: In[int, 0, 100_000_000] = 20_000
     """off-policy replay: agent-steps collected before the first batch is served"""
+    journal: bool = True
+    """keep every stored segment on disk (`<run>/buffer/journal/`, in the page cache at once) until the store
+    lets go of it, so the buffer after a kill -9, or after its launcher died, stores it again; off: that data
+    is lost and counted (sequences_lost)"""
     state_every_s: In[float, 0, 86_400, 'open'] = 30.0
     """the buffer saves its own state (normalizer statistics, counters) this often, and on stop"""
     cost_window_episodes: In[int, 1, 100_000] = 16

@@ -18,13 +18,17 @@ import numpy as np
 import pytest
 import zenoh
 
+from optima.algos import make_store, record_schema
+from optima.algos.schema import Dims
 from optima.config import dump_config, load_config
 from optima.app.bench_pipeline import cpu_seconds
 from optima.app.launcher import free_port
 from optima.app.monitor import Monitor
 from optima.rl.checkpoint import latest_checkpoint, read_meta, read_published
-from optima.services.buffer.main import Ledger
+from optima.services.buffer.journal import Journal
+from optima.services.buffer.main import Ledger, take_segment
 from optima.wire.access import generate_credentials
+from optima.wire.codec import VersionGate
 
 WAIT = 120.0
 TINY = {"scenario.num_vehicles": 8, "scenario.horizon": 60, "actor.num_envs": 2, "actor.segment_horizon": 16,
@@ -125,6 +129,8 @@ def test_each_service_killed_mid_run_is_restarted_and_what_was_lost_is_counted(t
         os.kill(buffer, signal.SIGKILL)
         os.kill(learner, signal.SIGCONT)
         assert monitor.wait_for(lambda m: serving(m, "buffer", old_buffers), WAIT)
+        (successor,) = serving(monitor, "buffer", old_buffers)
+        assert successor.counters["sequences_recovered"] == queued  # from the journal; before: counted lost
         version = learner_version(monitor)
         assert monitor.wait_for(lambda m: learner_version(m) >= version + 3, WAIT)
 
@@ -146,7 +152,7 @@ def test_each_service_killed_mid_run_is_restarted_and_what_was_lost_is_counted(t
             launcher.kill()
     report = json.loads((run / "eval.json").read_text())["run"]
     assert report["restarts"] == {"actor-0": 1, "inference-0": 1, "buffer-0": 1, "learner-0": 1}
-    assert report["sequences_lost"] == queued
+    assert report["sequences_lost"] == 0
     assert report["updates_lost"] == 0  # before: the updates published since the last periodic checkpoint
     assert not report["failure"] and report["interrupted"]
     evaluated = subprocess.run([sys.executable, "-m", "optima.cli", "eval", "--checkpoint", str(run), "--episodes",
@@ -197,9 +203,9 @@ def test_no_service_outlives_its_launcher(tmp_path, how):
     launcher.wait(timeout=60)
 
 
-def test_what_the_buffer_held_when_its_launcher_was_killed_is_counted_when_the_run_resumes(tmp_path):
+def test_what_the_buffer_held_when_its_launcher_was_killed_is_stored_again_when_the_run_resumes(tmp_path):
     """kill -9 of the launcher stops its services (they exit with it); the queue the buffer held then is not
-    the run ending: it stays in the buffer's ledger, and the run's next buffer counts it as lost."""
+    the run ending: it stays in the buffer's journal (and ledger), and the run's next buffer stores it again."""
     sets = overrides(tmp_path, "cut")
     config = load_config(None, sets)
     launcher = optima(["train", "--budget", "300s"], sets, tmp_path / "train.log")
@@ -222,9 +228,15 @@ def test_what_the_buffer_held_when_its_launcher_was_killed_is_counted_when_the_r
     held_sequences, held_steps, lost_sequences, _ = np.fromfile(ledger, dtype="<f8")
     assert held_sequences == queued and held_steps > 0 and lost_sequences == 0
     assert "the launcher is gone" in (tmp_path / "cut" / "logs" / "buffer-0.log").read_text()
-    next_buffer = Ledger(ledger)  # what the buffer of `optima train --resume` finds
-    assert next_buffer.recovered == (held_sequences, held_steps)
-    assert next_buffer.lost == {"sequences_lost": held_sequences, "agent_steps_lost": held_steps}
+    # what the buffer of `optima train --resume` finds
+    store, journal = make_store(config), Journal(tmp_path / "cut" / "buffer" / "journal")
+    for item in journal.recover():
+        take_segment(config, record_schema(config), Dims.of(config.scenario), store, VersionGate(100, "announced"),
+                     item.payload, journal=journal, recovered=item)
+    assert store.held() == (held_sequences, held_steps)
+    next_ledger = Ledger(ledger)
+    assert next_ledger.left == (held_sequences, held_steps)
+    assert next_ledger.settle(*store.held()) == (0, 0) and next_ledger.lost["sequences_lost"] == 0
 
 
 def test_services_ride_out_a_router_restart_and_leave_when_it_stays_away(tmp_path):

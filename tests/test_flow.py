@@ -89,6 +89,7 @@ def test_an_actor_never_outruns_a_starved_buffer(tmp_path):
         assert actor.boundaries == BOUNDARIES and buffer.work.dropped == 0 and buffer.ctx.rejections.total == 0
         assert buffer.store.counters["segments_received"] == BOUNDARIES * ENVS
 
+        cfg = config(tmp_path / "another-run")  # not the first buffer's successor: its journal is not this run's
         first, actor = buffer_on(cfg, session, "buffer-1-t"), HonestActor(cfg, session)
         actor.thread.start()
         first.publish()

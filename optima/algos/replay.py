@@ -43,6 +43,7 @@ class Stored:
     n: np.ndarray
     steps: int  # active agent-steps
     sequences: int  # vehicle columns with at least one active step
+    tag: int | None = None  # the buffer's journal entry
 
 
 @dataclass
@@ -53,6 +54,7 @@ class ReplayStore:
     counters: dict = field(default_factory=lambda: {k: 0.0 for k in (
         "segments_received", "agent_steps_received", "agent_steps_stored", "agent_steps_evicted",
         "agent_steps_served", "env_rows_served", "batches_served")})
+    released: list = field(default_factory=list)  # (tag, columns) of tagged segments evicted since read
 
     def __post_init__(self) -> None:
         self._sequences = 0  # vehicle columns of the stored segments (what held() reports)
@@ -84,7 +86,8 @@ class ReplayStore:
         whatever producers send (the rate limiter holds honest actors back)."""
         return False
 
-    def add(self, source: tuple, agent: dict, env: dict, tail: dict) -> None:
+    def add(self, source: tuple, agent: dict, env: dict, tail: dict, tag: int | None = None) -> int:
+        """Store a segment whole: one unit (what `released` names under `tag` once it is evicted)."""
         mask = agent["mask"]
         a = {k: (np.concatenate([v, tail[k][None]]) if k in tail else v) for k, v in agent.items()}
         # every environment field gets H + 1 rows (a field without a tail repeats its last row) so that one
@@ -95,18 +98,21 @@ class ReplayStore:
             n = np.zeros_like(t)
         else:
             t, n = np.nonzero(mask)
-        seg = Stored(a, e, t, n, int(mask.sum()), int(mask.any(axis=0).sum()))
+        seg = Stored(a, e, t, n, int(mask.sum()), int(mask.any(axis=0).sum()), tag)
         capacity = self.config.buffer.replay_capacity
         while self.segments and self.stored + seg.steps > capacity:
             old = self.segments.popleft()
             self.counters["agent_steps_stored"] -= old.steps
             self.counters["agent_steps_evicted"] += old.steps
             self._sequences -= old.sequences
+            if old.tag is not None:
+                self.released.append((old.tag, np.arange(old.agent["mask"].shape[1])))
         self.segments.append(seg)
         self._sequences += seg.sequences
         self.counters["segments_received"] += 1
         self.counters["agent_steps_received"] += seg.steps
         self.counters["agent_steps_stored"] += seg.steps
+        return 1
 
     def sample_index(self, count: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(segment, t, n) of `count` uniform draws over the stored agent-steps (grouped: env-steps)."""

@@ -4,9 +4,9 @@ central normalization; SAC, DDPG, TD3: the replay store), serves each learner it
 Segments arrive on a queue and are processed on this loop; learner requests wait (deferred replies) until
 the store can serve them. The buffer publishes a flow flag: actors hold back while it is not accepting. It owns
 its state: the store's statistics are saved under `<runs_dir>/<run>/buffer/` by the buffer itself and
-restored when it restarts (no learner folder is read). What it holds in memory is lost when it is killed, or
-when the launcher dies (its services stop with it); `Ledger` keeps that amount where a kill cannot erase it,
-so the next buffer of the run counts it as lost.
+restored when it restarts (no learner folder is read). What the store holds is in its journal (journal.py)
+until the store lets go of it, so a buffer killed, or stopped with its launcher, leaves it to the run's next
+buffer, which stores it again; `Ledger` counts what could not be (buffer.journal off) as lost.
 """
 
 from __future__ import annotations
@@ -29,6 +29,7 @@ from optima.files import write_atomic
 from optima.runtime import PhaseClock, ServiceContext
 from optima.wire.codec import VersionGate, WireError, decode, encode, messages_pb2
 from optima.wire.keys import FLOW_WINDOW, publisher
+from .journal import Journal, Recovered
 
 log = logging.getLogger("optima.buffer")
 
@@ -68,9 +69,15 @@ class Ledger:
         self.values = np.memmap(path, dtype="<f8", mode="r+", shape=(len(self.FIELDS),))
         if not np.isfinite(self.values).all() or (self.values < 0).any():
             self.values[:] = 0.0
-        self.recovered = (int(self.values[0]), int(self.values[1]))
-        self.values[2:] += self.values[:2]  # what the previous buffer held when it died is gone: count it
+        self.left = (int(self.values[0]), int(self.values[1]))  # what the previous buffer held when it stopped
+
+    def settle(self, sequences: int, agent_steps: int) -> tuple[int, int]:
+        """The previous buffer's data, of which this one stored (sequences, agent_steps) again: the rest is lost
+        (counted); returns it."""
+        lost = (max(0, self.left[0] - sequences), max(0, self.left[1] - agent_steps))
+        self.values[2:] += lost
         self.values[:2] = 0.0
+        return lost
 
     def hold(self, sequences: int, agent_steps: int) -> None:
         self.values[0], self.values[1] = sequences, agent_steps
@@ -88,19 +95,35 @@ class Ledger:
 
 
 def take_segment(config: OptimaConfig, schema: RecordSchema, dims: Dims, store, versions: VersionGate,
-                 payload: bytes, took=lambda header: None) -> None:
-    """Decode, check and store one TrajectorySegment (raises WireError naming what is wrong); `took` hears its
-    header once it decodes, stored or refused: either way the sender's window moves on."""
+                 payload: bytes, took=lambda header: None, taken=lambda header: False,
+                 journal: Journal | None = None, recovered: Recovered | None = None) -> None:
+    """Decode, check and store one TrajectorySegment (raises WireError naming what is wrong). `took` hears its
+    header once it is stored (in the journal too) or refused: either way the sender's window moves on.
+    `taken(header)`: whether this segment was stored before (an actor re-sends what a killed buffer had not
+    acknowledged; its successor may have it from the journal). `recovered`: a segment from the journal, stored
+    again without the vehicle columns the store had released."""
     msg = decode(messages_pb2.TrajectorySegment, payload, config.transport.max_message_bytes, config.run.name)
-    took(msg.header)
-    agent, env, tail = parse_segment(msg, schema, dims, config.actor.segment_horizon, config.algo.name)
-    if versions.newest is not None:  # steps cannot come from a policy far past the learner's
-        versions.check(int(env["policy_version"].max()))
-    sequences = int(agent["mask"].any(axis=0).sum())
-    if store.refuses(sequences, queue_slack(config)):
-        raise WireError("over capacity", f"the queue holds {store.queued_sequences} sequences, at most "
-                        f"{store.capacity} + {queue_slack(config)} (a producer that ignores the flow flag)")
-    store.add((msg.header.instance, msg.env_index), agent, env, tail)
+    try:
+        if taken(msg.header):
+            raise WireError("duplicate", f"segment {msg.header.sequence} of {msg.header.instance} is stored already")
+        agent, env, tail = parse_segment(msg, schema, dims, config.actor.segment_horizon, config.algo.name)
+        if versions.newest is not None:  # steps cannot come from a policy far past the learner's
+            versions.check(int(env["policy_version"].max()))
+        if recovered is not None and recovered.released.size:
+            agent["mask"] = agent["mask"].copy()
+            agent["mask"][:, recovered.released] = False
+        sequences = int(agent["mask"].any(axis=0).sum())
+        if recovered is not None and not sequences:
+            return  # released whole
+        if recovered is None and store.refuses(sequences, queue_slack(config)):
+            raise WireError("over capacity", f"the queue holds {store.queued_sequences} sequences, at most "
+                            f"{store.capacity} + {queue_slack(config)} (a producer that ignores the flow flag)")
+        tag = recovered.tag if recovered is not None else journal.append(payload) if journal is not None else None
+        units = store.add((msg.header.instance, msg.env_index), agent, env, tail, tag)
+        if journal is not None:
+            journal.hold(tag, units)
+    finally:
+        took(msg.header)
 
 
 WAIT_BOUNDARIES = 2  # segment boundaries of every actor waiting in the intake at which the flow flag turns off
@@ -193,6 +216,12 @@ class Flow:
                 self.taken.popitem(last=False)
             self._unsent = True
 
+    def stored_before(self, header) -> bool:
+        """A segment at or below its sender's newest taken one: already stored (an actor re-sends its window to a
+        successor buffer, which may have stored it from the journal)."""
+        with self._lock:
+            return header.sequence <= self.taken.get(header.instance, -1)
+
     def acks_due(self) -> bool:
         with self._lock:
             return self._unsent and (self.work.pending_segments == 0
@@ -265,17 +294,42 @@ class Buffer:
         self.clock = PhaseClock(self.counters, "segment", "batch")
         if self.counters["state_restored"]:
             log.info("statistics restored from %s", self.path)
-        self.ledger = Ledger(self.path.with_name("held.f64"))
-        if any(self.ledger.recovered):
-            log.warning("the previous buffer held %d sequences (%d agent-steps) when it stopped: counted as lost",
-                        *self.ledger.recovered)
         producers = config.actor.instances * config.actor.num_envs
         self.work = Intake(INTAKE_BOUNDARIES * producers)
         self.flow = Flow(ctx, self.store, self.work, producers, config.actor.instances)
         self.requests = Requests(config, ctx, self.store, self.clock, self.counters)
         self.versions = VersionGate(config.transport.max_version_jump, "announced")
+        self.journal = Journal(self.path.with_name("journal")) if config.buffer.journal else None
+        self.ledger = Ledger(self.path.with_name("held.f64"))
+        self.recover()
         self.lock = threading.Lock()
         self.parent = os.getppid()  # the launcher, under optima train: if it dies, the run has not ended
+
+    def recover(self) -> None:
+        """Store again what the journal kept of the previous buffer's store; count the rest of what it held."""
+        before = self.store.held()
+        for item in self.journal.recover() if self.journal is not None else ():
+            try:
+                take_segment(self.config, self.schema, self.dims, self.store, self.versions, item.payload,
+                             self.flow.took, journal=self.journal, recovered=item)
+            except WireError as exc:  # cannot happen to what this run stored; counted lost if it does
+                log.warning("journal segment %d not stored again: %s", item.tag, exc)
+            self.release()
+        if self.journal is not None:
+            self.journal.recovered()
+        again = tuple(now - was for now, was in zip(self.store.held(), before))
+        self.counters["sequences_recovered"], self.counters["agent_steps_recovered"] = map(float, again)
+        lost = self.ledger.settle(*again)
+        if any(self.ledger.left):
+            log.warning("the previous buffer held %d sequences (%d agent-steps) when it stopped: %d stored again "
+                        "from the journal, %d counted as lost", *self.ledger.left, again[0], lost[0])
+
+    def release(self) -> None:
+        """What the store let go of (served, discarded, evicted) leaves the journal."""
+        if self.journal is not None:
+            for tag, columns in self.store.released:
+                self.journal.release(tag, columns)
+        self.store.released.clear()
 
     def on_segment(self, sample) -> None:
         if self.work.put_segment(sample.payload):
@@ -320,11 +374,12 @@ class Buffer:
                 try:
                     with self.clock("segment"):
                         take_segment(self.config, self.schema, self.dims, self.store, self.versions, item.to_bytes(),
-                                     self.flow.took)
+                                     self.flow.took, self.flow.stored_before, self.journal)
                 except WireError as exc:
                     self.ctx.rejections.record("TrajectorySegment", exc)
             self.requests.expire()
             self.requests.serve()
+            self.release()
             self.ledger.hold(*self.store.held())
         if self.flow.changed():
             self.publish()
@@ -337,10 +392,12 @@ class Buffer:
         held, _ = self.store.held()
         orphaned = os.getppid() != self.parent
         if held and orphaned:
-            log.warning("the launcher is gone: stopping with %d sequences queued, counted as lost when the run "
-                        "resumes", held)
+            log.warning("the launcher is gone: stopping with %d sequences queued, %s when the run resumes", held,
+                        "kept in the journal" if self.journal is not None else "counted as lost")
         elif held:
             log.info("stopping with %d sequences queued (the run is ending; not kept)", held)
+        if self.journal is not None:
+            self.journal.close(keep=orphaned)
         self.ledger.close(run_ending=not orphaned)
 
 

@@ -48,6 +48,7 @@ class Unit:
     versions: np.ndarray  # policy version of each active agent-step
     sequences: int
     steps: int
+    tag: int | None = None  # the buffer's journal entry of its segment
 
 
 @dataclass
@@ -59,6 +60,7 @@ class OnPolicyStore:
         "segments_received", "sequences_received", "sequences_served", "sequences_discarded", "sequences_queued",
         "agent_steps_received", "agent_steps_served", "agent_steps_discarded", "batches_served", "env_rows_served")})
     gap_histogram: dict = field(default_factory=lambda: {b: 0 for b in GAP_BUCKETS})
+    released: list = field(default_factory=list)  # (tag, columns) of tagged units served or discarded since read
 
     def __post_init__(self) -> None:
         self.advantage_stats = RunningMeanStd()
@@ -92,7 +94,8 @@ class OnPolicyStore:
         that ignores the flag cannot grow the buffer's memory or crowd out the others."""
         return self.queued_sequences + sequences > self.capacity + slack
 
-    def add(self, source: tuple, agent: dict, env: dict, tail: dict) -> None:
+    def add(self, source: tuple, agent: dict, env: dict, tail: dict, tag: int | None = None) -> int:
+        """Queue a segment's agent-sequences; the units made of it (what `released` will name under `tag`)."""
         cfg, ppo = self.config.buffer, self.config.ppo
         mask, reward, cost, done = agent["mask"], agent["reward"], agent["cost"], agent["done"]
         self.episode_costs.add(source, cost, done, mask)
@@ -114,11 +117,16 @@ class OnPolicyStore:
         for columns in groups:
             m = mask[:, columns]
             versions = np.broadcast_to(version[:, None], m.shape)[m]
-            unit = Unit(segment, columns, versions, sequences=len(columns), steps=int(m.sum()))
+            unit = Unit(segment, columns, versions, sequences=len(columns), steps=int(m.sum()), tag=tag)
             self.queue.append(unit)
             self.counters["sequences_received"] += unit.sequences
             self.counters["agent_steps_received"] += unit.steps
             self.counters["sequences_queued"] += unit.sequences
+        return len(groups)
+
+    def _release(self, unit: Unit) -> None:
+        if unit.tag is not None:
+            self.released.append((unit.tag, unit.columns))
 
     def evict_stale(self, learner_version: int) -> None:
         """Drop queued units older than max_version_gap."""
@@ -128,6 +136,7 @@ class OnPolicyStore:
                 self.counters["sequences_discarded"] += unit.sequences
                 self.counters["agent_steps_discarded"] += unit.steps
                 self.counters["sequences_queued"] -= unit.sequences
+                self._release(unit)
             else:
                 kept.append(unit)
         self.queue = kept
@@ -147,6 +156,7 @@ class OnPolicyStore:
             unit = self.queue.popleft()
             chosen.append(unit)
             sequences += unit.sequences
+            self._release(unit)
         agent, env = assemble(chosen)
         gaps = learner_version - env["policy_version"][agent["env_row"]]
         for b, count in zip(GAP_BUCKETS, gap_bucket_counts(gaps)):
