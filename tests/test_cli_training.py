@@ -20,6 +20,13 @@ TINY = ["--set", "scenario.num_vehicles=8", "--set", "scenario.horizon=60", "--s
         "--set", "learner.compile=off"]  # a bench at the default budget would compile (tests/test_compile.py)
 
 
+def without(args: list[str], setting: str) -> list[str]:
+    """`args` less the `--set setting` pair."""
+    at = args.index(setting)
+    assert args[at - 1] == "--set", setting
+    return args[:at - 1] + args[at + 1:]
+
+
 def optima(*args, timeout=600):
     return subprocess.run([sys.executable, "-m", "optima.cli", *args], capture_output=True, text=True,
                           timeout=timeout, check=False)
@@ -145,7 +152,7 @@ def test_two_runs_at_once_pick_their_own_ports(tmp_path):
     from optima.config import load_config
 
     args = ["train", "--budget", "20s", "--set", f"run.runs_dir={tmp_path}", "--set", "run.eval_episodes=2",
-            *TINY[:-4], "--set", "run.eval_envs=2"]  # TINY without metrics.port=0: metrics stay on
+            *without(TINY, "metrics.port=0")]  # metrics stay on
     procs = [subprocess.Popen([sys.executable, "-m", "optima.cli", *args, "--name", f"twin{k}"],
                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True) for k in range(2)]
     outs = [p.communicate(timeout=600)[0] for p in procs]
