@@ -26,7 +26,7 @@ from optima.app.launcher import free_port
 from optima.app.monitor import Monitor
 from optima.rl.checkpoint import latest_checkpoint, read_meta, read_published
 from optima.services.buffer.journal import Journal
-from optima.services.buffer.main import Ledger, take_segment
+from optima.services.buffer.main import Ledger, store_again
 from optima.wire.access import generate_credentials
 from optima.wire.codec import VersionGate
 
@@ -48,6 +48,14 @@ def optima(args: list[str], sets: list[str], log: Path) -> subprocess.Popen:
     for s in sets:
         cmd += ["--set", s]
     return subprocess.Popen(cmd, stdout=open(log, "w"), stderr=subprocess.STDOUT)
+
+
+def launch(tmp_path: Path, name: str, budget: str = "300s", **extra):
+    """`optima train` of a tiny run in the background: (its config, the launcher, a monitor on its router)."""
+    sets = overrides(tmp_path, name, **extra)
+    config = load_config(None, sets)
+    launcher = optima(["train", "--budget", budget], sets, tmp_path / "train.log")
+    return config, launcher, until(lambda: _monitor(config), WAIT, "the launcher's router")
 
 
 def children(parent: int, service: str | None = None) -> list[int]:
@@ -101,12 +109,9 @@ def steady(monitor: Monitor, service: str, counter: str, seconds: float) -> floa
 
 
 def test_each_service_killed_mid_run_is_restarted_and_what_was_lost_is_counted(tmp_path):
-    sets = overrides(tmp_path, "faults")
-    config = load_config(None, sets)
     run = tmp_path / "faults"
     # a budget the drill cannot outlast; Ctrl-C ends the run once the drill is done
-    launcher = optima(["train", "--budget", "600s"], sets, tmp_path / "train.log")
-    monitor = until(lambda: _monitor(config), WAIT, "the launcher's router")
+    _, launcher, monitor = launch(tmp_path, "faults", budget="600s")
     try:
         assert monitor.wait_for(lambda m: learner_version(m) >= 3 and serving(m, "actor"), WAIT)
         old = {s.header.instance for s in monitor.of("actor") + monitor.of("inference")}
@@ -162,10 +167,7 @@ def test_each_service_killed_mid_run_is_restarted_and_what_was_lost_is_counted(t
 
 
 def test_a_service_that_keeps_failing_ends_the_run_in_one_line_and_still_evaluates(tmp_path):
-    sets = overrides(tmp_path, "failing", **{"run.max_restarts": 1})
-    config = load_config(None, sets)
-    launcher = optima(["train", "--budget", "300s"], sets, tmp_path / "train.log")
-    monitor = until(lambda: _monitor(config), WAIT, "the launcher's router")
+    _, launcher, monitor = launch(tmp_path, "failing", **{"run.max_restarts": 1})
     try:
         assert monitor.wait_for(lambda m: learner_version(m) >= 3 and serving(m, "actor"), WAIT)
         for _ in range(2):
@@ -185,10 +187,7 @@ def test_a_service_that_keeps_failing_ends_the_run_in_one_line_and_still_evaluat
 
 @pytest.mark.parametrize("how", [signal.SIGKILL, signal.SIGTERM])
 def test_no_service_outlives_its_launcher(tmp_path, how):
-    sets = overrides(tmp_path, "orphans")
-    config = load_config(None, sets)
-    launcher = optima(["train", "--budget", "300s"], sets, tmp_path / "train.log")
-    monitor = until(lambda: _monitor(config), WAIT, "the launcher's router")
+    _, launcher, monitor = launch(tmp_path, "orphans")
     try:
         assert monitor.wait_for(lambda m: learner_version(m) >= 2 and serving(m, "actor"), WAIT)
         assert len(children(launcher.pid)) == 4
@@ -206,10 +205,7 @@ def test_no_service_outlives_its_launcher(tmp_path, how):
 def test_what_the_buffer_held_when_its_launcher_was_killed_is_stored_again_when_the_run_resumes(tmp_path):
     """kill -9 of the launcher stops its services (they exit with it); the queue the buffer held then is not
     the run ending: it stays in the buffer's journal (and ledger), and the run's next buffer stores it again."""
-    sets = overrides(tmp_path, "cut")
-    config = load_config(None, sets)
-    launcher = optima(["train", "--budget", "300s"], sets, tmp_path / "train.log")
-    monitor = until(lambda: _monitor(config), WAIT, "the launcher's router")
+    config, launcher, monitor = launch(tmp_path, "cut")
     try:
         assert monitor.wait_for(lambda m: learner_version(m) >= 2 and serving(m, "actor"), WAIT)
         (learner,) = children(launcher.pid, "learner")
@@ -229,10 +225,9 @@ def test_what_the_buffer_held_when_its_launcher_was_killed_is_stored_again_when_
     assert held_sequences == queued and held_steps > 0 and lost_sequences == 0
     assert "the launcher is gone" in (tmp_path / "cut" / "logs" / "buffer-0.log").read_text()
     # what the buffer of `optima train --resume` finds
-    store, journal = make_store(config), Journal(tmp_path / "cut" / "buffer" / "journal")
-    for item in journal.recover():
-        take_segment(config, record_schema(config), Dims.of(config.scenario), store, VersionGate(100, "announced"),
-                     item.payload, journal=journal, recovered=item)
+    store = make_store(config)
+    store_again(config, record_schema(config), Dims.of(config.scenario), store, VersionGate(100, "announced"),
+                Journal(tmp_path / "cut" / "buffer" / "journal"))
     assert store.held() == (held_sequences, held_steps)
     next_ledger = Ledger(ledger)
     assert next_ledger.left == (held_sequences, held_steps)

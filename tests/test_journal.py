@@ -9,7 +9,7 @@ from optima.algos import make_store, record_schema
 from optima.algos.schema import Dims, segment_message
 from optima.config import OptimaConfig, from_dict
 from optima.services.buffer.journal import Journal, read_segments
-from optima.services.buffer.main import take_segment
+from optima.services.buffer.main import release, store_again, take_segment
 from optima.wire.codec import Sender, VersionGate, WireError, messages_pb2
 
 RUN, H, N = "journal", 4, 3
@@ -41,27 +41,21 @@ class Buffer:
         self.cfg, self.store = cfg, make_store(cfg)
         self.journal = Journal(folder, rotate_bytes)
         self.taken: dict[str, int] = {}
-        for item in self.journal.recover():
-            self.take(item.payload, recovered=item)
-        self.journal.recovered()
+        store_again(cfg, record_schema(cfg), Dims.of(cfg.scenario), self.store, VersionGate(100, "announced"),
+                    self.journal, self.took)
 
     def took(self, header) -> None:
         self.taken[header.instance] = max(header.sequence, self.taken.get(header.instance, -1))
 
-    def take(self, payload: bytes, recovered=None) -> None:
+    def take(self, payload: bytes) -> None:
         take_segment(self.cfg, record_schema(self.cfg), Dims.of(self.cfg.scenario), self.store,
                      VersionGate(100, "announced"), payload, self.took,
-                     lambda h: h.sequence <= self.taken.get(h.instance, -1), self.journal, recovered)
-        self.release()
-
-    def release(self) -> None:
-        for tag, columns in self.store.released:
-            self.journal.release(tag, columns)
-        self.store.released.clear()
+                     lambda h: h.sequence <= self.taken.get(h.instance, -1), self.journal)
+        release(self.store, self.journal)
 
     def batch(self):
         taken = self.store.take_batch()
-        self.release()
+        release(self.store, self.journal)
         return taken
 
 

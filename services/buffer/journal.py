@@ -11,15 +11,12 @@ record torn by a kill in mid-write can only be the last of its file, and is igno
 
 from __future__ import annotations
 
-import logging
 import os
 import struct
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-
-log = logging.getLogger("optima.buffer")
 
 SEGMENT = struct.Struct("<QI")
 RELEASE = struct.Struct("<QH")

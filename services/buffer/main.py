@@ -126,6 +126,27 @@ def take_segment(config: OptimaConfig, schema: RecordSchema, dims: Dims, store, 
         took(msg.header)
 
 
+def release(store, journal: Journal | None) -> None:
+    """What the store let go of (served, discarded, evicted) leaves the journal."""
+    if journal is not None:
+        for tag, columns in store.released:
+            journal.release(tag, columns)
+    store.released.clear()
+
+
+def store_again(config: OptimaConfig, schema: RecordSchema, dims: Dims, store, versions: VersionGate,
+                journal: Journal, took=lambda header: None) -> None:
+    """Store what the journal kept of the previous buffer's store, less what that store had released; `took`
+    hears each header (its sender's window: what it re-sends is then a duplicate)."""
+    for item in journal.recover():
+        try:
+            take_segment(config, schema, dims, store, versions, item.payload, took, journal=journal, recovered=item)
+        except WireError as exc:  # cannot happen to what this run stored; counted lost if it does
+            log.warning("journal segment %d not stored again: %s", item.tag, exc)
+        release(store, journal)
+    journal.recovered()
+
+
 WAIT_BOUNDARIES = 2  # segment boundaries of every actor waiting in the intake at which the flow flag turns off
 INTAKE_BOUNDARIES = 8  # what the intake holds at most; an honest actor holds at most its window there
 assert FLOW_WINDOW + 1 < INTAKE_BOUNDARIES  # a window, and the boundary being published when it filled
@@ -308,28 +329,14 @@ class Buffer:
     def recover(self) -> None:
         """Store again what the journal kept of the previous buffer's store; count the rest of what it held."""
         before = self.store.held()
-        for item in self.journal.recover() if self.journal is not None else ():
-            try:
-                take_segment(self.config, self.schema, self.dims, self.store, self.versions, item.payload,
-                             self.flow.took, journal=self.journal, recovered=item)
-            except WireError as exc:  # cannot happen to what this run stored; counted lost if it does
-                log.warning("journal segment %d not stored again: %s", item.tag, exc)
-            self.release()
         if self.journal is not None:
-            self.journal.recovered()
+            store_again(self.config, self.schema, self.dims, self.store, self.versions, self.journal, self.flow.took)
         again = tuple(now - was for now, was in zip(self.store.held(), before))
         self.counters["sequences_recovered"], self.counters["agent_steps_recovered"] = map(float, again)
         lost = self.ledger.settle(*again)
         if any(self.ledger.left):
             log.warning("the previous buffer held %d sequences (%d agent-steps) when it stopped: %d stored again "
                         "from the journal, %d counted as lost", *self.ledger.left, again[0], lost[0])
-
-    def release(self) -> None:
-        """What the store let go of (served, discarded, evicted) leaves the journal."""
-        if self.journal is not None:
-            for tag, columns in self.store.released:
-                self.journal.release(tag, columns)
-        self.store.released.clear()
 
     def on_segment(self, sample) -> None:
         if self.work.put_segment(sample.payload):
@@ -379,7 +386,7 @@ class Buffer:
                     self.ctx.rejections.record("TrajectorySegment", exc)
             self.requests.expire()
             self.requests.serve()
-            self.release()
+            release(self.store, self.journal)
             self.ledger.hold(*self.store.held())
         if self.flow.changed():
             self.publish()
