@@ -1,6 +1,8 @@
 """`optima train`, `eval --record`, `render --mcap` and `bench pipeline` as a user runs them."""
 
+import csv
 import json
+import math
 import re
 import subprocess
 import sys
@@ -41,6 +43,11 @@ def test_train_writes_every_output(tmp_path):
                  "checkpoints/latest"):
         assert (run / name).exists(), name
     assert any((run / "tensorboard").iterdir())
+    with open(run / "curves.csv", newline="") as f:  # the update's diagnostics, once the learner has updated
+        updated = [r for r in csv.DictReader(f) if float(r["updates"]) > 0]
+    assert updated, "no curves.csv row after an update"
+    for curve in ("approx_kl", "clip_fraction", "log_std", "explained_variance", "lr", "entropy"):
+        assert math.isfinite(float(updated[-1][curve])), curve
     summary = json.loads((run / "eval.json").read_text())["summary"]
     assert set(PAPER_METRICS) <= set(summary)
     assert "success" in proc.stdout and "episode_steps" in proc.stdout  # the evaluation table is printed

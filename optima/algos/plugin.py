@@ -7,8 +7,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-# the launcher's algorithm-neutral learner curves (curves.csv, the plots); an algorithm maps the ones it has
-CURVES = ("policy_loss", "critic_loss", "entropy", "episode_cost", "cost_limit", "cost_multiplier")
+# the launcher's algorithm-neutral learner curves (curves.csv, the plots); an algorithm maps the ones it has.
+# The last five are what a collapse or a stall is diagnosed by: how far each update moves the policy (approximate
+# KL, clipped fraction), its exploration (log-std), how well the critic predicts (explained variance), its step
+CURVES = ("policy_loss", "critic_loss", "entropy", "episode_cost", "cost_limit", "cost_multiplier", "approx_kl",
+          "clip_fraction", "log_std", "explained_variance", "lr")
 
 
 @dataclass(frozen=True)

@@ -46,7 +46,9 @@ PANELS = (("success_rate", "success rate (last 50 episodes)"),
           ("episode_return", "episode return per vehicle"),
           ("episode_cost", "episode cost (limit dashed)"), ("policy_loss", "policy loss"),
           ("critic_loss", "value / critic loss"), ("entropy", "policy entropy"),
-          ("cost_multiplier", "cost multiplier (constraint)"))
+          ("cost_multiplier", "cost multiplier (constraint)"), ("approx_kl", "approximate KL per update"),
+          ("clip_fraction", "clipped fraction of the ratio"), ("log_std", "policy log-std (mean)"),
+          ("explained_variance", "critic explained variance"))
 
 
 def plot_curves(csv_path: Path, png_path: Path, title: str = "") -> None:
@@ -63,7 +65,7 @@ def plot_curves(csv_path: Path, png_path: Path, title: str = "") -> None:
         return
     col = lambda name: np.array([float(r.get(name) or "nan") for r in rows])
     samples = col("samples")
-    fig, axes = plt.subplots(2, 4, figsize=(17, 6.5))
+    fig, axes = plt.subplots(3, 4, figsize=(17, 9.5))
     for ax, (name, label) in zip(axes.ravel(), PANELS):
         values = col(name)
         if not np.isfinite(values).any():  # e.g. DDPG has no entropy
@@ -79,7 +81,7 @@ def plot_curves(csv_path: Path, png_path: Path, title: str = "") -> None:
         ax.xaxis.set_major_locator(plt.MaxNLocator(5))
         ax.tick_params(labelsize=8)
         ax.grid(alpha=0.3)
-    for ax in axes[1]:
+    for ax in axes[-1]:
         ax.set_xlabel("training samples consumed (agent-steps)", fontsize=9)
     if title:
         fig.suptitle(title)
