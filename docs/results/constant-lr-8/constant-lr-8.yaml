@@ -1,6 +1,6 @@
 title: "A constant learning rate for the constrained phase, on eight vehicles (PPO-CTDE)"
 description: >
-  The default recipe on the eight-vehicle proxy of rules-order-8.yaml (one vehicle per entry lane, horizon
+  The default recipe on the eight-vehicle proxy of docs/results/rules-order/rules-order-8.yaml (one vehicle per entry lane, horizon
   300, the limit falling from 100 to 5, the constraint from half the budget). annealed: the default, the
   learning rate falling linearly to 10 % of ppo.lr at 90 % of the budget; constant: ppo.anneal_lr off. In the
   default's 29M run (seed 2) the episode cost was still falling when the budget ended while the learning rate
