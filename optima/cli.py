@@ -1,8 +1,9 @@
-"""The `optima` command line: train, eval, experiment, serve, health, secrets, render, bench."""
+"""The `optima` command line: train, eval, experiment, tune, serve, health, secrets, render, bench."""
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import signal
@@ -291,6 +292,28 @@ def cmd_experiment(args) -> int:
     return 0
 
 
+def cmd_tune(args) -> int:
+    from rich.console import Console
+
+    from optima.experiments import runner, tune, tune_report
+
+    console = Console()
+    if args.action == "report":
+        study, search = tune.load(Path(args.target))
+        tune_report.write_all(study, search, Path(args.target))
+        console.print(tune_report.markdown(study, search))
+        return 0
+    search = tune.parse(Path(args.target))
+    if args.budget:
+        search = dataclasses.replace(search, budget=args.budget)
+    settings = runner.Settings(budget=search.budget, user_set=tuple(args.set), base=tuple(args.config or ()),
+                               eval_episodes=args.eval_episodes, selection_episodes=args.selection_episodes,
+                               candidates=args.candidates)
+    tune.run_search(search, settings, args.dir, parallel=args.parallel, fresh=args.fresh, trials=args.trials,
+                    console=console)
+    return 0
+
+
 def config_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", action="append", default=None, metavar="FILE",
                    help="YAML config (default: the embedded local one); repeat to layer a placement file "
@@ -390,6 +413,23 @@ def experiment_args(experiment: argparse.ArgumentParser) -> None:
                             help="your declarations (<name>.yaml) and the runs' output (<name>/<timestamp>/)")
 
 
+def tune_args(tune: argparse.ArgumentParser) -> None:
+    tune.add_argument("action", choices=("run", "report"),
+                      help="run FILE: search the declaration's space with Optuna (resumes the newest matching "
+                           "folder); report DIR: rebuild a search's tables and plot from its study")
+    tune.add_argument("target", help="run: a .yaml search declaration; report: a search folder")
+    config_args(tune)
+    tune.add_argument("--budget", default=None, help="each trial's training budget (default: the declaration's)")
+    tune.add_argument("--trials", type=int, default=None, help="trials in all (default: the declaration's)")
+    tune.add_argument("--parallel", type=int, default=1, help="a trial's seeds trained at a time")
+    tune.add_argument("--fresh", action="store_true", help="start a new study instead of resuming")
+    tune.add_argument("--eval-episodes", type=int, default=20, help="evaluation episodes of each trial's model")
+    tune.add_argument("--selection-episodes", type=int, default=5,
+                      help="episodes each candidate checkpoint drives to pick a trial's model")
+    tune.add_argument("--candidates", type=int, default=2, help="checkpoints that compete for a trial's model")
+    tune.add_argument("--dir", type=Path, default=Path("tune"), help="where searches keep their folders")
+
+
 def bench_args(bench: argparse.ArgumentParser) -> None:
     bench.add_argument("target", choices=("sim", "pipeline", "learner", "inference"))
     config_args(bench)
@@ -414,6 +454,7 @@ COMMANDS = (  # (name, help, its arguments, what runs it)
     ("secrets", "write Zenoh credentials (and TLS certificates) for a deployment", secrets_args, cmd_secrets),
     ("eval", "the paper's metrics of a checkpoint", eval_args, cmd_eval),
     ("experiment", "the paper's comparisons: list, run, report", experiment_args, cmd_experiment),
+    ("tune", "a hyperparameter search with Optuna: run, report", tune_args, cmd_tune),
     ("bench", "benchmarks (JSON on the last line with --json)", bench_args, cmd_bench),
 )
 
@@ -440,7 +481,7 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if argv[:1] == ["bench"]:
         _single_thread()
-    if argv[:1] in (["train"], ["experiment"]) and signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    if argv[:1] in (["train"], ["experiment"], ["tune"]) and signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
         # a shell starts background jobs with SIGINT ignored, and Python then installs no handler: a run must
         # still stop cleanly on `kill -INT`, as on Ctrl-C and SIGTERM
         signal.signal(signal.SIGINT, signal.default_int_handler)
