@@ -75,6 +75,8 @@ def test_tiny_run_writes_every_output(catalog_runs, name):
         assert run["summary"]["episode_steps"]["episodes"] == 2
         config = (out / "runs" / run["run"] / "config.yaml").read_text()  # trained by optima train's services
         assert "evaluate: false" in config and (out / "runs" / run["run"] / "logs" / "learner-0.log").is_file()
+        lengths = {len(values) for values in run["curve"].values()}  # the diagnostics beside the curves
+        assert {"episode_cost", "approx_kl", "log_std"} <= set(run["curve"]) and len(lengths) == 1
     table = (out / "table.md").read_text()
     header = next(line for line in table.splitlines() if line.startswith("| metric"))
     for variant in declared.variants:

@@ -25,7 +25,7 @@ from rich.console import Console
 
 from optima.app.evaluate import evaluate, summarize
 from optima.config import load_config
-from optima.experiments.report import CURVE_KEYS
+from optima.experiments.report import CURVE_KEYS, DIAGNOSTIC_PANELS
 from optima.experiments.spec import evaluation_scenario
 from optima.files import write_atomic
 from optima.policies import load_policy, with_partners
@@ -58,7 +58,8 @@ def score(entry: dict) -> tuple[float, float]:
 
 
 def curve(csv_path: Path) -> dict[str, list[float]]:
-    """The run's learning curve (curves.csv) in the columns the report reads, at most CURVE_POINTS rows."""
+    """The run's learning curve (curves.csv) in the columns the report reads (the diagnostics where the run
+    recorded them), at most CURVE_POINTS rows."""
     import csv
 
     rows = []
@@ -66,7 +67,8 @@ def curve(csv_path: Path) -> dict[str, list[float]]:
         with open(csv_path) as f:
             rows = spread(list(csv.DictReader(f)), CURVE_POINTS)
     value = lambda text: round(float(text), 6) if text not in ("", None) else float("nan")
-    return {c: [value(row.get(c)) for row in rows] for c in CURVE_KEYS}
+    keys = CURVE_KEYS + tuple(k for k, _ in DIAGNOSTIC_PANELS if rows and k in rows[0])
+    return {c: [value(row.get(c)) for row in rows] for c in keys}
 
 
 def run_job(job_dir: Path, console: Console) -> int:

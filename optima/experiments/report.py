@@ -30,6 +30,10 @@ KEY_METRICS = ("success", "crash_vehicle", "out_of_road", "velocity_mean", "arri
 CURVE_PANELS = (("success_rate", "success rate (training episodes)"),
                 ("crash_vehicle", "crash vehicle-steps per episode"))
 CURVE_KEYS = ("samples",) + tuple(key for key, _ in CURVE_PANELS)
+DIAGNOSTIC_PANELS = (("episode_cost", "episode cost (the constraint's measure)"),
+                     ("cost_multiplier", "cost multiplier"), ("approx_kl", "approximate KL per update"),
+                     ("log_std", "policy log-std (mean)"))
+"""Drawn in a second row where a run's curve has them (results written before they were recorded lack them)"""
 
 
 def load(out: Path) -> dict:
@@ -97,7 +101,8 @@ def check(results) -> str:
         curve = run.get("curve")
         if not isinstance(curve, dict) or not all(isinstance(curve.get(k), list) for k in CURVE_KEYS):
             return f"runs[{i}].curve needs lists {list(CURVE_KEYS)}"
-        if len({len(curve[k]) for k in CURVE_KEYS}) != 1:
+        present = CURVE_KEYS + tuple(k for k, _ in DIAGNOSTIC_PANELS if k in curve)
+        if not all(isinstance(curve[k], list) for k in present) or len({len(curve[k]) for k in present}) != 1:
             return f"runs[{i}].curve: its lists differ in length"
     return ""
 
@@ -334,12 +339,18 @@ def plot_curves(results: dict, out: Path) -> list[Path]:
 
     paths = []
     for variant in variants(results):
-        fig, axes = plt.subplots(1, 2, figsize=(11, 4))
-        for run in sorted((r for r in results["runs"] if r["variant"] == variant), key=lambda r: r["seed"]):
+        runs = sorted((r for r in results["runs"] if r["variant"] == variant), key=lambda r: r["seed"])
+        panels = CURVE_PANELS + tuple(p for p in DIAGNOSTIC_PANELS if any(p[0] in r["curve"] for r in runs))
+        rows = 1 if len(panels) == len(CURVE_PANELS) else 1 + -(-(len(panels) - 2) // 2)
+        fig, axes = plt.subplots(rows, 2, figsize=(11, 4 * rows), squeeze=False)
+        for run in runs:
             samples = np.array(run["curve"]["samples"], dtype=float)
-            for ax, (key, _) in zip(axes, CURVE_PANELS):
-                ax.plot(samples, smooth(np.array(run["curve"][key], dtype=float)), label=f"seed {run['seed']}")
-        for ax, (_, label) in zip(axes, CURVE_PANELS):
+            for ax, (key, _) in zip(axes.ravel(), panels):
+                if key in run["curve"]:
+                    ax.plot(samples, smooth(np.array(run["curve"][key], dtype=float)), label=f"seed {run['seed']}")
+        for ax in axes.ravel()[len(panels):]:
+            ax.set_visible(False)
+        for ax, (_, label) in zip(axes.ravel(), panels):
             ax.set_title(label, fontsize=10)
             ax.set_xlabel("training samples consumed (agent-steps)", fontsize=9)
             ax.xaxis.set_major_formatter(EngFormatter())
