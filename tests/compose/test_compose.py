@@ -1,5 +1,6 @@
 """The compose deployment for real (`make test-compose`): build the image, bring up the `local` profile, see
-every service healthy and training, lose an actor, restart the learner, bring it all down.
+every service healthy and training, lose an actor, restart the learner, bring it all down; then the `split`
+profile (the paper's 2 inference replicas and 2 learner ranks), both ranks updating and both replicas answering.
 
 Needs a container engine: a working Docker engine, else podman + podman-compose, which
 ../shared/tools/container-engine.sh sets up on these machines (run here when podman is missing). Without one the
@@ -79,8 +80,13 @@ class Engine:
                                  f"{done.stderr[-3000:]}")
         return done
 
-    def up(self, *args: str) -> None:
-        self.run(*self.compose, "-p", PROJECT, "-f", str(COMPOSE), "--profile", "local", "up", "-d", *args)
+    def up(self, *args: str, profile: str = "local") -> None:
+        self.run(*self.compose, "-p", PROJECT, "-f", str(COMPOSE), "--profile", profile, "up", "-d", *args)
+
+    def down(self, profile: str) -> None:
+        """Every container of the profile and the project's volumes (runs, secrets) gone."""
+        self.run(*self.compose, "-p", PROJECT, "-f", str(COMPOSE), "--profile", profile, "down", "-v", check=False,
+                 timeout=300)
 
     def containers(self, service: str, all_states: bool = True) -> list[str]:
         out = self.run(*self.cli, "ps", *(["-a"] if all_states else []), "--format", "{{.Names}}",
@@ -117,15 +123,35 @@ def wait_until(predicate, timeout: float, what: str, interval: float = 3.0):
     raise AssertionError(f"timed out after {timeout:.0f} s waiting for {what}")
 
 
+def bring_up(engine: Engine, profile: str, services: tuple[str, ...]) -> dict[str, list[str]]:
+    """Secrets first, then the profile with two actors; each service's containers, once all are healthy. No
+    --requires links: podman's restart policy cannot restart a container whose required container (the
+    one-shot secrets) has exited."""
+    engine.up("secrets", profile=profile)
+    secrets = wait_until(lambda: engine.containers("secrets"), 120, "the secrets container")[0]
+    engine.run(*engine.cli, "wait", secrets, timeout=300)
+    engine.up("--no-deps", "--scale", "actor=2", profile=profile)
+    containers = {s: wait_until(lambda s=s: engine.containers(s), 120, f"{s} containers") for s in services}
+    assert len(containers["actor"]) == 2
+    for names in containers.values():
+        for name in names:
+            wait_until(lambda n=name: engine.healthy(n), 300, f"{name} healthy")
+    return containers
+
+
 METRIC = ("import urllib.request; t = urllib.request.urlopen('http://127.0.0.1:9100/metrics', timeout=10).read()"
           ".decode(); print(next((l.split()[1] for l in t.splitlines() if l.startswith('{name} ')), 'nan'))")
 
 
-def learner_updates(engine: Engine, learner: str) -> float:
+def metric(engine: Engine, container: str, name: str) -> float:
     try:
-        return float(engine.python(learner, METRIC.format(name="optima_learner_policy_version")))
-    except AssertionError:  # the learner is between a stop and a start
+        return float(engine.python(container, METRIC.format(name=name)))
+    except AssertionError:  # the service is between a stop and a start
         return float("nan")
+
+
+def learner_updates(engine: Engine, learner: str) -> float:
+    return metric(engine, learner, "optima_learner_policy_version")
 
 
 @pytest.fixture(scope="module")
@@ -146,8 +172,8 @@ def engine():
     engine.run(*engine.cli, "build", "--build-arg", f"SOURCES={sources}", "-t", IMAGE, ".", timeout=1800)
     engine.build_s = time.monotonic() - started
     yield engine
-    engine.run(*engine.compose, "-p", PROJECT, "-f", str(COMPOSE), "--profile", "local", "down", "-v",
-               check=False, timeout=300)
+    for profile in ("local", "split"):
+        engine.down(profile)
     for leftover in engine.run(*engine.cli, "ps", "-aq", "--filter", f"label=com.docker.compose.project={PROJECT}",
                                check=False).stdout.split():
         engine.run(*engine.cli, "rm", "-f", leftover, check=False)
@@ -170,18 +196,8 @@ def test_compose_local_profile_trains_survives_an_actor_and_resumes_the_learner(
     assert "success_rate" in trained.stdout, trained.stdout[-2000:]
 
     started = time.monotonic()
-    # secrets first, then the rest without --requires links: podman's restart policy cannot restart a container
-    # whose required container (the one-shot secrets) has exited
-    engine.up("secrets")
-    secrets = wait_until(lambda: engine.containers("secrets"), 120, "the secrets container")[0]
-    engine.run(*engine.cli, "wait", secrets, timeout=300)
-    engine.up("--no-deps", "--scale", "actor=2")
     services = ("router", "local-buffer", "local-learner", "local-inference", "actor", "tensorboard")
-    containers = {s: wait_until(lambda s=s: engine.containers(s), 120, f"{s} containers") for s in services}
-    assert len(containers["actor"]) == 2
-    for service, names in containers.items():
-        for name in names:
-            wait_until(lambda n=name: engine.healthy(n), 300, f"{name} healthy")
+    containers = bring_up(engine, "local", services)
     report["healthy_after_s"] = round(time.monotonic() - started, 1)
     learner = containers["local-learner"][0]
 
@@ -225,3 +241,32 @@ def test_compose_local_profile_trains_survives_an_actor_and_resumes_the_learner(
     REPORT.parent.mkdir(exist_ok=True)
     REPORT.write_text(json.dumps(report, indent=2))
     print(json.dumps(report))
+
+
+@pytest.mark.timeout(1200)
+def test_compose_split_profile_trains_on_two_learner_ranks_and_two_inference_replicas(engine):
+    """The paper's split: both learner ranks step together (the version advances on each), both inference
+    replicas answer actors' requests; its samples/s go to the report beside the local profile's."""
+    engine.down("local")
+    started = time.monotonic()
+    services = ("router", "buffer", "learner-0", "learner-1", "inference-0", "inference-1", "actor")
+    containers = bring_up(engine, "split", services)
+    learners = containers["learner-0"] + containers["learner-1"]
+    replicas = containers["inference-0"] + containers["inference-1"]
+    first = wait_until(lambda: min(learner_updates(engine, n) for n in learners) >= 3 and
+                       [learner_updates(engine, n) for n in learners], 420, "3 updates on both learner ranks")
+    answered = [metric(engine, r, "optima_inference_requests_total") for r in replicas]
+    window_start = time.monotonic()
+    wait_until(lambda: time.monotonic() - window_start >= 45, 60, "a 45-second throughput window")
+    now = [learner_updates(engine, n) for n in learners]
+    seconds = time.monotonic() - window_start
+    assert all(b > a for a, b in zip(first, now)), (first, now)
+    more = [metric(engine, r, "optima_inference_requests_total") - a for r, a in zip(replicas, answered)]
+    assert all(m > 0 for m in more), f"requests answered per replica in the window: {more}"
+    report = json.loads(REPORT.read_text()) if REPORT.is_file() else {}
+    report["split"] = {"healthy_after_s": round(window_start - started, 1), "window_s": round(seconds, 1),
+                       "samples_per_s": round((min(now) - min(first)) * BATCH_AGENT_STEPS / seconds, 1),
+                       "requests_per_replica": more}
+    REPORT.parent.mkdir(exist_ok=True)
+    REPORT.write_text(json.dumps(report, indent=2))
+    print(json.dumps(report["split"]))
