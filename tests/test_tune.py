@@ -15,7 +15,7 @@ import optuna
 import pytest
 
 from optima.config import ConfigError
-from optima.experiments import tune, tune_report
+from optima.experiments import runner, tune, tune_report
 
 TINY = ["--set", "scenario.num_vehicles=4", "--set", "scenario.horizon=40", "--set", "actor.num_envs=1",
         "--set", "actor.segment_horizon=16", "--set", "buffer.batch_sequences=8", "--set", "ppo.epochs=1",
@@ -62,6 +62,14 @@ def test_a_declaration_reads_ranges_choices_and_integers(tmp_path):
     lr, epochs, anneal = search.space
     assert (lr.low, lr.log, lr.integer) == (1e-4, True, False) and epochs.integer and anneal.choices == (True, False)
     assert search.direction == "minimize" and search.require == {"success": 3.0} and search.prune_after == 0.3
+
+
+@pytest.mark.parametrize("option, value", [("parallel", 0), ("trials", 0)])
+def test_a_search_refuses_a_count_below_one_before_anything_runs(tmp_path, option, value):
+    settings = runner.Settings(budget="3s")
+    with pytest.raises(ConfigError, match=f"--{option} must be >= 1, got {value}"):
+        tune.run_search(tune.parse(declare(tmp_path)), settings, tmp_path / "out", **{option: value})
+    assert not (tmp_path / "out").exists()
 
 
 def fake_job(tmp_path: Path, name: str, rows: list[tuple[float, float]]):

@@ -382,9 +382,10 @@ def run_search(search: Search, settings: runner.Settings, root: Path, parallel: 
                trials: int | None = None, console: Console | None = None) -> Path:
     """Run (or resume) the search until `trials` (default: the declaration's) have been counted."""
     console = console or Console()
-    search = replace(search, trials=trials) if trials else search
-    if parallel < 1:
-        raise ConfigError(f"--parallel must be >= 1, got {parallel}")
+    for name, value in (("--parallel", parallel), ("--trials", 1 if trials is None else trials)):
+        if value < 1:
+            raise ConfigError(f"{name} must be >= 1, got {value}")
+    search = replace(search, trials=trials) if trials is not None else search
     settings = replace(settings, budget=search.budget, seeds=search.seeds)
     out = choose_dir(search, settings, root, fresh, console)
     study = open_study(search, out)
