@@ -40,6 +40,8 @@ def declare(tmp_path, **changes) -> Path:
     ({"space": {"ppo.lr": {"low": 1e-4, "high": 5.0}}}, "space.ppo.lr = 5.0"),
     ({"space": {"ppo.nope": {"choices": [1, 2]}}}, "space.ppo.nope = 1"),
     ({"space": {"ppo.lr": {"choices": [1e-4]}}}, "choices must be a list of two or more"),
+    ({"space": {"run.seed": {"low": 0, "high": 9}}}, "run.seed is set by the experiment runner"),
+    ({"space": {"lr": {"low": 0, "high": 9}}}, "'lr' is not a section.key override"),
     ({"set": {"ppo.lr": 1e-4}}, "ppo.lr is both in set and in space"),
     ({"prune": {"curve": "success_rate"}}, "prune.curve success_rate gets better higher"),
     ({"prune": {"curve": "crash_vehicle", "after": 1.0}}, "prune.after must be in [0, 1)"),

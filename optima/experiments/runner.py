@@ -190,15 +190,17 @@ def run_experiment(experiment: Experiment, settings: Settings, root: Path, paral
     return out
 
 
-def supervise(jobs: list[Job], todo: list[Job], settings: Settings, parallel: int, console: Console) -> bool:
-    """Run the queue `parallel` at a time; returns True when interrupted (Ctrl-C, SIGTERM)."""
+def supervise(jobs: list[Job], todo: list[Job], settings: Settings, parallel: int, console: Console,
+              header: str = "", stop_when=None) -> str:
+    """Run the queue `parallel` at a time. "" when every job ended; "interrupted" (Ctrl-C, SIGTERM) or "stopped"
+    (`stop_when()`, asked on each tick once every job has started, said True) after stopping the running jobs."""
     changed = threading.Event()
     queue = list(todo)
     budget = parse_budget(settings.budget)
-    interrupted = False
+    shown = lambda: Group(Text(header), view(jobs, budget)) if header else view(jobs, budget)
+    reason = ""
     try:
-        with Interrupts(changed) as interrupts, Live(view(jobs, budget), console=console,
-                                                     refresh_per_second=2) as live:
+        with Interrupts(changed) as interrupts, Live(shown(), console=console, refresh_per_second=2) as live:
             try:
                 while queue or any(_alive(j) for j in jobs):
                     while queue and sum(_alive(j) for j in jobs) < parallel:
@@ -210,21 +212,25 @@ def supervise(jobs: list[Job], todo: list[Job], settings: Settings, parallel: in
                     interrupts.check()
                     for job in jobs:
                         update(job)
-                    live.update(view(jobs, budget))
+                    live.update(shown())
+                    if stop_when is not None and not queue and stop_when():
+                        reason = "stopped"
+                        break
             except KeyboardInterrupt:  # more signals meanwhile are only noted: the jobs' shutdown is not cut short
-                interrupted = True
+                reason = "interrupted"
+            if reason:
                 for job in filter(_alive, jobs):
                     job.process.send_signal(signal.SIGINT)
-                live.update(Group(view(jobs, budget), Text("interrupted: stopping the running jobs")))
+                live.update(Group(shown(), Text(f"{reason}: stopping the running jobs")))
                 for job in jobs:
                     if job.process:
                         job.process.wait()
                         update(job)
-                live.update(view(jobs, budget))
+                live.update(shown())
     finally:
         if not console.is_terminal:
             console.line()
-    return interrupted
+    return reason
 
 
 def _alive(job: Job) -> bool:

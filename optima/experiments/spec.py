@@ -89,23 +89,31 @@ def available(user_dir: Path) -> dict[str, Path]:
     return found
 
 
-def parse(path: Path) -> Experiment:
-    """Read and check a declaration; every problem is one ConfigError naming the file and the key."""
+def read_declaration(path: Path, kind: str, keys: set[str], required: tuple[str, ...]) -> dict:
+    """A YAML declaration's mapping with only `keys` and every one of `required`; each problem is one
+    ConfigError naming the `kind` ("experiment", "search"), the file and the key."""
     where = str(path)
     try:
         data = yaml.safe_load(Path(path).read_text())
     except OSError as exc:
-        raise ConfigError(f"experiment {where}: {exc.strerror}") from None
+        raise ConfigError(f"{kind} {where}: {exc.strerror}") from None
     except yaml.YAMLError as exc:
-        raise ConfigError(f"experiment {where} is not valid YAML: {getattr(exc, 'problem', exc)}") from None
+        raise ConfigError(f"{kind} {where} is not valid YAML: {getattr(exc, 'problem', exc)}") from None
     if not isinstance(data, dict):
-        raise ConfigError(f"experiment {where} must be a mapping with title and variants")
-    unknown = sorted(set(data) - KEYS)
+        raise ConfigError(f"{kind} {where} must be a mapping with {', '.join(required[:-1])} and {required[-1]}")
+    unknown = sorted(set(data) - keys)
     if unknown:
-        raise ConfigError(f"experiment {where}: unknown key {unknown[0]!r} (expected one of {sorted(KEYS)})")
-    for key in ("title", "variants"):
+        raise ConfigError(f"{kind} {where}: unknown key {unknown[0]!r} (expected one of {sorted(keys)})")
+    for key in required:
         if key not in data:
-            raise ConfigError(f"experiment {where}: {key!r} is missing")
+            raise ConfigError(f"{kind} {where}: {key!r} is missing")
+    return data
+
+
+def parse(path: Path) -> Experiment:
+    """Read and check a declaration; every problem is one ConfigError naming the file and the key."""
+    where = str(path)
+    data = read_declaration(path, "experiment", KEYS, ("title", "variants"))
     variants = data["variants"]
     if not isinstance(variants, dict) or not variants:
         raise ConfigError(f"experiment {where}: variants must be a non-empty mapping of name -> overrides")
@@ -117,8 +125,8 @@ def parse(path: Path) -> Experiment:
     experiment = Experiment(
         name=Path(path).stem, title=str(data["title"]), paper=str(data.get("paper") or ""),
         description=" ".join(str(data.get("description", "")).split()), budget=budget, source=where,
-        shared=_overrides(data.get("set") or {}, f"experiment {where}: set"),
-        variants={str(name): _overrides(over or {}, f"experiment {where}: variant {name!r}")
+        shared=check_overrides(data.get("set") or {}, f"experiment {where}: set"),
+        variants={str(name): check_overrides(over or {}, f"experiment {where}: variant {name!r}")
                   for name, over in variants.items()},
         evaluate_on=_settings(data.get("evaluate_on") or {}, where),
         mixes=_mixes(data.get("mixes") or {}, list(variants), where))
@@ -175,7 +183,7 @@ def _settings(data, where: str) -> dict[str, dict]:
         raise ConfigError(f"experiment {where}: evaluate_on must be a mapping of name -> scenario overrides")
     out = {}
     for name, over in data.items():
-        over = _overrides(over or {}, f"experiment {where}: evaluate_on {name!r}")
+        over = check_overrides(over or {}, f"experiment {where}: evaluate_on {name!r}")
         if any(not key.startswith("scenario.") for key in over):
             raise ConfigError(f"experiment {where}: evaluate_on {name!r}: only scenario.* keys (the policy is the "
                               f"trained one), got {sorted(over)}")
@@ -196,7 +204,8 @@ def evaluation_scenario(config: OptimaConfig, overrides: dict, where: str = "eva
     return scenario
 
 
-def _overrides(data, where: str) -> dict:
+def check_overrides(data, where: str) -> dict:
+    """`data` as overrides a declaration may set: section.key names, none of the runner's own RUN_KEYS."""
     if not isinstance(data, dict):
         raise ConfigError(f"{where} must be a mapping of section.key: value")
     for key in data:

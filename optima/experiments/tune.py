@@ -28,28 +28,21 @@ from __future__ import annotations
 
 import csv
 import json
-import re
-import signal
-import threading
 from dataclasses import asdict, dataclass, replace
 from datetime import datetime
 from pathlib import Path
 
 import numpy as np
 import optuna
-import yaml
 from optuna.trial import TrialState
-from rich.console import Console, Group
-from rich.live import Live
-from rich.text import Text
+from rich.console import Console
 
 from optima.app.curves import smooth
 from optima.budget import parse_budget
 from optima.config import ConfigError
 from optima.experiments import runner, tune_report
 from optima.experiments.job import write_json
-from optima.experiments.spec import Experiment, _overrides, resolve
-from optima.process import Interrupts
+from optima.experiments.spec import Experiment, check_overrides, read_declaration, resolve
 from optima.sim.metrics import BETTER
 
 KEYS = {"title", "description", "budget", "set", "space", "objective", "require", "prune", "trials", "seeds",
@@ -126,8 +119,7 @@ def _number(value, where: str) -> float:
 
 
 def _dimension(key: str, data, where: str) -> Dimension:
-    if not re.match(r"^[a-z_]+\.[a-z_0-9]+$", str(key)):
-        raise ConfigError(f"{where}: {key!r} is not a section.key setting")
+    check_overrides({key: None}, where)  # a section.key the runner does not set itself
     if not isinstance(data, dict):
         raise ConfigError(f"{where}.{key} must be {{low, high[, log]}} or {{choices: [...]}}")
     unknown = sorted(set(data) - {"low", "high", "log", "choices"})
@@ -154,24 +146,11 @@ def _dimension(key: str, data, where: str) -> Dimension:
 def parse(path: Path) -> Search:
     """Read and check a search declaration; every problem is one ConfigError naming the file and the key."""
     where = str(path)
-    try:
-        data = yaml.safe_load(Path(path).read_text())
-    except OSError as exc:
-        raise ConfigError(f"search {where}: {exc.strerror}") from None
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"search {where} is not valid YAML: {getattr(exc, 'problem', exc)}") from None
-    if not isinstance(data, dict):
-        raise ConfigError(f"search {where} must be a mapping with title, space and objective")
-    unknown = sorted(set(data) - KEYS)
-    if unknown:
-        raise ConfigError(f"search {where}: unknown key {unknown[0]!r} (expected one of {sorted(KEYS)})")
-    for key in ("title", "space", "objective"):
-        if key not in data:
-            raise ConfigError(f"search {where}: {key!r} is missing")
+    data = read_declaration(path, "search", KEYS, ("title", "space", "objective"))
     if not isinstance(data["space"], dict) or not data["space"]:
         raise ConfigError(f"search {where}: space must be a non-empty mapping of setting -> range or choices")
     space = tuple(_dimension(k, v, f"search {where}: space") for k, v in data["space"].items())
-    shared = _overrides(data.get("set") or {}, f"search {where}: set")
+    shared = check_overrides(data.get("set") or {}, f"search {where}: set")
     both = sorted(set(shared) & {d.key for d in space})
     if both:
         raise ConfigError(f"search {where}: {both[0]} is both in set and in space")
@@ -307,43 +286,18 @@ def report_curve(trial: optuna.Trial, search: Search, jobs: list[runner.Job], re
 
 def run_trial(trial: optuna.Trial, search: Search, jobs: list[runner.Job], settings: runner.Settings,
               parallel: int, console: Console, header: str) -> list[dict]:
-    """Train and evaluate a trial's seeds, stopping them when the median rule prunes the trial; the seeds'
-    result.json contents."""
-    changed = threading.Event()
-    queue = [j for j in jobs if not j.result_path.is_file()]
-    budget, reported = parse_budget(search.budget), {}
-
-    def stop_all() -> None:
-        for job in filter(runner._alive, jobs):
-            job.process.send_signal(signal.SIGINT)
-        for job in jobs:
-            if job.process:
-                job.process.wait()
-
-    try:
-        with Interrupts(changed) as interrupts, Live(console=console, refresh_per_second=2) as live:
-            while queue or any(runner._alive(j) for j in jobs):
-                while queue and sum(runner._alive(j) for j in jobs) < parallel:
-                    job = queue.pop(0)
-                    runner.start(job, settings)
-                    threading.Thread(target=lambda p=job.process: (p.wait(), changed.set()), daemon=True).start()
-                changed.wait(1.0)
-                changed.clear()
-                interrupts.check()
-                for job in jobs:
-                    runner.update(job)
-                live.update(Group(Text(header), runner.view(jobs, budget)))
-                if search.prune_curve and not queue and report_curve(trial, search, jobs, reported):
-                    stop_all()
-                    at = max(reported)
-                    trial.set_user_attr("pruned_at", at / tune_report.REPORTS)
-                    raise optuna.TrialPruned(f"pruned at {100 * at / tune_report.REPORTS:.0f} % of the budget")
-    except KeyboardInterrupt:
-        stop_all()
-        raise
-    finally:
-        if not console.is_terminal:
-            console.line()
+    """Train and evaluate a trial's seeds (the experiment runner's supervision), stopping them when the median
+    rule prunes the trial; the seeds' result.json contents."""
+    reported: dict[int, float] = {}
+    prune = (lambda: report_curve(trial, search, jobs, reported)) if search.prune_curve else None
+    todo = [j for j in jobs if not j.result_path.is_file()]
+    reason = runner.supervise(jobs, todo, settings, parallel, console, header=header, stop_when=prune)
+    if reason == "interrupted":
+        raise KeyboardInterrupt
+    if reason == "stopped":
+        at = max(reported)
+        trial.set_user_attr("pruned_at", at / tune_report.REPORTS)
+        raise optuna.TrialPruned(f"pruned at {100 * at / tune_report.REPORTS:.0f} % of the budget")
     failed = [j for j in jobs if not j.result_path.is_file()]
     if failed:
         raise TrialFailed("; ".join(f"{j.name}: {j.state}, see {j.job_dir / 'job.log'}" for j in failed))
