@@ -432,3 +432,35 @@ def test_gradients_are_clipped_jointly_or_per_network():
         if per_network:
             assert any(p is learner.policy.log_std for p in groups[0])
             assert {id(p) for p in groups[1]} == {id(p) for p in learner.policy.critic.parameters()}
+
+
+def test_the_kl_adaptive_step_shrinks_over_twice_the_target_grows_under_half_and_stays_in_range():
+    from optima.algos.ppo.learner import LR_FACTOR_RANGE, LR_FACTOR_STEP, adapted_lr_factor
+
+    assert adapted_lr_factor(1.0, 0.05, 0.01) == pytest.approx(1 / LR_FACTOR_STEP)
+    assert adapted_lr_factor(1.0, 0.001, 0.01) == pytest.approx(LR_FACTOR_STEP)
+    assert adapted_lr_factor(2.0, 0.01, 0.01) == 2.0 and adapted_lr_factor(2.0, math.nan, 0.01) == 2.0
+    low, high = 1.0, 1.0
+    for _ in range(50):
+        low, high = adapted_lr_factor(low, 1.0, 0.01), adapted_lr_factor(high, 0.0, 0.01)
+    assert (low, high) == LR_FACTOR_RANGE
+
+
+def test_the_kl_adaptive_rate_scales_the_schedule_and_travels_with_a_checkpoint(tmp_path):
+    from optima.rl.checkpoint import latest_checkpoint, restore, save_checkpoint
+
+    config = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 4}, "algo": {"hidden": [16, 16]},
+                                      "ppo": {"lr_kl_target": 100.0}})  # every KL is under half of it
+    learner = make_learner(config, "cpu")
+    batch = batch_from_arrays(*synthetic_batch(config, 32), "cpu")
+    first = learner.update(batch, progress=0.5)
+    assert first["lr"] == pytest.approx(config.ppo.lr * 0.5)  # the schedule's rate, the factor still 1
+    second = learner.update(batch, progress=0.5)
+    assert second["lr"] == pytest.approx(config.ppo.lr * 0.5 * 1.5)
+    save_checkpoint(tmp_path, learner.modules, learner.optimizers, 2, {"algo": "ppo"})
+    fresh = make_learner(config, "cpu")
+    restore(latest_checkpoint(tmp_path), fresh.modules, fresh.optimizers, "cpu")
+    assert fresh.update(batch, progress=0.5)["lr"] == pytest.approx(config.ppo.lr * 0.5 * 1.5 ** 2)
+    off = make_learner(from_dict(OptimaConfig, {"scenario": {"num_vehicles": 4}, "algo": {"hidden": [16, 16]}}),
+                       "cpu")
+    assert [off.update(batch, progress=0.5)["lr"] for _ in range(2)] == [pytest.approx(config.ppo.lr * 0.5)] * 2

@@ -39,6 +39,11 @@ class PPOConfig:
     """stop a batch's epochs early once an epoch's mean approximate KL exceeds this (0 disables)"""
     anneal_lr: bool = True
     """decay the learning rate linearly to 10% over the run's budget (wall-clock or samples, as run.budget says)"""
+    lr_kl_target: In[float, 0, 100] = 0.0
+    """adapt the step to the policy's change (rl_games' adaptive schedule): after an update whose mean
+    approximate KL is over twice this, the learning rate's factor is divided by 1.5, under half of it
+    multiplied by 1.5, kept in [0.1, 10]; the rate is the schedule's (anneal_lr) times the factor, which
+    travels with the optimizer in a checkpoint (0: off, the schedule alone)"""
     gamma: In[float, 0, 1, 'open'] = 0.99
     """discount (the buffer computes GAE with it)"""
     gae_lambda: In[float, 0, 1] = 0.95

@@ -44,6 +44,21 @@ def ppo_loss(new_log_prob, entropy, new_value, old_log_prob, old_value, advantag
     return total, parts
 
 
+LR_FACTOR_STEP, LR_FACTOR_RANGE = 1.5, (0.1, 10.0)
+
+
+def adapted_lr_factor(factor: float, kl: float, target: float) -> float:
+    """ppo.lr_kl_target's rule: a smaller step after an update that moved the policy over twice the target KL,
+    a larger one after an update under half of it, within LR_FACTOR_RANGE; a non-finite KL changes nothing."""
+    if not math.isfinite(kl):
+        return factor
+    if kl > 2.0 * target:
+        factor /= LR_FACTOR_STEP
+    elif kl < 0.5 * target:
+        factor *= LR_FACTOR_STEP
+    return min(LR_FACTOR_RANGE[1], max(LR_FACTOR_RANGE[0], factor))
+
+
 class PPOLearner:
     """The policy, its optimizer and the update; `modules`/`optimizers` are what a checkpoint holds."""
 
@@ -102,9 +117,9 @@ class PPOLearner:
         constraint's multiplier first."""
         cfg = self.cfg
         multiplier = self.multiplier.update(episode_cost, progress)
-        if cfg.anneal_lr:
-            for group in self.optimizer.param_groups:
-                group["lr"] = cfg.lr * max(0.1, 1.0 - progress)
+        scheduled = cfg.lr * max(0.1, 1.0 - progress) if cfg.anneal_lr else cfg.lr
+        for group in self.optimizer.param_groups:
+            group["lr"] = scheduled * group.get("lr_factor", 1.0)
         totals: dict[str, float] = {}
         count = epochs = 0
         for _ in range(cfg.epochs):
@@ -129,6 +144,10 @@ class PPOLearner:
                 if var_returns > 0 else float("nan")
             out["log_std"] = float(self.policy.log_std.mean())
         out["lr"] = self.optimizer.param_groups[0]["lr"]
+        if cfg.lr_kl_target > 0:  # the next update's step; every rank saw the same summed KL
+            for group in self.optimizer.param_groups:
+                group["lr_factor"] = adapted_lr_factor(group.get("lr_factor", 1.0), out["approx_kl"],
+                                                       cfg.lr_kl_target)
         out["cost_multiplier"] = multiplier
         out["cost_limit"] = self.multiplier.limit(progress)
         if math.isfinite(episode_cost):
