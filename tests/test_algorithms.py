@@ -464,3 +464,19 @@ def test_the_kl_adaptive_rate_scales_the_schedule_and_travels_with_a_checkpoint(
     off = make_learner(from_dict(OptimaConfig, {"scenario": {"num_vehicles": 4}, "algo": {"hidden": [16, 16]}}),
                        "cpu")
     assert [off.update(batch, progress=0.5)["lr"] for _ in range(2)] == [pytest.approx(config.ppo.lr * 0.5)] * 2
+
+
+def test_ppo_reports_how_well_each_critic_head_predicted_its_returns():
+    from optima.algos.ppo.learner import explained_variance
+
+    returns = torch.tensor([1.0, 2.0, 3.0, 4.0])
+    assert explained_variance(returns, returns) == 1.0
+    assert explained_variance(returns, torch.zeros(4)) == pytest.approx(0.0)
+    assert explained_variance(returns, returns.flip(0)) == pytest.approx(1 - 4.0)  # var(r - flip) / var(r) = 4
+    assert math.isnan(explained_variance(torch.ones(4), returns))
+    config = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 4}, "algo": {"hidden": [16, 16]}})
+    batch = batch_from_arrays(*synthetic_batch(config, 32), "cpu")
+    stats = make_learner(config, "cpu").update(batch)
+    assert stats["cost_explained_variance"] == pytest.approx(
+        explained_variance(batch.agent["cost_returns"], batch.agent["cost_value"]), nan_ok=True)
+    assert stats["explained_variance"] != stats["cost_explained_variance"]

@@ -8,10 +8,11 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 # the launcher's algorithm-neutral learner curves (curves.csv, the plots); an algorithm maps the ones it has.
-# The last five are what a collapse or a stall is diagnosed by: how far each update moves the policy (approximate
-# KL, clipped fraction), its exploration (log-std), how well the critic predicts (explained variance), its step
+# The last six are what a collapse or a stall is diagnosed by: how far each update moves the policy (approximate
+# KL, clipped fraction), its exploration (log-std), how well the critic predicts the reward's and the cost's
+# returns (explained variance of each head), its step (learning rate).
 CURVES = ("policy_loss", "critic_loss", "entropy", "episode_cost", "cost_limit", "cost_multiplier", "approx_kl",
-          "clip_fraction", "log_std", "explained_variance", "lr")
+          "clip_fraction", "log_std", "explained_variance", "cost_explained_variance", "lr")
 
 
 @dataclass(frozen=True)

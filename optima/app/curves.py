@@ -48,7 +48,7 @@ PANELS = (("success_rate", "success rate (last 50 episodes)"),
           ("critic_loss", "value / critic loss"), ("entropy", "policy entropy"),
           ("cost_multiplier", "cost multiplier (constraint)"), ("approx_kl", "approximate KL per update"),
           ("clip_fraction", "clipped fraction of the ratio"), ("log_std", "policy log-std (mean)"),
-          ("explained_variance", "critic explained variance"))
+          ("explained_variance", "critic explained variance (cost head orange)"))
 
 
 def plot_curves(csv_path: Path, png_path: Path, title: str = "") -> None:
@@ -76,6 +76,8 @@ def plot_curves(csv_path: Path, png_path: Path, title: str = "") -> None:
         ax.plot(samples, smooth(values), color="tab:blue", linewidth=1.8)
         if name == "episode_cost" and np.isfinite(col("cost_limit")).any():
             ax.plot(samples, col("cost_limit"), color="tab:red", linestyle="--", linewidth=1.2)
+        if name == "explained_variance" and np.isfinite(col("cost_explained_variance")).any():
+            ax.plot(samples, smooth(col("cost_explained_variance")), color="tab:orange", linewidth=1.5)
         ax.set_title(label, fontsize=10)
         ax.xaxis.set_major_formatter(EngFormatter())
         ax.xaxis.set_major_locator(plt.MaxNLocator(5))

@@ -12,4 +12,5 @@ ALGORITHM = Algorithm(
     curves={"policy_loss": "policy_loss", "critic_loss": "value_loss", "entropy": "entropy",
             "episode_cost": "episode_cost", "cost_multiplier": "cost_multiplier", "cost_limit": "cost_limit",
             "approx_kl": "approx_kl", "clip_fraction": "clip_fraction", "log_std": "log_std",
-            "explained_variance": "explained_variance", "lr": "lr"})
+            "explained_variance": "explained_variance", "cost_explained_variance": "cost_explained_variance",
+            "lr": "lr"})

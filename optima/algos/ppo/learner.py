@@ -59,6 +59,13 @@ def adapted_lr_factor(factor: float, kl: float, target: float) -> float:
     return min(LR_FACTOR_RANGE[1], max(LR_FACTOR_RANGE[0], factor))
 
 
+def explained_variance(returns: torch.Tensor, value: torch.Tensor) -> float:
+    """1 - Var(returns - value) / Var(returns): how much of the returns' spread the critic's values predicted
+    when the batch was acted (NaN where the returns do not vary)."""
+    var_returns = returns.var()
+    return float(1 - (returns - value).var() / var_returns) if var_returns > 0 else float("nan")
+
+
 class PPOLearner:
     """The policy, its optimizer and the update; `modules`/`optimizers` are what a checkpoint holds."""
 
@@ -138,10 +145,9 @@ class PPOLearner:
         out = {k: v / count for k, v in totals.items()}
         out["epochs"] = float(epochs)
         with torch.no_grad():
-            returns, value = batch.agent["returns"], batch.agent["value"]
-            var_returns = returns.var()
-            out["explained_variance"] = float(1 - (returns - value).var() / var_returns) \
-                if var_returns > 0 else float("nan")
+            out["explained_variance"] = explained_variance(batch.agent["returns"], batch.agent["value"])
+            out["cost_explained_variance"] = explained_variance(batch.agent["cost_returns"],
+                                                                batch.agent["cost_value"])
             out["log_std"] = float(self.policy.log_std.mean())
         out["lr"] = self.optimizer.param_groups[0]["lr"]
         if cfg.lr_kl_target > 0:  # the next update's step; every rank saw the same summed KL
