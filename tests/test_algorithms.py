@@ -480,3 +480,29 @@ def test_ppo_reports_how_well_each_critic_head_predicted_its_returns():
     assert stats["cost_explained_variance"] == pytest.approx(
         explained_variance(batch.agent["cost_returns"], batch.agent["cost_value"]), nan_ok=True)
     assert stats["explained_variance"] != stats["cost_explained_variance"]
+
+
+def test_a_separate_cost_critic_owns_the_cost_value_and_is_clipped_with_the_critic():
+    config = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 4}, "algo": {"hidden": [16, 16]},
+                                      "ppo": {"cost_critic": "separate", "clip_per_network": True}})
+    learner = make_learner(config, "cpu")
+    policy = learner.policy
+    batch = batch_from_arrays(*synthetic_batch(config, 32), "cpu")
+    rows = batch.rows()
+    value, cost_value = policy.values(rows)
+    with torch.no_grad():
+        for p in policy.cost_critic.parameters():
+            p.add_(0.5)
+    moved_value, moved_cost = policy.values(rows)
+    torch.testing.assert_close(moved_value, value)  # the reward's value does not read the cost critic
+    assert not torch.allclose(moved_cost, cost_value)
+    cost_ids = {id(p) for p in policy.cost_critic.parameters()}
+    assert cost_ids <= {id(p) for p in learner.clip_groups[1]} and not cost_ids & {id(p) for p in
+                                                                                  learner.clip_groups[0]}
+    before = [p.detach().clone() for p in policy.cost_critic.parameters()]
+    stats = learner.update(batch)
+    assert math.isfinite(stats["cost_value_loss"])
+    assert all(not torch.equal(a, b) for a, b in zip(before, policy.cost_critic.parameters()))
+    shared = make_learner(from_dict(OptimaConfig, {"scenario": {"num_vehicles": 4}, "algo": {"hidden": [16, 16]}}),
+                          "cpu").policy
+    assert shared.cost_critic is None and shared.critic.outputs == 2

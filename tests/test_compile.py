@@ -19,12 +19,13 @@ SMALL = {"scenario": {"num_vehicles": 4}, "ppo": {"epochs": 2, "minibatches": 2,
                                                  "constraint": "pid", "cost_limit": 1.0}}
 
 
-@pytest.mark.parametrize("policy", ["ctde", "ctce"])
-def test_the_compiled_update_follows_the_uncompiled_one(policy):
+@pytest.mark.parametrize("policy, cost_critic", [("ctde", "shared"), ("ctce", "shared"), ("ctde", "separate")])
+def test_the_compiled_update_follows_the_uncompiled_one(policy, cost_critic):
     """Two learners from the same weights, one compiled (warmed up on another batch of other sizes), then the
     same update on the same batch: the same losses and parameters within float32 rounding, so the compiled
     graph did not keep the warm-up's sizes or anything of its batch."""
-    config = from_dict(OptimaConfig, {**SMALL, "algo": {"policy": policy, "hidden": [32, 32]}})
+    config = from_dict(OptimaConfig, {**SMALL, "ppo": {**SMALL["ppo"], "cost_critic": cost_critic},
+                                      "algo": {"policy": policy, "hidden": [32, 32]}})
     torch.set_num_threads(1)
     eager, compiled = make_learner(config, "cpu", seed=0), make_learner(config, "cpu", seed=0)
     compiled.policy.load_state_dict(eager.policy.state_dict())

@@ -50,6 +50,11 @@ class PPOConfig:
     """GAE lambda"""
     log_std_init: In[float, -20, 2] = -0.5
     """initial log standard deviation of the Gaussian policy"""
+    cost_critic: Literal["shared", "separate"] = "shared"
+    """the cost's value: shared, a second head on the reward critic's trunk (nearly free); separate, a critic
+    network of its own (about a quarter more update work), whose features do not have to serve the reward's
+    value too: as contacts grow rare the shared head's explained variance fell from 0.75 to 0.27 while the
+    reward head's rose to 0.96 (docs/training.md, twelfth round)"""
     constraint: Literal["off", "lagrangian", "pid"] = "off"
     """safety as a constraint: the policy maximizes reward subject to episode cost <= cost_limit, with the
     advantage (A_reward - lambda A_cost) / (1 + lambda) and a learned multiplier lambda. lagrangian: lambda

@@ -79,7 +79,7 @@ class PPOLearner:
         self.modules = {"policy": self.policy, "constraint": self.multiplier}
         self.optimizers = {"policy": self.optimizer}
         self.generator = torch.Generator().manual_seed(seed)
-        critic = list(self.policy.critic.parameters())
+        critic = self.policy.critic_parameters()
         actor = [p for p in self.policy.parameters() if all(p is not c for c in critic)]
         self.clip_groups = [actor, critic] if self.cfg.clip_per_network else [list(self.policy.parameters())]
         """the parameter groups whose gradient norms are clipped, each to max_grad_norm"""

@@ -1,5 +1,6 @@
 """PPO's policy: a Gaussian actor with learned log-std and a centralized critic with two heads on one trunk:
-the value of the reward and the value of the safety cost.
+the value of the reward and the value of the safety cost (ppo.cost_critic separate: a second critic network
+for the cost's value).
 
 Inference loads both: the values of every step at acting time are what GAE in the buffer and the clipped
 value losses need, and computing them where the observation already is saves a second pass over the data.
@@ -15,11 +16,13 @@ from optima.rl.nets import ActorBody, Critic, PolicySpec, Rows
 
 
 class PPOPolicy(nn.Module):
-    def __init__(self, spec: PolicySpec, log_std_init: float = -0.5):
+    def __init__(self, spec: PolicySpec, log_std_init: float = -0.5, cost_critic: str = "shared"):
         super().__init__()
         self.spec = spec
         self.actor = ActorBody(spec, spec.action_size, last_gain=0.01)
-        self.critic = Critic(spec, outputs=2)
+        separate = cost_critic == "separate"
+        self.critic = Critic(spec, outputs=1 if separate else 2)
+        self.cost_critic = Critic(spec, outputs=1) if separate else None
         self.log_std = nn.Parameter(torch.full((spec.action_size,), float(log_std_init)))
 
     def distribution(self, rows: Rows) -> torch.distributions.Normal:
@@ -28,8 +31,15 @@ class PPOPolicy(nn.Module):
 
     def values(self, rows: Rows) -> tuple[torch.Tensor, torch.Tensor]:
         """(reward value, cost value) per row."""
+        if self.cost_critic is not None:
+            return self.critic(rows), self.cost_critic(rows)
         both = self.critic(rows)
         return both[:, 0], both[:, 1]
+
+    def critic_parameters(self) -> list[nn.Parameter]:
+        """The value networks' parameters (what ppo.clip_per_network clips apart from the actor's)."""
+        nets = [self.critic] + ([self.cost_critic] if self.cost_critic is not None else [])
+        return [p for net in nets for p in net.parameters()]
 
     def evaluate(self, rows: Rows, action: torch.Tensor):
         """(log_prob, entropy, value, cost value) of given actions, for the PPO loss."""
@@ -48,4 +58,4 @@ class PPOPolicy(nn.Module):
 
 
 def make_policy(config, spec: PolicySpec) -> PPOPolicy:
-    return PPOPolicy(spec, config.ppo.log_std_init)
+    return PPOPolicy(spec, config.ppo.log_std_init, config.ppo.cost_critic)
