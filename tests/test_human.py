@@ -10,18 +10,9 @@ from highway_env.vehicle.behavior import IDMVehicle
 
 from optima.sim.config import ScenarioConfig
 from optima.sim.kernels import boxes_overlap
+from optima.sim.reference import lane_index
 from optima.sim.human import (PREDICTION_TIMES, IDMParameters, conflict_possible, front_vehicles, idm_acceleration,
                                lane_steering, not_zero, yielders)
-
-
-def lane_index(network, lane):
-    """The (from, to, id) under which highway-env's network holds this lane object."""
-    for start, ends in network.graph.items():
-        for end, lanes in ends.items():
-            for i, candidate in enumerate(lanes):
-                if candidate is lane:
-                    return start, end, i
-    raise KeyError(lane)
 
 
 def states_on_routes(geo, rng, n):

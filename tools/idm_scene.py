@@ -14,15 +14,7 @@ from highway_env.road.regulation import RegulatedRoad
 from highway_env.vehicle.behavior import IDMVehicle
 
 from optima.sim.core import IntersectionVecEnv
-
-
-def lane_index(network, lane):
-    for start, ends in network.graph.items():
-        for end, lanes in ends.items():
-            for i, candidate in enumerate(lanes):
-                if candidate is lane:
-                    return start, end, i
-    raise KeyError(lane)
+from optima.sim.reference import lane_index
 
 
 def ours(seed: int, steps: int, vehicles: int):

@@ -23,6 +23,17 @@ from optima.sim.geometry import Intersection
 from optima.sim.physics import Geometry, VehicleState
 
 
+def lane_index(network, lane) -> tuple:
+    """The (from, to, id) under which highway-env's network holds this lane object (what its vehicles' routes
+    and `lane_index` name a lane by)."""
+    for start, ends in network.graph.items():
+        for end, lanes in ends.items():
+            for i, candidate in enumerate(lanes):
+                if candidate is lane:
+                    return start, end, i
+    raise KeyError(lane)
+
+
 def vehicle_class(cfg) -> type[Vehicle]:
     """highway-env's Vehicle with the scenario's size and speed caps."""
     return type("ScenarioVehicle", (Vehicle,), {"LENGTH": cfg.vehicle_length, "WIDTH": cfg.vehicle_width,
