@@ -464,6 +464,8 @@ def test_the_kl_adaptive_rate_scales_the_schedule_and_travels_with_a_checkpoint(
     off = make_learner(from_dict(OptimaConfig, {"scenario": {"num_vehicles": 4}, "algo": {"hidden": [16, 16]}}),
                        "cpu")
     assert [off.update(batch, progress=0.5)["lr"] for _ in range(2)] == [pytest.approx(config.ppo.lr * 0.5)] * 2
+    restore(latest_checkpoint(tmp_path), off.modules, off.optimizers, "cpu")  # the adaptive run's factor, now off
+    assert off.update(batch, progress=0.5)["lr"] == pytest.approx(config.ppo.lr * 0.5)
 
 
 def test_ppo_reports_how_well_each_critic_head_predicted_its_returns():

@@ -125,8 +125,8 @@ class PPOLearner:
         cfg = self.cfg
         multiplier = self.multiplier.update(episode_cost, progress)
         scheduled = cfg.lr * max(0.1, 1.0 - progress) if cfg.anneal_lr else cfg.lr
-        for group in self.optimizer.param_groups:
-            group["lr"] = scheduled * group.get("lr_factor", 1.0)
+        for group in self.optimizer.param_groups:  # a factor restored from an adaptive run counts only while on
+            group["lr"] = scheduled * (group.get("lr_factor", 1.0) if cfg.lr_kl_target > 0 else 1.0)
         totals: dict[str, float] = {}
         count = epochs = 0
         for _ in range(cfg.epochs):
