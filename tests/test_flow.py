@@ -83,11 +83,15 @@ def test_an_actor_never_outruns_a_starved_buffer(tmp_path):
         actor.thread.start()
         time.sleep(1.0)  # the buffer's loop is starved: it takes nothing
         assert actor.boundaries == FLOW_WINDOW and buffer.work.pending_segments == FLOW_WINDOW * ENVS
-        deadline = time.monotonic() + 30
-        while (actor.boundaries < BOUNDARIES or buffer.work.pending_segments) and time.monotonic() < deadline:
+        def received() -> float:
+            return buffer.store.counters["segments_received"]
+
+        # the actor's last boundary can end with its segments still in Zenoh's delivery: wait on what arrived
+        sent, deadline = BOUNDARIES * ENVS, time.monotonic() + 30
+        while (actor.boundaries < BOUNDARIES or received() < sent) and time.monotonic() < deadline:
             buffer.step(timeout=0.05)  # the loop runs again: what it takes, the flag acknowledges
         assert actor.boundaries == BOUNDARIES and buffer.work.dropped == 0 and buffer.ctx.rejections.total == 0
-        assert buffer.store.counters["segments_received"] == BOUNDARIES * ENVS
+        assert received() == sent and buffer.work.pending_segments == 0
 
         cfg = config(tmp_path / "another-run")  # not the first buffer's successor: its journal is not this run's
         first, actor = buffer_on(cfg, session, "buffer-1-t"), HonestActor(cfg, session)
