@@ -19,12 +19,15 @@ SMALL = {"scenario": {"num_vehicles": 4}, "ppo": {"epochs": 2, "minibatches": 2,
                                                  "constraint": "pid", "cost_limit": 1.0}}
 
 
-@pytest.mark.parametrize("policy, cost_critic", [("ctde", "shared"), ("ctce", "shared"), ("ctde", "separate")])
-def test_the_compiled_update_follows_the_uncompiled_one(policy, cost_critic):
+@pytest.mark.parametrize("policy, cost_critic, entropy_scale", [
+    ("ctde", "shared", "fixed"), ("ctce", "shared", "fixed"), ("ctde", "separate", "advantage")])
+def test_the_compiled_update_follows_the_uncompiled_one(policy, cost_critic, entropy_scale):
     """Two learners from the same weights, one compiled (warmed up on another batch of other sizes), then the
     same update on the same batch: the same losses and parameters within float32 rounding, so the compiled
-    graph did not keep the warm-up's sizes or anything of its batch."""
-    config = from_dict(OptimaConfig, {**SMALL, "ppo": {**SMALL["ppo"], "cost_critic": cost_critic},
+    graph did not keep the warm-up's sizes or anything of its batch, and a new multiplier (the entropy's
+    weight with it) compiled nothing again."""
+    config = from_dict(OptimaConfig, {**SMALL, "ppo": {**SMALL["ppo"], "cost_critic": cost_critic,
+                                                       "entropy_scale": entropy_scale},
                                       "algo": {"policy": policy, "hidden": [32, 32]}})
     torch.set_num_threads(1)
     eager, compiled = make_learner(config, "cpu", seed=0), make_learner(config, "cpu", seed=0)
@@ -34,7 +37,9 @@ def test_the_compiled_update_follows_the_uncompiled_one(policy, cost_critic):
     assert torch._dynamo.utils.counters["frames"]["ok"] > frames  # dynamo compiled the loss: not a no-op
     assert all(torch.equal(a, b) for a, b in zip(eager.policy.parameters(), compiled.policy.parameters()))
     batch = batch_from_arrays(*synthetic_batch(config, 160, seed=2), "cpu")
+    frames = torch._dynamo.utils.counters["frames"]["ok"]
     stats = [learner.update(batch, 0.5, episode_cost=3.0) for learner in (eager, compiled)]
+    assert compiled.multiplier.lam > 0 and torch._dynamo.utils.counters["frames"]["ok"] == frames
     for key in ("policy_loss", "value_loss", "cost_value_loss", "entropy", "approx_kl", "grad_norm"):
         assert stats[1][key] == pytest.approx(stats[0][key], rel=1e-4, abs=1e-6), key
     for a, b in zip(eager.policy.parameters(), compiled.policy.parameters()):

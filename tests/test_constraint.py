@@ -144,6 +144,28 @@ def test_the_constrained_advantage_weighs_cost_against_reward():
     assert Multiplier(PPOConfig()).combine(a, c) is a
 
 
+def test_the_entropy_bonus_is_divided_as_the_advantage_where_asked():
+    """ppo.entropy_scale advantage: the bonus's gradient on the log-std shrinks with 1 + lambda as the
+    advantage's does; fixed keeps ent_coef's."""
+    from optima.algos import make_learner, synthetic_batch
+    from optima.algos.common import batch_from_arrays
+
+    grads = {}
+    for scale in ("fixed", "advantage"):
+        config = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 4}, "algo": {"hidden": [8, 8]},
+                                          "ppo": {"constraint": "pid", "ent_coef": 0.01, "entropy_scale": scale}})
+        learner = make_learner(config, "cpu")
+        learner.multiplier.value.fill_(9.0)
+        batch = batch_from_arrays(*synthetic_batch(config, 32), "cpu")
+        batch.agent["advantage"].zero_()  # no surrogate: the log-std's gradient is the bonus's alone
+        batch.agent["cost_advantage"].zero_()
+        learner.compute_gradients(batch)
+        grads[scale] = learner.policy.log_std.grad.clone()
+        assert learner.entropy_coefficient() == pytest.approx(0.01 / (10.0 if scale == "advantage" else 1.0))
+    assert float(grads["fixed"].abs().min()) > 0
+    torch.testing.assert_close(grads["advantage"], grads["fixed"] / 10.0)
+
+
 def test_the_multiplier_travels_with_a_checkpoint(tmp_path):
     from optima.algos import make_learner
     from optima.rl.checkpoint import latest_checkpoint, restore, save_checkpoint

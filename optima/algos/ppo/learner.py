@@ -22,17 +22,17 @@ def clipped_value_loss(new_value, old_value, returns, value_clip: float):
 
 
 def ppo_loss(new_log_prob, entropy, new_value, old_log_prob, old_value, advantage, returns, cfg: PPOConfig,
-             normalizer: float, cost_value=None, old_cost_value=None, cost_returns=None):
+             normalizer: float, cost_value=None, old_cost_value=None, cost_returns=None, ent_coef=None):
     """Total loss and its parts; each part is a sum over samples divided by `normalizer`. `advantage` is the
     one the policy follows (the constraint's combination, when on); the cost head's clipped value loss is
-    added with vf_coef when given."""
+    added with vf_coef when given; `ent_coef` (default cfg.ent_coef) weighs the entropy bonus."""
     ratio = (new_log_prob - old_log_prob).exp()
     surrogate = torch.max(-advantage * ratio, -advantage * ratio.clamp(1 - cfg.clip, 1 + cfg.clip))
     value_loss = clipped_value_loss(new_value, old_value, returns, cfg.value_clip)
     policy = surrogate.sum() / normalizer
     value = value_loss.sum() / normalizer
     ent = entropy.sum() / normalizer
-    total = policy - cfg.ent_coef * ent + cfg.vf_coef * value
+    total = policy - (cfg.ent_coef if ent_coef is None else ent_coef) * ent + cfg.vf_coef * value
     parts = {"policy_loss": policy.detach(), "value_loss": value.detach(), "entropy": ent.detach()}
     if cost_value is not None:
         cost = clipped_value_loss(cost_value, old_cost_value, cost_returns, cfg.value_clip).sum() / normalizer
@@ -86,13 +86,13 @@ class PPOLearner:
         self.uncompile()
 
     def minibatch_loss(self, rows, action, old_log_prob, old_value, advantage, returns, old_cost_value,
-                       cost_returns, normalizer: torch.Tensor):
+                       cost_returns, normalizer: torch.Tensor, ent_coef: torch.Tensor):
         """The forward pass and ppo_loss of one minibatch: what `compile` compiles (tensors in, no Python
         number that changes between calls, so one compiled graph serves every minibatch)."""
         with matmul_precision(self.precision, action.device):
             new_log_prob, entropy, new_value, new_cost_value = self.policy.evaluate(rows, action)
         return ppo_loss(new_log_prob, entropy, new_value, old_log_prob, old_value, advantage, returns, self.cfg,
-                        normalizer, new_cost_value, old_cost_value, cost_returns)
+                        normalizer, new_cost_value, old_cost_value, cost_returns, ent_coef)
 
     def compile(self, batch: TensorBatch) -> None:
         """learner.compile: torch.compile `minibatch_loss` (sizes dynamic) and run one minibatch of `batch`
@@ -106,13 +106,20 @@ class PPOLearner:
     def uncompile(self) -> None:
         self._minibatch_loss = self.minibatch_loss
 
+    def entropy_coefficient(self) -> float:
+        """The entropy bonus's weight now: ppo.ent_coef, divided by 1 + lambda as the advantage is where
+        ppo.entropy_scale says so."""
+        scale = 1.0 + self.multiplier.lam if self.cfg.entropy_scale == "advantage" else 1.0
+        return self.cfg.ent_coef / scale
+
     def compute_gradients(self, batch: TensorBatch) -> dict[str, float]:
         """Backward pass of one minibatch, gradients summed over ranks (no optimizer step)."""
         a = batch.agent
         normalizer = torch.tensor(global_count(len(batch), a["log_prob"].device), device=a["log_prob"].device)
         advantage = self.multiplier.combine(a["advantage"], a["cost_advantage"])
+        ent_coef = torch.tensor(self.entropy_coefficient(), device=normalizer.device)
         loss, parts = self._minibatch_loss(batch.rows(), a["action"], a["log_prob"], a["value"], advantage,
-                                           a["returns"], a["cost_value"], a["cost_returns"], normalizer)
+                                           a["returns"], a["cost_value"], a["cost_returns"], normalizer, ent_coef)
         self.policy.zero_grad(set_to_none=False)
         loss.backward()
         sum_gradients(self.policy.parameters())
