@@ -5,9 +5,10 @@
 # --policy ctce` picks algo.name (a registered algorithm: ppo, sac, ddpg, td3) and algo.policy (ctde | ctce).
 #
 # The training recipe is the staged safe one (docs/training.md, "Safe policies"): the crash penalty on a
-# contact's onset with the paper's safe distance and right-of-way drive alone for the first 30 % of the budget,
+# contact's onset with the paper's safe distance and right-of-way drive alone for the first 20 % of the budget,
 # then PPO's PID Lagrangian holds crash vehicle-steps plus 10 per out-of-road step to a limit falling from 1000
-# to 50 over the next 15 %. The model's defaults are the paper's baseline reward; the experiments vary these.
+# to 25 over the next 15 % (docs/training.md, twelfth round). The model's defaults are the paper's baseline
+# reward; the experiments vary these.
 scenario:
   out_of_road_terminal: true   # MetaDrive's multi-agent default; the paper's authors keep such vehicles (docs/training.md)
   crash_penalty_unit: onset    # per-step, it drives vehicles off the road rather than into a jam
@@ -16,10 +17,9 @@ scenario:
   cost_out_of_road: 10.0       # in the constraint only: else leaving the road is the way out of a contact
 ppo:
   constraint: pid
-  constraint_delay: 0.3        # the constraint waits until the policy drives; from the start it teaches creeping
+  constraint_delay: 0.2        # the constraint waits until the policy drives; from the start it teaches creeping
   cost_limit_start: 1000.0
   cost_limit_anneal: 0.15
-  cost_limit: 50.0
 actor:
   num_envs: 8
 inference:
