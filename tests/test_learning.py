@@ -55,8 +55,8 @@ RECIPE = {
 """the staged safe recipe of docs/training.md ("Fourth round") at 8 vehicles on the rigid default: the onset
 crash penalty with safe distance and right-of-way drives alone for half the budget, then the PID constraint
 holds contacts plus 10 per exit to a limit falling from 100 to 5 over the next 15 %. The 40-vehicle default
-starts the constraint at 30 % of its budget ("Sixth round"); at this budget 30 % is too short a drive first:
-seed 0 evaluated 6.9 arrivals at 56.65 crash vehicle-steps with it, outside the bounds below"""
+starts the constraint at 20 % of its budget ("Twelfth round"); at this budget even 30 % is too short a drive
+first: seed 0 evaluated 6.9 arrivals at 56.65 crash vehicle-steps with it, outside the bounds below"""
 RECIPE_SAMPLES = 400_000
 
 
