@@ -30,8 +30,8 @@ class PPOConfig:
     entropy_scale: Literal["fixed", "advantage"] = "fixed"
     """under the constraint: fixed, ent_coef as given; advantage, ent_coef / (1 + lambda), divided as the
     advantage is, so the bonus keeps its weight against the policy's objective. Fixed, that weight grows with
-    1 + lambda, since Adam's step does not shrink with the loss's scale: 53x at lambda 52 (docs/training.md,
-    "Safety as a constraint")"""
+    1 + lambda, since Adam's step does not shrink with the loss's scale: 53x at lambda 52. Divided, the
+    40-vehicle default's noise fell further and its contacts rose fourfold (docs/training.md, fourteenth round)"""
     max_grad_norm: In[float, 0, 1e6, 'open'] = 0.5
     """gradient-norm clip"""
     clip_per_network: bool = False
