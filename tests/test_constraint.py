@@ -7,11 +7,14 @@ import numpy as np
 import pytest
 import torch
 
+from optima.algos import make_learner, synthetic_batch
+from optima.algos.common import batch_from_arrays
 from optima.algos.ppo.config import PPOConfig
 from optima.algos.ppo.constraint import Multiplier
 from optima.algos.ppo.store import EpisodeCosts
 from optima.budget import parse_budget
 from optima.config import ConfigError, OptimaConfig, from_dict
+from optima.rl.checkpoint import latest_checkpoint, restore, save_checkpoint
 from optima.sim.core import IntersectionVecEnv, cost_bound
 
 
@@ -147,9 +150,6 @@ def test_the_constrained_advantage_weighs_cost_against_reward():
 def test_the_entropy_bonus_is_divided_as_the_advantage_where_asked():
     """ppo.entropy_scale advantage: the bonus's gradient on the log-std shrinks with 1 + lambda as the
     advantage's does; fixed keeps ent_coef's."""
-    from optima.algos import make_learner, synthetic_batch
-    from optima.algos.common import batch_from_arrays
-
     grads = {}
     for scale in ("fixed", "advantage"):
         config = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 4}, "algo": {"hidden": [8, 8]},
@@ -167,9 +167,6 @@ def test_the_entropy_bonus_is_divided_as_the_advantage_where_asked():
 
 
 def test_the_multiplier_travels_with_a_checkpoint(tmp_path):
-    from optima.algos import make_learner
-    from optima.rl.checkpoint import latest_checkpoint, restore, save_checkpoint
-
     config = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 4}, "ppo": {"constraint": "pid"}})
     learner = make_learner(config, "cpu")
     for cost in (80.0, 60.0, 40.0):

@@ -83,6 +83,7 @@ def test_an_actor_never_outruns_a_starved_buffer(tmp_path):
         actor.thread.start()
         time.sleep(1.0)  # the buffer's loop is starved: it takes nothing
         assert actor.boundaries == FLOW_WINDOW and buffer.work.pending_segments == FLOW_WINDOW * ENVS
+
         def received() -> float:
             return buffer.store.counters["segments_received"]
 
