@@ -220,6 +220,18 @@ def test_bold_follows_each_metrics_declared_direction(tmp_path):
     assert (tmp_path / "curves-A.png").is_file() and (tmp_path / "metrics.png").is_file()
 
 
+def test_an_evaluation_older_than_an_extra_metric_still_reports(tmp_path):
+    """Results evaluated before an extra metric existed (timed_out) merge and report, its cells reading –; a
+    paper metric missing is still refused."""
+    results = hand_made({"A": {"success": [30, 34]}, "B": {"success": [38, 40]}})
+    for run in results["runs"][:2]:
+        del run["summary"]["timed_out"]
+    assert report.check(results) == ""
+    assert row_of(report.markdown(results), "timed_out")[3:] == ["–", "1.00 [1.00, 1.00]"]
+    del results["runs"][0]["summary"]["success"]
+    assert "runs[0].summary.success.mean" in report.check(results)
+
+
 def test_selection_and_evaluation_episodes_differ_and_candidates_span_the_run(tmp_path):
     assert SELECTION_SEED != EVAL_SEED
     for v in range(0, 100, 10):

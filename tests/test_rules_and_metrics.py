@@ -128,11 +128,27 @@ def test_metrics_by_hand(geo):
         "limited_lidar": np.mean(limited_vals),
         "front_end_distance_in_conflict_zone": np.mean([lidar[k][0][front].min() for k in range(2)]),
         "limited_lidar_in_conflict_zone": np.mean([np.mean(lidar[k][0] >= 1.0) for k in range(2)]),
+        "timed_out": 2,
     }
     for key, value in expected.items():
         assert m[key] == pytest.approx(value, abs=1e-6), key
     assert math.isnan(m["arrive_steps"]) and math.isnan(m["conflict_zone_when_crash"])
     assert front_vals[1] < 1.0  # B sees A ahead: the front-distance metric is exercised
+
+
+def test_every_vehicle_arrives_leaves_the_road_or_times_out():
+    """With leaving the road terminal and rigid contacts (no vehicle crashes out), each spawned vehicle ends its
+    episode one way: success + out_of_road + timed_out = vehicles, and each way occurs."""
+    env = IntersectionVecEnv(num_envs=4, num_vehicles=12, horizon=120, out_of_road_terminal=True)
+    env.reset(seed=3)
+    totals, episodes = np.zeros(3), 0
+    while episodes < env.num_envs:  # straight ahead at half throttle: turners leave the road, queues run late
+        res = env.step(np.tile([0.0, 0.5], (env.num_envs, env.num_vehicles, 1)))
+        for m in res.episode_metrics.values():
+            assert m["success"] + m["out_of_road"] + m["timed_out"] == 12, m
+            totals += [m["success"], m["out_of_road"], m["timed_out"]]
+            episodes += 1
+    assert (totals > 0).all(), totals
 
 
 def test_conflict_zone_when_crash_and_crash_count(geo):

@@ -24,7 +24,7 @@ from optima.config import ConfigError
 from optima.experiments import crosseval, mixes
 from optima.experiments.spec import slug
 from optima.experiments.stats import cell, difference, fmt, interval
-from optima.sim.metrics import BETTER, TABLE_METRICS, UNITS
+from optima.sim.metrics import BETTER, PAPER_METRICS, TABLE_METRICS, UNITS
 
 KEY_METRICS = ("success", "crash_vehicle", "out_of_road", "velocity_mean", "arrive_steps", "episode_steps")
 CURVE_PANELS = (("success_rate", "success rate (training episodes)"),
@@ -91,6 +91,8 @@ def check(results) -> str:
             return f"runs[{i}]: seed or summary missing"
         for metric in TABLE_METRICS:
             value = run["summary"].get(metric)
+            if value is None and metric not in PAPER_METRICS:
+                continue  # an extra metric newer than the run's evaluation: its cell reads –
             if not isinstance(value, dict) or not isinstance(value.get("mean"), (int, float)):
                 return f"runs[{i}].summary.{metric}.mean is missing or not a number"
         evaluations = run.get("evaluations", {})
@@ -158,7 +160,7 @@ def variants(results: dict) -> list[str]:
 def seed_values(results: dict, variant: str, metric: str) -> list[float]:
     """Each finished seed's evaluation mean of one metric, in seed order."""
     runs = sorted((r for r in results["runs"] if r["variant"] == variant), key=lambda r: r["seed"])
-    return [float(r["summary"][metric]["mean"]) for r in runs]
+    return [float(r["summary"].get(metric, {"mean": math.nan})["mean"]) for r in runs]
 
 
 def aggregate(results: dict) -> dict[str, dict[str, dict[str, float]]]:

@@ -276,7 +276,7 @@ class IntersectionVecEnv:
             acted=acted, speed=st.speed, acceleration=st.acceleration, in_zone=in_zone, present=st.present | leaving,
             front=lidar_norm[..., self._front].min(axis=-1), limited=(lidar_norm >= 1.0).mean(axis=-1),
             in_contact=crash_events > 0, crash_pairs=crash_pairs, off_road=off_road, arrived_now=arrived,
-            steps_now=self.steps, distance=geo.distance, rule_counts=rule_counts)
+            truncated_now=truncated, steps_now=self.steps, distance=geo.distance, rule_counts=rule_counts)
         self.metrics.record_step(**measured)
         if measured_classes:
             self.class_metrics.record_step(self.roster.labels, contact & (acted[:, :, None] | acted[:, None, :]),

@@ -34,9 +34,9 @@ PAPER_METRICS = (
     "max_conflict_zone_num", "conflict_zone_when_crash", "front_end_distance", "limited_lidar",
     "limited_lidar_in_conflict_zone", "front_end_distance_in_conflict_zone", "pair_distance",
 )
-EXTRA_METRICS = ("success_rate", "crash_pairs", "crashed_vehicles") + tuple(f"right_of_way_{r}" for r in RULES)
+EXTRA_METRICS = ("success_rate", "crash_pairs", "crashed_vehicles", "timed_out") + tuple(f"right_of_way_{r}" for r in RULES)
 ALL_METRICS = PAPER_METRICS + EXTRA_METRICS
-TABLE_METRICS = PAPER_METRICS + ("success_rate", "crash_pairs", "crashed_vehicles")
+TABLE_METRICS = PAPER_METRICS + ("success_rate", "crash_pairs", "crashed_vehicles", "timed_out")
 UNITS = {"success": "vehicles", "out_of_road": "agent-steps", "crash_vehicle": "vehicle-steps",
          "velocity_mean": "m/s", "velocity_mean_in_conflict_zone": "m/s", "acceleration": "m/s²",
          "acceleration_in_conflict_zone": "m/s²", "arrive_steps": "steps", "episode_steps": "steps",
@@ -44,7 +44,7 @@ UNITS = {"success": "vehicles", "out_of_road": "agent-steps", "crash_vehicle": "
          "conflict_zone_when_crash": "vehicles", "front_end_distance": "lidar/range", "limited_lidar": "fraction",
          "limited_lidar_in_conflict_zone": "fraction", "front_end_distance_in_conflict_zone": "lidar/range",
          "pair_distance": "m", "success_rate": "fraction", "crash_pairs": "pair-steps",
-         "crashed_vehicles": "vehicles"}
+         "crashed_vehicles": "vehicles", "timed_out": "vehicles"}
 
 BETTER = {"success": "higher", "out_of_road": "lower", "crash_vehicle": "lower", "velocity_mean": "higher",
           "velocity_mean_in_conflict_zone": "higher", "acceleration": "lower",
@@ -52,7 +52,7 @@ BETTER = {"success": "higher", "out_of_road": "lower", "crash_vehicle": "lower",
           "mean_conflict_zone_num": "lower", "max_conflict_zone_num": "lower", "conflict_zone_when_crash": "lower",
           "front_end_distance": "higher", "limited_lidar": "higher", "limited_lidar_in_conflict_zone": "higher",
           "front_end_distance_in_conflict_zone": "higher", "pair_distance": "higher", "success_rate": "higher",
-          "crash_pairs": "lower", "crashed_vehicles": "lower"}
+          "crash_pairs": "lower", "crashed_vehicles": "lower", "timed_out": "lower"}
 """Which value of each table metric is the better one (experiment tables bold it). Safety and efficiency read as
 in the paper's text: more arrivals, speed and clearance, fewer crashes, steps and vehicles crowding the conflict
 zone (the paper's Table III bolds the fewest, its Table IV the most; we keep one direction), and gentler
@@ -61,7 +61,7 @@ acceleration (the paper bolds the larger; comfort and energy favour the smaller)
 _SUMS = ("success", "out_of_road", "crash_vehicle", "crash_pairs", "agent_steps", "speed", "acceleration", "front", "limited",
          "zone_agent_steps", "zone_speed", "zone_acceleration", "zone_front", "zone_limited", "arrive_steps",
          "steps", "zone_count", "zone_max", "crash_steps", "zone_count_at_crash", "pair_distance",
-         "pair_steps") + tuple(f"rule_{r}" for r in RULES)
+         "pair_steps", "timed_out") + tuple(f"rule_{r}" for r in RULES)
 _INDEX = {name: i for i, name in enumerate(_SUMS)}
 
 
@@ -87,12 +87,14 @@ class EpisodeMetrics:
         self.sums[:, _INDEX[name]] += value
 
     def record_step(self, *, acted, speed, acceleration, in_zone, present, front, limited, in_contact,
-                    crash_pairs, off_road, arrived_now, steps_now, distance, rule_counts) -> None:
+                    crash_pairs, off_road, arrived_now, truncated_now, steps_now, distance, rule_counts) -> None:
         """Per-vehicle arrays [E, N] after the step (`acted` masks agent-steps; front/limited normalized);
-        in_contact: the vehicle touched another during the step; crash_pairs [E]: contacting pairs."""
+        in_contact: the vehicle touched another during the step; truncated_now: the horizon cut it off;
+        crash_pairs [E]: contacting pairs."""
         zone = acted & in_zone
         self._add("success", (arrived_now & acted).sum(1))
         self._add("out_of_road", (off_road & acted).sum(1))
+        self._add("timed_out", (truncated_now & acted).sum(1))
         touched = in_contact & acted
         events = touched.sum(1)
         self._add("crash_vehicle", events)
@@ -151,7 +153,7 @@ class EpisodeMetrics:
             "front_end_distance_in_conflict_zone": ratio(s["zone_front"], s["zone_agent_steps"]),
             "pair_distance": ratio(s["pair_distance"], s["pair_steps"]),
             "success_rate": s["success"] / max(int(self.vehicles[env]), 1),
-            "crash_pairs": s["crash_pairs"], "crashed_vehicles": crashed_vehicles,
+            "crash_pairs": s["crash_pairs"], "crashed_vehicles": crashed_vehicles, "timed_out": s["timed_out"],
         }
         out.update({f"right_of_way_{r}": ratio(s[f"rule_{r}"], rule_total) for r in RULES})
         return {k: float(v) for k, v in out.items()}
@@ -196,7 +198,7 @@ class ClassMetrics:
         pairs = np.stack([(upper & (((li == a) & (lj == b)) | ((li == b) & (lj == a)))).sum((1, 2))
                           for a, b in self.pair_index], 1)
         self.pairs += pairs
-        per_vehicle = ("acted", "in_contact", "off_road", "arrived_now")
+        per_vehicle = ("acted", "in_contact", "off_road", "arrived_now", "truncated_now")
         for c, metrics in enumerate(self.of):
             mask = labels == c
             masked = {k: (v & mask if k in per_vehicle else v) for k, v in step.items()}
