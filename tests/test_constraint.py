@@ -18,9 +18,9 @@ from optima.rl.checkpoint import latest_checkpoint, restore, save_checkpoint
 from optima.sim.core import IntersectionVecEnv, cost_bound
 
 
-def test_a_scenes_cost_summed_over_an_episode_is_its_crash_vehicle_plus_its_weighted_exits():
+def test_a_scenes_cost_summed_over_an_episode_is_its_crash_vehicle_plus_its_weighted_exits_and_timeouts():
     cfg = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 16, "horizon": 120, "cost_out_of_road": 2.5,
-                                                "out_of_road_terminal": False}}).scenario
+                                                "cost_timeout": 7.0, "out_of_road_terminal": False}}).scenario
     env = IntersectionVecEnv(cfg, num_envs=4)
     res = env.reset(seed=3)
     rng = np.random.default_rng(0)
@@ -32,12 +32,13 @@ def test_a_scenes_cost_summed_over_an_episode_is_its_crash_vehicle_plus_its_weig
         for e, metrics in res.episode_metrics.items():
             finished.setdefault(e, (totals[e], metrics))
             totals[e] = 0.0
-    checked = 0
+    checked = timeouts = 0
     for total, metrics in finished.values():
-        expected = metrics["crash_vehicle"] + 2.5 * metrics["out_of_road"]
+        expected = metrics["crash_vehicle"] + 2.5 * metrics["out_of_road"] + 7.0 * metrics["timed_out"]
         assert total == pytest.approx(expected, abs=1e-3)
         checked += expected > 0
-    assert checked  # random drivers touch and leave the road: the check is not vacuous
+        timeouts += metrics["timed_out"]
+    assert checked and timeouts  # random drivers touch, leave the road and run late: the check is not vacuous
 
 
 def episode_costs_reference(streams, vehicles):

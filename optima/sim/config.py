@@ -151,6 +151,10 @@ class ScenarioConfig:
     """safety cost of an out-of-road step, beside 1 per vehicle-step in contact (the crash_vehicle unit): what a
     constrained learner (ppo.constraint) bounds. Leaving the road must cost something there, or it becomes the
     way out of a contact"""
+    cost_timeout: In[float, 0, 1e4] = 0.0
+    """safety cost of a vehicle still driving when the horizon ends its episode (a timed_out vehicle), once, in
+    the constraint beside the contacts and exits (0: off). Creeping is the constraint's cheapest way out of a
+    contact; priced, being late costs what it loses: the arrival"""
     safe_distance: bool = False
     """enable the safe-distance term over the front lidar beams"""
     safe_distance_beams: In[int, 1, 1024] = 10

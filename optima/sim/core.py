@@ -74,15 +74,17 @@ def reward_bound(cfg: ScenarioConfig) -> float:
     return own * gain
 
 
-def cost_of(cfg: ScenarioConfig, in_contact: np.ndarray, off_road: np.ndarray) -> np.ndarray:
+def cost_of(cfg: ScenarioConfig, in_contact: np.ndarray, off_road: np.ndarray, timed_out: np.ndarray) -> np.ndarray:
     """The per-step safety cost a constrained learner bounds: 1 per vehicle-step in contact (so a scene's cost
-    summed over an episode is its crash_vehicle metric) plus cost_out_of_road per out-of-road step."""
-    return (in_contact.astype(np.float32) + np.float32(cfg.cost_out_of_road) * off_road).astype(np.float32)
+    summed over an episode is its crash_vehicle metric), cost_out_of_road per out-of-road step and cost_timeout
+    for a vehicle the horizon cuts off."""
+    return (in_contact.astype(np.float32) + np.float32(cfg.cost_out_of_road) * off_road
+            + np.float32(cfg.cost_timeout) * timed_out).astype(np.float32)
 
 
 def cost_bound(cfg: ScenarioConfig) -> float:
     """No vehicle's cost of one step can exceed this; a received cost beyond it (or below 0) is a forgery."""
-    return 1.0 + abs(cfg.cost_out_of_road)
+    return 1.0 + abs(cfg.cost_out_of_road) + abs(cfg.cost_timeout)
 
 
 class IntersectionVecEnv:
@@ -271,7 +273,7 @@ class IntersectionVecEnv:
         self._earned += terms["progress"]
         result.reward_terms = {k: v.astype(np.float32) for k, v in terms.items()}
         result.reward = sum(terms.values()).astype(np.float32)
-        result.cost = cost_of(cfg, acted & (crash_events > 0), off_road)
+        result.cost = cost_of(cfg, acted & (crash_events > 0), off_road, truncated)
         measured = dict(
             acted=acted, speed=st.speed, acceleration=st.acceleration, in_zone=in_zone, present=st.present | leaving,
             front=lidar_norm[..., self._front].min(axis=-1), limited=(lidar_norm >= 1.0).mean(axis=-1),
