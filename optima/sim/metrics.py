@@ -34,9 +34,11 @@ PAPER_METRICS = (
     "max_conflict_zone_num", "conflict_zone_when_crash", "front_end_distance", "limited_lidar",
     "limited_lidar_in_conflict_zone", "front_end_distance_in_conflict_zone", "pair_distance",
 )
-EXTRA_METRICS = ("success_rate", "crash_pairs", "crashed_vehicles", "timed_out") + tuple(f"right_of_way_{r}" for r in RULES)
+SCENE_EXTRAS = ("success_rate", "crash_pairs", "crashed_vehicles", "timed_out")
+"""Our metrics beside the paper's that every experiment table shows"""
+EXTRA_METRICS = SCENE_EXTRAS + tuple(f"right_of_way_{r}" for r in RULES)
 ALL_METRICS = PAPER_METRICS + EXTRA_METRICS
-TABLE_METRICS = PAPER_METRICS + ("success_rate", "crash_pairs", "crashed_vehicles", "timed_out")
+TABLE_METRICS = PAPER_METRICS + SCENE_EXTRAS
 UNITS = {"success": "vehicles", "out_of_road": "agent-steps", "crash_vehicle": "vehicle-steps",
          "velocity_mean": "m/s", "velocity_mean_in_conflict_zone": "m/s", "acceleration": "m/s²",
          "acceleration_in_conflict_zone": "m/s²", "arrive_steps": "steps", "episode_steps": "steps",
