@@ -4,10 +4,10 @@
 # Override with `--set section.key=value`, e.g. `optima train --set ppo.lr=3e-4`; `optima train --algo sac
 # --policy ctce` picks algo.name (a registered algorithm: ppo, sac, ddpg, td3) and algo.policy (ctde | ctce).
 #
-# The training recipe is the staged safe one (docs/training.md, "Safe policies"): the crash penalty on a
+# The training recipe is the staged safe one (docs/safe-policies.md): the crash penalty on a
 # contact's onset with the paper's safe distance and right-of-way drive alone for the first 20 % of the budget,
 # then PPO's PID Lagrangian holds crash vehicle-steps plus 10 per out-of-road step to a limit falling from 1000
-# to 25 over the next 15 % (docs/training.md, twelfth round). The model's defaults are the paper's baseline
+# to 25 over the next 15 % (docs/safe-policies.md, twelfth round). The model's defaults are the paper's baseline
 # reward; the experiments vary these.
 scenario:
   out_of_road_terminal: true   # MetaDrive's multi-agent default; the paper's authors keep such vehicles (docs/training.md)

@@ -1,7 +1,7 @@
 title: "Safety levers, second round: the throttle's meaning, the batch, the crash penalty's shape, the exit's price (PPO-CTDE)"
 description: >
   The variants of the second round of the lever screen (2026-12-18), run from declarations with a few of them
-  at a time and merged into docs/results/safety (docs/training.md, "Safe policies: the lever screen"); a
+  at a time and merged into docs/results/safety (docs/safe-policies.md); a
   variant that did clearly worse than every baseline seed on seed 0 was stopped there (screened out).
   target_speed: the throttle names a target speed (highway-env's speed controller follows it). wide: 256
   agent-sequences per update, 16 minibatches. onset: the crash penalty once per other vehicle a vehicle starts

@@ -31,7 +31,7 @@ class PPOConfig:
     """under the constraint: fixed, ent_coef as given; advantage, ent_coef / (1 + lambda), divided as the
     advantage is, so the bonus keeps its weight against the policy's objective. Fixed, that weight grows with
     1 + lambda, since Adam's step does not shrink with the loss's scale: 53x at lambda 52. Divided, the
-    40-vehicle default's noise fell further and its contacts rose fourfold (docs/training.md, fourteenth round)"""
+    40-vehicle default's noise fell further and its contacts rose fourfold (docs/safe-policies.md, fourteenth round)"""
     max_grad_norm: In[float, 0, 1e6, 'open'] = 0.5
     """gradient-norm clip"""
     clip_per_network: bool = False
@@ -59,7 +59,7 @@ class PPOConfig:
     """the cost's value: shared, a second head on the reward critic's trunk (nearly free); separate, a critic
     network of its own (about a quarter more update work), whose features do not have to serve the reward's
     value too: as contacts grow rare the shared head's explained variance fell from 0.75 to 0.27 while the
-    reward head's rose to 0.96 (docs/training.md, twelfth round)"""
+    reward head's rose to 0.96 (docs/safe-policies.md, twelfth round)"""
     constraint: Literal["off", "lagrangian", "pid"] = "off"
     """safety as a constraint: the policy maximizes reward subject to episode cost <= cost_limit, with the
     advantage (A_reward - lambda A_cost) / (1 + lambda) and a learned multiplier lambda. lagrangian: lambda
