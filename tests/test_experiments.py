@@ -11,11 +11,12 @@ import sys
 import time
 
 import pytest
+from rich.console import Console
 
 from optima.config import ConfigError
 from optima.experiments import report, spec
 from optima.experiments.job import EVAL_SEED, SELECTION_SEED, candidates
-from optima.experiments.runner import Settings, choose_dir
+from optima.experiments.runner import Settings, choose_dir, collect, fingerprint, plan
 from optima.sim.metrics import BETTER, TABLE_METRICS
 
 TINY = ["--set", "scenario.num_vehicles=4", "--set", "scenario.horizon=40", "--set", "actor.num_envs=1",
@@ -278,25 +279,34 @@ def test_cli_refuses_what_it_cannot_run(tmp_path, forked_cli):
 
 
 def test_changed_settings_start_a_new_folder(tmp_path):
-    from rich.console import Console
-
     rules = spec.find("rules", spec.builtin_dir())
     settings = Settings(budget="1m")
     first = choose_dir(rules, settings, tmp_path, fresh=False, console=Console(quiet=True))
     first.mkdir(parents=True)
-    from optima.experiments.runner import fingerprint
-
     (first / "experiment.json").write_text(json.dumps({"fingerprint": fingerprint(rules, settings)}))
     assert choose_dir(rules, settings, tmp_path, fresh=False, console=Console(quiet=True)) == first
     assert choose_dir(rules, Settings(budget="1m", seeds=5), tmp_path, False, Console(quiet=True)) == first
     later = Settings(budget="1m", seeds=2, first_seed=1)  # other seeds of the same experiment: the same folder
     assert choose_dir(rules, later, tmp_path, False, Console(quiet=True)) == first
-    from optima.experiments.runner import plan
-
     assert sorted({job.seed for job in plan(rules, later, first)}) == [1, 2]
     assert {job.config.run.seed for job in plan(rules, later, first)} == {1, 2}
     assert choose_dir(rules, Settings(budget="2m"), tmp_path, False, Console(quiet=True)) != first
     assert choose_dir(rules, settings, tmp_path, fresh=True, console=Console(quiet=True)) != first
+
+
+def test_seeds_added_to_a_folder_report_with_those_before(tmp_path):
+    """`--first-seed 1` after `--seeds 1` in the same folder: results.json holds seeds 0 and 1 in plan order,
+    not only the last command's; a seed neither command finished is not reported."""
+    rules = spec.find("rules", spec.builtin_dir())
+    out = tmp_path / "rules" / "run"
+    first, later = Settings(budget="1m", seeds=1), Settings(budget="1m", seeds=2, first_seed=1)
+    finished = plan(rules, first, out) + [j for j in plan(rules, later, out) if j.seed == 1]
+    for job in finished:
+        job.job_dir.mkdir(parents=True)
+        job.result_path.write_text(json.dumps({"variant": job.variant, "seed": job.seed, "run": job.name}))
+    results = collect(rules, later, plan(rules, later, out), out)
+    assert [(r["seed"], r["variant"]) for r in results["runs"]] == [(s, v) for s in (0, 1) for v in rules.variants]
+    assert {u["seed"] for u in results["unfinished"]} == {2}
 
 
 @pytest.mark.parametrize("edit, expected", [
