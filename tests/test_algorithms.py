@@ -3,20 +3,25 @@ arrays alone (the record schema end to end: test_records.py)."""
 
 import dataclasses
 import math
+import warnings
 
 import numpy as np
 import pytest
 import torch
 
-from optima.algos import ALGORITHMS, REGISTERED, make_learner, make_store, policy_outputs, synthetic_batch
-from optima.algos.common import batch_from_arrays
+from optima.algos import ALGORITHMS, REGISTERED, make_learner, make_policy, make_store, policy_outputs, synthetic_batch
+from optima.algos.common import batch_from_arrays, clip_and_step
 from optima.algos.ddpg.learner import actor_loss as dpg_loss
 from optima.algos.ddpg.learner import critic_target as ddpg_target
-from optima.algos.ddpg.learner import smoothed_target_action
+from optima.algos.ddpg.learner import smallest, smoothed_target_action
+from optima.algos.ppo.learner import LR_FACTOR_RANGE, LR_FACTOR_STEP, adapted_lr_factor, explained_variance
 from optima.algos.sac.learner import actor_loss, critic_loss, critic_target, temperature_loss
 from optima.algos.schema import Dims
 from optima.config import OptimaConfig, from_dict
-from optima.rl.nets import ActorBody, PolicySpec, Rows, act_active, polyak, rows_from_arrays
+from optima.process import keep_freed_memory
+from optima.rl.checkpoint import latest_checkpoint, restore, save_checkpoint
+from optima.rl.nets import (ActorBody, Critic, PolicySpec, Rows, Tanh, act_active, cpu_has_bf16_units, polyak,
+                            resolve_precision, rows_from_arrays)
 from optima.sim.core import IntersectionVecEnv
 from optima.wire.codec import Sender, VersionGate
 from optima.services.actor.main import expected_outputs, observation_request, parse_reply
@@ -172,7 +177,6 @@ def request_of(res, active=None):
 
 def test_inference_batching_never_splits_or_mixes_environments():
     config = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 6}, "algo": {"policy": "ctce", "hidden": [16, 16]}})
-    from optima.algos import make_policy
 
     torch.manual_seed(0)
     policy = make_policy(config).eval()
@@ -198,7 +202,6 @@ def test_inference_batching_never_splits_or_mixes_environments():
 def policy_and_scene_with_empty_slots(algo: str, kind: str):
     """A small policy of the algorithm and kind, and a scene of 3 environments x 6 slots, some of them not
     acting (two of the first environment's, one of the last's)."""
-    from optima.algos import make_policy
 
     config = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 6},
                                       "algo": {"name": algo, "policy": kind, "hidden": [16, 16]}})
@@ -248,7 +251,6 @@ def test_acting_on_active_rows_only_gives_the_full_pass_outputs(algo, kind):
 
 @pytest.mark.parametrize("algo", REGISTERED)
 def test_each_algorithm_updates_on_its_batch_schema(algo):
-
     config = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 4}, "algo": {"name": algo, "hidden": [16, 16]},
                                       **{name: {"batch_size": 16, "updates_per_batch": 2}
                                          for name, a in ALGORITHMS.items() if not a.on_policy}})
@@ -260,8 +262,6 @@ def test_each_algorithm_updates_on_its_batch_schema(algo):
 
 
 def test_td3_bootstraps_from_the_smaller_twin_and_delays_the_actor_and_targets():
-    from optima.algos.ddpg.learner import smallest
-
     reward, done = torch.tensor([1.0, 0.5]), torch.tensor([False, True])
     next_q = smallest((torch.tensor([2.0, 3.0]), torch.tensor([1.0, 4.0])))
     assert torch.equal(next_q, torch.tensor([1.0, 3.0])) and torch.equal(smallest((next_q,)), next_q)
@@ -286,8 +286,6 @@ def test_td3_bootstraps_from_the_smaller_twin_and_delays_the_actor_and_targets()
 def test_a_bf16_update_follows_the_fp32_one_and_keeps_fp32_state():
     """learner.precision=bf16: the same minibatch's losses and gradients as fp32 within bf16's precision, the
     weights and Adam's moments stay fp32, and the update moves the parameters the same way."""
-    import dataclasses
-
 
     base = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 4}, "algo": {"hidden": [64, 64]},
                                     "ppo": {"epochs": 1, "minibatches": 1, "target_kl": 0.0}})
@@ -316,7 +314,6 @@ def test_a_bf16_update_follows_the_fp32_one_and_keeps_fp32_state():
 def test_the_fp32_tanh_gives_nn_tanhs_values_and_gradients(dtype):
     """nets.Tanh evaluates in fp32 for speed; in either dtype its outputs and input gradients are nn.Tanh's to
     within fp32 rounding (bf16: one rounding step), alone and under autocast."""
-    from optima.rl.nets import Tanh
 
     torch.manual_seed(3)
     x = (4 * torch.randn(512, 64)).to(dtype)
@@ -337,12 +334,10 @@ def test_the_fp32_tanh_gives_nn_tanhs_values_and_gradients(dtype):
     layer = torch.nn.Linear(64, 64)
     with torch.autocast("cpu", dtype=torch.bfloat16):
         a, b = torch.nn.Tanh()(layer(x.float())), Tanh()(layer(x.float()))
-    assert a.dtype == b.dtype == torch.bfloat16 and float((a.float() - b.float()).abs().max()) <= 2.0 ** -7
+    assert a.dtype == b.dtype == torch.bfloat16 and float((a.float() - b.float()).abs().max().detach()) <= 2.0 ** -7
 
 
 def test_auto_precision_is_bf16_for_ppo_where_the_cpu_has_bf16_units():
-    from optima.rl.nets import cpu_has_bf16_units, resolve_precision
-
     cpu = torch.device("cpu")
     assert resolve_precision("fp32", cpu) == "fp32" and resolve_precision("bf16", cpu) == "bf16"
     assert resolve_precision("auto", cpu) == ("bf16" if cpu_has_bf16_units() else "fp32")
@@ -360,7 +355,6 @@ def test_auto_precision_is_bf16_for_ppo_where_the_cpu_has_bf16_units():
 def test_freed_memory_is_kept_for_reuse():
     """The services' allocator setting (glibc's mallopt) takes: without it a bf16 update page-faults on every
     fresh activation."""
-    from optima.process import keep_freed_memory
 
     assert keep_freed_memory()
 
@@ -369,7 +363,6 @@ def test_freed_memory_is_kept_for_reuse():
 def test_the_factored_critic_equals_its_concatenated_reference(with_action):
     """The global state's share of the first layer, computed once per environment row, is the same function as
     the one Linear over each row's concatenated input (values and gradients)."""
-    from optima.rl.nets import Critic, PolicySpec, Rows
 
     torch.manual_seed(1)
     spec = PolicySpec(observation_size=9, neighbour_size=12, global_size=20, hidden=(32, 32))
@@ -391,8 +384,6 @@ def test_the_factored_critic_equals_its_concatenated_reference(with_action):
 
 def test_a_batch_from_read_only_arrays_owns_its_memory_and_warns_nothing():
     """Decoded batches view a message's read-only bytes: the tensors must be copies, not views torch warns about."""
-    import warnings
-
 
     data = np.frombuffer(np.arange(6, dtype=np.float32).tobytes(), dtype=np.float32)
     with warnings.catch_warnings():
@@ -405,7 +396,6 @@ def test_a_batch_from_read_only_arrays_owns_its_memory_and_warns_nothing():
 
 def test_gradients_are_clipped_jointly_or_per_network():
     """ppo.clip_per_network: the actor's step no longer shrinks with the critic's gradient."""
-    from optima.algos.common import clip_and_step
 
     def params(actor_grad: float, critic_grad: float):
         actor, critic = torch.nn.Parameter(torch.zeros(4)), torch.nn.Parameter(torch.zeros(4))
@@ -435,8 +425,6 @@ def test_gradients_are_clipped_jointly_or_per_network():
 
 
 def test_the_kl_adaptive_step_shrinks_over_twice_the_target_grows_under_half_and_stays_in_range():
-    from optima.algos.ppo.learner import LR_FACTOR_RANGE, LR_FACTOR_STEP, adapted_lr_factor
-
     assert adapted_lr_factor(1.0, 0.05, 0.01) == pytest.approx(1 / LR_FACTOR_STEP)
     assert adapted_lr_factor(1.0, 0.001, 0.01) == pytest.approx(LR_FACTOR_STEP)
     assert adapted_lr_factor(2.0, 0.01, 0.01) == 2.0 and adapted_lr_factor(2.0, math.nan, 0.01) == 2.0
@@ -447,8 +435,6 @@ def test_the_kl_adaptive_step_shrinks_over_twice_the_target_grows_under_half_and
 
 
 def test_the_kl_adaptive_rate_scales_the_schedule_and_travels_with_a_checkpoint(tmp_path):
-    from optima.rl.checkpoint import latest_checkpoint, restore, save_checkpoint
-
     config = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 4}, "algo": {"hidden": [16, 16]},
                                       "ppo": {"lr_kl_target": 100.0}})  # every KL is under half of it
     learner = make_learner(config, "cpu")
@@ -469,8 +455,6 @@ def test_the_kl_adaptive_rate_scales_the_schedule_and_travels_with_a_checkpoint(
 
 
 def test_ppo_reports_how_well_each_critic_head_predicted_its_returns():
-    from optima.algos.ppo.learner import explained_variance
-
     returns = torch.tensor([1.0, 2.0, 3.0, 4.0])
     assert explained_variance(returns, returns) == 1.0
     assert explained_variance(returns, torch.zeros(4)) == pytest.approx(0.0)

@@ -1,12 +1,29 @@
 """Human drivers in the scene: drawn at reset, never agents, and driving as the IDM model does (stopping in a
 queue, yielding at the box, following every kind of route)."""
 
+import json
+import subprocess
+import sys
+
 import numpy as np
 import pytest
+import torch
 
+from optima.algos import make_learner
+from optima.algos.schema import Dims, step_values
+from optima.config import OptimaConfig, dump_config, from_dict
+from optima.policies import load_policy
+from optima.rl.checkpoint import save_checkpoint
+from optima.rl.nets import rows_from_arrays
 from optima.sim.core import IntersectionVecEnv
 from optima.sim.drivers import HUMAN, POLICY
 from optima.sim.geometry import TURN_NAMES
+from optima.sim.obs import NEIGHBOUR_FEATURES
+from optima.sim.recording import McapRecorder, read_frames
+from optima.sim.render import COLOURS, GROUP_COLOURS, _to_px, draw_frame, gif_from_mcap, scene_of
+from optima.wire.codec import Sender, WireError
+from services.actor.main import learning_only, observation_request
+from services.inference.main import batch_rows, forward, parse_request
 from tests.conftest import route_id
 
 
@@ -127,9 +144,6 @@ def test_metrics_split_by_class_add_up_to_the_scenes():
 
 
 def test_observe_human_marks_human_neighbours_in_one_more_feature():
-    from optima.algos.schema import Dims
-    from optima.sim.obs import NEIGHBOUR_FEATURES
-
     env = IntersectionVecEnv(num_envs=2, num_vehicles=16, human_vehicles=6, observe_human=True)
     result = env.reset(seed=1)
     f = len(NEIGHBOUR_FEATURES)
@@ -166,14 +180,6 @@ def test_policy_groups_are_dealt_out_every_episode_and_measured_apart():
 
 
 def test_eval_mixes_checkpoints_of_different_algorithms(tmp_path, forked_cli):
-    import json
-
-    import torch
-
-    from optima.algos import make_learner
-    from optima.config import OptimaConfig, dump_config, from_dict
-    from optima.rl.checkpoint import save_checkpoint
-
     def checkpoint(name, **sections):
         config = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 6, "horizon": 30}, "algo": {"hidden": [8, 8]},
                                           **sections})
@@ -196,9 +202,6 @@ def test_eval_mixes_checkpoints_of_different_algorithms(tmp_path, forked_cli):
 
 
 def test_pictures_and_recordings_mark_who_drives_each_vehicle(tmp_path):
-    from optima.sim.recording import McapRecorder, read_frames
-    from optima.sim.render import COLOURS, GROUP_COLOURS, _to_px, draw_frame, gif_from_mcap, scene_of
-
     env = IntersectionVecEnv(num_envs=1, num_vehicles=12, human_vehicles=3, horizon=60)
     env.policy_groups = [("a", 5), ("b", 4)]
     env.reset(seed=2)
@@ -236,12 +239,6 @@ def test_pictures_and_recordings_mark_who_drives_each_vehicle(tmp_path):
 
 
 def partner_checkpoint(path, vehicles=6, **sections):
-    import torch
-
-    from optima.algos import make_learner
-    from optima.config import OptimaConfig, dump_config, from_dict
-    from optima.rl.checkpoint import save_checkpoint
-
     config = from_dict(OptimaConfig, {"scenario": {"num_vehicles": vehicles, "horizon": 40},
                                       "algo": {"hidden": [8, 8]}, **sections})
     torch.manual_seed(1)
@@ -254,16 +251,6 @@ def test_inference_answers_each_row_with_the_policy_the_request_names(tmp_path):
     """A pass over rows of the learning policy and of a partner: each policy on its own rows, as alone (a CTCE
     partner pools over its own group), the partner's action deterministic, the learner's other outputs zero
     on the partner's rows; a request naming a policy the replica does not serve is refused."""
-    import torch
-
-    from optima.algos.schema import Dims
-    from optima.policies import load_policy
-    from optima.rl.nets import rows_from_arrays
-    from optima.wire.codec import WireError
-    from optima.wire.codec import Sender
-    from optima.algos.schema import step_values
-    from services.actor.main import learning_only, observation_request
-    from services.inference.main import batch_rows, forward, parse_request
 
     partner, _, _ = load_policy(partner_checkpoint(tmp_path / "sac", algo={"name": "sac", "policy": "ctce",
                                                                             "hidden": [8, 8]}))
@@ -296,9 +283,6 @@ def test_training_beside_a_frozen_partner_policy(tmp_path):
     """`inference.partners`: a frozen checkpoint drives some of every scene's vehicles through the services
     while the learning policy trains on the rest; the evaluation measures both groups and the contacts
     between them, and a partner that cannot read the scene is refused before anything starts."""
-    import json
-    import subprocess
-    import sys
 
     partner = partner_checkpoint(tmp_path / "sac", algo={"name": "sac", "policy": "ctce", "hidden": [8, 8]})
     tiny = ["--set", "scenario.num_vehicles=6", "--set", "scenario.horizon=40", "--set", "actor.num_envs=2",
