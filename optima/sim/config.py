@@ -154,7 +154,9 @@ class ScenarioConfig:
     cost_timeout: In[float, 0, 1e4] = 0.0
     """safety cost of a vehicle still driving when the horizon ends its episode (a timed_out vehicle), once, in
     the constraint beside the contacts and exits (0: off). Creeping is the constraint's cheapest way out of a
-    contact; priced, being late costs what it loses: the arrival"""
+    contact; priced, being late costs what it loses: the arrival. At 10 on the 40-vehicle default, three seeds
+    (docs/safe-policies.md, sixteenth round): on time where the policy drove well, but a seed that drove poorly
+    when the constraint started could not meet the limit at all (the multiplier at its cap): not the default"""
     safe_distance: bool = False
     """enable the safe-distance term over the front lidar beams"""
     safe_distance_beams: In[int, 1, 1024] = 10
