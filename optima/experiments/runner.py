@@ -307,17 +307,14 @@ def scenario_of(jobs: list[Job]) -> dict[str, list]:
     return {key: sorted({getattr(j.config.scenario, key) for j in jobs}) for key in SCENARIO_KEYS}
 
 
-def finished_results(experiment: Experiment, jobs: list[Job], out: Path) -> list[dict]:
-    """Every finished run of this folder, seed-major as `plan` orders them: this command's and those an earlier
-    command with other seeds finished here (the folder's fingerprint says they share the declaration and the
-    settings, so `--first-seed 1 --seeds 2` after `--seeds 1` reports seeds 0-2)."""
-    planned = {j.job_dir.name for j in jobs}
-    found = [j.result_path for j in jobs] + sorted(p for p in (out / "jobs").glob("*/result.json")
-                                                   if p.parent.name not in planned)
-    runs = [json.loads(p.read_text()) for p in found if p.is_file()]
+def finished_results(experiment: Experiment, out: Path) -> list[dict]:
+    """Every finished run of this folder, seed-major in the declaration's variant order as `plan` orders them:
+    this command's and those an earlier command with other seeds finished here (the folder's fingerprint says
+    they share the declaration and the settings, so `--first-seed 1 --seeds 2` after `--seeds 1` reports seeds
+    0-2); read from the folder as mixes.collect reads its mixes."""
     order = list(experiment.variants)
-    runs = [r for r in runs if r.get("variant") in order]
-    return sorted(runs, key=lambda r: (r["seed"], order.index(r["variant"])))
+    runs = [json.loads(p.read_text()) for p in (out / "jobs").glob("*/result.json")]
+    return sorted((r for r in runs if r.get("variant") in order), key=lambda r: (r["seed"], order.index(r["variant"])))
 
 
 def collect(experiment: Experiment, settings: Settings, jobs: list[Job], out: Path) -> dict:
@@ -329,7 +326,7 @@ def collect(experiment: Experiment, settings: Settings, jobs: list[Job], out: Pa
         "settings": asdict(settings),
         "paper": {"table": experiment.paper, "columns": paper_table(experiment.paper)},
         "scenario": scenario_of(jobs),
-        "runs": finished_results(experiment, jobs, out),
+        "runs": finished_results(experiment, out),
         "unfinished": [{"variant": j.variant, "seed": j.seed, "state": j.state}
                        for j in jobs if not j.result_path.is_file()],
         **({"mixes": mixes.collect(out)} if experiment.mixes else {}),
