@@ -202,7 +202,6 @@ def test_inference_batching_never_splits_or_mixes_environments():
 def policy_and_scene_with_empty_slots(algo: str, kind: str):
     """A small policy of the algorithm and kind, and a scene of 3 environments x 6 slots, some of them not
     acting (two of the first environment's, one of the last's)."""
-
     config = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 6},
                                       "algo": {"name": algo, "policy": kind, "hidden": [16, 16]}})
     torch.manual_seed(0)
@@ -286,7 +285,6 @@ def test_td3_bootstraps_from_the_smaller_twin_and_delays_the_actor_and_targets()
 def test_a_bf16_update_follows_the_fp32_one_and_keeps_fp32_state():
     """learner.precision=bf16: the same minibatch's losses and gradients as fp32 within bf16's precision, the
     weights and Adam's moments stay fp32, and the update moves the parameters the same way."""
-
     base = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 4}, "algo": {"hidden": [64, 64]},
                                     "ppo": {"epochs": 1, "minibatches": 1, "target_kl": 0.0}})
     batch = batch_from_arrays(*synthetic_batch(base, 256), "cpu")
@@ -314,7 +312,6 @@ def test_a_bf16_update_follows_the_fp32_one_and_keeps_fp32_state():
 def test_the_fp32_tanh_gives_nn_tanhs_values_and_gradients(dtype):
     """nets.Tanh evaluates in fp32 for speed; in either dtype its outputs and input gradients are nn.Tanh's to
     within fp32 rounding (bf16: one rounding step), alone and under autocast."""
-
     torch.manual_seed(3)
     x = (4 * torch.randn(512, 64)).to(dtype)
     grad = torch.randn(512, 64).to(dtype)
@@ -355,7 +352,6 @@ def test_auto_precision_is_bf16_for_ppo_where_the_cpu_has_bf16_units():
 def test_freed_memory_is_kept_for_reuse():
     """The services' allocator setting (glibc's mallopt) takes: without it a bf16 update page-faults on every
     fresh activation."""
-
     assert keep_freed_memory()
 
 
@@ -363,7 +359,6 @@ def test_freed_memory_is_kept_for_reuse():
 def test_the_factored_critic_equals_its_concatenated_reference(with_action):
     """The global state's share of the first layer, computed once per environment row, is the same function as
     the one Linear over each row's concatenated input (values and gradients)."""
-
     torch.manual_seed(1)
     spec = PolicySpec(observation_size=9, neighbour_size=12, global_size=20, hidden=(32, 32))
     critic = Critic(spec, with_action=with_action).double()
@@ -384,7 +379,6 @@ def test_the_factored_critic_equals_its_concatenated_reference(with_action):
 
 def test_a_batch_from_read_only_arrays_owns_its_memory_and_warns_nothing():
     """Decoded batches view a message's read-only bytes: the tensors must be copies, not views torch warns about."""
-
     data = np.frombuffer(np.arange(6, dtype=np.float32).tobytes(), dtype=np.float32)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
@@ -396,7 +390,6 @@ def test_a_batch_from_read_only_arrays_owns_its_memory_and_warns_nothing():
 
 def test_gradients_are_clipped_jointly_or_per_network():
     """ppo.clip_per_network: the actor's step no longer shrinks with the critic's gradient."""
-
     def params(actor_grad: float, critic_grad: float):
         actor, critic = torch.nn.Parameter(torch.zeros(4)), torch.nn.Parameter(torch.zeros(4))
         actor.grad, critic.grad = torch.full((4,), actor_grad / 2), torch.full((4,), critic_grad / 2)

@@ -251,7 +251,6 @@ def test_inference_answers_each_row_with_the_policy_the_request_names(tmp_path):
     """A pass over rows of the learning policy and of a partner: each policy on its own rows, as alone (a CTCE
     partner pools over its own group), the partner's action deterministic, the learner's other outputs zero
     on the partner's rows; a request naming a policy the replica does not serve is refused."""
-
     partner, _, _ = load_policy(partner_checkpoint(tmp_path / "sac", algo={"name": "sac", "policy": "ctce",
                                                                             "hidden": [8, 8]}))
     learning, _, config = load_policy(partner_checkpoint(tmp_path / "ppo"))
@@ -283,7 +282,6 @@ def test_training_beside_a_frozen_partner_policy(tmp_path):
     """`inference.partners`: a frozen checkpoint drives some of every scene's vehicles through the services
     while the learning policy trains on the rest; the evaluation measures both groups and the contacts
     between them, and a partner that cannot read the scene is refused before anything starts."""
-
     partner = partner_checkpoint(tmp_path / "sac", algo={"name": "sac", "policy": "ctce", "hidden": [8, 8]})
     tiny = ["--set", "scenario.num_vehicles=6", "--set", "scenario.horizon=40", "--set", "actor.num_envs=2",
             "--set", "actor.segment_horizon=16", "--set", "buffer.batch_sequences=8", "--set", "ppo.epochs=1",
