@@ -20,8 +20,8 @@ def segment(version: int, horizon=4, agents=3, active_agents=3, seed=0):
     agent = {"observation": f(horizon, agents, 5), "neighbours": f(horizon, agents, 2, 7),
              "action": f(horizon, agents, 2), "log_prob": f(horizon, agents), "value": f(horizon, agents),
              "cost_value": f(horizon, agents), "reward": np.ones((horizon, agents), np.float32),
-             "cost": np.zeros((horizon, agents), np.float32), "done": np.zeros((horizon, agents), bool),
-             "mask": mask}
+             "cost": np.zeros((horizon, agents), np.float32), "arrived": np.zeros((horizon, agents), bool),
+             "done": np.zeros((horizon, agents), bool), "mask": mask}
     env = {"global_state": f(horizon, 10), "policy_version": np.full(horizon, version, np.int64)}
     return agent, env, {"value": np.zeros(agents, np.float32), "cost_value": np.zeros(agents, np.float32)}
 

@@ -7,15 +7,18 @@ import numpy as np
 import pytest
 import torch
 
-from optima.algos import make_learner, synthetic_batch
+from optima.algos import make_learner, make_store, record_schema, synthetic_batch
 from optima.algos.common import batch_from_arrays
 from optima.algos.ppo.config import PPOConfig
 from optima.algos.ppo.constraint import Multiplier
-from optima.algos.ppo.store import EpisodeCosts
+from optima.algos.ppo.store import EpisodeMeasures
+from optima.algos.schema import SegmentRecorder, step_values
+from optima.app.train import stats_line
 from optima.budget import parse_budget
 from optima.config import ConfigError, OptimaConfig, from_dict
 from optima.rl.checkpoint import latest_checkpoint, restore, save_checkpoint
 from optima.sim.core import IntersectionVecEnv, cost_bound
+from optima.sim.scripted import route_follower
 
 
 def test_a_scenes_cost_summed_over_an_episode_is_its_crash_vehicle_plus_its_weighted_exits_and_timeouts():
@@ -41,51 +44,87 @@ def test_a_scenes_cost_summed_over_an_episode_is_its_crash_vehicle_plus_its_weig
     assert checked and timeouts  # random drivers touch, leave the road and run late: the check is not vacuous
 
 
-def episode_costs_reference(streams, vehicles):
-    """Every vehicle-episode's summed cost, one agent slot and one step at a time, in the order they end."""
+def episode_measures_reference(streams):
+    """Every vehicle-episode's summed cost and whether it arrived, one agent slot and one step at a time, in
+    the order they end."""
     finished = []
     for stream in streams:
         running = {}
-        for cost, done, mask in stream:
+        for cost, done, mask, arrived in stream:
             for t in range(cost.shape[0]):
                 for n in range(cost.shape[1]):
                     if mask[t, n]:
                         running[n] = running.get(n, 0.0) + float(cost[t, n])
                         if done[t, n]:
-                            finished.append((running.pop(n), t))
-    return [c for c, _ in finished]
+                            finished.append((running.pop(n), bool(arrived[t, n])))
+    return finished
 
 
-def test_episode_costs_sum_each_vehicle_episode_across_segments():
+def test_episode_measures_sum_each_vehicle_episode_across_segments_and_count_its_arrival():
     rng = np.random.default_rng(1)
     vehicles, horizon = 5, 7
     stream = []
     for _ in range(6):  # one stream of consecutive segments; episodes span segment boundaries
         mask = rng.random((horizon, vehicles)) < 0.9
-        stream.append((rng.integers(0, 3, (horizon, vehicles)).astype(np.float32),
-                       mask & (rng.random((horizon, vehicles)) < 0.15), mask))
-    costs = EpisodeCosts(vehicles, window=1000)
-    for cost, done, mask in stream:
-        costs.add(("a", 0), cost, done, mask)
-    expected = episode_costs_reference([stream], vehicles)
-    assert len(expected) > 5
-    assert sorted(costs.finished) == pytest.approx(sorted(expected))
-    assert costs.mean() == pytest.approx(np.mean(expected) * vehicles)
+        done = mask & (rng.random((horizon, vehicles)) < 0.15)
+        stream.append((rng.integers(0, 3, (horizon, vehicles)).astype(np.float32), done, mask,
+                       rng.random((horizon, vehicles)) < 0.5))  # arrivals also where no episode ends: not counted
+    measures = EpisodeMeasures(vehicles, window=1000)
+    for cost, done, mask, arrived in stream:
+        measures.add(("a", 0), cost, done, mask, arrived)
+    expected = episode_measures_reference([stream])
+    assert len(expected) > 5 and 0 < sum(a for _, a in expected) < len(expected)
+    assert sorted(measures.finished) == pytest.approx(sorted(c for c, _ in expected))
+    assert measures.mean() == pytest.approx(np.mean([c for c, _ in expected]) * vehicles)
+    assert measures.success() == pytest.approx(np.mean([a for _, a in expected]))
 
 
-def test_episode_costs_keep_streams_apart_and_forget_beyond_the_window():
-    costs = EpisodeCosts(vehicles=2, window=2)  # the last 4 vehicle-episodes
+def test_episode_measures_keep_streams_apart_and_forget_beyond_the_window():
+    measures = EpisodeMeasures(vehicles=2, window=2)  # the last 4 vehicle-episodes
     ones, done = np.ones((3, 2), np.float32), np.zeros((3, 2), bool)
     ended = done.copy()
     ended[2] = True
-    costs.add(("a", 0), ones, done, ~done)  # stream a: 3 steps so far
-    costs.add(("b", 0), 5 * ones, ended, ~done)  # stream b: ends at 15 each
-    assert sorted(costs.finished) == [15.0, 15.0]
-    costs.add(("a", 0), ones, ended, ~done)  # stream a ends at 6 each
-    assert sorted(costs.finished) == [6.0, 6.0, 15.0, 15.0] and costs.mean() == pytest.approx(2 * 10.5)
-    costs.add(("a", 0), ones, ended, ~done)  # two more: the two oldest (b's) are forgotten
-    assert sorted(costs.finished) == [3.0, 3.0, 6.0, 6.0]
-    assert math.isnan(EpisodeCosts(3, 4).mean())
+    measures.add(("a", 0), ones, done, ~done, done)  # stream a: 3 steps so far
+    measures.add(("b", 0), 5 * ones, ended, ~done, ended)  # stream b: ends at 15 each, both arrive
+    assert sorted(measures.finished) == [15.0, 15.0] and measures.success() == 1.0
+    measures.add(("a", 0), ones, ended, ~done, done)  # stream a ends at 6 each, neither arrives
+    assert sorted(measures.finished) == [6.0, 6.0, 15.0, 15.0] and measures.mean() == pytest.approx(2 * 10.5)
+    assert measures.success() == 0.5
+    measures.add(("a", 0), ones, ended, ~done, done)  # two more: the two oldest (b's) are forgotten
+    assert sorted(measures.finished) == [3.0, 3.0, 6.0, 6.0] and measures.success() == 0.0
+    assert math.isnan(EpisodeMeasures(3, 4).mean()) and math.isnan(EpisodeMeasures(3, 4).success())
+
+
+def test_the_buffers_training_success_is_the_scenes_arrivals():
+    """What the actor records of a scripted drive, through the buffer's store, counts every vehicle-episode
+    once and its arrival as the episode metrics do (the success a constraint can wait for)."""
+    config = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 8, "horizon": 200},
+                                      "buffer": {"cost_window_episodes": 1000}})
+    env, store, schema = IntersectionVecEnv(config.scenario, num_envs=2), make_store(config), record_schema(config)
+    res, success = env.reset(seed=5), []
+    pending_ends, pending_arrivals = np.zeros(2), np.zeros(2)  # of each environment's episode still running
+    while len(success) < 6:
+        recorder = SegmentRecorder(schema)
+        for _ in range(config.actor.segment_horizon):
+            outputs = {"action": route_follower(env, res), **{k: np.zeros(res.active.shape, np.float32)
+                                                              for k in ("log_prob", "value", "cost_value")}}
+            after = env.step(outputs["action"])
+            recorder.record(step_values(res, outputs, 0, after))
+            pending_ends += (after.terminated & res.active).sum(axis=1)
+            pending_arrivals += after.events["arrived"].sum(axis=1)
+            for e, metrics in after.episode_metrics.items():
+                success.append(metrics["success_rate"])
+                pending_ends[e] = pending_arrivals[e] = 0
+            res = after
+        tail = {k: np.zeros(res.active.shape, np.float32) for k in ("value", "cost_value")}
+        for e, steps, tail_e in recorder.segments(tail):
+            store.add(("a", e), {f.name: steps[f.name] for f in schema.of("agent")},
+                      {f.name: steps[f.name] for f in schema.of("env")}, tail_e)
+    assert 0.1 < np.mean(success) < 0.95  # some arrive, not all: the check can fail
+    assert len(store.episodes.arrived) == 8 * len(success) + pending_ends.sum()
+    assert sum(store.episodes.arrived) == pytest.approx(8 * sum(success) + pending_arrivals.sum())
+    assert store.episodes.success() == pytest.approx(
+        (8 * sum(success) + pending_arrivals.sum()) / (8 * len(success) + pending_ends.sum()))
 
 
 def closed_loop(cfg: PPOConfig, steps=3000, lag=0.99, start=300.0):
@@ -140,6 +179,46 @@ def test_a_delayed_constraint_waits_then_anneals_its_limit():
         from_dict(OptimaConfig, {"ppo": {"constraint_delay": 0.9, "cost_limit_anneal": 0.2}})
 
 
+def test_a_constraint_that_waits_for_success_starts_where_it_is_reached_and_stays_on():
+    """ppo.constraint_start_success: past constraint_delay the multiplier waits for the training success; the
+    start is fixed at the first update that sees it, the limit's curriculum runs from there, and a later dip in
+    success does not stop the constraint."""
+    cfg = PPOConfig(constraint="pid", cost_limit=100.0, cost_limit_start=1000.0, cost_limit_anneal=0.2,
+                    constraint_delay=0.2, constraint_start_success=0.8)
+    m = Multiplier(cfg)
+    assert m.update(1e6, progress=0.1, episode_success=0.9) == 0.0  # before the delay, whatever the success
+    assert m.update(1e6, progress=0.3, episode_success=0.79) == 0.0
+    assert m.update(1e6, progress=0.35, episode_success=math.nan) == 0.0  # no measure yet: it waits
+    assert math.isnan(m.start) and m.limit(0.6) == 1000.0
+    assert m.update(1e6, progress=0.4, episode_success=0.8) > 0.0
+    assert m.start == 0.4 and m.limit(0.5) == pytest.approx(550.0) and m.limit(0.7) == 100.0
+    lam = m.lam
+    assert m.update(1e6, progress=0.45, episode_success=0.1) >= lam and m.start == 0.4
+
+
+def test_a_constraint_that_waits_for_success_starts_by_its_deadline():
+    cfg = PPOConfig(constraint="lagrangian", constraint_delay=0.2, constraint_start_success=0.9,
+                    constraint_start_by=0.5)
+    m = Multiplier(cfg)
+    assert m.update(1e6, progress=0.49, episode_success=0.3) == 0.0
+    assert m.update(1e6, progress=0.5, episode_success=0.3) > 0.0 and m.start == 0.5
+    without = Multiplier(PPOConfig(constraint="lagrangian", constraint_delay=0.2))  # no success needed
+    assert without.start == 0.2 and without.update(1e6, progress=0.2) > 0.0
+    with pytest.raises(ConfigError, match="constraint_start_by"):
+        from_dict(OptimaConfig, {"ppo": {"constraint_delay": 0.3, "constraint_start_by": 0.2}})
+
+
+def test_the_display_says_the_constraint_waits_until_it_starts():
+    config = from_dict(OptimaConfig, {"ppo": {"constraint": "pid", "constraint_start_success": 0.8}})
+    s = {"success_rate": 0.71, "crash_vehicle": 212.5, "updates": 1234, "version_gap": 1.4, "discarded": 0.01,
+         "episode_cost": 1234.5, "cost_limit": 1000.0, "cost_multiplier": 0.0, "constraint_start": math.nan}
+    waiting = stats_line(s, 10_432.0, config).splitlines()
+    assert waiting[-1] == "pid constraint: episode cost 1234.5, limit 1000.0, waiting"
+    started = stats_line({**s, "constraint_start": 0.31, "cost_multiplier": 2.5}, 10_432.0, config).splitlines()
+    assert started[-1].endswith("multiplier 2.500")
+    assert max(len(line) for line in waiting + started) <= 80
+
+
 def test_the_constrained_advantage_weighs_cost_against_reward():
     m = Multiplier(PPOConfig(constraint="lagrangian", multiplier_init=3.0))
     a, c = torch.tensor([1.0, -2.0]), torch.tensor([0.5, 1.0])
@@ -168,18 +247,19 @@ def test_the_entropy_bonus_is_divided_as_the_advantage_where_asked():
 
 
 def test_the_multiplier_travels_with_a_checkpoint(tmp_path):
-    config = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 4}, "ppo": {"constraint": "pid"}})
+    config = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 4},
+                                      "ppo": {"constraint": "pid", "constraint_start_success": 0.5}})
     learner = make_learner(config, "cpu")
-    for cost in (80.0, 60.0, 40.0):
-        learner.multiplier.update(cost)
+    for cost, success in ((80.0, 0.2), (60.0, 0.6), (40.0, 0.4)):
+        learner.multiplier.update(cost, 0.5, success)
     state = {k: v.clone() for k, v in learner.multiplier.state_dict().items()}
     save_checkpoint(tmp_path, learner.modules, learner.optimizers, 3, {"algo": "ppo"})
     fresh = make_learner(config, "cpu")
-    assert fresh.multiplier.lam == 0.0
+    assert fresh.multiplier.lam == 0.0 and math.isnan(fresh.multiplier.start)
     restore(latest_checkpoint(tmp_path), fresh.modules, fresh.optimizers, "cpu")
     for key, value in state.items():
         torch.testing.assert_close(fresh.multiplier.state_dict()[key], value, equal_nan=True)
-    assert fresh.multiplier.lam == learner.multiplier.lam > 0
+    assert fresh.multiplier.lam == learner.multiplier.lam > 0 and fresh.multiplier.start == 0.5
 
 
 @pytest.mark.parametrize("text, seconds, samples", [("8M", math.inf, 8e6), ("500K samples", math.inf, 5e5),

@@ -8,11 +8,13 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 # the launcher's algorithm-neutral learner curves (curves.csv, the plots); an algorithm maps the ones it has.
-# The last six are what a collapse or a stall is diagnosed by: how far each update moves the policy (approximate
-# KL, clipped fraction), its exploration (log-std), how well the critic predicts the reward's and the cost's
-# returns (explained variance of each head), its step (learning rate).
-CURVES = ("policy_loss", "critic_loss", "entropy", "episode_cost", "cost_limit", "cost_multiplier", "approx_kl",
-          "clip_fraction", "log_std", "explained_variance", "cost_explained_variance", "lr")
+# The constraint's: the episode cost and training success the buffer measured, the limit, the multiplier and
+# the budget fraction the constraint started at. The last six are what a collapse or a stall is diagnosed by:
+# how far each update moves the policy (approximate KL, clipped fraction), its exploration (log-std), how well
+# the critic predicts the reward's and the cost's returns (explained variance of each head), its step.
+CURVES = ("policy_loss", "critic_loss", "entropy", "episode_cost", "episode_success", "cost_limit",
+          "cost_multiplier", "constraint_start", "approx_kl", "clip_fraction", "log_std", "explained_variance",
+          "cost_explained_variance", "lr")
 
 
 @dataclass(frozen=True)

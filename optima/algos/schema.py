@@ -97,6 +97,7 @@ NEIGHBOURS = Field("neighbours", "float32", ("K", "F"), bound="feature_bound")
 GLOBAL_STATE = Field("global_state", "float32", ("G",), per="env", bound="feature_bound")
 REWARD = Field("reward", "float32", bound="reward_bound")
 COST = Field("cost", "float32", bound="cost_bound")
+ARRIVED = Field("arrived", "bool")  # the agent reached its exit this step
 
 
 def check_array(field: Field, a: np.ndarray, expected_shape: tuple[int, ...], where: str,
@@ -146,7 +147,7 @@ def step_values(before, outputs: dict, version: int, after=None) -> dict:
               "policy_version": np.full(before.active.shape[0], version, np.int64), **outputs}
     if after is not None:
         values.update(reward=after.reward, cost=after.cost, done=after.terminated | after.truncated, terminated=after.terminated,
-                      truncated=after.truncated)
+                      truncated=after.truncated, arrived=after.events["arrived"])
     return values
 
 
@@ -234,7 +235,8 @@ def parse_segment(msg, schema: RecordSchema, dims: Dims, horizon: int, algo: str
 def batch_message(messages_pb2, header, algo: str, agent: dict, env: dict, info: dict):
     msg = messages_pb2.TrainingBatch(header=header, algo=algo, learner_version=int(info["learner_version"]),
                                      mean_version_gap=float(info["mean_version_gap"]),
-                                     episode_cost=float(info.get("episode_cost", math.nan)))
+                                     episode_cost=float(info.get("episode_cost", math.nan)),
+                                     episode_success=float(info.get("episode_success", math.nan)))
     encode_fields(msg.agent, agent)
     encode_fields(msg.env, env)
     return msg

@@ -41,7 +41,7 @@ def smooth(values: np.ndarray, weight: float = 0.9) -> np.ndarray:
     return out
 
 
-PANELS = (("success_rate", "success rate (last 50 episodes)"),
+PANELS = (("success_rate", "success rate (last 50 episodes; the buffer's orange)"),
           ("crash_vehicle", "crash vehicle-steps per episode"),
           ("episode_return", "episode return per vehicle"),
           ("episode_cost", "episode cost (limit dashed)"), ("policy_loss", "policy loss"),
@@ -76,6 +76,12 @@ def plot_curves(csv_path: Path, png_path: Path, title: str = "") -> None:
         ax.plot(samples, smooth(values), color="tab:blue", linewidth=1.8)
         if name == "episode_cost" and np.isfinite(col("cost_limit")).any():
             ax.plot(samples, col("cost_limit"), color="tab:red", linestyle="--", linewidth=1.2)
+        if name == "success_rate" and np.isfinite(col("episode_success")).any():
+            ax.plot(samples, smooth(col("episode_success")), color="tab:orange", linewidth=1.5)
+        if name in ("episode_cost", "cost_multiplier"):
+            started = np.isfinite(col("constraint_start"))  # NaN until the constraint acts
+            if started.any():
+                ax.axvline(samples[np.argmax(started)], color="gray", linestyle=":", linewidth=1.2)
         if name == "explained_variance" and np.isfinite(col("cost_explained_variance")).any():
             ax.plot(samples, smooth(col("cost_explained_variance")), color="tab:orange", linewidth=1.5)
         ax.set_title(label, fontsize=10)

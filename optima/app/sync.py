@@ -58,7 +58,8 @@ def train_sync(config: OptimaConfig, max_samples: int, on_update=None):
         while (taken := store.take_batch()) is not None:
             agent, env_rows, info = taken
             learner.update(batch_from_arrays(agent, env_rows, torch.device("cpu")), min(1.0, samples / max_samples),
-                           episode_cost=info.get("episode_cost", math.nan))  # the budget's schedules, as a learner
+                           episode_cost=info.get("episode_cost", math.nan),  # the budget's schedules, as a learner
+                           episode_success=info.get("episode_success", math.nan))
             samples += len(agent["env_row"])
             version += 1
             store.learner_version = version

@@ -231,8 +231,9 @@ def log_progress(board, s: dict, rate: float, config: OptimaConfig) -> None:
             ("episode_return", "episode/return"), ("discarded", "buffer/discarded_fraction"),
             ("version_gap", "buffer/version_gap")]
     if constrained(config):
-        tags += [("episode_cost", "constraint/episode_cost"), ("cost_limit", "constraint/cost_limit"),
-                 ("cost_multiplier", "constraint/multiplier")]
+        tags += [("episode_cost", "constraint/episode_cost"), ("episode_success", "constraint/episode_success"),
+                 ("cost_limit", "constraint/cost_limit"), ("cost_multiplier", "constraint/multiplier"),
+                 ("constraint_start", "constraint/start")]
     for key, tag in tags:
         if s[key] == s[key]:  # NaN until the first episode ends
             board.add_scalar(tag, s[key], step)
@@ -249,8 +250,9 @@ def stats_line(s: dict, rate: float, config: OptimaConfig) -> str:
     if constrained(config):
         cost = "-" if s["episode_cost"] != s["episode_cost"] else f"{s['episode_cost']:.1f}"
         limit = config.algorithm.cost_limit if s["cost_limit"] != s["cost_limit"] else s["cost_limit"]
+        waiting = s["constraint_start"] != s["constraint_start"]
         line += (f"\n{config.algorithm.constraint} constraint: episode cost {cost}, limit {limit:.1f}, "
-                 f"multiplier {s['cost_multiplier']:.3f}")
+                 + ("waiting" if waiting else f"multiplier {s['cost_multiplier']:.3f}"))
     return line
 
 

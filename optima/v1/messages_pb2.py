@@ -25,7 +25,7 @@ _sym_db = _symbol_database.Default()
 from optima.v1 import common_pb2 as optima_dot_v1_dot_common__pb2
 
 
-DESCRIPTOR = _descriptor_pool.Default().AddSerializedFile(b'\n\x18optima/v1/messages.proto\x12\toptima.v1\x1a\x16optima/v1/common.proto\"\xf3\x01\n\x10ObservationBatch\x12!\n\x06header\x18\x01 \x01(\x0b\x32\x11.optima.v1.Header\x12&\n\x0bobservation\x18\x02 \x01(\x0b\x32\x11.optima.v1.Tensor\x12%\n\nneighbours\x18\x03 \x01(\x0b\x32\x11.optima.v1.Tensor\x12\'\n\x0cglobal_state\x18\x04 \x01(\x0b\x32\x11.optima.v1.Tensor\x12!\n\x06\x61\x63tive\x18\x05 \x01(\x0b\x32\x11.optima.v1.Tensor\x12!\n\x06policy\x18\x06 \x01(\x0b\x32\x11.optima.v1.Tensor\"\xc1\x01\n\x0b\x41\x63tionReply\x12!\n\x06header\x18\x01 \x01(\x0b\x32\x11.optima.v1.Header\x12\x16\n\x0epolicy_version\x18\x02 \x01(\x04\x12\x34\n\x07outputs\x18\x03 \x03(\x0b\x32#.optima.v1.ActionReply.OutputsEntry\x1a\x41\n\x0cOutputsEntry\x12\x0b\n\x03key\x18\x01 \x01(\t\x12 \n\x05value\x18\x02 \x01(\x0b\x32\x11.optima.v1.Tensor:\x02\x38\x01\"\xdd\x03\n\x11TrajectorySegment\x12!\n\x06header\x18\x01 \x01(\x0b\x32\x11.optima.v1.Header\x12\x11\n\tenv_index\x18\x02 \x01(\r\x12\x0c\n\x04\x61lgo\x18\x03 \x01(\t\x12\x36\n\x05\x61gent\x18\x04 \x03(\x0b\x32\'.optima.v1.TrajectorySegment.AgentEntry\x12\x32\n\x03\x65nv\x18\x05 \x03(\x0b\x32%.optima.v1.TrajectorySegment.EnvEntry\x12\x34\n\x04tail\x18\x06 \x03(\x0b\x32&.optima.v1.TrajectorySegment.TailEntry\x12\"\n\x07\x63\x61rried\x18\x07 \x01(\x0b\x32\x11.optima.v1.Tensor\x1a?\n\nAgentEntry\x12\x0b\n\x03key\x18\x01 \x01(\t\x12 \n\x05value\x18\x02 \x01(\x0b\x32\x11.optima.v1.Tensor:\x02\x38\x01\x1a=\n\x08\x45nvEntry\x12\x0b\n\x03key\x18\x01 \x01(\t\x12 \n\x05value\x18\x02 \x01(\x0b\x32\x11.optima.v1.Tensor:\x02\x38\x01\x1a>\n\tTailEntry\x12\x0b\n\x03key\x18\x01 \x01(\t\x12 \n\x05value\x18\x02 \x01(\x0b\x32\x11.optima.v1.Tensor:\x02\x38\x01\"\xed\x02\n\rTrainingBatch\x12!\n\x06header\x18\x01 \x01(\x0b\x32\x11.optima.v1.Header\x12\x0c\n\x04\x61lgo\x18\x02 \x01(\t\x12\x32\n\x05\x61gent\x18\x03 \x03(\x0b\x32#.optima.v1.TrainingBatch.AgentEntry\x12.\n\x03\x65nv\x18\x04 \x03(\x0b\x32!.optima.v1.TrainingBatch.EnvEntry\x12\x17\n\x0flearner_version\x18\x05 \x01(\x04\x12\x18\n\x10mean_version_gap\x18\x06 \x01(\x01\x12\x14\n\x0c\x65pisode_cost\x18\x07 \x01(\x01\x1a?\n\nAgentEntry\x12\x0b\n\x03key\x18\x01 \x01(\t\x12 \n\x05value\x18\x02 \x01(\x0b\x32\x11.optima.v1.Tensor:\x02\x38\x01\x1a=\n\x08\x45nvEntry\x12\x0b\n\x03key\x18\x01 \x01(\t\x12 \n\x05value\x18\x02 \x01(\x0b\x32\x11.optima.v1.Tensor:\x02\x38\x01\"I\n\x13WeightsAnnouncement\x12!\n\x06header\x18\x01 \x01(\x0b\x32\x11.optima.v1.Header\x12\x0f\n\x07version\x18\x02 \x01(\x04\"t\n\x0bWeightsBlob\x12!\n\x06header\x18\x01 \x01(\x0b\x32\x11.optima.v1.Header\x12\x0f\n\x07version\x18\x02 \x01(\x04\x12\x13\n\x0bsafetensors\x18\x03 \x01(\x0c\x12\x0e\n\x06sha256\x18\x04 \x01(\t\x12\x0c\n\x04\x61lgo\x18\x05 \x01(\t\"\xa1\x01\n\nBufferFlow\x12!\n\x06header\x18\x01 \x01(\x0b\x32\x11.optima.v1.Header\x12\x11\n\taccepting\x18\x02 \x01(\x08\x12/\n\x05taken\x18\x03 \x03(\x0b\x32 .optima.v1.BufferFlow.TakenEntry\x1a,\n\nTakenEntry\x12\x0b\n\x03key\x18\x01 \x01(\t\x12\r\n\x05value\x18\x02 \x01(\x04:\x02\x38\x01\"\xcc\x01\n\x0e\x45pisodeMetrics\x12!\n\x06header\x18\x01 \x01(\x0b\x32\x11.optima.v1.Header\x12\x16\n\x0epolicy_version\x18\x02 \x01(\x04\x12\x37\n\x07metrics\x18\x03 \x03(\x0b\x32&.optima.v1.EpisodeMetrics.MetricsEntry\x12\x16\n\x0e\x65pisode_return\x18\x04 \x01(\x01\x1a.\n\x0cMetricsEntry\x12\x0b\n\x03key\x18\x01 \x01(\t\x12\r\n\x05value\x18\x02 \x01(\x01:\x02\x38\x01\"\xc4\x01\n\rServiceStatus\x12!\n\x06header\x18\x01 \x01(\x0b\x32\x11.optima.v1.Header\x12\r\n\x05state\x18\x02 \x01(\t\x12\x38\n\x08\x63ounters\x18\x03 \x03(\x0b\x32&.optima.v1.ServiceStatus.CountersEntry\x12\x16\n\x0epolicy_version\x18\x04 \x01(\x04\x1a/\n\rCountersEntry\x12\x0b\n\x03key\x18\x01 \x01(\t\x12\r\n\x05value\x18\x02 \x01(\x01:\x02\x38\x01\x62\x06proto3')
+DESCRIPTOR = _descriptor_pool.Default().AddSerializedFile(b'\n\x18optima/v1/messages.proto\x12\toptima.v1\x1a\x16optima/v1/common.proto\"\xf3\x01\n\x10ObservationBatch\x12!\n\x06header\x18\x01 \x01(\x0b\x32\x11.optima.v1.Header\x12&\n\x0bobservation\x18\x02 \x01(\x0b\x32\x11.optima.v1.Tensor\x12%\n\nneighbours\x18\x03 \x01(\x0b\x32\x11.optima.v1.Tensor\x12\'\n\x0cglobal_state\x18\x04 \x01(\x0b\x32\x11.optima.v1.Tensor\x12!\n\x06\x61\x63tive\x18\x05 \x01(\x0b\x32\x11.optima.v1.Tensor\x12!\n\x06policy\x18\x06 \x01(\x0b\x32\x11.optima.v1.Tensor\"\xc1\x01\n\x0b\x41\x63tionReply\x12!\n\x06header\x18\x01 \x01(\x0b\x32\x11.optima.v1.Header\x12\x16\n\x0epolicy_version\x18\x02 \x01(\x04\x12\x34\n\x07outputs\x18\x03 \x03(\x0b\x32#.optima.v1.ActionReply.OutputsEntry\x1a\x41\n\x0cOutputsEntry\x12\x0b\n\x03key\x18\x01 \x01(\t\x12 \n\x05value\x18\x02 \x01(\x0b\x32\x11.optima.v1.Tensor:\x02\x38\x01\"\xdd\x03\n\x11TrajectorySegment\x12!\n\x06header\x18\x01 \x01(\x0b\x32\x11.optima.v1.Header\x12\x11\n\tenv_index\x18\x02 \x01(\r\x12\x0c\n\x04\x61lgo\x18\x03 \x01(\t\x12\x36\n\x05\x61gent\x18\x04 \x03(\x0b\x32\'.optima.v1.TrajectorySegment.AgentEntry\x12\x32\n\x03\x65nv\x18\x05 \x03(\x0b\x32%.optima.v1.TrajectorySegment.EnvEntry\x12\x34\n\x04tail\x18\x06 \x03(\x0b\x32&.optima.v1.TrajectorySegment.TailEntry\x12\"\n\x07\x63\x61rried\x18\x07 \x01(\x0b\x32\x11.optima.v1.Tensor\x1a?\n\nAgentEntry\x12\x0b\n\x03key\x18\x01 \x01(\t\x12 \n\x05value\x18\x02 \x01(\x0b\x32\x11.optima.v1.Tensor:\x02\x38\x01\x1a=\n\x08\x45nvEntry\x12\x0b\n\x03key\x18\x01 \x01(\t\x12 \n\x05value\x18\x02 \x01(\x0b\x32\x11.optima.v1.Tensor:\x02\x38\x01\x1a>\n\tTailEntry\x12\x0b\n\x03key\x18\x01 \x01(\t\x12 \n\x05value\x18\x02 \x01(\x0b\x32\x11.optima.v1.Tensor:\x02\x38\x01\"\x86\x03\n\rTrainingBatch\x12!\n\x06header\x18\x01 \x01(\x0b\x32\x11.optima.v1.Header\x12\x0c\n\x04\x61lgo\x18\x02 \x01(\t\x12\x32\n\x05\x61gent\x18\x03 \x03(\x0b\x32#.optima.v1.TrainingBatch.AgentEntry\x12.\n\x03\x65nv\x18\x04 \x03(\x0b\x32!.optima.v1.TrainingBatch.EnvEntry\x12\x17\n\x0flearner_version\x18\x05 \x01(\x04\x12\x18\n\x10mean_version_gap\x18\x06 \x01(\x01\x12\x14\n\x0c\x65pisode_cost\x18\x07 \x01(\x01\x12\x17\n\x0f\x65pisode_success\x18\x08 \x01(\x01\x1a?\n\nAgentEntry\x12\x0b\n\x03key\x18\x01 \x01(\t\x12 \n\x05value\x18\x02 \x01(\x0b\x32\x11.optima.v1.Tensor:\x02\x38\x01\x1a=\n\x08\x45nvEntry\x12\x0b\n\x03key\x18\x01 \x01(\t\x12 \n\x05value\x18\x02 \x01(\x0b\x32\x11.optima.v1.Tensor:\x02\x38\x01\"I\n\x13WeightsAnnouncement\x12!\n\x06header\x18\x01 \x01(\x0b\x32\x11.optima.v1.Header\x12\x0f\n\x07version\x18\x02 \x01(\x04\"t\n\x0bWeightsBlob\x12!\n\x06header\x18\x01 \x01(\x0b\x32\x11.optima.v1.Header\x12\x0f\n\x07version\x18\x02 \x01(\x04\x12\x13\n\x0bsafetensors\x18\x03 \x01(\x0c\x12\x0e\n\x06sha256\x18\x04 \x01(\t\x12\x0c\n\x04\x61lgo\x18\x05 \x01(\t\"\xa1\x01\n\nBufferFlow\x12!\n\x06header\x18\x01 \x01(\x0b\x32\x11.optima.v1.Header\x12\x11\n\taccepting\x18\x02 \x01(\x08\x12/\n\x05taken\x18\x03 \x03(\x0b\x32 .optima.v1.BufferFlow.TakenEntry\x1a,\n\nTakenEntry\x12\x0b\n\x03key\x18\x01 \x01(\t\x12\r\n\x05value\x18\x02 \x01(\x04:\x02\x38\x01\"\xcc\x01\n\x0e\x45pisodeMetrics\x12!\n\x06header\x18\x01 \x01(\x0b\x32\x11.optima.v1.Header\x12\x16\n\x0epolicy_version\x18\x02 \x01(\x04\x12\x37\n\x07metrics\x18\x03 \x03(\x0b\x32&.optima.v1.EpisodeMetrics.MetricsEntry\x12\x16\n\x0e\x65pisode_return\x18\x04 \x01(\x01\x1a.\n\x0cMetricsEntry\x12\x0b\n\x03key\x18\x01 \x01(\t\x12\r\n\x05value\x18\x02 \x01(\x01:\x02\x38\x01\"\xc4\x01\n\rServiceStatus\x12!\n\x06header\x18\x01 \x01(\x0b\x32\x11.optima.v1.Header\x12\r\n\x05state\x18\x02 \x01(\t\x12\x38\n\x08\x63ounters\x18\x03 \x03(\x0b\x32&.optima.v1.ServiceStatus.CountersEntry\x12\x16\n\x0epolicy_version\x18\x04 \x01(\x04\x1a/\n\rCountersEntry\x12\x0b\n\x03key\x18\x01 \x01(\t\x12\r\n\x05value\x18\x02 \x01(\x01:\x02\x38\x01\x62\x06proto3')
 
 _globals = globals()
 _builder.BuildMessageAndEnumDescriptors(DESCRIPTOR, _globals)
@@ -65,25 +65,25 @@ if not _descriptor._USE_C_DESCRIPTORS:
   _globals['_TRAJECTORYSEGMENT_TAILENTRY']._serialized_start=921
   _globals['_TRAJECTORYSEGMENT_TAILENTRY']._serialized_end=983
   _globals['_TRAININGBATCH']._serialized_start=986
-  _globals['_TRAININGBATCH']._serialized_end=1351
+  _globals['_TRAININGBATCH']._serialized_end=1376
   _globals['_TRAININGBATCH_AGENTENTRY']._serialized_start=793
   _globals['_TRAININGBATCH_AGENTENTRY']._serialized_end=856
   _globals['_TRAININGBATCH_ENVENTRY']._serialized_start=858
   _globals['_TRAININGBATCH_ENVENTRY']._serialized_end=919
-  _globals['_WEIGHTSANNOUNCEMENT']._serialized_start=1353
-  _globals['_WEIGHTSANNOUNCEMENT']._serialized_end=1426
-  _globals['_WEIGHTSBLOB']._serialized_start=1428
-  _globals['_WEIGHTSBLOB']._serialized_end=1544
-  _globals['_BUFFERFLOW']._serialized_start=1547
-  _globals['_BUFFERFLOW']._serialized_end=1708
-  _globals['_BUFFERFLOW_TAKENENTRY']._serialized_start=1664
-  _globals['_BUFFERFLOW_TAKENENTRY']._serialized_end=1708
-  _globals['_EPISODEMETRICS']._serialized_start=1711
-  _globals['_EPISODEMETRICS']._serialized_end=1915
-  _globals['_EPISODEMETRICS_METRICSENTRY']._serialized_start=1869
-  _globals['_EPISODEMETRICS_METRICSENTRY']._serialized_end=1915
-  _globals['_SERVICESTATUS']._serialized_start=1918
-  _globals['_SERVICESTATUS']._serialized_end=2114
-  _globals['_SERVICESTATUS_COUNTERSENTRY']._serialized_start=2067
-  _globals['_SERVICESTATUS_COUNTERSENTRY']._serialized_end=2114
+  _globals['_WEIGHTSANNOUNCEMENT']._serialized_start=1378
+  _globals['_WEIGHTSANNOUNCEMENT']._serialized_end=1451
+  _globals['_WEIGHTSBLOB']._serialized_start=1453
+  _globals['_WEIGHTSBLOB']._serialized_end=1569
+  _globals['_BUFFERFLOW']._serialized_start=1572
+  _globals['_BUFFERFLOW']._serialized_end=1733
+  _globals['_BUFFERFLOW_TAKENENTRY']._serialized_start=1689
+  _globals['_BUFFERFLOW_TAKENENTRY']._serialized_end=1733
+  _globals['_EPISODEMETRICS']._serialized_start=1736
+  _globals['_EPISODEMETRICS']._serialized_end=1940
+  _globals['_EPISODEMETRICS_METRICSENTRY']._serialized_start=1894
+  _globals['_EPISODEMETRICS_METRICSENTRY']._serialized_end=1940
+  _globals['_SERVICESTATUS']._serialized_start=1943
+  _globals['_SERVICESTATUS']._serialized_end=2139
+  _globals['_SERVICESTATUS_COUNTERSENTRY']._serialized_start=2092
+  _globals['_SERVICESTATUS_COUNTERSENTRY']._serialized_end=2139
 # @@protoc_insertion_point(module_scope)

@@ -37,9 +37,9 @@ def run_dir(config: OptimaConfig) -> Path:
     return Path(config.run.runs_dir) / config.run.name
 
 
-def fetch_batch(ctx: ServiceContext, rank: int, schema, dims: Dims) -> tuple[dict, dict, float, float] | None:
+def fetch_batch(ctx: ServiceContext, rank: int, schema, dims: Dims) -> tuple[dict, dict, float, float, float] | None:
     """Ask the buffer for this rank's share; waits (bounded by the query timeout) until it is ready. Returns
-    (agent rows, env rows, mean version gap, episode cost)."""
+    (agent rows, env rows, mean version gap, episode cost, episode success)."""
     for reply in ctx.session.get(ctx.keys.batch(rank), timeout=ctx.config.transport.query_timeout_s,
                                  consolidation=every_reply()):
         if reply.ok is None:
@@ -47,7 +47,8 @@ def fetch_batch(ctx: ServiceContext, rank: int, schema, dims: Dims) -> tuple[dic
         try:
             msg = decode(messages_pb2.TrainingBatch, reply.ok.payload.to_bytes(), ctx.max_bytes, ctx.keys.run)
             agent, env = parse_batch(msg, schema, dims, ctx.config.algo.name)
-            return agent, env, msg.mean_version_gap, checked_episode_cost(msg.episode_cost, ctx.config, dims)
+            return (agent, env, msg.mean_version_gap, checked_episode_cost(msg.episode_cost, ctx.config, dims),
+                    checked_episode_success(msg.episode_success))
         except WireError as exc:
             ctx.rejections.record("TrainingBatch", exc)
     return None
@@ -61,12 +62,19 @@ def checked_episode_cost(cost: float, config: OptimaConfig, dims: Dims) -> float
     return cost
 
 
-def shared_episode_cost(cost: float, world: int) -> float:
-    """The mean of the ranks' episode costs (NaN where none has one), so every rank's multiplier takes the
-    same step."""
+def checked_episode_success(success: float) -> float:
+    """The batch's training success, NaN (none measured yet) or a fraction."""
+    if not (math.isnan(success) or 0.0 <= success <= 1.0):
+        raise WireError("out_of_range", f"batch.episode_success {success:.3g} is outside [0, 1]")
+    return success
+
+
+def shared_mean(value: float, world: int) -> float:
+    """The mean of the ranks' measures (NaN where none has one), so every rank's multiplier takes the same
+    step."""
     if world == 1:
-        return cost
-    t = torch.tensor([0.0 if math.isnan(cost) else cost, 0.0 if math.isnan(cost) else 1.0], dtype=torch.float64)
+        return value
+    t = torch.tensor([0.0 if math.isnan(value) else value, 0.0 if math.isnan(value) else 1.0], dtype=torch.float64)
     dist.all_reduce(t)
     return float(t[0] / t[1]) if t[1] > 0 else math.nan
 
@@ -171,7 +179,7 @@ def train(config: OptimaConfig, ctx: ServiceContext, learner, device, progress: 
             retry.wait()  # a get with no route returns at once: never a busy loop while the buffer is away
             continue
         retry.reset()
-        agent, env, gap, episode_cost = fetched
+        agent, env, gap, episode_cost, episode_success = fetched
         # the learning-rate schedule follows the budget: wall-clock, or the samples all ranks consumed
         fraction = torch.tensor([progress.budget_fraction(budget)])
         if world > 1:
@@ -179,7 +187,8 @@ def train(config: OptimaConfig, ctx: ServiceContext, learner, device, progress: 
         updating = time.monotonic()
         with progress.clock("update"):
             stats = learner.update(batch_from_arrays(agent, env, device), float(fraction),
-                                   episode_cost=shared_episode_cost(episode_cost, world))
+                                   episode_cost=shared_mean(episode_cost, world),
+                                   episode_success=shared_mean(episode_success, world))
         progress.updated(learner, len(agent["env_row"]), gap, waited, time.monotonic() - updating, stats)
         if outputs is not None:
             with progress.clock("publish"):

@@ -10,7 +10,8 @@ ALGORITHM = Algorithm(
     record="optima.algos.ppo.record", store="optima.algos.ppo.store", policy="optima.algos.ppo.policy",
     learner="optima.algos.ppo.learner", on_policy=True, squashed_actions=False, bf16=True, compiled=True,
     curves={"policy_loss": "policy_loss", "critic_loss": "value_loss", "entropy": "entropy",
-            "episode_cost": "episode_cost", "cost_multiplier": "cost_multiplier", "cost_limit": "cost_limit",
+            "episode_cost": "episode_cost", "episode_success": "episode_success", "cost_limit": "cost_limit",
+            "cost_multiplier": "cost_multiplier", "constraint_start": "constraint_start",
             "approx_kl": "approx_kl", "clip_fraction": "clip_fraction", "log_std": "log_std",
             "explained_variance": "explained_variance", "cost_explained_variance": "cost_explained_variance",
             "lr": "lr"})

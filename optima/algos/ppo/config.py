@@ -79,6 +79,14 @@ class PPOConfig:
     """the constraint waits this fraction of the run's budget before it acts: until then the multiplier stays
     at multiplier_init (the reward alone trains when that is 0) and the limit's curriculum has not begun, so a
     policy learns to drive first and is held to the limit once it does (0: from the start)"""
+    constraint_start_success: In[float, 0, 1] = 0.0
+    """past constraint_delay, the constraint also waits until the training success (the fraction of the buffer's
+    recent training vehicle-episodes that arrived) reaches this: it starts at the first update that sees it, and
+    the limit's curriculum runs from there (0: at constraint_delay). How well a policy drives when the
+    constraint starts decides whether it meets the limit (docs/safe-policies.md)"""
+    constraint_start_by: In[float, 0, 1] = 1.0
+    """with constraint_start_success, the latest start: a policy that never reaches that success is held to the
+    constraint from this fraction of the budget all the same"""
     multiplier_init: In[float, 0, 1e6] = 0.0
     """lambda at the start"""
     multiplier_max: In[float, 0, 1e6] = 100.0
@@ -100,6 +108,9 @@ class PPOConfig:
         if self.multiplier_init > self.multiplier_max:
             raise ConfigError(f"ppo.multiplier_init must be <= ppo.multiplier_max ({self.multiplier_max}), got "
                               f"{self.multiplier_init}")
+        if self.constraint_start_by < self.constraint_delay:
+            raise ConfigError(f"ppo.constraint_start_by must be >= ppo.constraint_delay ({self.constraint_delay}), "
+                              f"got {self.constraint_start_by}")
         if self.constraint_delay + self.cost_limit_anneal > 1:
             raise ConfigError(f"ppo.constraint_delay + ppo.cost_limit_anneal must be <= 1 (fractions of one "
                               f"budget), got {self.constraint_delay} + {self.cost_limit_anneal}")

@@ -11,8 +11,10 @@ references read for this):
   rise, which damps the oscillation.
 
 The violation is relative, episode cost / limit - 1, so one set of gains fits every limit; the limit may follow
-a curriculum from a loose start to ppo.cost_limit over part of the budget. The state is a
-module's buffers, so checkpoints carry it and a resumed learner continues with the same lambda.
+a curriculum from a loose start to ppo.cost_limit over part of the budget. The constraint starts at
+ppo.constraint_delay, or later, once the training success reaches ppo.constraint_start_success (by
+ppo.constraint_start_by at the latest). The state is a module's buffers, so checkpoints carry it and a resumed
+learner continues with the same lambda and start.
 """
 
 from __future__ import annotations
@@ -33,24 +35,44 @@ class Multiplier(nn.Module):
                                                    dtype=torch.float64))
         self.register_buffer("integral", torch.tensor(float(cfg.multiplier_init), dtype=torch.float64))
         self.register_buffer("smoothed", torch.tensor(math.nan, dtype=torch.float64))  # EMA of cost / limit
+        self.register_buffer("started", torch.tensor(math.nan, dtype=torch.float64))  # budget fraction; NaN: not yet
 
     @property
     def lam(self) -> float:
         return float(self.value)
 
+    @property
+    def start(self) -> float:
+        """The budget fraction the constraint starts at: constraint_delay, or where the training success first
+        reached constraint_start_success (NaN: not yet)."""
+        cfg = self.cfg
+        return cfg.constraint_delay if cfg.constraint_start_success <= 0 else float(self.started)
+
     def limit(self, progress: float) -> float:
         """The limit at this point of the budget (progress in [0, 1]): cost_limit, or on the curriculum from
-        cost_limit_start to it, which begins after constraint_delay."""
+        cost_limit_start to it, which begins where the constraint starts."""
         cfg = self.cfg
         if cfg.cost_limit_anneal <= 0:
             return cfg.cost_limit
-        done = min(1.0, max(0.0, progress - cfg.constraint_delay) / cfg.cost_limit_anneal)
+        since = progress - self.start if math.isfinite(self.start) else 0.0
+        done = min(1.0, max(0.0, since) / cfg.cost_limit_anneal)
         return cfg.cost_limit_start + (cfg.cost_limit - cfg.cost_limit_start) * done
 
-    def update(self, episode_cost: float, progress: float = 1.0) -> float:
-        """One step of lambda on a new measurement of the episode cost (NaN: none yet, lambda unchanged)."""
+    def begins(self, progress: float, episode_success: float) -> bool:
+        """Whether the constraint acts at this update; a start that waits for the training success is fixed at
+        the first update past constraint_delay that sees it (or reaches constraint_start_by)."""
         cfg = self.cfg
-        if cfg.constraint == "off" or not math.isfinite(episode_cost) or progress < cfg.constraint_delay:
+        if not math.isfinite(self.start) and progress >= cfg.constraint_delay and (
+                progress >= cfg.constraint_start_by
+                or (math.isfinite(episode_success) and episode_success >= cfg.constraint_start_success)):
+            self.started.fill_(progress)
+        return math.isfinite(self.start) and progress >= self.start
+
+    def update(self, episode_cost: float, progress: float = 1.0, episode_success: float = math.nan) -> float:
+        """One step of lambda on a new measurement of the episode cost (NaN: none yet, lambda unchanged) and the
+        training success (what a start on ppo.constraint_start_success waits for)."""
+        cfg = self.cfg
+        if cfg.constraint == "off" or not math.isfinite(episode_cost) or not self.begins(progress, episode_success):
             return self.lam
         ratio = episode_cost / self.limit(progress)
         if cfg.constraint == "lagrangian":

@@ -125,12 +125,13 @@ class PPOLearner:
         sum_gradients(self.policy.parameters())
         return sum_scalars(parts)
 
-    def update(self, batch: TensorBatch, progress: float = 0.0, episode_cost: float = math.nan) -> dict[str, float]:
+    def update(self, batch: TensorBatch, progress: float = 0.0, episode_cost: float = math.nan,
+               episode_success: float = math.nan) -> dict[str, float]:
         """Epochs x minibatches over this rank's batch; `progress` in [0, 1] anneals the learning rate;
-        `episode_cost` (the buffer's measure on recent training episodes, the same on every rank) moves the
-        constraint's multiplier first."""
+        `episode_cost` and `episode_success` (the buffer's measures on recent training episodes, the same on
+        every rank) start and move the constraint's multiplier first."""
         cfg = self.cfg
-        multiplier = self.multiplier.update(episode_cost, progress)
+        multiplier = self.multiplier.update(episode_cost, progress, episode_success)
         scheduled = cfg.lr * max(0.1, 1.0 - progress) if cfg.anneal_lr else cfg.lr
         for group in self.optimizer.param_groups:  # a factor restored from an adaptive run counts only while on
             group["lr"] = scheduled * (group.get("lr_factor", 1.0) if cfg.lr_kl_target > 0 else 1.0)
@@ -163,8 +164,12 @@ class PPOLearner:
                                                        cfg.lr_kl_target)
         out["cost_multiplier"] = multiplier
         out["cost_limit"] = self.multiplier.limit(progress)
-        if math.isfinite(episode_cost):
-            out["episode_cost"] = float(episode_cost)
+        start = self.multiplier.start  # reported from the update it acts at
+        started = start if progress >= start else math.nan
+        for name, value in (("episode_cost", episode_cost), ("episode_success", episode_success),
+                            ("constraint_start", started)):
+            if math.isfinite(value):
+                out[name] = float(value)
         return out
 
 

@@ -1,9 +1,9 @@
 """PPO's record: the behaviour policy's log-probability and value travel with every step (GAE and the
 importance ratio need them), the value once more after the segment's last step (the bootstrap). The safety
 cost and the cost critic's value travel the same way, for the cost advantage a constrained update
-(ppo.constraint) weighs against the reward's."""
+(ppo.constraint) weighs against the reward's; the arrivals, for the training success that can start it."""
 
-from optima.algos.schema import COST, GLOBAL_STATE, NEIGHBOURS, OBSERVATION, REWARD, Field, RecordSchema
+from optima.algos.schema import ARRIVED, COST, GLOBAL_STATE, NEIGHBOURS, OBSERVATION, REWARD, Field, RecordSchema
 
 RECORD = RecordSchema((
     OBSERVATION,
@@ -14,6 +14,7 @@ RECORD = RecordSchema((
     Field("cost_value", "float32", tail=True),
     REWARD,
     COST,
+    ARRIVED,
     Field("done", "bool"),
     Field("mask", "bool"),
     GLOBAL_STATE,
@@ -21,7 +22,7 @@ RECORD = RecordSchema((
 ))
 
 # consumed by the buffer (GAE, selection of active steps), not sent to the learner
-CONSUMED = ("reward", "cost", "done", "mask")
+CONSUMED = ("reward", "cost", "arrived", "done", "mask")
 DERIVED = (Field("advantage", "float32"), Field("returns", "float32"), Field("cost_advantage", "float32"),
            Field("cost_returns", "float32"))
 # the policy's outputs the actor records besides the action

@@ -67,7 +67,7 @@ class OnPolicyStore:
         self.reward_scaler = RewardScaler(self.config.ppo.gamma)
         self.cost_advantage_stats = RunningMeanStd()
         self.cost_scaler = RewardScaler(self.config.ppo.gamma)
-        self.episode_costs = EpisodeCosts(self.config.scenario.num_vehicles,
+        self.episodes = EpisodeMeasures(self.config.scenario.num_vehicles,
                                           self.config.buffer.cost_window_episodes)
         self.grouped = self.config.algo.policy == "ctce"
 
@@ -98,7 +98,7 @@ class OnPolicyStore:
         """Queue a segment's agent-sequences; the units made of it (what `released` will name under `tag`)."""
         cfg, ppo = self.config.buffer, self.config.ppo
         mask, reward, cost, done = agent["mask"], agent["reward"], agent["cost"], agent["done"]
-        self.episode_costs.add(source, cost, done, mask)
+        self.episodes.add(source, cost, done, mask, agent["arrived"])
         if cfg.normalization in ("reward", "reward_and_advantage"):
             reward = self.reward_scaler.scale(source, reward, done, mask)
             cost = self.cost_scaler.scale(source, cost, done, mask)
@@ -167,7 +167,8 @@ class OnPolicyStore:
         self.counters["env_rows_served"] += len(env["policy_version"])
         self.counters["batches_served"] += 1
         return agent, env, {"learner_version": learner_version, "mean_version_gap": float(gaps.mean()),
-                            "episode_cost": self.episode_costs.mean()}
+                            "episode_cost": self.episodes.mean(),
+                            "episode_success": self.episodes.success()}
 
     def state(self) -> dict:
         """What a restarted buffer continues from (saved by the buffer itself)."""
@@ -198,28 +199,36 @@ def standardize(stats: RunningMeanStd, advantage: np.ndarray, mask: np.ndarray) 
     return ((advantage - stats.mean) / stats.std).astype(np.float32)
 
 
-class EpisodeCosts:
+class EpisodeMeasures:
     """The safety cost per scene-episode on recent training episodes: each vehicle's cost summed until its
     episode ends (one running sum per agent slot of each actor environment), and the mean over the last
     `window` scene-episodes' worth of finished vehicle-episodes, times the vehicles per scene. A scene's
     vehicles each finish one vehicle-episode per scene-episode, so this is the scene's expected cost, in the
-    unit ppo.cost_limit is stated in."""
+    unit ppo.cost_limit is stated in. Over the same vehicle-episodes, the fraction that arrived: the training
+    success a constraint can wait for (ppo.constraint_start_success)."""
 
     def __init__(self, vehicles: int, window: int):
         self.vehicles = vehicles
         self.finished: deque = deque(maxlen=vehicles * window)
+        self.arrived: deque = deque(maxlen=vehicles * window)
         self._running: dict[tuple, np.ndarray] = {}
 
-    def add(self, stream: tuple, cost: np.ndarray, done: np.ndarray, mask: np.ndarray) -> None:
-        """cost, done, mask [T, N] of one stream of segments, in order."""
+    def add(self, stream: tuple, cost: np.ndarray, done: np.ndarray, mask: np.ndarray,
+            arrived: np.ndarray) -> None:
+        """cost, done, mask, arrived [T, N] of one stream of segments, in order."""
         ended = done & mask
         sums, self._running[stream] = running_sums(cost, mask, ended, self._running.get(
             stream, np.zeros(cost.shape[1])), 1.0)
         self.finished.extend(sums[ended].tolist())
+        self.arrived.extend(arrived[ended].tolist())
 
     def mean(self) -> float:
         """NaN until a vehicle-episode has ended."""
         return float(np.mean(self.finished)) * self.vehicles if self.finished else float("nan")
+
+    def success(self) -> float:
+        """The fraction of the window's vehicle-episodes that ended in an arrival; NaN until one has ended."""
+        return float(np.mean(self.arrived)) if self.arrived else float("nan")
 
 
 def assemble(units: list[Unit]) -> tuple[dict, dict]:

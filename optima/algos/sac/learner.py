@@ -92,8 +92,10 @@ class SACLearner:
             parts["entropy"] = -log_prob.detach().sum() / normalizer
         return sum_scalars(parts)
 
-    def update(self, batch: TensorBatch, progress: float = 0.0, episode_cost: float = math.nan) -> dict[str, float]:
-        """One batch's gradient steps; `episode_cost` is unused (only PPO has a constraint)."""
+    def update(self, batch: TensorBatch, progress: float = 0.0, episode_cost: float = math.nan,
+               episode_success: float = math.nan) -> dict[str, float]:
+        """One batch's gradient steps; `episode_cost` and `episode_success` are unused (only PPO has a
+        constraint)."""
         parts = replay_update(batch, self.cfg.updates_per_batch, self.generator, self.grouped, self._step)
         return {**parts, "alpha": self.alpha}
 
