@@ -16,7 +16,7 @@ from optima.algos.schema import SegmentRecorder, step_values
 from optima.app.train import stats_line
 from optima.budget import parse_budget
 from optima.config import ConfigError, OptimaConfig, from_dict
-from optima.rl.checkpoint import latest_checkpoint, restore, save_checkpoint
+from optima.rl.checkpoint import CheckpointError, latest_checkpoint, load_module, restore, save_checkpoint
 from optima.sim.core import IntersectionVecEnv, cost_bound
 from optima.sim.scripted import route_follower
 
@@ -260,6 +260,18 @@ def test_the_multiplier_travels_with_a_checkpoint(tmp_path):
     for key, value in state.items():
         torch.testing.assert_close(fresh.multiplier.state_dict()[key], value, equal_nan=True)
     assert fresh.multiplier.lam == learner.multiplier.lam > 0 and fresh.multiplier.start == 0.5
+
+
+def test_a_checkpoint_from_before_the_start_on_success_resumes():
+    """Checkpoints written before the multiplier had its start have no `started`: they load, the start not
+    yet taken; any other missing tensor is still an error naming it."""
+    state = {"value": torch.tensor(4.0, dtype=torch.float64), "integral": torch.tensor(3.0, dtype=torch.float64),
+             "smoothed": torch.tensor(1.2, dtype=torch.float64)}
+    m = Multiplier(PPOConfig(constraint="pid", constraint_delay=0.2))
+    load_module(m, state, "an old checkpoint")
+    assert m.lam == 4.0 and m.start == 0.2 and math.isnan(float(m.started))
+    with pytest.raises(CheckpointError, match="missing \\['integral'\\]"):
+        load_module(Multiplier(PPOConfig()), {k: v for k, v in state.items() if k != "integral"}, "a damaged one")
 
 
 @pytest.mark.parametrize("text, seconds, samples", [("8M", math.inf, 8e6), ("500K samples", math.inf, 5e5),

@@ -159,9 +159,12 @@ def load_tensors(path: Path, filename: str, meta: dict,
 
 
 def load_module(module: nn.Module, state: dict[str, torch.Tensor], where: str) -> None:
-    """load_state_dict, with a mismatch as one line naming the checkpoint and the first differing tensor."""
+    """load_state_dict, with a mismatch as one line naming the checkpoint and the first differing tensor. A
+    module's `added_state` (buffers added since earlier checkpoints, whose initial value is what those meant)
+    may be absent: it keeps that value."""
     own = module.state_dict()
-    missing, extra = sorted(set(own) - set(state)), sorted(set(state) - set(own))
+    added = set(getattr(module, "added_state", ()))
+    missing, extra = sorted(set(own) - set(state) - added), sorted(set(state) - set(own))
     if missing or extra:
         raise CheckpointError(f"{where} does not fit this model: missing {missing[:3]}, unexpected {extra[:3]} "
                               "(another architecture; the run's own config.yaml has the one it was trained with)")
@@ -169,7 +172,7 @@ def load_module(module: nn.Module, state: dict[str, torch.Tensor], where: str) -
         if value.shape != own[key].shape:
             raise CheckpointError(f"{where} does not fit this model: {key} is {tuple(value.shape)}, the model's "
                                   f"is {tuple(own[key].shape)} (another architecture)")
-    module.load_state_dict(state)
+    module.load_state_dict({**{k: own[k] for k in added}, **state})
 
 
 def module_state(path: Path, name: str, device: torch.device | str = "cpu") -> dict[str, torch.Tensor]:

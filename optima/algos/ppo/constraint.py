@@ -28,6 +28,8 @@ from optima.algos.ppo.config import PPOConfig
 
 
 class Multiplier(nn.Module):
+    added_state = ("started",)  # a checkpoint from before the start on success has none: it meant "not yet"
+
     def __init__(self, cfg: PPOConfig):
         super().__init__()
         self.cfg = cfg
