@@ -73,8 +73,8 @@ def test_a_killed_buffers_queue_is_stored_again_and_serves_the_same_batches(tmp_
         payload = segment(cfg, sender, rng)
         first.take(payload)
         take_segment(cfg, record_schema(cfg), Dims.of(cfg.scenario), twin, VersionGate(100, "announced"), payload)
-        if rng.random() < 0.4:
-            assert first.batch() is not None and twin.take_batch() is not None
+        if rng.random() < 0.4:  # the two serve alike, a batch or none while too little is queued
+            assert (first.batch() is None) == (twin.take_batch() is None)
     held = first.store.held()
     assert held[0] > 0 and first.journal.pairs > 1
     # killed here: nothing closed; the next buffer finds the journal
