@@ -82,8 +82,8 @@ class PPOConfig:
     constraint_start_success: In[float, 0, 1] = 0.0
     """past constraint_delay, the constraint also waits until the training success (the fraction of the buffer's
     recent training vehicle-episodes that arrived) reaches this: it starts at the first update that sees it, and
-    the limit's curriculum runs from there (0: at constraint_delay). How well a policy drives when the
-    constraint starts decides whether it meets the limit (docs/safe-policies.md)"""
+    the limit's curriculum runs from there (0: at constraint_delay). At 40 vehicles the reward alone stops
+    near 0.7, so a value above that waits until constraint_start_by (docs/safe-policies.md, seventeenth round)"""
     constraint_start_by: In[float, 0, 1] = 1.0
     """with constraint_start_success, the latest start: a policy that never reaches that success is held to the
     constraint from this fraction of the budget all the same"""
