@@ -69,14 +69,14 @@ def checked_episode_success(success: float) -> float:
     return success
 
 
-def shared_mean(value: float, world: int) -> float:
-    """The mean of the ranks' measures (NaN where none has one), so every rank's multiplier takes the same
-    step."""
+def shared_means(values: tuple[float, ...], world: int) -> tuple[float, ...]:
+    """Each measure's mean over the ranks that have one (NaN where none has), in one all-reduce, so every
+    rank's multiplier takes the same step."""
     if world == 1:
-        return value
-    t = torch.tensor([0.0 if math.isnan(value) else value, 0.0 if math.isnan(value) else 1.0], dtype=torch.float64)
+        return values
+    t = torch.tensor([[0.0, 0.0] if math.isnan(v) else [v, 1.0] for v in values], dtype=torch.float64)
     dist.all_reduce(t)
-    return float(t[0] / t[1]) if t[1] > 0 else math.nan
+    return tuple(float(total / count) if count > 0 else math.nan for total, count in t.tolist())
 
 
 def in_background(function, *args) -> Future:
@@ -185,10 +185,10 @@ def train(config: OptimaConfig, ctx: ServiceContext, learner, device, progress: 
         if world > 1:
             dist.broadcast(fraction, src=0)  # rank 0's clock, so the ranks stay identical
         updating = time.monotonic()
+        episode_cost, episode_success = shared_means((episode_cost, episode_success), world)
         with progress.clock("update"):
             stats = learner.update(batch_from_arrays(agent, env, device), float(fraction),
-                                   episode_cost=shared_mean(episode_cost, world),
-                                   episode_success=shared_mean(episode_success, world))
+                                   episode_cost=episode_cost, episode_success=episode_success)
         progress.updated(learner, len(agent["env_row"]), gap, waited, time.monotonic() - updating, stats)
         if outputs is not None:
             with progress.clock("publish"):
