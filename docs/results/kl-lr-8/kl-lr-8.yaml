@@ -6,7 +6,7 @@ description: >
   kl_adaptive: the same schedule times a factor that ppo.lr_kl_target 0.01 moves (x1.5 after an update under
   half of it, /1.5 over twice it). Annealed, the default's 29M run ended at an approximate KL of 0.004 an
   update with its cost still falling; constant, the KL climbed past 0.03 and the policy lost its exits' gains
-  (docs/safe-policies.md, ninth round): the adaptive step aims between.
+  (docs/safe-policies-2026-12-22.md, ninth round): the adaptive step aims between.
 budget: 400K
 set:
   scenario.num_vehicles: 8

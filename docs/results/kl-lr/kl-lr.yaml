@@ -5,7 +5,7 @@ description: >
   a limit falling from 1000 to 50 over the next 15 %) with ppo.lr_kl_target 0.01: the annealed learning rate
   times a factor raised by 1.5 after an update whose approximate KL is under 0.005 and lowered by 1.5 over
   0.02. The default's constrained phase ended at a KL of 0.004 an update, its cost still falling; a constant
-  rate overshot (KL past 0.03) and lost the exits' gains (docs/safe-policies.md, ninth round).
+  rate overshot (KL past 0.03) and lost the exits' gains (docs/safe-policies-2026-12-22.md, ninth round).
 budget: 29M
 set:
   algo.name: ppo

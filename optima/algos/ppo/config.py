@@ -59,7 +59,7 @@ class PPOConfig:
     """the cost's value: shared, a second head on the reward critic's trunk (nearly free); separate, a critic
     network of its own (about a quarter more update work), whose features do not have to serve the reward's
     value too: as contacts grow rare the shared head's explained variance fell from 0.75 to 0.27 while the
-    reward head's rose to 0.96 (docs/safe-policies.md, twelfth round)"""
+    reward head's rose to 0.96 (docs/safe-policies-2026-12-22.md, twelfth round)"""
     constraint: Literal["off", "lagrangian", "pid"] = "off"
     """safety as a constraint: the policy maximizes reward subject to episode cost <= cost_limit, with the
     advantage (A_reward - lambda A_cost) / (1 + lambda) and a learned multiplier lambda. lagrangian: lambda
