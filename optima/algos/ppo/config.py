@@ -83,7 +83,9 @@ class PPOConfig:
     """past constraint_delay, the constraint also waits until the training success (the fraction of the buffer's
     recent training vehicle-episodes that arrived) reaches this: it starts at the first update that sees it, and
     the limit's curriculum runs from there (0: at constraint_delay). At 40 vehicles the reward alone stops
-    near 0.7, so a value above that waits until constraint_start_by (docs/safe-policies.md, seventeenth round)"""
+    near 0.7, so a value above that waits until constraint_start_by; at 0.65 the constraint started at 8-13 %
+    and held longer: fewer contacts on two seeds of three, fewer arrivals on all (docs/safe-policies.md,
+    seventeenth round)"""
     constraint_start_by: In[float, 0, 1] = 1.0
     """with constraint_start_success, the latest start: a policy that never reaches that success is held to the
     constraint from this fraction of the budget all the same"""
