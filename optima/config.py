@@ -264,9 +264,15 @@ class RunConfig:
     """end the run with the evaluation of its latest checkpoint (`optima experiment` turns it off: it picks the
     best checkpoint on episodes of its own, then evaluates that one)"""
     max_restarts: In[int, 0, 1000] = 3
-    """restarts of one service instance (by the local launcher) before the run ends; 0: the first exit ends it"""
+    """restarts of one service instance (by the local launcher) within restart_window_s before the run ends;
+    0: the first exit ends it"""
     restart_backoff_s: In[float, 0, 3600] = 1.0
-    """wait before restarting a service that exited; doubled for each further restart of it, at most 30 s"""
+    """wait before restarting a service that exited; doubled for each further exit of it within
+    restart_window_s, at most 30 s"""
+    restart_window_s: In[float, 1, 1e7] = 600.0
+    """how long an exit counts against max_restarts and the backoff: an instance that exits once an hour is
+    restarted after restart_backoff_s every time, one that exits max_restarts + 1 times within this ends the
+    run (systemd's start limit, Kubernetes' back-off reset after 10 minutes)"""
 
     def __post_init__(self) -> None:
         check_types(self)

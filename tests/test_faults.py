@@ -22,7 +22,8 @@ from optima.algos import make_store, record_schema
 from optima.algos.schema import Dims
 from optima.config import dump_config, load_config
 from optima.app.bench_pipeline import cpu_seconds
-from optima.app.launcher import free_port
+from optima.app import launcher as launcher_module
+from optima.app.launcher import LocalDeployment, ServiceFailed, ServiceProcess, free_port
 from optima.app.monitor import Monitor
 from optima.rl.checkpoint import latest_checkpoint, read_meta, read_published
 from optima.services.buffer.journal import Journal
@@ -183,6 +184,44 @@ def test_a_service_that_keeps_failing_ends_the_run_in_one_line_and_still_evaluat
     assert "error: actor-0 exited 2 times" in log and "logs/actor-0.log" in log and "Traceback" not in log
     report = json.loads((tmp_path / "failing" / "eval.json").read_text())["run"]
     assert report["failure"].startswith("actor-0 exited 2 times")
+
+
+def test_exits_count_against_the_limit_and_the_backoff_only_within_the_restart_window(tmp_path, monkeypatch):
+    """The supervisor's arithmetic on processes that have exited, with the clock in the test's hands: exits
+    spread wider than run.restart_window_s restart after the first backoff every time and never end the run;
+    max_restarts + 1 of them within it do."""
+    sets = overrides(tmp_path, "window", **{"run.max_restarts": 2, "run.restart_backoff_s": 1.0,
+                                            "run.restart_window_s": 600.0})
+    deployment = LocalDeployment(load_config(None, sets), tmp_path / "window")
+    clock, lines, spawned = [1000.0], [], []
+    monkeypatch.setattr(launcher_module.time, "monotonic", lambda: clock[0])
+    monkeypatch.setattr(deployment, "spawn", lambda service, index, resume=False: spawned.append(service))
+
+    def exit_once() -> None:
+        deployment.processes["actor", 0] = ServiceProcess("actor", 0, subprocess.Popen([sys.executable, "-c", ""]),
+                                                          tmp_path / "window" / "logs" / "actor-0.log")
+        deployment.processes["actor", 0].popen.wait()
+        deployment.supervise(say=lines.append)
+
+    try:
+        for hour in range(5):  # once an hour: always the first backoff, never the end
+            clock[0] = 1000.0 + 3600.0 * hour
+            exit_once()
+            assert lines[-1].startswith("actor-0 exited (0); restart 1/2 in 1.0 s"), lines[-1]
+            clock[0] += 1.0
+            deployment.supervise(say=lines.append)
+        assert spawned == ["actor"] * 5 and deployment.restarts == {"actor-0": 5}
+        clock[0] += 60.0  # a minute after the last: two exits within the window, the backoff doubled
+        exit_once()
+        assert lines[-1].startswith("actor-0 exited (0); restart 2/2 in 2.0 s"), lines[-1]
+        clock[0] += 5.0
+        deployment.supervise(say=lines.append)
+        assert spawned == ["actor"] * 6
+        clock[0] += 60.0  # the third within ten minutes is one more than max_restarts allows
+        with pytest.raises(ServiceFailed, match=r"actor-0 exited 3 times within 600 s .*run.max_restarts=2"):
+            exit_once()
+    finally:
+        deployment.router.close()
 
 
 @pytest.mark.parametrize("how", [signal.SIGKILL, signal.SIGTERM])

@@ -78,7 +78,8 @@ class LocalDeployment:
                               "free port, or port 0 to let optima train pick one") from None
         self.processes: dict[tuple[str, int], ServiceProcess] = {}
         self.restarts: dict[str, int] = {}
-        """restarts after a failure, by instance name ('learner-0')"""
+        """restarts after a failure, by instance name ('learner-0'), over the whole run"""
+        self._exits: dict[str, list[float]] = {}  # by instance name: when it exited, within run.restart_window_s
         self.exited = threading.Event()
         """set when any service process exits (the supervisor waits on it)"""
         self._due: dict[tuple[str, int], float] = {}
@@ -108,20 +109,23 @@ class LocalDeployment:
         return proc
 
     def supervise(self, say=print) -> None:
-        """Restart every service that exited, after a backoff that doubles per restart of it; a learner rank
-        that exits takes its group down and up with it (ranks cannot continue without each other). Raises
-        ServiceFailed when an instance exits more than run.max_restarts times."""
+        """Restart every service that exited, after a backoff that doubles per exit of it within
+        run.restart_window_s; a learner rank that exits takes its group down and up with it (ranks cannot
+        continue without each other). Raises ServiceFailed when an instance exits more than run.max_restarts
+        times within that window."""
         self.exited.clear()
         run, now = self.config.run, time.monotonic()
         for key, proc in list(self.processes.items()):
             if proc.running or key in self._due:
                 continue
-            count = self.restarts.get(proc.name, 0)
-            if count >= run.max_restarts:
-                raise ServiceFailed(f"{proc.name} exited {count + 1} times (last exit code {proc.popen.returncode}"
-                                    f", run.max_restarts={run.max_restarts}); see {proc.log_path}")
-            self.restarts[proc.name] = count + 1
-            delay = min(30.0, run.restart_backoff_s * 2 ** count)
+            recent = [t for t in self._exits.get(proc.name, []) if now - t < run.restart_window_s] + [now]
+            self._exits[proc.name] = recent
+            if len(recent) > run.max_restarts:
+                raise ServiceFailed(f"{proc.name} exited {len(recent)} times within {run.restart_window_s:g} s "
+                                    f"(last exit code {proc.popen.returncode}, run.max_restarts={run.max_restarts}"
+                                    f", run.restart_window_s={run.restart_window_s:g}); see {proc.log_path}")
+            self.restarts[proc.name] = self.restarts.get(proc.name, 0) + 1
+            delay = min(30.0, run.restart_backoff_s * 2 ** (len(recent) - 1))
             group = [key]
             if proc.service == "learner" and self.config.learner.instances > 1:
                 group = [k for k in self.processes if k[0] == "learner"]
@@ -129,7 +133,7 @@ class LocalDeployment:
                     self.stop(*other, timeout=5.0)
             for member in group:
                 self._due[member] = now + delay
-            say(f"{proc.name} exited ({proc.popen.returncode}); restart {count + 1}/{run.max_restarts} in "
+            say(f"{proc.name} exited ({proc.popen.returncode}); restart {len(recent)}/{run.max_restarts} in "
                 f"{delay:.1f} s (log: {proc.log_path.relative_to(self.run_dir)})")
         for key, due in list(self._due.items()):
             if due <= now:
