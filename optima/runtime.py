@@ -21,7 +21,7 @@ from optima.config import OptimaConfig
 from optima.probes import Health, StatusView, start_http
 from optima.process import keep_freed_memory, setup_logging, stop_on_signals
 from optima.wire.codec import Rejections, Sender, WireError, decode, encode, messages_pb2
-from optima.wire.keys import KeySpace, publisher
+from optima.wire.keys import KeySpace, instance_name, publisher
 from optima.wire.session import open_router, open_session
 from optima.wire.telemetry import undeclared
 
@@ -215,7 +215,7 @@ def run_service(service: str, main: Callable[[OptimaConfig, ServiceContext], Non
                 index: int = 0, resume: bool = False) -> None:
     keep_freed_memory()
     keys = KeySpace(config.run.name)
-    sender = Sender(service, config.run.name, instance=f"{service}-{index}-{os.getpid()}-{int(time.time())}")
+    sender = Sender(service, config.run.name, instance=instance_name(service, index, os.getpid(), int(time.time())))
     setup_logging(service, sender.instance)
     if config.transport.router.endswith(":0"):
         raise SystemExit(f"error: transport.router {config.transport.router}: port 0 is resolved by `optima train`; "

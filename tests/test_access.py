@@ -2,14 +2,18 @@
 admits only known users, and each user may send only what its service sends (real Zenoh on loopback)."""
 
 import threading
+import time
 
 import pytest
 import zenoh
 
-from optima.config import TransportConfig
+from optima.config import TransportConfig, load_config
 from optima.app.launcher import free_port
+from optima.app.monitor import Monitor
+from optima.v1 import messages_pb2
 from optima.wire.access import generate_credentials
-from optima.wire.keys import KeySpace
+from optima.wire.codec import Sender, encode
+from optima.wire.keys import KeySpace, instance_name
 from optima.wire.session import open_router, open_session
 
 RUN = "closed"
@@ -148,6 +152,37 @@ def test_the_monitor_takes_a_reports_author_from_its_key(transport):
     finally:
         monitor.close()
         actor.close()
+        learner.close()
+
+
+def test_a_restarted_learner_rank_is_counted_once_in_the_runs_samples(transport):
+    """A resumed rank reports the run's total from its checkpoint on, so the run's samples are each rank's newest
+    process's report, not the sum over every process that ever reported (a learner killed three times made a
+    60-minute soak report 81.5M samples for the 29.2M its checkpoint held); a name without a rank is refused."""
+    config = load_config(None, [f"run.name={RUN}", f"transport.router={transport.router}",
+                                f"transport.credentials={transport.credentials}"])
+    keys, monitor, learner = KeySpace(RUN), Monitor(config), open_session(transport, user="learner")
+    try:
+        def report(instance: str, samples: float) -> None:
+            msg = messages_pb2.ServiceStatus(header=Sender("learner", RUN, instance).header(), state="serving",
+                                             counters={"samples": samples, "updates": samples / 10})
+            learner.put(keys.status("learner", instance), encode(msg, 1 << 20))
+
+        deadline = time.monotonic() + 10
+        while not monitor.of("learner") and time.monotonic() < deadline:  # until the subscription is in place
+            report(instance_name("learner", 0, 11, 1), 100.0)
+            time.sleep(0.05)
+        for instance, samples in ((instance_name("learner", 1, 12, 1), 70.0),  # the other rank
+                                  (instance_name("learner", 0, 13, 2), 150.0)):  # rank 0 again, resumed at 100
+            report(instance, samples)
+        assert monitor.wait_for(lambda m: len(m.of("learner")) == 3, timeout=10.0)
+        assert monitor.summary()["samples"] == 220.0 and monitor.total("learner", "samples") == 320.0
+        rejected = monitor.rejected
+        report("learner-zero", 1e9)
+        assert monitor.wait_for(lambda m: m.rejected > rejected, timeout=10.0)
+        assert monitor.summary()["samples"] == 220.0
+    finally:
+        monitor.close()
         learner.close()
 
 

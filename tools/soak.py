@@ -24,6 +24,7 @@ from test_faults import _monitor, children, serving, until  # noqa: E402
 
 from optima.app.launcher import free_port  # noqa: E402
 from optima.config import load_config  # noqa: E402
+from optima.rl.checkpoint import latest_checkpoint, read_meta  # noqa: E402
 from optima.wire.keys import KeySpace, publisher  # noqa: E402
 from optima.wire.session import open_session  # noqa: E402
 
@@ -94,7 +95,10 @@ def main() -> int:
     stop.set()
     monitor.close()
     run_dir = args.out / name
-    report = json.loads((run_dir / "eval.json").read_text())["run"]
+    evaluated = run_dir / "eval.json"  # absent when the run ended without its evaluation: a failed check
+    report = json.loads(evaluated.read_text())["run"] if evaluated.exists() else {"failure": "no eval.json"}
+    newest = latest_checkpoint(run_dir / "checkpoints")
+    checkpointed = read_meta(newest).get("samples", 0.0) if newest is not None else 0.0
     warm = [mib for t, mib in memory if 60 * min(5.0, args.every) <= t < 60 * min(10.0, 2 * args.every)]
     trained = memory[-1][0] if memory else 0.0
     late = [mib for t, mib in memory if t >= trained - 60 * min(5.0, args.every)]
@@ -103,13 +107,16 @@ def main() -> int:
     tracebacks = [p.name for p in (run_dir / "logs").glob("*.log") if "Traceback" in p.read_text(errors="replace")]
     checks = {
         "completed": launcher.returncode == 0 and not report["failure"],
-        "every kill a reported restart": report["restarts"] == expected,
+        "every kill a reported restart": report.get("restarts") == expected,
+        # a restarted learner resumes its count from its checkpoint: the run's total must not add it twice
+        "samples counted once": abs(report.get("samples", -1.0) - checkpointed) <= 0.01 * checkpointed,
         "no lost samples": report.get("sequences_lost", 0) == 0 and report.get("agent_steps_lost", 0) == 0,
         "no lost updates": report.get("updates_lost", 0) == 0,
         "no tracebacks": not tracebacks,
         f"memory within {MEMORY_SLACK:.0%}": final <= (1 + MEMORY_SLACK) * baseline,
     }
     result = {"minutes": args.minutes, "every": args.every, "kills": kills, "fuzzed_messages": sent[0],
+              "checkpointed_samples": checkpointed,
               "run": report, "memory_mib": {"after_warm_up": round(baseline), "at_the_end": round(final),
                                             "peak": round(max((m for _, m in memory), default=0))},
               "tracebacks": tracebacks, "checks": checks, "passed": all(checks.values())}

@@ -15,7 +15,7 @@ from optima.algos import algorithm_of
 from optima.algos.plugin import CURVES
 from optima.config import OptimaConfig
 from optima.wire.codec import WireError, decode, messages_pb2
-from optima.wire.keys import SERVICES, KeySpace
+from optima.wire.keys import SERVICES, KeySpace, instance_index
 from optima.wire.session import open_session
 from optima.wire.telemetry import RUN_VIEW, undeclared
 
@@ -36,6 +36,7 @@ class Monitor:
         self.session = open_session(self.config.transport, user="launcher")
         self._subs = [self.session.declare_subscriber(keys.key("status"), self._on_status),
                       self.session.declare_subscriber(keys.key("episode"), self._on_episode)]
+        self._read = {"sum": self.total, "largest": self.largest, "ranks": self.over_ranks}
         self._max = self.config.transport.max_message_bytes
         self._run = self.config.run.name
 
@@ -52,11 +53,12 @@ class Monitor:
             return
         # the author is the key's service: only that service's credential may write it (the header is the
         # sender's own word, so a report naming another service or instance than its key is a forgery); every
-        # number must be one the telemetry table declares for that service
-        author = self._keys.parts("status", sample.key_expr)
-        if author is None or (author["service"], author["instance"]) != (msg.header.service, msg.header.instance) \
-                or msg.header.service not in SERVICES or not all(np.isfinite(v) for v in msg.counters.values()) \
-                or undeclared(msg.header.service, msg.counters):
+        # number must be one the telemetry table declares for that service, and the instance a process name
+        # with its rank (over_ranks reads it)
+        author, service, instance = self._keys.parts("status", sample.key_expr), msg.header.service, msg.header.instance
+        if author is None or (author["service"], author["instance"]) != (service, instance) \
+                or service not in SERVICES or instance_index(service, instance) is None \
+                or not all(np.isfinite(v) for v in msg.counters.values()) or undeclared(service, msg.counters):
             self.rejected += 1  # a report the display and curves.csv cannot use is dropped and counted
             return
         with self.changed:
@@ -86,6 +88,12 @@ class Monitor:
         """Sum of a counter over the instances of a service (restarted instances keep their last report)."""
         return float(sum(s.counters.get(counter, 0.0) for s in self.of(service)))
 
+    def over_ranks(self, service: str, counter: str) -> float:
+        """Sum of a counter over the service's ranks, each read from its newest process (a process's first
+        report comes after its predecessor's; _on_status admits only instance names with a rank)."""
+        newest = {instance_index(service, s.header.instance): s for s in self.of(service)}
+        return float(sum(s.counters.get(counter, 0.0) for s in newest.values()))
+
     def largest(self, service: str, counter: str) -> float:
         """The largest value of a counter over the instances of a service (0 when none reports it)."""
         return float(max((s.counters.get(counter, 0.0) for s in self.of(service)), default=0.0))
@@ -105,7 +113,7 @@ class Monitor:
         learners = self.of("learner")
         window = list(self.episodes)
         return {
-            **{t.key: (self.total if t.over == "sum" else self.largest)(t.service, t.name) for t in RUN_VIEW},
+            **{t.key: self._read[t.over](t.service, t.name) for t in RUN_VIEW},
             "version": max((s.policy_version for s in learners), default=0),
             "success_rate": float(np.mean([e["success_rate"] for e in window])) if window else float("nan"),
             "crash_vehicle": float(np.mean([e["crash_vehicle"] for e in window])) if window else float("nan"),

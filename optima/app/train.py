@@ -22,6 +22,7 @@ from optima.app.launcher import LocalDeployment, ServiceFailed, free_port
 from optima.app.monitor import Monitor
 from optima.app.curves import CurveLog, plot_curves
 from optima.process import Interrupts
+from optima.wire.keys import instance_index
 from optima.wire.telemetry import RUN_VIEW
 from optima.policies import load_policy, with_partners
 from optima.rl.checkpoint import latest_checkpoint, read_meta
@@ -212,7 +213,7 @@ def fault_line(restarts: dict[str, int], s: dict) -> str:
 
 def metrics_ports(monitor: Monitor, deployment: LocalDeployment) -> str:
     """'inference-0 :41231, buffer-0 :41232, ...' once every service reported its port, else ''."""
-    ports = {f"{s.header.service}-{s.header.instance.split('-')[1]}": int(s.counters["metrics_port"])
+    ports = {f"{service}-{instance_index(service, s.header.instance)}": int(s.counters["metrics_port"])
              for service in deployment.counts() for s in monitor.of(service) if "metrics_port" in s.counters}
     if len(ports) < sum(deployment.counts().values()):
         return ""

@@ -175,6 +175,19 @@ def topology_markdown() -> str:
     return "\n".join(rows) + "\n"
 
 
+def instance_name(service: str, index: int, pid: int, started: int) -> str:
+    """A service process's name in its headers and status key: `<service>-<index>-<pid>-<start time>`, unique per
+    process, so a restarted one is told from its predecessor."""
+    return f"{_check(service)}-{index}-{pid}-{started}"
+
+
+def instance_index(service: str, instance: str) -> int | None:
+    """The rank / replica / actor index in a process name of `service` (instance_name), None if it is not one:
+    names arrive in messages, so a receiver checks them rather than indexing into them."""
+    match = re.fullmatch(rf"{re.escape(service)}-(\d{{1,6}})(?:-[\w.]+)*", instance)
+    return int(match.group(1)) if match else None
+
+
 def _check(service: str) -> str:
     if service not in SERVICES:
         raise ValueError(f"unknown service {service!r} (known: {SERVICES})")

@@ -93,7 +93,8 @@ TELEMETRY: tuple[Metric, ...] = (
     _m("env_rows_served", "buffer", COUNTER, "rows", "environment rows carried by those batches"),
     # learner
     _m("updates", "learner", COUNTER, "updates", "updates applied (the run's total, over restarts)"),
-    _m("samples", "learner", COUNTER, "agent-steps", "agent-steps trained on by this process"),
+    _m("samples", "learner", COUNTER, "agent-steps", "agent-steps this rank trained on (the run's total over "
+       "its restarts: a resumed rank starts from its checkpoint's)"),
     _m("mean_version_gap", "learner", GAUGE, "versions", "mean policy-version gap of the latest batch", board=True),
     _m("version_gap_sum", "learner", COUNTER, "version x agent-steps", "gap summed per sample (a window's mean)"),
     _m("updates_lost", "learner", COUNTER, "updates", "updates lost to learner restarts (not checkpointed)"),
@@ -133,7 +134,9 @@ class Total:
     key: str  # its name there
     service: str
     name: str  # the telemetry it reads, declared for that service
-    over: Literal["sum", "largest"]  # over the service's instances
+    over: Literal["sum", "largest", "ranks"]  # over the service's processes: every one that reported (a
+    # restarted one keeps its last report), the largest, or the sum over its ranks of each one's newest process
+    # (for a number a restarted process resumes from its checkpoint rather than from 0)
 
     @property
     def unit(self) -> str:
@@ -141,7 +144,7 @@ class Total:
 
 
 RUN_VIEW: tuple[Total, ...] = (
-    Total("samples", "learner", "samples", "sum"),
+    Total("samples", "learner", "samples", "ranks"),
     Total("generated", "actor", "agent_steps", "sum"),
     Total("updates", "learner", "updates", "largest"),
     Total("version_gap", "learner", "mean_version_gap", "largest"),
