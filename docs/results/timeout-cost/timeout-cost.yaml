@@ -4,8 +4,8 @@ description: >
   when the 1,000-step horizon ends costs 10 in the constraint, as an exit does (both lose the arrival). On
   the default's seed 2, 0.25 of its 0.32 missing arrivals an episode were vehicles still driving at the horizon
   (timed_out, 100 episodes) and 0.07 exits; seed 0's stragglers crept round each other in the box at about
-  1 m/s (docs/safe-policies-2026-12-22.md, twelfth round). With the multiplier near 50 the reward's arrival term weighs about
-  2 % of the policy's step, so lateness is priced where the step is decided: in the cost.
+  1 m/s (docs/safe-policies-2026-12-22.md, twelfth round). With the multiplier near 50 the reward's arrival
+  term weighs about 2 % of the policy's step, so lateness is priced where the step is decided: in the cost.
 budget: 29M
 set:
   algo.name: ppo
