@@ -468,11 +468,11 @@ def test_a_separate_cost_critic_owns_the_cost_value_and_is_clipped_with_the_crit
     policy = learner.policy
     batch = batch_from_arrays(*synthetic_batch(config, 32), "cpu")
     rows = batch.rows()
-    value, cost_value = policy.values(rows)
+    value, cost_value, _ = policy.values(rows)
     with torch.no_grad():
         for p in policy.cost_critic.parameters():
             p.add_(0.5)
-    moved_value, moved_cost = policy.values(rows)
+    moved_value, moved_cost, _ = policy.values(rows)
     torch.testing.assert_close(moved_value, value)  # the reward's value does not read the cost critic
     assert not torch.allclose(moved_cost, cost_value)
     cost_ids = {id(p) for p in policy.cost_critic.parameters()}

@@ -19,11 +19,12 @@ def segment(version: int, horizon=4, agents=3, active_agents=3, seed=0):
     f = lambda *shape: rng.normal(size=shape).astype(np.float32)
     agent = {"observation": f(horizon, agents, 5), "neighbours": f(horizon, agents, 2, 7),
              "action": f(horizon, agents, 2), "log_prob": f(horizon, agents), "value": f(horizon, agents),
-             "cost_value": f(horizon, agents), "reward": np.ones((horizon, agents), np.float32),
-             "cost": np.zeros((horizon, agents), np.float32), "arrived": np.zeros((horizon, agents), bool),
+             "cost_value": f(horizon, agents), "travel_value": f(horizon, agents),
+             "reward": np.ones((horizon, agents), np.float32), "cost": np.zeros((horizon, agents), np.float32),
+             "travel": mask.astype(np.float32), "arrived": np.zeros((horizon, agents), bool),
              "done": np.zeros((horizon, agents), bool), "mask": mask}
     env = {"global_state": f(horizon, 10), "policy_version": np.full(horizon, version, np.int64)}
-    return agent, env, {"value": np.zeros(agents, np.float32), "cost_value": np.zeros(agents, np.float32)}
+    return agent, env, {name: np.zeros(agents, np.float32) for name in ("value", "cost_value", "travel_value")}
 
 
 def test_each_learner_gets_a_distinct_share_and_counts_add_up():

@@ -9,6 +9,7 @@ import torch
 
 from optima.algos import ALGORITHMS, make_learner, synthetic_batch
 from optima.algos.common import batch_from_arrays
+from optima.algos.schema import Measured
 from optima.budget import parse_budget
 from optima.config import ConfigError, OptimaConfig, from_dict
 from optima.probes import Health
@@ -19,15 +20,16 @@ SMALL = {"scenario": {"num_vehicles": 4}, "ppo": {"epochs": 2, "minibatches": 2,
                                                  "constraint": "pid", "cost_limit": 1.0}}
 
 
-@pytest.mark.parametrize("policy, cost_critic, entropy_scale", [
-    ("ctde", "shared", "fixed"), ("ctce", "shared", "fixed"), ("ctde", "separate", "advantage")])
-def test_the_compiled_update_follows_the_uncompiled_one(policy, cost_critic, entropy_scale):
+@pytest.mark.parametrize("policy, cost_critic, entropy_scale, travel_limit", [
+    ("ctde", "shared", "fixed", 0.0), ("ctce", "shared", "fixed", 0.0), ("ctde", "separate", "advantage", 0.0),
+    ("ctde", "shared", "fixed", 300.0), ("ctde", "separate", "fixed", 300.0)])
+def test_the_compiled_update_follows_the_uncompiled_one(policy, cost_critic, entropy_scale, travel_limit):
     """Two learners from the same weights, one compiled (warmed up on another batch of other sizes), then the
     same update on the same batch: the same losses and parameters within float32 rounding, so the compiled
     graph did not keep the warm-up's sizes or anything of its batch, and a new multiplier (the entropy's
     weight with it) compiled nothing again."""
     config = from_dict(OptimaConfig, {**SMALL, "ppo": {**SMALL["ppo"], "cost_critic": cost_critic,
-                                                       "entropy_scale": entropy_scale},
+                                                       "entropy_scale": entropy_scale, "travel_limit": travel_limit},
                                       "algo": {"policy": policy, "hidden": [32, 32]}})
     torch.set_num_threads(1)
     eager, compiled = make_learner(config, "cpu", seed=0), make_learner(config, "cpu", seed=0)
@@ -38,9 +40,11 @@ def test_the_compiled_update_follows_the_uncompiled_one(policy, cost_critic, ent
     assert all(torch.equal(a, b) for a, b in zip(eager.policy.parameters(), compiled.policy.parameters()))
     batch = batch_from_arrays(*synthetic_batch(config, 160, seed=2), "cpu")
     frames = torch._dynamo.utils.counters["frames"]["ok"]
-    stats = [learner.update(batch, 0.5, episode_cost=3.0) for learner in (eager, compiled)]
+    stats = [learner.update(batch, 0.5, Measured(cost=3.0, travel=600.0)) for learner in (eager, compiled)]
     assert compiled.multiplier.lam > 0 and torch._dynamo.utils.counters["frames"]["ok"] == frames
-    for key in ("policy_loss", "value_loss", "cost_value_loss", "entropy", "approx_kl", "grad_norm"):
+    assert (compiled.travel.lam > 0) if travel_limit else compiled.travel is None
+    travel = ("travel_value_loss",) if travel_limit else ()
+    for key in ("policy_loss", "value_loss", "cost_value_loss", *travel, "entropy", "approx_kl", "grad_norm"):
         assert stats[1][key] == pytest.approx(stats[0][key], rel=1e-4, abs=1e-6), key
     for a, b in zip(eager.policy.parameters(), compiled.policy.parameters()):
         torch.testing.assert_close(b, a, rtol=1e-5, atol=1e-6)

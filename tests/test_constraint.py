@@ -7,17 +7,18 @@ import numpy as np
 import pytest
 import torch
 
-from optima.algos import make_learner, make_store, record_schema, synthetic_batch
+from optima.algos import make_learner, make_store, policy_outputs, record_schema, synthetic_batch
 from optima.algos.common import batch_from_arrays
 from optima.algos.ppo.config import PPOConfig
-from optima.algos.ppo.constraint import Multiplier
+from optima.algos.ppo.constraint import Multiplier, combine
 from optima.algos.ppo.store import EpisodeMeasures
-from optima.algos.schema import SegmentRecorder, step_values
+from optima.algos.schema import Dims, Measured, SegmentRecorder, step_values
 from optima.app.train import stats_line
 from optima.budget import parse_budget
 from optima.config import ConfigError, OptimaConfig, from_dict
 from optima.rl.checkpoint import CheckpointError, latest_checkpoint, load_module, restore, save_checkpoint
-from optima.sim.core import IntersectionVecEnv, cost_bound
+from optima.sim.core import IntersectionVecEnv
+from optima.sim.costs import cost_bound
 from optima.sim.scripted import route_follower
 
 
@@ -44,19 +45,50 @@ def test_a_scenes_cost_summed_over_an_episode_is_its_crash_vehicle_plus_its_weig
     assert checked and timeouts  # random drivers touch, leave the road and run late: the check is not vacuous
 
 
+def test_a_vehicle_episodes_travel_is_its_steps_to_arrival_or_the_horizon():
+    """The lateness constraint's per-step travel time (StepResult.travel) summed over a vehicle-episode: the
+    steps it acted until it arrived, or (timed out, or off the map early) the horizon less its first step, so
+    leaving the road is never a shortcut. Half the scenes follow their routes, half drive at random."""
+    cfg = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 16, "horizon": 150}}).scenario
+    env = IntersectionVecEnv(cfg, num_envs=4)
+    res, rng = env.reset(seed=4), np.random.default_rng(2)
+    running, acted_steps, first = np.zeros((4, 16)), np.zeros((4, 16)), np.full((4, 16), -1)
+    clock, kinds = np.zeros(4, int), {"arrived": 0, "timed out": 0, "exited": 0}
+    while min(kinds.values()) < 3:
+        action = route_follower(env, res)
+        action[2:] = rng.uniform(-1, 1, size=action[2:].shape)
+        after = env.step(action)
+        acted = res.active
+        assert after.travel.dtype == np.float32 and (after.travel[~acted] == 0).all()
+        first = np.where(acted & (first < 0), clock[:, None], first)
+        running += after.travel
+        acted_steps += acted
+        for e, n in zip(*np.nonzero(acted & (after.terminated | after.truncated))):
+            arrived = bool(after.events["arrived"][e, n])
+            expected = acted_steps[e, n] if arrived else cfg.horizon - first[e, n]
+            assert running[e, n] == expected, (e, n, arrived)
+            kinds["arrived" if arrived else "timed out" if after.truncated[e, n] else "exited"] += 1
+            running[e, n] = acted_steps[e, n] = 0
+            first[e, n] = -1
+        clock = np.where(after.env_done, 0, clock + 1)
+        res = after
+
+
 def episode_measures_reference(streams):
-    """Every vehicle-episode's summed cost and whether it arrived, one agent slot and one step at a time, in
-    the order they end."""
+    """Every vehicle-episode's summed cost, whether it arrived and its summed travel time, one agent slot and
+    one step at a time, in the order they end."""
     finished = []
     for stream in streams:
         running = {}
-        for cost, done, mask, arrived in stream:
+        for cost, travel, done, mask, arrived in stream:
             for t in range(cost.shape[0]):
                 for n in range(cost.shape[1]):
                     if mask[t, n]:
-                        running[n] = running.get(n, 0.0) + float(cost[t, n])
+                        c, d = running.get(n, (0.0, 0.0))
+                        running[n] = (c + float(cost[t, n]), d + float(travel[t, n]))
                         if done[t, n]:
-                            finished.append((running.pop(n), bool(arrived[t, n])))
+                            c, d = running.pop(n)
+                            finished.append((c, bool(arrived[t, n]), d))
     return finished
 
 
@@ -67,16 +99,19 @@ def test_episode_measures_sum_each_vehicle_episode_across_segments_and_count_its
     for _ in range(6):  # one stream of consecutive segments; episodes span segment boundaries
         mask = rng.random((horizon, vehicles)) < 0.9
         done = mask & (rng.random((horizon, vehicles)) < 0.15)
-        stream.append((rng.integers(0, 3, (horizon, vehicles)).astype(np.float32), done, mask,
+        stream.append((rng.integers(0, 3, (horizon, vehicles)).astype(np.float32),
+                       rng.integers(1, 9, (horizon, vehicles)).astype(np.float32), done, mask,
                        rng.random((horizon, vehicles)) < 0.5))  # arrivals also where no episode ends: not counted
     measures = EpisodeMeasures(vehicles, window=1000)
-    for cost, done, mask, arrived in stream:
-        measures.add(("a", 0), cost, done, mask, arrived)
+    for cost, travel, done, mask, arrived in stream:
+        measures.add(("a", 0), cost, travel, done, mask, arrived)
     expected = episode_measures_reference([stream])
-    assert len(expected) > 5 and 0 < sum(a for _, a in expected) < len(expected)
-    assert sorted(measures.finished) == pytest.approx(sorted(c for c, _ in expected))
-    assert measures.mean() == pytest.approx(np.mean([c for c, _ in expected]) * vehicles)
-    assert measures.success() == pytest.approx(np.mean([a for _, a in expected]))
+    assert len(expected) > 5 and 0 < sum(a for _, a, _ in expected) < len(expected)
+    assert sorted(measures.finished) == pytest.approx(sorted(c for c, _, _ in expected))
+    assert measures.mean() == pytest.approx(np.mean([c for c, _, _ in expected]) * vehicles)
+    assert measures.success() == pytest.approx(np.mean([a for _, a, _ in expected]))
+    assert sorted(measures.travelled) == pytest.approx(sorted(d for _, _, d in expected))
+    assert measures.measured().travel == pytest.approx(np.mean([d for _, _, d in expected]))
 
 
 def test_episode_measures_keep_streams_apart_and_forget_beyond_the_window():
@@ -84,15 +119,16 @@ def test_episode_measures_keep_streams_apart_and_forget_beyond_the_window():
     ones, done = np.ones((3, 2), np.float32), np.zeros((3, 2), bool)
     ended = done.copy()
     ended[2] = True
-    measures.add(("a", 0), ones, done, ~done, done)  # stream a: 3 steps so far
-    measures.add(("b", 0), 5 * ones, ended, ~done, ended)  # stream b: ends at 15 each, both arrive
-    assert sorted(measures.finished) == [15.0, 15.0] and measures.success() == 1.0
-    measures.add(("a", 0), ones, ended, ~done, done)  # stream a ends at 6 each, neither arrives
+    measures.add(("a", 0), ones, ones, done, ~done, done)  # stream a: 3 steps so far
+    measures.add(("b", 0), 5 * ones, ones, ended, ~done, ended)  # stream b: ends at 15 each, both arrive
+    assert sorted(measures.finished) == [15.0, 15.0] and measures.success() == 1.0 and measures.travel() == 3.0
+    measures.add(("a", 0), ones, ones, ended, ~done, done)  # stream a ends at 6 each, neither arrives
     assert sorted(measures.finished) == [6.0, 6.0, 15.0, 15.0] and measures.mean() == pytest.approx(2 * 10.5)
-    assert measures.success() == 0.5
-    measures.add(("a", 0), ones, ended, ~done, done)  # two more: the two oldest (b's) are forgotten
+    assert measures.success() == 0.5 and measures.travel() == 4.5
+    measures.add(("a", 0), ones, ones, ended, ~done, done)  # two more: the two oldest (b's) are forgotten
     assert sorted(measures.finished) == [3.0, 3.0, 6.0, 6.0] and measures.success() == 0.0
-    assert math.isnan(EpisodeMeasures(3, 4).mean()) and math.isnan(EpisodeMeasures(3, 4).success())
+    empty = EpisodeMeasures(3, 4)
+    assert math.isnan(empty.mean()) and math.isnan(empty.success()) and math.isnan(empty.travel())
 
 
 def test_the_buffers_training_success_is_the_scenes_arrivals():
@@ -107,7 +143,7 @@ def test_the_buffers_training_success_is_the_scenes_arrivals():
         recorder = SegmentRecorder(schema)
         for _ in range(config.actor.segment_horizon):
             outputs = {"action": route_follower(env, res), **{k: np.zeros(res.active.shape, np.float32)
-                                                              for k in ("log_prob", "value", "cost_value")}}
+                                                              for k in policy_outputs(config)}}
             after = env.step(outputs["action"])
             recorder.record(step_values(res, outputs, 0, after))
             pending_ends += (after.terminated & res.active).sum(axis=1)
@@ -116,7 +152,7 @@ def test_the_buffers_training_success_is_the_scenes_arrivals():
                 success.append(metrics["success_rate"])
                 pending_ends[e] = pending_arrivals[e] = 0
             res = after
-        tail = {k: np.zeros(res.active.shape, np.float32) for k in ("value", "cost_value")}
+        tail = {f.name: np.zeros(res.active.shape, np.float32) for f in schema.tail_fields}
         for e, steps, tail_e in recorder.segments(tail):
             store.add(("a", e), {f.name: steps[f.name] for f in schema.of("agent")},
                       {f.name: steps[f.name] for f in schema.of("env")}, tail_e)
@@ -295,3 +331,70 @@ def test_a_bad_budget_is_named(text):
 def test_constraint_settings_are_checked(key, value):
     with pytest.raises(ConfigError, match=key if key != "constraint" else "ppo"):
         from_dict(OptimaConfig, {"ppo": {key: value}})
+
+
+def test_the_lateness_constraint_has_a_multiplier_and_a_value_head_of_its_own(tmp_path):
+    """ppo.travel_limit: a second multiplier on the buffer's travel time, the advantage (A - lambda A_cost -
+    mu A_travel) / (1 + lambda + mu), a third critic head whose value loss trains, and both multipliers in a
+    checkpoint; off, the policy and the checkpoint are what they were."""
+    settings = {"scenario": {"num_vehicles": 4}, "algo": {"hidden": [16, 16]},
+                "ppo": {"constraint": "lagrangian", "multiplier_lr": 1.0, "cost_limit": 10.0, "travel_limit": 100.0,
+                        "epochs": 1, "minibatches": 1}}
+    config = from_dict(OptimaConfig, settings)
+    learner = make_learner(config, "cpu")
+    batch = batch_from_arrays(*synthetic_batch(config, 64), "cpu")
+    stats = learner.update(batch, 0.5, Measured(cost=5.0, travel=200.0))  # the cost under its limit, travel over
+    assert learner.multiplier.lam == 0.0 and learner.travel.lam == pytest.approx(1.0)
+    assert (stats["travel_multiplier"], stats["travel_limit"], stats["episode_travel"]) == (1.0, 100.0, 200.0)
+    assert math.isfinite(stats["travel_value_loss"]) and "travel_explained_variance" in stats
+    assert learner.policy.critic.outputs == 3
+    save_checkpoint(tmp_path, learner.modules, learner.optimizers, 1, {"algo": "ppo"})
+    fresh = make_learner(config, "cpu")
+    restore(latest_checkpoint(tmp_path), fresh.modules, fresh.optimizers, "cpu")
+    assert fresh.travel.lam == 1.0
+    off = make_learner(from_dict(OptimaConfig, {**settings, "ppo": {**settings["ppo"], "travel_limit": 0.0}}), "cpu")
+    assert off.travel is None and "travel_constraint" not in off.modules and off.policy.critic.outputs == 2
+    assert "travel_multiplier" not in off.update(batch, 0.5, Measured(cost=5.0, travel=200.0))
+    with pytest.raises(ConfigError, match="travel_limit"):
+        from_dict(OptimaConfig, {"ppo": {"travel_limit": 100.0}})  # a multiplier needs a constraint to learn it
+
+
+def test_the_constraints_advantage_divides_by_one_plus_every_multiplier():
+    a, c, d = torch.tensor([1.0, -2.0]), torch.tensor([0.5, 1.0]), torch.tensor([-1.0, 3.0])
+    torch.testing.assert_close(combine(a, [(2.0, c), (1.0, d)]), (a - 2.0 * c - d) / 4.0)
+    torch.testing.assert_close(combine(a, [(0.0, c), (1.0, d)]), (a - d) / 2.0)
+    assert combine(a, [(0.0, c), (0.0, d)]) is a
+
+
+def test_the_buffer_computes_the_travel_advantage_only_for_its_constraint():
+    """With ppo.travel_limit the travel time's GAE is computed against its recorded value; without, the
+    batch carries zeros there (and the rest of it is the same)."""
+    batches = []
+    for travel_limit in (0.0, 300.0):
+        config = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 4, "horizon": 40},
+                                          "ppo": {"constraint": "pid", "travel_limit": travel_limit}})
+        store, schema, rng = make_store(config), record_schema(config), np.random.default_rng(0)
+        agent = {f.name: rng.normal(size=(16, *f.step_shape(Dims.of(config.scenario)))).astype(f.dtype)
+                 for f in schema.of("agent")}
+        agent.update(mask=np.ones((16, 4), bool), done=np.zeros((16, 4), bool), arrived=np.zeros((16, 4), bool),
+                     travel=np.ones((16, 4), np.float32), cost=np.zeros((16, 4), np.float32))
+        env = {f.name: np.zeros((16, *f.step_shape(Dims.of(config.scenario))), f.dtype) for f in schema.of("env")}
+        tail = {f.name: np.zeros(f.step_shape(Dims.of(config.scenario)), np.float32) for f in schema.tail_fields}
+        while (taken := store.take_batch()) is None:
+            store.add(("a", 0), agent, env, tail)
+        batches.append(taken[0])
+    off, on = batches
+    assert not off["travel_advantage"].any() and not off["travel_returns"].any()
+    assert on["travel_returns"].std() > 0 and np.isfinite(on["travel_advantage"]).all()
+    np.testing.assert_array_equal(on["advantage"], off["advantage"])
+
+
+def test_the_display_shows_the_lateness_constraint_beside_the_cost():
+    config = from_dict(OptimaConfig, {"ppo": {"constraint": "pid", "travel_limit": 100.0}})
+    s = {"success_rate": 0.71, "crash_vehicle": 212.5, "updates": 1234, "version_gap": 1.4, "discarded": 0.01,
+         "episode_cost": 41.2, "cost_limit": 25.0, "cost_multiplier": 1.234, "constraint_start": 0.2,
+         "episode_travel": 131.4, "travel_limit": 100.0, "travel_multiplier": 0.812}
+    lines = stats_line(s, 10_432.0, config).splitlines()
+    assert lines[-1] == "travel steps per vehicle 131, limit 100, multiplier 0.812"
+    assert max(len(line) for line in lines) <= 80
+    assert "travel" not in stats_line(s, 10_432.0, from_dict(OptimaConfig, {"ppo": {"constraint": "pid"}}))

@@ -16,12 +16,11 @@ from hypothesis import strategies as st
 
 from optima.algos import batch_schema, make_policy, make_store, policy_outputs, record_schema
 from optima.algos.common import batch_from_arrays
-from optima.algos.schema import Dims, batch_message, parse_batch, parse_segment, segment_message
+from optima.algos.schema import Dims, Measured, batch_message, parse_batch, parse_segment, segment_message
 from optima.config import OptimaConfig, from_dict
 from optima.services.actor.main import parse_reply
 from optima.services.buffer.main import queue_slack, take_announcement, take_segment
 from optima.services.inference.main import PolicySlot, batch_rows, parse_request
-from optima.services.learner.main import checked_episode_cost, checked_episode_success
 from optima.weights import check_digest, load_weights, weights_to_bytes
 from optima.wire.codec import Sender, VersionGate, WireError, decode, encode, messages_pb2, tensor
 
@@ -94,8 +93,7 @@ def buffer_receives_segment(cfg, store, payload: bytes, versions: VersionGate | 
 def learner_receives_batch(cfg, payload: bytes) -> None:
     msg = decode(messages_pb2.TrainingBatch, payload, MAX, RUN)
     agent, env = parse_batch(msg, batch_schema(cfg), Dims.of(cfg.scenario), cfg.algo.name)
-    checked_episode_cost(msg.episode_cost, cfg, Dims.of(cfg.scenario))
-    checked_episode_success(msg.episode_success)
+    Measured.of_batch(msg).checked(Dims.of(cfg.scenario), cfg.scenario.horizon)
     batch_from_arrays(agent, env, torch.device("cpu"))
 
 
@@ -327,18 +325,18 @@ def test_values_beyond_what_the_scenario_can_produce_are_rejections():
 
 
 def test_a_batchs_training_measures_outside_their_range_are_rejections():
-    """The episode cost and success a batch carries move the constraint's multiplier: NaN (none measured yet)
-    passes, a value no scene-episode could give is rejected by name."""
+    """The episode cost, success and travel time a batch carries move the constraints' multipliers: NaN (none
+    measured yet) passes, a value no scene-episode could give is rejected by name."""
     cfg = config("ppo")
     learner_receives_batch(cfg, encode(valid_batch(cfg), MAX))
     for field, value in (("episode_success", 1.5), ("episode_success", -0.1), ("episode_cost", -1.0),
-                         ("episode_cost", 1e30)):
+                         ("episode_cost", 1e30), ("episode_travel", -1.0), ("episode_travel", cfg.scenario.horizon + 1)):
         bad = valid_batch(cfg)
         setattr(bad, field, value)
         with pytest.raises(WireError, match=f"out_of_range.*{field}|{field}.*outside"):
             learner_receives_batch(cfg, encode(bad, MAX))
     unmeasured = valid_batch(cfg)
-    unmeasured.episode_success = unmeasured.episode_cost = float("nan")
+    unmeasured.episode_success = unmeasured.episode_cost = unmeasured.episode_travel = float("nan")
     learner_receives_batch(cfg, encode(unmeasured, MAX))
 
 

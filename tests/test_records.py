@@ -22,12 +22,12 @@ def record_round_trip(config, schema):
     horizon = config.actor.segment_horizon
     zeros = np.zeros(res.active.shape, np.float32)
     for _ in range(horizon):
-        outputs = {"action": np.zeros((*res.active.shape, 2), np.float32), "log_prob": zeros, "value": zeros,
-                   "cost_value": zeros}
+        outputs = {"action": np.zeros((*res.active.shape, 2), np.float32),
+                   **{name: zeros for name in ppo_record.POLICY_OUTPUTS}}
         after = env.step(outputs["action"])
         recorder.record(step_values(res, outputs, 0, after))
         res = after
-    tail = step_values(res, {"log_prob": zeros, "value": zeros, "cost_value": zeros}, 0)
+    tail = step_values(res, {name: zeros for name in ppo_record.POLICY_OUTPUTS}, 0)
     store = make_store(config)
     dims = Dims.of(config.scenario)
     sender = Sender("actor", "r")
@@ -122,6 +122,7 @@ def test_a_recorder_of_some_environments_slices_their_steps_and_names_them_by_ac
                "log_prob": np.zeros((3, config.scenario.num_vehicles), np.float32),
                "value": np.arange(3 * config.scenario.num_vehicles, dtype=np.float32).reshape(3, -1)}
     outputs["cost_value"] = -outputs["value"]
+    outputs["travel_value"] = 2 * outputs["value"]
     for _ in range(4):
         after = env.step(np.zeros((3, config.scenario.num_vehicles, 2)))
         for recorder in (whole, part):

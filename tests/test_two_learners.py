@@ -2,11 +2,13 @@
 
 import json
 import math
+from dataclasses import astuple
 from pathlib import Path
 
 import torch.distributed as dist
 import torch.multiprocessing as mp
 
+from optima.algos.schema import Measured
 from optima.config import OptimaConfig, from_dict
 from optima.app.launcher import LocalDeployment, free_port
 from optima.app.monitor import Monitor
@@ -55,16 +57,18 @@ def test_two_learners_share_batches_and_agree_on_versions(tmp_path):
 def _share(rank: int, port: int, measures: list, out: str) -> None:
     dist.init_process_group("gloo", init_method=f"tcp://127.0.0.1:{port}", rank=rank, world_size=2)
     try:
-        Path(out, f"{rank}.json").write_text(json.dumps([repr(v) for v in shared_means(tuple(measures[rank]), 2)]))
+        shared = astuple(shared_means(Measured(*measures[rank]), 2))
+        Path(out, f"{rank}.json").write_text(json.dumps([repr(v) for v in shared]))
     finally:
         dist.destroy_process_group()
 
 
 def test_the_ranks_share_each_measure_over_those_that_have_one(tmp_path):
-    """The multiplier's inputs in one all-reduce: each measure's mean over the ranks with a value, NaN if none."""
+    """The multipliers' inputs in one all-reduce: each measure's mean over the ranks with a value, NaN if none
+    (cost, success, travel: both ranks, neither, one)."""
     nan = math.nan
-    measures = [[1.0, nan, nan, 0.25], [3.0, nan, 0.5, 0.75]]
+    measures = [[1.0, nan, nan], [3.0, nan, 0.5]]
     mp.spawn(_share, args=(free_port(), measures, str(tmp_path)), nprocs=2)
     for rank in (0, 1):
         got = [float(v) for v in json.loads((tmp_path / f"{rank}.json").read_text())]
-        assert got[0] == 2.0 and math.isnan(got[1]) and got[2] == 0.5 and got[3] == 0.5, (rank, got)
+        assert got[0] == 2.0 and math.isnan(got[1]) and got[2] == 0.5, (rank, got)

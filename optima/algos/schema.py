@@ -11,13 +11,14 @@ off-policy algorithms). Numpy only: the actor and buffer use it without torch.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass, fields
 from typing import Literal
 
 import numpy as np
 
 from optima.sim import obs as sim_obs
-from optima.sim.core import cost_bound, reward_bound
+from optima.sim.core import reward_bound
+from optima.sim.costs import cost_bound, travel_bound
 from optima.wire.codec import WireError, array, tensor
 
 Per = Literal["agent", "env"]
@@ -36,13 +37,14 @@ class Dims:
     feature_bound: float = math.inf  # largest |value| of an observation, neighbour or global-state feature
     reward_bound: float = math.inf  # largest |reward| of one vehicle-step
     cost_bound: float = math.inf  # largest |cost| of one vehicle-step
+    travel_bound: float = math.inf  # largest travel time of one vehicle-step
 
     @classmethod
     def of(cls, scenario) -> "Dims":
         return cls(N=scenario.num_vehicles, O=sim_obs.ObservationLayout.of(scenario).size, K=scenario.neighbours,
                    F=len(sim_obs.neighbour_features(scenario)), G=scenario.num_vehicles * len(sim_obs.GLOBAL_FEATURES),
                    feature_bound=sim_obs.feature_bound(scenario), reward_bound=reward_bound(scenario),
-                   cost_bound=cost_bound(scenario))
+                   cost_bound=cost_bound(scenario), travel_bound=travel_bound(scenario))
 
     def observation_differences(self, other: "Dims", other_name: str) -> list[str]:
         """The policy-input sizes (O, K, F, G) in which `other` differs, as 'F 8 (the <other_name>'s 7)'."""
@@ -97,6 +99,7 @@ NEIGHBOURS = Field("neighbours", "float32", ("K", "F"), bound="feature_bound")
 GLOBAL_STATE = Field("global_state", "float32", ("G",), per="env", bound="feature_bound")
 REWARD = Field("reward", "float32", bound="reward_bound")
 COST = Field("cost", "float32", bound="cost_bound")
+TRAVEL = Field("travel", "float32", bound="travel_bound")
 ARRIVED = Field("arrived", "bool")  # the agent reached its exit this step
 
 
@@ -146,7 +149,8 @@ def step_values(before, outputs: dict, version: int, after=None) -> dict:
               "global_state": before.global_state,
               "policy_version": np.full(before.active.shape[0], version, np.int64), **outputs}
     if after is not None:
-        values.update(reward=after.reward, cost=after.cost, done=after.terminated | after.truncated, terminated=after.terminated,
+        values.update(reward=after.reward, cost=after.cost, travel=after.travel,
+                      done=after.terminated | after.truncated, terminated=after.terminated,
                       truncated=after.truncated, arrived=after.events["arrived"])
     return values
 
@@ -232,11 +236,42 @@ def parse_segment(msg, schema: RecordSchema, dims: Dims, horizon: int, algo: str
     return agent, env, tail
 
 
+@dataclass(frozen=True)
+class Measured:
+    """What the buffer measured on recent training episodes, the same for every learner rank: what a
+    constrained update moves its multipliers on. A TrainingBatch carries each as episode_<name>; NaN: nothing
+    measured yet (an off-policy store measures nothing)."""
+
+    cost: float = math.nan
+    """safety cost per scene-episode (ppo.cost_limit's unit)"""
+    success: float = math.nan
+    """the fraction of vehicle-episodes that arrived (what ppo.constraint_start_success waits for)"""
+    travel: float = math.nan
+    """travel time per vehicle-episode in steps: to its arrival, the horizon for one that did not arrive
+    (ppo.travel_limit's unit)"""
+
+    @classmethod
+    def of_batch(cls, msg) -> "Measured":
+        return cls(**{f.name: float(getattr(msg, f"episode_{f.name}")) for f in fields(cls)})
+
+    @classmethod
+    def largest(cls, dims: Dims, horizon: int) -> "Measured":
+        """The largest value each measure can take in this scenario."""
+        return cls(cost=dims.N * horizon * dims.cost_bound, success=1.0, travel=float(horizon))
+
+    def checked(self, dims: Dims, horizon: int) -> "Measured":
+        """Itself, each measure NaN or within [0, what the scenario can produce] (else a WireError naming it)."""
+        for name, largest in asdict(Measured.largest(dims, horizon)).items():
+            value = getattr(self, name)
+            if not (math.isnan(value) or 0.0 <= value <= largest):
+                raise WireError("out_of_range", f"batch.episode_{name} {value:.3g} is outside [0, {largest:.3g}]")
+        return self
+
+
 def batch_message(messages_pb2, header, algo: str, agent: dict, env: dict, info: dict):
+    measured = {f"episode_{k}": float(v) for k, v in asdict(info.get("measured", Measured())).items()}
     msg = messages_pb2.TrainingBatch(header=header, algo=algo, learner_version=int(info["learner_version"]),
-                                     mean_version_gap=float(info["mean_version_gap"]),
-                                     episode_cost=float(info.get("episode_cost", math.nan)),
-                                     episode_success=float(info.get("episode_success", math.nan)))
+                                     mean_version_gap=float(info["mean_version_gap"]), **measured)
     encode_fields(msg.agent, agent)
     encode_fields(msg.env, env)
     return msg

@@ -46,9 +46,11 @@ PANELS = (("success_rate", "success rate (last 50 episodes; the buffer's orange)
           ("episode_return", "episode return per vehicle"),
           ("episode_cost", "episode cost (limit dashed)"), ("policy_loss", "policy loss"),
           ("critic_loss", "value / critic loss"), ("entropy", "policy entropy"),
-          ("cost_multiplier", "cost multiplier (constraint)"), ("approx_kl", "approximate KL per update"),
+          ("cost_multiplier", "cost multiplier (constraint; travel's green)"), ("approx_kl", "approximate KL per update"),
           ("clip_fraction", "clipped fraction of the ratio"), ("log_std", "policy log-std (mean)"),
-          ("explained_variance", "critic explained variance (cost head orange)"))
+          ("explained_variance", "critic explained variance (cost head orange, travel green)"),
+          ("episode_travel", "travel steps per vehicle-episode (limit dashed)"))
+COLUMNS = 4
 
 
 def plot_curves(csv_path: Path, png_path: Path, title: str = "") -> None:
@@ -65,7 +67,10 @@ def plot_curves(csv_path: Path, png_path: Path, title: str = "") -> None:
         return
     col = lambda name: np.array([float(r.get(name) or "nan") for r in rows])
     samples = col("samples")
-    fig, axes = plt.subplots(3, 4, figsize=(17, 9.5))
+    rows_of_panels = -(-len(PANELS) // COLUMNS)
+    fig, axes = plt.subplots(rows_of_panels, COLUMNS, figsize=(17, 3.2 * rows_of_panels))
+    for ax in axes.ravel()[len(PANELS):]:
+        ax.set_visible(False)
     for ax, (name, label) in zip(axes.ravel(), PANELS):
         values = col(name)
         if not np.isfinite(values).any():  # e.g. DDPG has no entropy
@@ -74,22 +79,26 @@ def plot_curves(csv_path: Path, png_path: Path, title: str = "") -> None:
             ax.set_yticks([])
         ax.plot(samples, values, color="tab:blue", alpha=0.25, linewidth=0.8)
         ax.plot(samples, smooth(values), color="tab:blue", linewidth=1.8)
-        if name == "episode_cost" and np.isfinite(col("cost_limit")).any():
-            ax.plot(samples, col("cost_limit"), color="tab:red", linestyle="--", linewidth=1.2)
+        for measure, limit in (("episode_cost", "cost_limit"), ("episode_travel", "travel_limit")):
+            if name == measure and np.isfinite(col(limit)).any():
+                ax.plot(samples, col(limit), color="tab:red", linestyle="--", linewidth=1.2)
+        if name == "cost_multiplier" and np.isfinite(col("travel_multiplier")).any():
+            ax.plot(samples, smooth(col("travel_multiplier")), color="tab:green", linewidth=1.5)
         if name == "success_rate" and np.isfinite(col("episode_success")).any():
             ax.plot(samples, smooth(col("episode_success")), color="tab:orange", linewidth=1.5)
         if name in ("episode_cost", "cost_multiplier"):
             started = np.isfinite(col("constraint_start"))  # NaN until the constraint acts
             if started.any():
                 ax.axvline(samples[np.argmax(started)], color="gray", linestyle=":", linewidth=1.2)
-        if name == "explained_variance" and np.isfinite(col("cost_explained_variance")).any():
-            ax.plot(samples, smooth(col("cost_explained_variance")), color="tab:orange", linewidth=1.5)
+        for head, color in (("cost_explained_variance", "tab:orange"), ("travel_explained_variance", "tab:green")):
+            if name == "explained_variance" and np.isfinite(col(head)).any():
+                ax.plot(samples, smooth(col(head)), color=color, linewidth=1.5)
         ax.set_title(label, fontsize=10)
         ax.xaxis.set_major_formatter(EngFormatter())
         ax.xaxis.set_major_locator(plt.MaxNLocator(5))
         ax.tick_params(labelsize=8)
         ax.grid(alpha=0.3)
-    for ax in axes[-1]:
+    for ax in axes.ravel()[len(PANELS) - COLUMNS:len(PANELS)]:
         ax.set_xlabel("training samples consumed (agent-steps)", fontsize=9)
     if title:
         fig.suptitle(title)

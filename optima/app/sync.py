@@ -8,7 +8,6 @@ between. Deterministic for a seed; used for laptops, debugging and the learning 
 from __future__ import annotations
 
 import copy
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -16,7 +15,7 @@ import torch
 
 from optima.algos import make_learner, make_store, record_schema
 from optima.algos.common import batch_from_arrays
-from optima.algos.schema import SegmentRecorder, step_values
+from optima.algos.schema import Measured, SegmentRecorder, step_values
 from optima.config import OptimaConfig
 from optima.rl.nets import act_on_arrays
 from optima.sim.core import IntersectionVecEnv
@@ -58,8 +57,7 @@ def train_sync(config: OptimaConfig, max_samples: int, on_update=None):
         while (taken := store.take_batch()) is not None:
             agent, env_rows, info = taken
             learner.update(batch_from_arrays(agent, env_rows, torch.device("cpu")), min(1.0, samples / max_samples),
-                           episode_cost=info.get("episode_cost", math.nan),  # the budget's schedules, as a learner
-                           episode_success=info.get("episode_success", math.nan))
+                           info.get("measured", Measured()))  # the budget's schedules, as a learner
             samples += len(agent["env_row"])
             version += 1
             store.learner_version = version

@@ -234,7 +234,9 @@ def log_progress(board, s: dict, rate: float, config: OptimaConfig) -> None:
     if constrained(config):
         tags += [("episode_cost", "constraint/episode_cost"), ("episode_success", "constraint/episode_success"),
                  ("cost_limit", "constraint/cost_limit"), ("cost_multiplier", "constraint/multiplier"),
-                 ("constraint_start", "constraint/start")]
+                 ("constraint_start", "constraint/start"), ("episode_travel", "constraint/episode_travel")]
+    if getattr(config.algorithm, "travel_limit", 0.0) > 0:
+        tags += [("travel_limit", "constraint/travel_limit"), ("travel_multiplier", "constraint/travel_multiplier")]
     for key, tag in tags:
         if s[key] == s[key]:  # NaN until the first episode ends
             board.add_scalar(tag, s[key], step)
@@ -254,6 +256,10 @@ def stats_line(s: dict, rate: float, config: OptimaConfig) -> str:
         waiting = s["constraint_start"] != s["constraint_start"]
         line += (f"\n{config.algorithm.constraint} constraint: episode cost {cost}, limit {limit:.1f}, "
                  + ("waiting" if waiting else f"multiplier {s['cost_multiplier']:.3f}"))
+        if getattr(config.algorithm, "travel_limit", 0.0) > 0:
+            travel = "-" if s["episode_travel"] != s["episode_travel"] else f"{s['episode_travel']:.0f}"
+            line += (f"\ntravel steps per vehicle {travel}, limit {config.algorithm.travel_limit:.0f}, "
+                     + ("waiting" if waiting else f"multiplier {s['travel_multiplier']:.3f}"))
     return line
 
 

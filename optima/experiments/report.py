@@ -32,7 +32,8 @@ CURVE_PANELS = (("success_rate", "success rate (training episodes)"),
 CURVE_KEYS = ("samples",) + tuple(key for key, _ in CURVE_PANELS)
 DIAGNOSTIC_PANELS = (("episode_cost", "episode cost (the constraint's measure)"),
                      ("cost_multiplier", "cost multiplier"), ("approx_kl", "approximate KL per update"),
-                     ("log_std", "policy log-std (mean)"))
+                     ("log_std", "policy log-std (mean)"), ("episode_travel", "travel steps per vehicle-episode"),
+                     ("travel_multiplier", "travel multiplier"))
 """Drawn in a second row where a run's curve has them (results written before they were recorded lack them)"""
 
 

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from optima.sim.config import ScenarioConfig
+from optima.sim.costs import cost_of, travel_of
 from optima.sim import kernels, obs
 from optima.sim.drivers import HUMAN, Roster, drive
 from optima.sim.human import HumanDrivers
@@ -40,6 +41,7 @@ class StepResult:
     reward: np.ndarray  # [E, N] float32, 0 for agents that did not act
     reward_terms: dict[str, np.ndarray]
     cost: np.ndarray  # [E, N] float32: the safety cost of the step (cost_of), 0 for agents that did not act
+    travel: np.ndarray  # [E, N] float32: the step's travel time (travel_of), 0 for agents that did not act
     terminated: np.ndarray  # [E, N] bool: the agent finished this step (arrived, crashed-out, off-road-out)
     truncated: np.ndarray  # [E, N] bool: the horizon cut the agent off
     env_done: np.ndarray  # [E] bool: the environment finished this step and was reset
@@ -72,19 +74,6 @@ def reward_bound(cfg: ScenarioConfig) -> float:
            + cfg.out_of_road_forfeit * abs(cfg.reward_progress) * route_reach(cfg))
     gain = abs(math.cos(cfg.svo_phi)) + abs(math.sin(cfg.svo_phi)) if cfg.svo else 1.0
     return own * gain
-
-
-def cost_of(cfg: ScenarioConfig, in_contact: np.ndarray, off_road: np.ndarray, timed_out: np.ndarray) -> np.ndarray:
-    """The per-step safety cost a constrained learner bounds: 1 per vehicle-step in contact (so a scene's cost
-    summed over an episode is its crash_vehicle metric), cost_out_of_road per out-of-road step and cost_timeout
-    for a vehicle the horizon cuts off."""
-    return (in_contact.astype(np.float32) + np.float32(cfg.cost_out_of_road) * off_road
-            + np.float32(cfg.cost_timeout) * timed_out).astype(np.float32)
-
-
-def cost_bound(cfg: ScenarioConfig) -> float:
-    """No vehicle's cost of one step can exceed this; a received cost beyond it (or below 0) is a forgery."""
-    return 1.0 + abs(cfg.cost_out_of_road) + abs(cfg.cost_timeout)
 
 
 class IntersectionVecEnv:
@@ -274,6 +263,7 @@ class IntersectionVecEnv:
         result.reward_terms = {k: v.astype(np.float32) for k, v in terms.items()}
         result.reward = sum(terms.values()).astype(np.float32)
         result.cost = cost_of(cfg, acted & (crash_events > 0), off_road, truncated)
+        result.travel = travel_of(cfg, acted, terminated & ~arrived, self.steps)
         measured = dict(
             acted=acted, speed=st.speed, acceleration=st.acceleration, in_zone=in_zone, present=st.present | leaving,
             front=lidar_norm[..., self._front].min(axis=-1), limited=(lidar_norm >= 1.0).mean(axis=-1),
@@ -353,7 +343,7 @@ class IntersectionVecEnv:
         result.active &= self.roster.agents
         result.terminated, result.truncated = result.terminated & agents, result.truncated & agents
         only = lambda v: np.where(agents, v, np.zeros_like(v))
-        result.reward, result.cost = only(result.reward), only(result.cost)
+        result.reward, result.cost, result.travel = only(result.reward), only(result.cost), only(result.travel)
         result.reward_terms = {k: only(v) for k, v in result.reward_terms.items()}
         result.events = {k: only(v) for k, v in result.events.items()}
         return result
@@ -502,7 +492,7 @@ class IntersectionVecEnv:
         zero = np.zeros((self.num_envs, self.num_vehicles), dtype=np.float32)
         return StepResult(observation=observation, neighbours=neighbours, neighbour_index=index,
                           global_state=global_state, active=st.alive.copy(), reward=zero,
-                          reward_terms={t: zero for t in REWARD_TERMS}, cost=zero, terminated=terminated, truncated=truncated,
+                          reward_terms={t: zero for t in REWARD_TERMS}, cost=zero, travel=zero, terminated=terminated, truncated=truncated,
                           env_done=env_done)
 
 

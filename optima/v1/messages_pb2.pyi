@@ -80,7 +80,7 @@ class TrajectorySegment(_message.Message):
     def __init__(self, header: _Optional[_Union[_common_pb2.Header, _Mapping]] = ..., env_index: _Optional[int] = ..., algo: _Optional[str] = ..., agent: _Optional[_Mapping[str, _common_pb2.Tensor]] = ..., env: _Optional[_Mapping[str, _common_pb2.Tensor]] = ..., tail: _Optional[_Mapping[str, _common_pb2.Tensor]] = ..., carried: _Optional[_Union[_common_pb2.Tensor, _Mapping]] = ...) -> None: ...
 
 class TrainingBatch(_message.Message):
-    __slots__ = ("header", "algo", "agent", "env", "learner_version", "mean_version_gap", "episode_cost", "episode_success")
+    __slots__ = ("header", "algo", "agent", "env", "learner_version", "mean_version_gap", "episode_cost", "episode_success", "episode_travel")
     class AgentEntry(_message.Message):
         __slots__ = ("key", "value")
         KEY_FIELD_NUMBER: _ClassVar[int]
@@ -103,6 +103,7 @@ class TrainingBatch(_message.Message):
     MEAN_VERSION_GAP_FIELD_NUMBER: _ClassVar[int]
     EPISODE_COST_FIELD_NUMBER: _ClassVar[int]
     EPISODE_SUCCESS_FIELD_NUMBER: _ClassVar[int]
+    EPISODE_TRAVEL_FIELD_NUMBER: _ClassVar[int]
     header: _common_pb2.Header
     algo: str
     agent: _containers.MessageMap[str, _common_pb2.Tensor]
@@ -111,7 +112,8 @@ class TrainingBatch(_message.Message):
     mean_version_gap: float
     episode_cost: float
     episode_success: float
-    def __init__(self, header: _Optional[_Union[_common_pb2.Header, _Mapping]] = ..., algo: _Optional[str] = ..., agent: _Optional[_Mapping[str, _common_pb2.Tensor]] = ..., env: _Optional[_Mapping[str, _common_pb2.Tensor]] = ..., learner_version: _Optional[int] = ..., mean_version_gap: _Optional[float] = ..., episode_cost: _Optional[float] = ..., episode_success: _Optional[float] = ...) -> None: ...
+    episode_travel: float
+    def __init__(self, header: _Optional[_Union[_common_pb2.Header, _Mapping]] = ..., algo: _Optional[str] = ..., agent: _Optional[_Mapping[str, _common_pb2.Tensor]] = ..., env: _Optional[_Mapping[str, _common_pb2.Tensor]] = ..., learner_version: _Optional[int] = ..., mean_version_gap: _Optional[float] = ..., episode_cost: _Optional[float] = ..., episode_success: _Optional[float] = ..., episode_travel: _Optional[float] = ...) -> None: ...
 
 class WeightsAnnouncement(_message.Message):
     __slots__ = ("header", "version")

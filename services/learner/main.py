@@ -14,6 +14,7 @@ import math
 import threading
 import time
 from concurrent.futures import Future
+from dataclasses import astuple
 from pathlib import Path
 
 import torch
@@ -21,7 +22,7 @@ import torch.distributed as dist
 
 from optima.algos import batch_schema, make_learner
 from optima.algos.common import batch_from_arrays
-from optima.algos.schema import Dims, parse_batch
+from optima.algos.schema import Dims, Measured, parse_batch
 from optima.budget import parse_budget
 from optima.config import OptimaConfig
 from optima.runtime import Backoff, PhaseClock, ServiceContext
@@ -37,9 +38,9 @@ def run_dir(config: OptimaConfig) -> Path:
     return Path(config.run.runs_dir) / config.run.name
 
 
-def fetch_batch(ctx: ServiceContext, rank: int, schema, dims: Dims) -> tuple[dict, dict, float, float, float] | None:
+def fetch_batch(ctx: ServiceContext, rank: int, schema, dims: Dims) -> tuple[dict, dict, float, Measured] | None:
     """Ask the buffer for this rank's share; waits (bounded by the query timeout) until it is ready. Returns
-    (agent rows, env rows, mean version gap, episode cost, episode success)."""
+    (agent rows, env rows, mean version gap, the buffer's episode measures, each checked)."""
     for reply in ctx.session.get(ctx.keys.batch(rank), timeout=ctx.config.transport.query_timeout_s,
                                  consolidation=every_reply()):
         if reply.ok is None:
@@ -47,36 +48,21 @@ def fetch_batch(ctx: ServiceContext, rank: int, schema, dims: Dims) -> tuple[dic
         try:
             msg = decode(messages_pb2.TrainingBatch, reply.ok.payload.to_bytes(), ctx.max_bytes, ctx.keys.run)
             agent, env = parse_batch(msg, schema, dims, ctx.config.algo.name)
-            return (agent, env, msg.mean_version_gap, checked_episode_cost(msg.episode_cost, ctx.config, dims),
-                    checked_episode_success(msg.episode_success))
+            return agent, env, msg.mean_version_gap, Measured.of_batch(msg).checked(dims, ctx.config.scenario.horizon)
         except WireError as exc:
             ctx.rejections.record("TrainingBatch", exc)
     return None
 
 
-def checked_episode_cost(cost: float, config: OptimaConfig, dims: Dims) -> float:
-    """The batch's episode cost, NaN (none measured yet) or within what a scene-episode can cost."""
-    largest = dims.N * config.scenario.horizon * dims.cost_bound
-    if not (math.isnan(cost) or 0.0 <= cost <= largest):
-        raise WireError("out_of_range", f"batch.episode_cost {cost:.3g} is outside [0, {largest:.3g}]")
-    return cost
-
-
-def checked_episode_success(success: float) -> float:
-    """The batch's training success, NaN (none measured yet) or a fraction."""
-    if not (math.isnan(success) or 0.0 <= success <= 1.0):
-        raise WireError("out_of_range", f"batch.episode_success {success:.3g} is outside [0, 1]")
-    return success
-
-
-def shared_means(values: tuple[float, ...], world: int) -> tuple[float, ...]:
+def shared_means(measured: Measured, world: int) -> Measured:
     """Each measure's mean over the ranks that have one (NaN where none has), in one all-reduce, so every
-    rank's multiplier takes the same step."""
+    rank's multipliers take the same step."""
     if world == 1:
-        return values
+        return measured
+    values = astuple(measured)
     t = torch.tensor([[0.0, 0.0] if math.isnan(v) else [v, 1.0] for v in values], dtype=torch.float64)
     dist.all_reduce(t)
-    return tuple(float(total / count) if count > 0 else math.nan for total, count in t.tolist())
+    return Measured(*(float(total / count) if count > 0 else math.nan for total, count in t.tolist()))
 
 
 def in_background(function, *args) -> Future:
@@ -179,16 +165,15 @@ def train(config: OptimaConfig, ctx: ServiceContext, learner, device, progress: 
             retry.wait()  # a get with no route returns at once: never a busy loop while the buffer is away
             continue
         retry.reset()
-        agent, env, gap, episode_cost, episode_success = fetched
+        agent, env, gap, measured = fetched
         # the learning-rate schedule follows the budget: wall-clock, or the samples all ranks consumed
         fraction = torch.tensor([progress.budget_fraction(budget)])
         if world > 1:
             dist.broadcast(fraction, src=0)  # rank 0's clock, so the ranks stay identical
         updating = time.monotonic()
-        episode_cost, episode_success = shared_means((episode_cost, episode_success), world)
+        measured = shared_means(measured, world)
         with progress.clock("update"):
-            stats = learner.update(batch_from_arrays(agent, env, device), float(fraction),
-                                   episode_cost=episode_cost, episode_success=episode_success)
+            stats = learner.update(batch_from_arrays(agent, env, device), float(fraction), measured)
         progress.updated(learner, len(agent["env_row"]), gap, waited, time.monotonic() - updating, stats)
         if outputs is not None:
             with progress.clock("publish"):

@@ -8,12 +8,12 @@ the whole (given the same target noise).
 from __future__ import annotations
 
 import copy
-import math
 
 import torch
 
 from optima.algos.common import (TensorBatch, adam, gaussian, global_count, replay_update, set_gradients,
                                  step_optimizers, sum_scalars)
+from optima.algos.schema import Measured
 from optima.algos.ddpg.config import DDPGConfig
 from optima.algos.ddpg.policy import make_policy
 from optima.rl.nets import Critic, TwinQ, polyak
@@ -95,10 +95,8 @@ class DDPGLearner:
             parts["policy_advantage"] = (q_policy.detach() - qs[0].detach()).sum() / normalizer
         return sum_scalars(parts)
 
-    def update(self, batch: TensorBatch, progress: float = 0.0, episode_cost: float = math.nan,
-               episode_success: float = math.nan) -> dict[str, float]:
-        """One batch's gradient steps; `episode_cost` and `episode_success` are unused (only PPO has a
-        constraint)."""
+    def update(self, batch: TensorBatch, progress: float = 0.0, measured: Measured = Measured()) -> dict[str, float]:
+        """One batch's gradient steps; `measured` is unused (only PPO has constraints)."""
         return replay_update(batch, self.cfg.updates_per_batch, self.generator, self.grouped, self._step)
 
     def _step(self, sub: TensorBatch) -> dict[str, float]:

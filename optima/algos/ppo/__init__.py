@@ -12,6 +12,8 @@ ALGORITHM = Algorithm(
     curves={"policy_loss": "policy_loss", "critic_loss": "value_loss", "entropy": "entropy",
             "episode_cost": "episode_cost", "episode_success": "episode_success", "cost_limit": "cost_limit",
             "cost_multiplier": "cost_multiplier", "constraint_start": "constraint_start",
+            "episode_travel": "episode_travel", "travel_limit": "travel_limit", "travel_multiplier": "travel_multiplier",
             "approx_kl": "approx_kl", "clip_fraction": "clip_fraction", "log_std": "log_std",
             "explained_variance": "explained_variance", "cost_explained_variance": "cost_explained_variance",
+            "travel_explained_variance": "travel_explained_variance",
             "lr": "lr"})

@@ -75,6 +75,14 @@ class PPOConfig:
     and touches; held to the final limit then, it learns to stand still"""
     cost_limit_start: In[float, 0, 1e9, 'open'] = 200.0
     """the limit at the start of the curriculum (cost_limit_anneal > 0)"""
+    travel_limit: In[float, 0, 1e5] = 0.0
+    """a second constraint, on lateness: the mean travel time of a training vehicle-episode, in policy steps to
+    its arrival (the horizon for a vehicle that does not arrive), is bounded by this, with a multiplier mu of
+    its own (learned as the cost's is, with the same kind, gains and start) and a third critic head; the policy's
+    advantage is then (A_reward - lambda A_cost - mu A_travel) / (1 + lambda + mu). Without it, holding the
+    contacts down weighs the reward's arrival terms at 1 / (1 + lambda), 2-3 % at the 40-vehicle default's
+    multipliers, and every lever that cut contacts made the last vehicles late (docs/safe-policies.md). 0: off.
+    Needs a constraint"""
     constraint_delay: In[float, 0, 1] = 0.0
     """the constraint waits this fraction of the run's budget before it acts: until then the multiplier stays
     at multiplier_init (the reward alone trains when that is 0) and the limit's curriculum has not begun, so a
@@ -113,6 +121,9 @@ class PPOConfig:
         if self.constraint_start_by < self.constraint_delay:
             raise ConfigError(f"ppo.constraint_start_by must be >= ppo.constraint_delay ({self.constraint_delay}), "
                               f"got {self.constraint_start_by}")
+        if self.travel_limit > 0 and self.constraint == "off":
+            raise ConfigError(f"ppo.travel_limit {self.travel_limit} needs a constraint to learn its multiplier "
+                              "(ppo.constraint lagrangian or pid)")
         if self.constraint_delay + self.cost_limit_anneal > 1:
             raise ConfigError(f"ppo.constraint_delay + ppo.cost_limit_anneal must be <= 1 (fractions of one "
                               f"budget), got {self.constraint_delay} + {self.cost_limit_anneal}")

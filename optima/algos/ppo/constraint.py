@@ -15,6 +15,9 @@ a curriculum from a loose start to ppo.cost_limit over part of the budget. The c
 ppo.constraint_delay, or later, once the training success reaches ppo.constraint_start_success (by
 ppo.constraint_start_by at the latest). The state is a module's buffers, so checkpoints carry it and a resumed
 learner continues with the same lambda and start.
+
+A second multiplier mu, learned the same way on a fixed limit, bounds the travel time (ppo.travel_limit): the
+advantage is then (A_reward - lambda A_cost - mu A_travel) / (1 + lambda + mu), `combine`.
 """
 
 from __future__ import annotations
@@ -30,9 +33,12 @@ from optima.algos.ppo.config import PPOConfig
 class Multiplier(nn.Module):
     added_state = ("started",)  # a checkpoint from before the start on success has none: it meant "not yet"
 
-    def __init__(self, cfg: PPOConfig):
+    def __init__(self, cfg: PPOConfig, limit: float | None = None):
+        """The safety cost's multiplier, on ppo.cost_limit and its curriculum; given `limit`, one on that fixed
+        limit (the travel time's), with the same kind, gains and start."""
         super().__init__()
         self.cfg = cfg
+        self.bound, self.anneal = (cfg.cost_limit, cfg.cost_limit_anneal) if limit is None else (limit, 0.0)
         self.register_buffer("value", torch.tensor(float(cfg.multiplier_init) if cfg.constraint != "off" else 0.0,
                                                    dtype=torch.float64))
         self.register_buffer("integral", torch.tensor(float(cfg.multiplier_init), dtype=torch.float64))
@@ -51,14 +57,13 @@ class Multiplier(nn.Module):
         return cfg.constraint_delay if cfg.constraint_start_success <= 0 else float(self.started)
 
     def limit(self, progress: float) -> float:
-        """The limit at this point of the budget (progress in [0, 1]): cost_limit, or on the curriculum from
-        cost_limit_start to it, which begins where the constraint starts."""
-        cfg = self.cfg
-        if cfg.cost_limit_anneal <= 0:
-            return cfg.cost_limit
+        """The limit at this point of the budget (progress in [0, 1]): its bound, or (the cost's) on the
+        curriculum from cost_limit_start to it, which begins where the constraint starts."""
+        if self.anneal <= 0:
+            return self.bound
         since = progress - self.start if math.isfinite(self.start) else 0.0
-        done = min(1.0, max(0.0, since) / cfg.cost_limit_anneal)
-        return cfg.cost_limit_start + (cfg.cost_limit - cfg.cost_limit_start) * done
+        done = min(1.0, max(0.0, since) / self.anneal)
+        return self.cfg.cost_limit_start + (self.bound - self.cfg.cost_limit_start) * done
 
     def begins(self, progress: float, episode_success: float) -> bool:
         """Whether the constraint acts at this update; a start that waits for the training success is fixed at
@@ -71,8 +76,9 @@ class Multiplier(nn.Module):
         return math.isfinite(self.start) and progress >= self.start
 
     def update(self, episode_cost: float, progress: float = 1.0, episode_success: float = math.nan) -> float:
-        """One step of lambda on a new measurement of the episode cost (NaN: none yet, lambda unchanged) and the
-        training success (what a start on ppo.constraint_start_success waits for)."""
+        """One step of lambda on a new measurement of the episode cost (the travel time's multiplier: of the
+        travel time; NaN: none yet, lambda unchanged) and the training success (what a start on
+        ppo.constraint_start_success waits for)."""
         cfg = self.cfg
         if cfg.constraint == "off" or not math.isfinite(episode_cost) or not self.begins(progress, episode_success):
             return self.lam
@@ -91,9 +97,19 @@ class Multiplier(nn.Module):
         return self.lam
 
     def combine(self, advantage: torch.Tensor, cost_advantage: torch.Tensor) -> torch.Tensor:
-        """The advantage the policy is trained on: (A - lambda A_cost) / (1 + lambda), whose scale stays that of
-        one advantage however large lambda grows."""
-        lam = self.lam
-        if lam == 0.0:
-            return advantage
-        return (advantage - lam * cost_advantage) / (1.0 + lam)
+        """The advantage the policy is trained on under this constraint alone: `combine`'s."""
+        return combine(advantage, ((self.lam, cost_advantage),))
+
+
+def combine(advantage: torch.Tensor, constraints) -> torch.Tensor:
+    """The advantage the policy is trained on: (A - sum of lambda_i A_i) / (1 + sum of lambda_i) over the
+    (multiplier, advantage) pairs of the constraints, whose scale stays that of one advantage however large the
+    multipliers grow."""
+    total = sum(lam for lam, _ in constraints)
+    if total == 0.0:
+        return advantage
+    combined = advantage
+    for lam, constrained in constraints:
+        if lam != 0.0:
+            combined = combined - lam * constrained
+    return combined / (1.0 + total)

@@ -1,6 +1,6 @@
 """PPO's update, CleanRL style: `ppo_loss` is the math (tested against hand-computed values), `PPOLearner.update`
 runs epochs of minibatches over one batch with per-epoch KL early stopping and LR annealing, after one step of
-the constraint's multiplier (constraint.py) on the episode cost the buffer measured."""
+the constraints' multipliers (constraint.py) on the episode cost and travel time the buffer measured."""
 
 from __future__ import annotations
 
@@ -10,8 +10,9 @@ import torch
 
 from optima.algos.common import TensorBatch, adam, clip_and_step, global_count, minibatches, sum_gradients, sum_scalars
 from optima.algos.ppo.config import PPOConfig
-from optima.algos.ppo.constraint import Multiplier
+from optima.algos.ppo.constraint import Multiplier, combine
 from optima.algos.ppo.policy import make_policy
+from optima.algos.schema import Measured
 from optima.rl.nets import matmul_precision, resolve_precision
 
 
@@ -22,10 +23,12 @@ def clipped_value_loss(new_value, old_value, returns, value_clip: float):
 
 
 def ppo_loss(new_log_prob, entropy, new_value, old_log_prob, old_value, advantage, returns, cfg: PPOConfig,
-             normalizer: float, cost_value=None, old_cost_value=None, cost_returns=None, ent_coef=None):
+             normalizer: float, cost_value=None, old_cost_value=None, cost_returns=None, ent_coef=None,
+             travel_value=None, old_travel_value=None, travel_returns=None):
     """Total loss and its parts; each part is a sum over samples divided by `normalizer`. `advantage` is the
-    one the policy follows (the constraint's combination, when on); the cost head's clipped value loss is
-    added with vf_coef when given; `ent_coef` (default cfg.ent_coef) weighs the entropy bonus."""
+    one the policy follows (the constraints' combination, when on); the cost head's and the travel head's
+    clipped value losses are added with vf_coef when given; `ent_coef` (default cfg.ent_coef) weighs the
+    entropy bonus."""
     ratio = (new_log_prob - old_log_prob).exp()
     surrogate = torch.max(-advantage * ratio, -advantage * ratio.clamp(1 - cfg.clip, 1 + cfg.clip))
     value_loss = clipped_value_loss(new_value, old_value, returns, cfg.value_clip)
@@ -38,6 +41,10 @@ def ppo_loss(new_log_prob, entropy, new_value, old_log_prob, old_value, advantag
         cost = clipped_value_loss(cost_value, old_cost_value, cost_returns, cfg.value_clip).sum() / normalizer
         total = total + cfg.vf_coef * cost
         parts["cost_value_loss"] = cost.detach()
+    if travel_value is not None:
+        travel = clipped_value_loss(travel_value, old_travel_value, travel_returns, cfg.value_clip).sum() / normalizer
+        total = total + cfg.vf_coef * travel
+        parts["travel_value_loss"] = travel.detach()
     with torch.no_grad():
         parts["approx_kl"] = ((ratio - 1) - (new_log_prob - old_log_prob)).sum() / normalizer
         parts["clip_fraction"] = ((ratio - 1).abs() > cfg.clip).float().sum() / normalizer
@@ -76,7 +83,10 @@ class PPOLearner:
         self.policy = make_policy(config, spec).to(device)
         self.optimizer = adam(self.policy.parameters(), self.cfg.lr, eps=1e-5)
         self.multiplier = Multiplier(self.cfg)
-        self.modules = {"policy": self.policy, "constraint": self.multiplier}
+        self.travel = Multiplier(self.cfg, self.cfg.travel_limit) if self.cfg.travel_limit > 0 else None
+        """the lateness constraint's multiplier (ppo.travel_limit), None while it is off"""
+        self.modules = {"policy": self.policy, "constraint": self.multiplier,
+                        **({"travel_constraint": self.travel} if self.travel is not None else {})}
         self.optimizers = {"policy": self.optimizer}
         self.generator = torch.Generator().manual_seed(seed)
         critic = self.policy.critic_parameters()
@@ -86,13 +96,15 @@ class PPOLearner:
         self.uncompile()
 
     def minibatch_loss(self, rows, action, old_log_prob, old_value, advantage, returns, old_cost_value,
-                       cost_returns, normalizer: torch.Tensor, ent_coef: torch.Tensor):
+                       cost_returns, old_travel_value, travel_returns, normalizer: torch.Tensor,
+                       ent_coef: torch.Tensor):
         """The forward pass and ppo_loss of one minibatch: what `compile` compiles (tensors in, no Python
         number that changes between calls, so one compiled graph serves every minibatch)."""
         with matmul_precision(self.precision, action.device):
-            new_log_prob, entropy, new_value, new_cost_value = self.policy.evaluate(rows, action)
+            new_log_prob, entropy, new_value, new_cost_value, new_travel_value = self.policy.evaluate(rows, action)
+        travel = (new_travel_value, old_travel_value, travel_returns) if self.travel is not None else (None,) * 3
         return ppo_loss(new_log_prob, entropy, new_value, old_log_prob, old_value, advantage, returns, self.cfg,
-                        normalizer, new_cost_value, old_cost_value, cost_returns, ent_coef)
+                        normalizer, new_cost_value, old_cost_value, cost_returns, ent_coef, *travel)
 
     def compile(self, batch: TensorBatch) -> None:
         """learner.compile: torch.compile `minibatch_loss` (sizes dynamic) and run one minibatch of `batch`
@@ -116,22 +128,27 @@ class PPOLearner:
         """Backward pass of one minibatch, gradients summed over ranks (no optimizer step)."""
         a = batch.agent
         normalizer = torch.tensor(global_count(len(batch), a["log_prob"].device), device=a["log_prob"].device)
-        advantage = self.multiplier.combine(a["advantage"], a["cost_advantage"])
+        constraints = [(self.multiplier.lam, a["cost_advantage"])]
+        if self.travel is not None:
+            constraints.append((self.travel.lam, a["travel_advantage"]))
+        advantage = combine(a["advantage"], constraints)
         ent_coef = torch.tensor(self.entropy_coefficient(), device=normalizer.device)
         loss, parts = self._minibatch_loss(batch.rows(), a["action"], a["log_prob"], a["value"], advantage,
-                                           a["returns"], a["cost_value"], a["cost_returns"], normalizer, ent_coef)
+                                           a["returns"], a["cost_value"], a["cost_returns"], a["travel_value"],
+                                           a["travel_returns"], normalizer, ent_coef)
         self.policy.zero_grad(set_to_none=False)
         loss.backward()
         sum_gradients(self.policy.parameters())
         return sum_scalars(parts)
 
-    def update(self, batch: TensorBatch, progress: float = 0.0, episode_cost: float = math.nan,
-               episode_success: float = math.nan) -> dict[str, float]:
+    def update(self, batch: TensorBatch, progress: float = 0.0, measured: Measured = Measured()) -> dict[str, float]:
         """Epochs x minibatches over this rank's batch; `progress` in [0, 1] anneals the learning rate;
-        `episode_cost` and `episode_success` (the buffer's measures on recent training episodes, the same on
-        every rank) start and move the constraint's multiplier first."""
+        `measured` (the buffer's measures on recent training episodes, the same on every rank) starts and moves
+        the constraints' multipliers first."""
         cfg = self.cfg
-        multiplier = self.multiplier.update(episode_cost, progress, episode_success)
+        multiplier = self.multiplier.update(measured.cost, progress, measured.success)
+        if self.travel is not None:
+            self.travel.update(measured.travel, progress, measured.success)
         scheduled = cfg.lr * max(0.1, 1.0 - progress) if cfg.anneal_lr else cfg.lr
         for group in self.optimizer.param_groups:  # a factor restored from an adaptive run counts only while on
             group["lr"] = scheduled * (group.get("lr_factor", 1.0) if cfg.lr_kl_target > 0 else 1.0)
@@ -156,6 +173,9 @@ class PPOLearner:
             out["explained_variance"] = explained_variance(batch.agent["returns"], batch.agent["value"])
             out["cost_explained_variance"] = explained_variance(batch.agent["cost_returns"],
                                                                 batch.agent["cost_value"])
+            if self.travel is not None:
+                out["travel_explained_variance"] = explained_variance(batch.agent["travel_returns"],
+                                                                      batch.agent["travel_value"])
             out["log_std"] = float(self.policy.log_std.mean())
         out["lr"] = self.optimizer.param_groups[0]["lr"]
         if cfg.lr_kl_target > 0:  # the next update's step; every rank saw the same summed KL
@@ -164,10 +184,12 @@ class PPOLearner:
                                                        cfg.lr_kl_target)
         out["cost_multiplier"] = multiplier
         out["cost_limit"] = self.multiplier.limit(progress)
+        if self.travel is not None:
+            out["travel_multiplier"], out["travel_limit"] = self.travel.lam, self.travel.limit(progress)
         start = self.multiplier.start  # reported from the update it acts at
         started = start if progress >= start else math.nan
-        for name, value in (("episode_cost", episode_cost), ("episode_success", episode_success),
-                            ("constraint_start", started)):
+        for name, value in (("episode_cost", measured.cost), ("episode_success", measured.success),
+                            ("episode_travel", measured.travel), ("constraint_start", started)):
             if math.isfinite(value):
                 out[name] = float(value)
         return out

@@ -1,6 +1,7 @@
 """PPO's policy: a Gaussian actor with learned log-std and a centralized critic with two heads on one trunk:
 the value of the reward and the value of the safety cost (ppo.cost_critic separate: a second critic network
-for the cost's value).
+for the cost's value); with the lateness constraint (ppo.travel_limit) a third head, the travel time's value,
+beside the cost's.
 
 Inference loads both: the values of every step at acting time are what GAE in the buffer and the clipped
 value losses need, and computing them where the observation already is saves a second pass over the data.
@@ -16,25 +17,31 @@ from optima.rl.nets import ActorBody, Critic, PolicySpec, Rows
 
 
 class PPOPolicy(nn.Module):
-    def __init__(self, spec: PolicySpec, log_std_init: float = -0.5, cost_critic: str = "shared"):
+    def __init__(self, spec: PolicySpec, log_std_init: float = -0.5, cost_critic: str = "shared",
+                 travel: bool = False):
         super().__init__()
-        self.spec = spec
+        self.spec, self.travel = spec, travel
         self.actor = ActorBody(spec, spec.action_size, last_gain=0.01)
         separate = cost_critic == "separate"
-        self.critic = Critic(spec, outputs=1 if separate else 2)
-        self.cost_critic = Critic(spec, outputs=1) if separate else None
+        heads = 1 + int(travel)  # the cost's value, and the travel time's
+        self.critic = Critic(spec, outputs=1 if separate else 1 + heads)
+        self.cost_critic = Critic(spec, outputs=heads) if separate else None
         self.log_std = nn.Parameter(torch.full((spec.action_size,), float(log_std_init)))
 
     def distribution(self, rows: Rows) -> torch.distributions.Normal:
         mean = self.actor(rows)
         return torch.distributions.Normal(mean, self.log_std.exp().expand_as(mean))
 
-    def values(self, rows: Rows) -> tuple[torch.Tensor, torch.Tensor]:
-        """(reward value, cost value) per row."""
+    def values(self, rows: Rows) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """(reward value, cost value, travel value) per row; the travel value is 0 without its head."""
         if self.cost_critic is not None:
-            return self.critic(rows), self.cost_critic(rows)
-        both = self.critic(rows)
-        return both[:, 0], both[:, 1]
+            value, costs = self.critic(rows), self.cost_critic(rows)
+        else:
+            both = self.critic(rows)
+            value, costs = both[:, 0], both[:, 1:].squeeze(-1)
+        if not self.travel:
+            return value, costs, torch.zeros_like(value)
+        return value, costs[:, 0], costs[:, 1]
 
     def critic_parameters(self) -> list[nn.Parameter]:
         """The value networks' parameters (what ppo.clip_per_network clips apart from the actor's)."""
@@ -42,20 +49,19 @@ class PPOPolicy(nn.Module):
         return [p for net in nets for p in net.parameters()]
 
     def evaluate(self, rows: Rows, action: torch.Tensor):
-        """(log_prob, entropy, value, cost value) of given actions, for the PPO loss."""
+        """(log_prob, entropy, value, cost value, travel value) of given actions, for the PPO loss."""
         dist = self.distribution(rows)
-        value, cost_value = self.values(rows)
-        return dist.log_prob(action).sum(-1), dist.entropy().sum(-1), value, cost_value
+        return dist.log_prob(action).sum(-1), dist.entropy().sum(-1), *self.values(rows)
 
     @torch.no_grad()
     def act(self, rows: Rows, deterministic: bool = False) -> dict[str, torch.Tensor]:
-        """The raw Gaussian sample (the environment clips it), its log-probability and both values."""
+        """The raw Gaussian sample (the environment clips it), its log-probability and the values."""
         dist = self.distribution(rows)
         action = dist.mean if deterministic else dist.sample()
-        value, cost_value = self.values(rows)
+        value, cost_value, travel_value = self.values(rows)
         return {"action": action, "log_prob": dist.log_prob(action).sum(-1), "value": value,
-                "cost_value": cost_value}
+                "cost_value": cost_value, "travel_value": travel_value}
 
 
 def make_policy(config, spec: PolicySpec) -> PPOPolicy:
-    return PPOPolicy(spec, config.ppo.log_std_init, config.ppo.cost_critic)
+    return PPOPolicy(spec, config.ppo.log_std_init, config.ppo.cost_critic, config.ppo.travel_limit > 0)

@@ -1,9 +1,11 @@
 """PPO's record: the behaviour policy's log-probability and value travel with every step (GAE and the
 importance ratio need them), the value once more after the segment's last step (the bootstrap). The safety
 cost and the cost critic's value travel the same way, for the cost advantage a constrained update
-(ppo.constraint) weighs against the reward's; the arrivals, for the training success that can start it."""
+(ppo.constraint) weighs against the reward's, and the travel time with its value for the lateness constraint
+(ppo.travel_limit; zeros while it is off); the arrivals, for the training success that can start it."""
 
-from optima.algos.schema import ARRIVED, COST, GLOBAL_STATE, NEIGHBOURS, OBSERVATION, REWARD, Field, RecordSchema
+from optima.algos.schema import (ARRIVED, COST, GLOBAL_STATE, NEIGHBOURS, OBSERVATION, REWARD, TRAVEL, Field,
+                                  RecordSchema)
 
 RECORD = RecordSchema((
     OBSERVATION,
@@ -12,8 +14,10 @@ RECORD = RecordSchema((
     Field("log_prob", "float32"),
     Field("value", "float32", tail=True),
     Field("cost_value", "float32", tail=True),
+    Field("travel_value", "float32", tail=True),
     REWARD,
     COST,
+    TRAVEL,
     ARRIVED,
     Field("done", "bool"),
     Field("mask", "bool"),
@@ -22,8 +26,8 @@ RECORD = RecordSchema((
 ))
 
 # consumed by the buffer (GAE, selection of active steps), not sent to the learner
-CONSUMED = ("reward", "cost", "arrived", "done", "mask")
+CONSUMED = ("reward", "cost", "travel", "arrived", "done", "mask")
 DERIVED = (Field("advantage", "float32"), Field("returns", "float32"), Field("cost_advantage", "float32"),
-           Field("cost_returns", "float32"))
+           Field("cost_returns", "float32"), Field("travel_advantage", "float32"), Field("travel_returns", "float32"))
 # the policy's outputs the actor records besides the action
-POLICY_OUTPUTS = ("log_prob", "value", "cost_value")
+POLICY_OUTPUTS = ("log_prob", "value", "cost_value", "travel_value")

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from optima.algos.ppo.record import CONSUMED
+from optima.algos.schema import Measured
 from optima.rl.gae import gae, running_sums
 from optima.rl.normalize import RewardScaler, RunningMeanStd
 
@@ -67,6 +68,9 @@ class OnPolicyStore:
         self.reward_scaler = RewardScaler(self.config.ppo.gamma)
         self.cost_advantage_stats = RunningMeanStd()
         self.cost_scaler = RewardScaler(self.config.ppo.gamma)
+        self.travel_advantage_stats = RunningMeanStd()
+        self.travel_scaler = RewardScaler(self.config.ppo.gamma)
+        self.travel = self.config.ppo.travel_limit > 0  # its advantage is computed only for its constraint
         self.episodes = EpisodeMeasures(self.config.scenario.num_vehicles,
                                           self.config.buffer.cost_window_episodes)
         self.grouped = self.config.algo.policy == "ctce"
@@ -97,19 +101,30 @@ class OnPolicyStore:
     def add(self, source: tuple, agent: dict, env: dict, tail: dict, tag: int | None = None) -> int:
         """Queue a segment's agent-sequences; the units made of it (what `released` will name under `tag`)."""
         cfg, ppo = self.config.buffer, self.config.ppo
-        mask, reward, cost, done = agent["mask"], agent["reward"], agent["cost"], agent["done"]
-        self.episodes.add(source, cost, done, mask, agent["arrived"])
-        if cfg.normalization in ("reward", "reward_and_advantage"):
+        mask, reward, cost, travel, done = agent["mask"], agent["reward"], agent["cost"], agent["travel"], agent["done"]
+        self.episodes.add(source, cost, travel, done, mask, agent["arrived"])
+        scaled = cfg.normalization in ("reward", "reward_and_advantage")
+        standardized = cfg.normalization in ("advantage", "reward_and_advantage")
+        if scaled:
             reward = self.reward_scaler.scale(source, reward, done, mask)
             cost = self.cost_scaler.scale(source, cost, done, mask)
         advantage, returns = gae(reward, agent["value"], done, mask, tail["value"], ppo.gamma, ppo.gae_lambda)
         cost_advantage, cost_returns = gae(cost, agent["cost_value"], done, mask, tail["cost_value"], ppo.gamma,
                                            ppo.gae_lambda)
-        if cfg.normalization in ("advantage", "reward_and_advantage"):
+        if standardized:
             advantage = standardize(self.advantage_stats, advantage, mask)
             cost_advantage = standardize(self.cost_advantage_stats, cost_advantage, mask)
+        if self.travel:
+            travel = self.travel_scaler.scale(source, travel, done, mask) if scaled else travel
+            travel_advantage, travel_returns = gae(travel, agent["travel_value"], done, mask, tail["travel_value"],
+                                                   ppo.gamma, ppo.gae_lambda)
+            if standardized:
+                travel_advantage = standardize(self.travel_advantage_stats, travel_advantage, mask)
+        else:
+            travel_advantage = travel_returns = np.zeros_like(advantage)
         segment = {"agent": {**agent, "advantage": advantage, "returns": returns, "cost_advantage": cost_advantage,
-                             "cost_returns": cost_returns}, "env": env}
+                             "cost_returns": cost_returns, "travel_advantage": travel_advantage,
+                             "travel_returns": travel_returns}, "env": env}
         self.counters["segments_received"] += 1
         active = np.flatnonzero(mask.any(axis=0))
         groups = [active] if self.grouped and active.size else [np.array([n]) for n in active]
@@ -167,19 +182,24 @@ class OnPolicyStore:
         self.counters["env_rows_served"] += len(env["policy_version"])
         self.counters["batches_served"] += 1
         return agent, env, {"learner_version": learner_version, "mean_version_gap": float(gaps.mean()),
-                            "episode_cost": self.episodes.mean(),
-                            "episode_success": self.episodes.success()}
+                            "measured": self.episodes.measured()}
 
     def state(self) -> dict:
         """What a restarted buffer continues from (saved by the buffer itself)."""
         return {"advantage": self.advantage_stats.state(), "return": self.reward_scaler.stats.state(),
-                "cost_advantage": self.cost_advantage_stats.state(), "cost_return": self.cost_scaler.stats.state()}
+                "cost_advantage": self.cost_advantage_stats.state(), "cost_return": self.cost_scaler.stats.state(),
+                "travel_advantage": self.travel_advantage_stats.state(),
+                "travel_return": self.travel_scaler.stats.state()}
 
     def load_state(self, state: dict) -> None:
+        """A state saved before the travel time's statistics existed starts those afresh."""
         self.advantage_stats.load(state["advantage"])
         self.reward_scaler.stats.load(state["return"])
         self.cost_advantage_stats.load(state["cost_advantage"])
         self.cost_scaler.stats.load(state["cost_return"])
+        if "travel_advantage" in state:
+            self.travel_advantage_stats.load(state["travel_advantage"])
+            self.travel_scaler.stats.load(state["travel_return"])
 
     def held(self) -> tuple[int, int]:
         """(sequences, agent-steps) queued now: what a buffer fault would lose."""
@@ -205,22 +225,34 @@ class EpisodeMeasures:
     `window` scene-episodes' worth of finished vehicle-episodes, times the vehicles per scene. A scene's
     vehicles each finish one vehicle-episode per scene-episode, so this is the scene's expected cost, in the
     unit ppo.cost_limit is stated in. Over the same vehicle-episodes, the fraction that arrived: the training
-    success a constraint can wait for (ppo.constraint_start_success)."""
+    success a constraint can wait for (ppo.constraint_start_success); and the mean travel time, summed the
+    same way (ppo.travel_limit's unit: steps per vehicle-episode)."""
 
     def __init__(self, vehicles: int, window: int):
         self.vehicles = vehicles
         self.finished: deque = deque(maxlen=vehicles * window)
         self.arrived: deque = deque(maxlen=vehicles * window)
+        self.travelled: deque = deque(maxlen=vehicles * window)
         self._running: dict[tuple, np.ndarray] = {}
+        self._running_travel: dict[tuple, np.ndarray] = {}
 
-    def add(self, stream: tuple, cost: np.ndarray, done: np.ndarray, mask: np.ndarray,
+    def add(self, stream: tuple, cost: np.ndarray, travel: np.ndarray, done: np.ndarray, mask: np.ndarray,
             arrived: np.ndarray) -> None:
-        """cost, done, mask, arrived [T, N] of one stream of segments, in order."""
+        """cost, travel, done, mask, arrived [T, N] of one stream of segments, in order."""
         ended = done & mask
-        sums, self._running[stream] = running_sums(cost, mask, ended, self._running.get(
-            stream, np.zeros(cost.shape[1])), 1.0)
-        self.finished.extend(sums[ended].tolist())
+        for values, running, ends in ((cost, self._running, self.finished),
+                                      (travel, self._running_travel, self.travelled)):
+            sums, running[stream] = running_sums(values, mask, ended, running.get(stream, np.zeros(values.shape[1])),
+                                                 1.0)
+            ends.extend(sums[ended].tolist())
         self.arrived.extend(arrived[ended].tolist())
+
+    def measured(self) -> Measured:
+        return Measured(cost=self.mean(), success=self.success(), travel=self.travel())
+
+    def travel(self) -> float:
+        """The window's mean travel steps per vehicle-episode; NaN until one has ended."""
+        return float(np.mean(self.travelled)) if self.travelled else float("nan")
 
     def mean(self) -> float:
         """NaN until a vehicle-episode has ended."""

@@ -15,6 +15,7 @@ from torch import nn
 
 from optima.algos.common import (TensorBatch, adam, gaussian, global_count, replay_update, set_gradients,
                                  step_optimizers, sum_scalars)
+from optima.algos.schema import Measured
 from optima.algos.sac.config import SACConfig
 from optima.algos.sac.policy import make_policy
 from optima.rl.nets import TwinQ, polyak
@@ -92,10 +93,8 @@ class SACLearner:
             parts["entropy"] = -log_prob.detach().sum() / normalizer
         return sum_scalars(parts)
 
-    def update(self, batch: TensorBatch, progress: float = 0.0, episode_cost: float = math.nan,
-               episode_success: float = math.nan) -> dict[str, float]:
-        """One batch's gradient steps; `episode_cost` and `episode_success` are unused (only PPO has a
-        constraint)."""
+    def update(self, batch: TensorBatch, progress: float = 0.0, measured: Measured = Measured()) -> dict[str, float]:
+        """One batch's gradient steps; `measured` is unused (only PPO has constraints)."""
         parts = replay_update(batch, self.cfg.updates_per_batch, self.generator, self.grouped, self._step)
         return {**parts, "alpha": self.alpha}
 
