@@ -280,6 +280,11 @@ def test_the_entropy_bonus_is_divided_as_the_advantage_where_asked():
         assert learner.entropy_coefficient() == pytest.approx(0.01 / (10.0 if scale == "advantage" else 1.0))
     assert float(grads["fixed"].abs().min()) > 0
     torch.testing.assert_close(grads["advantage"], grads["fixed"] / 10.0)
+    both = make_learner(from_dict(OptimaConfig, {"scenario": {"num_vehicles": 4}, "ppo": {
+        "constraint": "pid", "ent_coef": 0.01, "entropy_scale": "advantage", "travel_limit": 100.0}}), "cpu")
+    both.multiplier.value.fill_(9.0)
+    both.travel.value.fill_(5.0)
+    assert both.entropy_coefficient() == pytest.approx(0.01 / 15.0)  # 1 + lambda + mu, as the advantage
 
 
 def test_the_multiplier_travels_with_a_checkpoint(tmp_path):

@@ -119,10 +119,11 @@ class PPOLearner:
         self._minibatch_loss = self.minibatch_loss
 
     def entropy_coefficient(self) -> float:
-        """The entropy bonus's weight now: ppo.ent_coef, divided by 1 + lambda as the advantage is where
-        ppo.entropy_scale says so."""
-        scale = 1.0 + self.multiplier.lam if self.cfg.entropy_scale == "advantage" else 1.0
-        return self.cfg.ent_coef / scale
+        """The entropy bonus's weight now: ppo.ent_coef, divided by 1 + the multipliers as the advantage is
+        where ppo.entropy_scale says so."""
+        if self.cfg.entropy_scale != "advantage":
+            return self.cfg.ent_coef
+        return self.cfg.ent_coef / (1.0 + self.multiplier.lam + (self.travel.lam if self.travel is not None else 0.0))
 
     def compute_gradients(self, batch: TensorBatch) -> dict[str, float]:
         """Backward pass of one minibatch, gradients summed over ranks (no optimizer step)."""
