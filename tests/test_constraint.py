@@ -349,19 +349,28 @@ def test_the_lateness_constraint_has_a_multiplier_and_a_value_head_of_its_own(tm
     learner = make_learner(config, "cpu")
     batch = batch_from_arrays(*synthetic_batch(config, 64), "cpu")
     stats = learner.update(batch, 0.5, Measured(cost=5.0, travel=200.0))  # the cost under its limit, travel over
-    assert learner.multiplier.lam == 0.0 and learner.travel.lam == pytest.approx(1.0)
-    assert (stats["travel_multiplier"], stats["travel_limit"], stats["episode_travel"]) == (1.0, 100.0, 200.0)
+    # its step is the cost's times ppo.travel_gain (10): multiplier_lr x (200 / 100 - 1) x 10
+    assert learner.multiplier.lam == 0.0 and learner.travel.lam == pytest.approx(10.0)
+    assert (stats["travel_multiplier"], stats["travel_limit"], stats["episode_travel"]) == (10.0, 100.0, 200.0)
     assert math.isfinite(stats["travel_value_loss"]) and "travel_explained_variance" in stats
     assert learner.policy.critic.outputs == 3
     save_checkpoint(tmp_path, learner.modules, learner.optimizers, 1, {"algo": "ppo"})
     fresh = make_learner(config, "cpu")
     restore(latest_checkpoint(tmp_path), fresh.modules, fresh.optimizers, "cpu")
-    assert fresh.travel.lam == 1.0
+    assert fresh.travel.lam == 10.0
     off = make_learner(from_dict(OptimaConfig, {**settings, "ppo": {**settings["ppo"], "travel_limit": 0.0}}), "cpu")
     assert off.travel is None and "travel_constraint" not in off.modules and off.policy.critic.outputs == 2
     assert "travel_multiplier" not in off.update(batch, 0.5, Measured(cost=5.0, travel=200.0))
     with pytest.raises(ConfigError, match="travel_limit"):
         from_dict(OptimaConfig, {"ppo": {"travel_limit": 100.0}})  # a multiplier needs a constraint to learn it
+
+
+def test_the_travel_multipliers_gain_scales_every_term_of_its_pid():
+    cfg = PPOConfig(constraint="pid")
+    plain, scaled = Multiplier(cfg, 100.0), Multiplier(cfg, 100.0, gain=10.0)
+    for travel in (160.0, 150.0, 170.0, 120.0, 90.0, 80.0, 130.0):
+        assert scaled.update(travel, 0.5) == pytest.approx(10.0 * plain.update(travel, 0.5))
+    assert plain.lam > 0
 
 
 def test_the_constraints_advantage_divides_by_one_plus_every_multiplier():

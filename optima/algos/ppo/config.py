@@ -97,6 +97,11 @@ class PPOConfig:
     constraint_start_by: In[float, 0, 1] = 1.0
     """with constraint_start_success, the latest start: a policy that never reaches that success is held to the
     constraint from this fraction of the budget all the same"""
+    travel_gain: In[float, 0, 1e4, 'open'] = 10.0
+    """the travel multiplier's gains (pid_kp, pid_ki, pid_kd; multiplier_lr) are the cost's times this. A travel
+    time cannot exceed its limit by more than horizon / limit, where the episode cost runs at 10x its limit and
+    more when the constraint starts: with the cost's own gains mu stayed at 0.2-0.4 while lambda reached 5-8 on
+    the eight-vehicle proxy (docs/safe-policies.md, eighteenth round)"""
     multiplier_init: In[float, 0, 1e6] = 0.0
     """lambda at the start"""
     multiplier_max: In[float, 0, 1e6] = 100.0

@@ -16,8 +16,9 @@ ppo.constraint_delay, or later, once the training success reaches ppo.constraint
 ppo.constraint_start_by at the latest). The state is a module's buffers, so checkpoints carry it and a resumed
 learner continues with the same lambda and start.
 
-A second multiplier mu, learned the same way on a fixed limit, bounds the travel time (ppo.travel_limit): the
-advantage is then (A_reward - lambda A_cost - mu A_travel) / (1 + lambda + mu), `combine`.
+A second multiplier mu, learned the same way on a fixed limit with its gains times ppo.travel_gain, bounds the
+travel time (ppo.travel_limit): the advantage is then (A_reward - lambda A_cost - mu A_travel) / (1 + lambda +
+mu), `combine`.
 """
 
 from __future__ import annotations
@@ -33,11 +34,11 @@ from optima.algos.ppo.config import PPOConfig
 class Multiplier(nn.Module):
     added_state = ("started",)  # a checkpoint from before the start on success has none: it meant "not yet"
 
-    def __init__(self, cfg: PPOConfig, limit: float | None = None):
+    def __init__(self, cfg: PPOConfig, limit: float | None = None, gain: float = 1.0):
         """The safety cost's multiplier, on ppo.cost_limit and its curriculum; given `limit`, one on that fixed
-        limit (the travel time's), with the same kind, gains and start."""
+        limit (the travel time's), with the same kind and start and its gains times `gain`."""
         super().__init__()
-        self.cfg = cfg
+        self.cfg, self.gain = cfg, gain
         self.bound, self.anneal = (cfg.cost_limit, cfg.cost_limit_anneal) if limit is None else (limit, 0.0)
         self.register_buffer("value", torch.tensor(float(cfg.multiplier_init) if cfg.constraint != "off" else 0.0,
                                                    dtype=torch.float64))
@@ -83,16 +84,17 @@ class Multiplier(nn.Module):
         if cfg.constraint == "off" or not math.isfinite(episode_cost) or not self.begins(progress, episode_success):
             return self.lam
         ratio = episode_cost / self.limit(progress)
+        gain = self.gain
         if cfg.constraint == "lagrangian":
-            lam = self.lam + cfg.multiplier_lr * (ratio - 1.0)
+            lam = self.lam + gain * cfg.multiplier_lr * (ratio - 1.0)
         else:
             first = math.isnan(float(self.smoothed))
             previous = ratio if first else float(self.smoothed)
             smoothed = ratio if first else cfg.pid_ema * previous + (1 - cfg.pid_ema) * ratio
-            self.integral.fill_(max(0.0, float(self.integral) + cfg.pid_ki * (ratio - 1.0)))
+            self.integral.fill_(max(0.0, float(self.integral) + gain * cfg.pid_ki * (ratio - 1.0)))
             self.smoothed.fill_(smoothed)
-            lam = (cfg.pid_kp * (smoothed - 1.0) + float(self.integral)
-                   + cfg.pid_kd * max(0.0, smoothed - previous))
+            lam = (gain * cfg.pid_kp * (smoothed - 1.0) + float(self.integral)
+                   + gain * cfg.pid_kd * max(0.0, smoothed - previous))
         self.value.fill_(min(cfg.multiplier_max, max(0.0, lam)))
         return self.lam
 

@@ -83,7 +83,8 @@ class PPOLearner:
         self.policy = make_policy(config, spec).to(device)
         self.optimizer = adam(self.policy.parameters(), self.cfg.lr, eps=1e-5)
         self.multiplier = Multiplier(self.cfg)
-        self.travel = Multiplier(self.cfg, self.cfg.travel_limit) if self.cfg.travel_limit > 0 else None
+        self.travel = (Multiplier(self.cfg, self.cfg.travel_limit, self.cfg.travel_gain) if self.cfg.travel_limit > 0
+                       else None)
         """the lateness constraint's multiplier (ppo.travel_limit), None while it is off"""
         self.modules = {"policy": self.policy, "constraint": self.multiplier,
                         **({"travel_constraint": self.travel} if self.travel is not None else {})}
