@@ -67,8 +67,7 @@ def curve(csv_path: Path) -> dict[str, list[float]]:
         with open(csv_path) as f:
             rows = spread(list(csv.DictReader(f)), CURVE_POINTS)
     value = lambda text: round(float(text), 6) if text not in ("", None) else float("nan")
-    measured = lambda k: any(row.get(k) not in ("", None, "nan") for row in rows)  # a column the run never filled
-    keys = CURVE_KEYS + tuple(k for k, _ in DIAGNOSTIC_PANELS if measured(k))
+    keys = CURVE_KEYS + tuple(k for k, _ in DIAGNOSTIC_PANELS if rows and k in rows[0])
     return {c: [value(row.get(c)) for row in rows] for c in keys}
 
 

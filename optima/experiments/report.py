@@ -343,7 +343,8 @@ def plot_curves(results: dict, out: Path) -> list[Path]:
     paths = []
     for variant in variants(results):
         runs = sorted((r for r in results["runs"] if r["variant"] == variant), key=lambda r: r["seed"])
-        panels = CURVE_PANELS + tuple(p for p in DIAGNOSTIC_PANELS if any(p[0] in r["curve"] for r in runs))
+        drawn = lambda key: any(np.isfinite(np.array(r["curve"].get(key, []), dtype=float)).any() for r in runs)
+        panels = CURVE_PANELS + tuple(p for p in DIAGNOSTIC_PANELS if drawn(p[0]))  # not a column no run filled
         rows = 1 if len(panels) == len(CURVE_PANELS) else 1 + -(-(len(panels) - 2) // 2)
         fig, axes = plt.subplots(rows, 2, figsize=(11, 4 * rows), squeeze=False)
         for run in runs:
