@@ -258,9 +258,9 @@ def test_the_display_says_the_constraint_waits_until_it_starts():
 def test_the_constrained_advantage_weighs_cost_against_reward():
     m = Multiplier(PPOConfig(constraint="lagrangian", multiplier_init=3.0))
     a, c = torch.tensor([1.0, -2.0]), torch.tensor([0.5, 1.0])
-    torch.testing.assert_close(m.combine(a, c), (a - 3.0 * c) / 4.0)
-    assert m.combine(a, c) is not a
-    assert Multiplier(PPOConfig()).combine(a, c) is a
+    torch.testing.assert_close(combine(a, [(m.lam, c)]), (a - 3.0 * c) / 4.0)
+    assert combine(a, [(m.lam, c)]) is not a
+    assert combine(a, [(Multiplier(PPOConfig()).lam, c)]) is a
 
 
 def test_the_entropy_bonus_is_divided_as_the_advantage_where_asked():

@@ -224,6 +224,11 @@ def constrained(config: OptimaConfig) -> bool:
     return getattr(config.algorithm, "constraint", "off") != "off"  # only an algorithm with one has the key
 
 
+def late_constrained(config: OptimaConfig) -> bool:
+    """Whether the lateness constraint is on (ppo.travel_limit)."""
+    return getattr(config.algorithm, "travel_limit", 0.0) > 0
+
+
 def log_progress(board, s: dict, rate: float, config: OptimaConfig) -> None:
     """Episode metrics and throughput in TensorBoard against samples consumed, so it alone shows learning;
     with a constraint, its episode cost against the limit and the multiplier."""
@@ -235,7 +240,7 @@ def log_progress(board, s: dict, rate: float, config: OptimaConfig) -> None:
         tags += [("episode_cost", "constraint/episode_cost"), ("episode_success", "constraint/episode_success"),
                  ("cost_limit", "constraint/cost_limit"), ("cost_multiplier", "constraint/multiplier"),
                  ("constraint_start", "constraint/start"), ("episode_travel", "constraint/episode_travel")]
-    if getattr(config.algorithm, "travel_limit", 0.0) > 0:
+    if late_constrained(config):
         tags += [("travel_limit", "constraint/travel_limit"), ("travel_multiplier", "constraint/travel_multiplier")]
     for key, tag in tags:
         if s[key] == s[key]:  # NaN until the first episode ends
@@ -256,7 +261,7 @@ def stats_line(s: dict, rate: float, config: OptimaConfig) -> str:
         waiting = s["constraint_start"] != s["constraint_start"]
         line += (f"\n{config.algorithm.constraint} constraint: episode cost {cost}, limit {limit:.1f}, "
                  + ("waiting" if waiting else f"multiplier {s['cost_multiplier']:.3f}"))
-        if getattr(config.algorithm, "travel_limit", 0.0) > 0:
+        if late_constrained(config):
             travel = "-" if s["episode_travel"] != s["episode_travel"] else f"{s['episode_travel']:.0f}"
             line += (f"\ntravel steps per vehicle {travel}, limit {config.algorithm.travel_limit:.0f}, "
                      + ("waiting" if waiting else f"multiplier {s['travel_multiplier']:.3f}"))

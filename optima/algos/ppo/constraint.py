@@ -98,10 +98,6 @@ class Multiplier(nn.Module):
         self.value.fill_(min(cfg.multiplier_max, max(0.0, lam)))
         return self.lam
 
-    def combine(self, advantage: torch.Tensor, cost_advantage: torch.Tensor) -> torch.Tensor:
-        """The advantage the policy is trained on under this constraint alone: `combine`'s."""
-        return combine(advantage, ((self.lam, cost_advantage),))
-
 
 def combine(advantage: torch.Tensor, constraints) -> torch.Tensor:
     """The advantage the policy is trained on: (A - sum of lambda_i A_i) / (1 + sum of lambda_i) over the

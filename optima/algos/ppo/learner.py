@@ -88,6 +88,9 @@ class PPOLearner:
         """the lateness constraint's multiplier (ppo.travel_limit), None while it is off"""
         self.modules = {"policy": self.policy, "constraint": self.multiplier,
                         **({"travel_constraint": self.travel} if self.travel is not None else {})}
+        self.constraints = [(self.multiplier, "cost_advantage")] + (
+            [(self.travel, "travel_advantage")] if self.travel is not None else [])
+        """each multiplier with the batch's advantage it weighs"""
         self.optimizers = {"policy": self.optimizer}
         self.generator = torch.Generator().manual_seed(seed)
         critic = self.policy.critic_parameters()
@@ -124,16 +127,13 @@ class PPOLearner:
         where ppo.entropy_scale says so."""
         if self.cfg.entropy_scale != "advantage":
             return self.cfg.ent_coef
-        return self.cfg.ent_coef / (1.0 + self.multiplier.lam + (self.travel.lam if self.travel is not None else 0.0))
+        return self.cfg.ent_coef / (1.0 + sum(m.lam for m, _ in self.constraints))
 
     def compute_gradients(self, batch: TensorBatch) -> dict[str, float]:
         """Backward pass of one minibatch, gradients summed over ranks (no optimizer step)."""
         a = batch.agent
         normalizer = torch.tensor(global_count(len(batch), a["log_prob"].device), device=a["log_prob"].device)
-        constraints = [(self.multiplier.lam, a["cost_advantage"])]
-        if self.travel is not None:
-            constraints.append((self.travel.lam, a["travel_advantage"]))
-        advantage = combine(a["advantage"], constraints)
+        advantage = combine(a["advantage"], [(m.lam, a[name]) for m, name in self.constraints])
         ent_coef = torch.tensor(self.entropy_coefficient(), device=normalizer.device)
         loss, parts = self._minibatch_loss(batch.rows(), a["action"], a["log_prob"], a["value"], advantage,
                                            a["returns"], a["cost_value"], a["cost_returns"], a["travel_value"],

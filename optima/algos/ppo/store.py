@@ -100,26 +100,15 @@ class OnPolicyStore:
 
     def add(self, source: tuple, agent: dict, env: dict, tail: dict, tag: int | None = None) -> int:
         """Queue a segment's agent-sequences; the units made of it (what `released` will name under `tag`)."""
-        cfg, ppo = self.config.buffer, self.config.ppo
-        mask, reward, cost, travel, done = agent["mask"], agent["reward"], agent["cost"], agent["travel"], agent["done"]
-        self.episodes.add(source, cost, travel, done, mask, agent["arrived"])
-        scaled = cfg.normalization in ("reward", "reward_and_advantage")
-        standardized = cfg.normalization in ("advantage", "reward_and_advantage")
-        if scaled:
-            reward = self.reward_scaler.scale(source, reward, done, mask)
-            cost = self.cost_scaler.scale(source, cost, done, mask)
-        advantage, returns = gae(reward, agent["value"], done, mask, tail["value"], ppo.gamma, ppo.gae_lambda)
-        cost_advantage, cost_returns = gae(cost, agent["cost_value"], done, mask, tail["cost_value"], ppo.gamma,
-                                           ppo.gae_lambda)
-        if standardized:
-            advantage = standardize(self.advantage_stats, advantage, mask)
-            cost_advantage = standardize(self.cost_advantage_stats, cost_advantage, mask)
+        mask, done = agent["mask"], agent["done"]
+        self.episodes.add(source, agent["cost"], agent["travel"], done, mask, agent["arrived"])
+        signal = lambda name, value, scaler, stats: self._advantage(source, agent[name], agent[value], tail[value],
+                                                                    done, mask, scaler, stats)
+        advantage, returns = signal("reward", "value", self.reward_scaler, self.advantage_stats)
+        cost_advantage, cost_returns = signal("cost", "cost_value", self.cost_scaler, self.cost_advantage_stats)
         if self.travel:
-            travel = self.travel_scaler.scale(source, travel, done, mask) if scaled else travel
-            travel_advantage, travel_returns = gae(travel, agent["travel_value"], done, mask, tail["travel_value"],
-                                                   ppo.gamma, ppo.gae_lambda)
-            if standardized:
-                travel_advantage = standardize(self.travel_advantage_stats, travel_advantage, mask)
+            travel_advantage, travel_returns = signal("travel", "travel_value", self.travel_scaler,
+                                                      self.travel_advantage_stats)
         else:
             travel_advantage = travel_returns = np.zeros_like(advantage)
         segment = {"agent": {**agent, "advantage": advantage, "returns": returns, "cost_advantage": cost_advantage,
@@ -138,6 +127,19 @@ class OnPolicyStore:
             self.counters["agent_steps_received"] += unit.steps
             self.counters["sequences_queued"] += unit.sequences
         return len(groups)
+
+    def _advantage(self, source: tuple, signal, value, tail_value, done, mask, scaler: RewardScaler,
+                   stats: RunningMeanStd) -> tuple[np.ndarray, np.ndarray]:
+        """(advantage, returns) of one per-step signal (the reward, the cost, the travel time) against its
+        recorded values: scaled by its running return's std and its advantage standardized, as
+        buffer.normalization says, each signal with its own statistics."""
+        cfg, ppo = self.config.buffer, self.config.ppo
+        if cfg.normalization in ("reward", "reward_and_advantage"):
+            signal = scaler.scale(source, signal, done, mask)
+        advantage, returns = gae(signal, value, done, mask, tail_value, ppo.gamma, ppo.gae_lambda)
+        if cfg.normalization in ("advantage", "reward_and_advantage"):
+            advantage = standardize(stats, advantage, mask)
+        return advantage, returns
 
     def _release(self, unit: Unit) -> None:
         if unit.tag is not None:
