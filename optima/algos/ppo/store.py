@@ -102,13 +102,13 @@ class OnPolicyStore:
         """Queue a segment's agent-sequences; the units made of it (what `released` will name under `tag`)."""
         mask, done = agent["mask"], agent["done"]
         self.episodes.add(source, agent["cost"], agent["travel"], done, mask, agent["arrived"])
-        signal = lambda name, value, scaler, stats: self._advantage(source, agent[name], agent[value], tail[value],
-                                                                    done, mask, scaler, stats)
-        advantage, returns = signal("reward", "value", self.reward_scaler, self.advantage_stats)
-        cost_advantage, cost_returns = signal("cost", "cost_value", self.cost_scaler, self.cost_advantage_stats)
+        advantage, returns = self._advantage(source, agent, tail, "reward", "value", self.reward_scaler,
+                                             self.advantage_stats)
+        cost_advantage, cost_returns = self._advantage(source, agent, tail, "cost", "cost_value", self.cost_scaler,
+                                                       self.cost_advantage_stats)
         if self.travel:
-            travel_advantage, travel_returns = signal("travel", "travel_value", self.travel_scaler,
-                                                      self.travel_advantage_stats)
+            travel_advantage, travel_returns = self._advantage(source, agent, tail, "travel", "travel_value",
+                                                               self.travel_scaler, self.travel_advantage_stats)
         else:
             travel_advantage = travel_returns = np.zeros_like(advantage)
         segment = {"agent": {**agent, "advantage": advantage, "returns": returns, "cost_advantage": cost_advantage,
@@ -128,12 +128,14 @@ class OnPolicyStore:
             self.counters["sequences_queued"] += unit.sequences
         return len(groups)
 
-    def _advantage(self, source: tuple, signal, value, tail_value, done, mask, scaler: RewardScaler,
-                   stats: RunningMeanStd) -> tuple[np.ndarray, np.ndarray]:
-        """(advantage, returns) of one per-step signal (the reward, the cost, the travel time) against its
-        recorded values: scaled by its running return's std and its advantage standardized, as
+    def _advantage(self, source: tuple, agent: dict, tail: dict, signal_key: str, value_key: str,
+                   scaler: RewardScaler, stats: RunningMeanStd) -> tuple[np.ndarray, np.ndarray]:
+        """(advantage, returns) of one per-step signal column (the reward, the cost, the travel time) against its
+        recorded value column: scaled by its running return's std and its advantage standardized, as
         buffer.normalization says, each signal with its own statistics."""
         cfg, ppo = self.config.buffer, self.config.ppo
+        mask, done, signal = agent["mask"], agent["done"], agent[signal_key]
+        value, tail_value = agent[value_key], tail[value_key]
         if cfg.normalization in ("reward", "reward_and_advantage"):
             signal = scaler.scale(source, signal, done, mask)
         advantage, returns = gae(signal, value, done, mask, tail_value, ppo.gamma, ppo.gae_lambda)
