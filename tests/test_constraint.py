@@ -45,6 +45,27 @@ def test_a_scenes_cost_summed_over_an_episode_is_its_crash_vehicle_plus_its_weig
     assert checked and timeouts  # random drivers touch, leave the road and run late: the check is not vacuous
 
 
+def test_a_step_a_vehicle_ends_moving_backwards_costs_cost_reverse_and_nothing_else_changes():
+    def scenario(cost_reverse):
+        return from_dict(OptimaConfig, {"scenario": {"num_vehicles": 8, "horizon": 80,
+                                                     "cost_reverse": cost_reverse}}).scenario
+    priced, plain = IntersectionVecEnv(scenario(3.0), num_envs=3), IntersectionVecEnv(scenario(0.0), num_envs=3)
+    priced.reset(seed=5), plain.reset(seed=5)
+    rng = np.random.default_rng(1)
+    reversing_steps = 0
+    for _ in range(70):  # within the horizon: a scene's reset would replace the speeds the cost was read from
+        actions = rng.uniform(-1, 1, size=(3, 8, 2))
+        actions[..., 1] -= 0.5  # mostly braking: vehicles come to rest and back up
+        alive = priced.state.alive.copy()
+        a, b = priced.step(actions), plain.step(actions)
+        reversing = alive & (priced.state.speed < 0)
+        assert a.cost.max() <= cost_bound(priced.config)
+        np.testing.assert_allclose(a.cost - b.cost, 3.0 * reversing, atol=1e-6)
+        np.testing.assert_array_equal(a.reward, b.reward)  # a cost, not a reward term: the dynamics are untouched
+        reversing_steps += int(reversing.sum())
+    assert reversing_steps  # the braking drivers do reverse: the check is not vacuous
+
+
 def test_a_vehicle_episodes_travel_is_its_steps_to_arrival_or_the_horizon():
     """The lateness constraint's per-step travel time (StepResult.travel) summed over a vehicle-episode: the
     steps it acted until it arrived, or (timed out, or off the map early) the horizon less its first step, so

@@ -262,7 +262,7 @@ class IntersectionVecEnv:
         self._earned += terms["progress"]
         result.reward_terms = {k: v.astype(np.float32) for k, v in terms.items()}
         result.reward = sum(terms.values()).astype(np.float32)
-        result.cost = cost_of(cfg, acted & (crash_events > 0), off_road, truncated)
+        result.cost = cost_of(cfg, acted & (crash_events > 0), off_road, truncated, acted & (st.speed < 0))
         result.travel = travel_of(cfg, acted, terminated & ~arrived, self.steps)
         measured = dict(
             acted=acted, speed=st.speed, acceleration=st.acceleration, in_zone=in_zone, present=st.present | leaving,

@@ -1,5 +1,5 @@
 """The per-step signals a constrained learner bounds beside the reward: the safety cost (contacts, exits,
-timeouts) and the travel time, with the largest value one vehicle-step can take of each (what a receiver
+timeouts, reversing) and the travel time, with the largest value one vehicle-step can take of each (what a receiver
 checks them against)."""
 
 from __future__ import annotations
@@ -9,17 +9,18 @@ import numpy as np
 from optima.sim.config import ScenarioConfig
 
 
-def cost_of(cfg: ScenarioConfig, in_contact: np.ndarray, off_road: np.ndarray, timed_out: np.ndarray) -> np.ndarray:
+def cost_of(cfg: ScenarioConfig, in_contact: np.ndarray, off_road: np.ndarray, timed_out: np.ndarray,
+            reversing: np.ndarray) -> np.ndarray:
     """The per-step safety cost a constrained learner bounds: 1 per vehicle-step in contact (so a scene's cost
-    summed over an episode is its crash_vehicle metric), cost_out_of_road per out-of-road step and cost_timeout
-    for a vehicle the horizon cuts off."""
+    summed over an episode is its crash_vehicle metric), cost_out_of_road per out-of-road step, cost_timeout
+    for a vehicle the horizon cuts off and cost_reverse per step a vehicle ends moving backwards."""
     return (in_contact.astype(np.float32) + np.float32(cfg.cost_out_of_road) * off_road
-            + np.float32(cfg.cost_timeout) * timed_out).astype(np.float32)
+            + np.float32(cfg.cost_timeout) * timed_out + np.float32(cfg.cost_reverse) * reversing).astype(np.float32)
 
 
 def cost_bound(cfg: ScenarioConfig) -> float:
     """No vehicle's cost of one step can exceed this; a received cost beyond it (or below 0) is a forgery."""
-    return 1.0 + abs(cfg.cost_out_of_road) + abs(cfg.cost_timeout)
+    return 1.0 + abs(cfg.cost_out_of_road) + abs(cfg.cost_timeout) + abs(cfg.cost_reverse)
 
 
 def travel_of(cfg: ScenarioConfig, acted: np.ndarray, ended_early: np.ndarray, steps: np.ndarray) -> np.ndarray:
