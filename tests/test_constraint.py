@@ -22,9 +22,10 @@ from optima.sim.costs import cost_bound
 from optima.sim.scripted import route_follower
 
 
-def test_a_scenes_cost_summed_over_an_episode_is_its_crash_vehicle_plus_its_weighted_exits_and_timeouts():
+def test_a_scenes_cost_summed_over_an_episode_is_its_crash_vehicle_plus_its_weighted_exits_timeouts_reverses():
     cfg = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 16, "horizon": 120, "cost_out_of_road": 2.5,
-                                                "cost_timeout": 7.0, "out_of_road_terminal": False}}).scenario
+                                                "cost_timeout": 7.0, "cost_reverse": 0.5,
+                                                "out_of_road_terminal": False}}).scenario
     env = IntersectionVecEnv(cfg, num_envs=4)
     res = env.reset(seed=3)
     rng = np.random.default_rng(0)
@@ -36,13 +37,15 @@ def test_a_scenes_cost_summed_over_an_episode_is_its_crash_vehicle_plus_its_weig
         for e, metrics in res.episode_metrics.items():
             finished.setdefault(e, (totals[e], metrics))
             totals[e] = 0.0
-    checked = timeouts = 0
+    checked = timeouts = reverses = 0
     for total, metrics in finished.values():
-        expected = metrics["crash_vehicle"] + 2.5 * metrics["out_of_road"] + 7.0 * metrics["timed_out"]
+        expected = (metrics["crash_vehicle"] + 2.5 * metrics["out_of_road"] + 7.0 * metrics["timed_out"]
+                    + 0.5 * metrics["reversing"])
         assert total == pytest.approx(expected, abs=1e-3)
         checked += expected > 0
         timeouts += metrics["timed_out"]
-    assert checked and timeouts  # random drivers touch, leave the road and run late: the check is not vacuous
+        reverses += metrics["reversing"]
+    assert checked and timeouts and reverses  # random drivers touch, leave, run late and back up: not vacuous
 
 
 def test_a_step_a_vehicle_ends_moving_backwards_costs_cost_reverse_and_nothing_else_changes():

@@ -128,7 +128,7 @@ def test_metrics_by_hand(geo):
         "limited_lidar": np.mean(limited_vals),
         "front_end_distance_in_conflict_zone": np.mean([lidar[k][0][front].min() for k in range(2)]),
         "limited_lidar_in_conflict_zone": np.mean([np.mean(lidar[k][0] >= 1.0) for k in range(2)]),
-        "timed_out": 2,
+        "timed_out": 2, "reversing": 0,
     }
     for key, value in expected.items():
         assert m[key] == pytest.approx(value, abs=1e-6), key

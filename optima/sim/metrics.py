@@ -9,6 +9,8 @@ agent acted; "in the conflict zone" means the vehicle's centre is inside the int
   the episode (the paper's unit, as its authors' code counts MetaDrive's per-step crash flag)
 - crash_pairs: contacting pairs per step (at least one of them acting), summed over the episode
 - crashed_vehicles: distinct vehicles with at least one contact in the episode
+- timed_out: vehicles still driving when the horizon ends the episode
+- reversing: agent-steps ending with the vehicle moving backwards (speed below 0), summed over the episode
 - velocity_mean[_in_conflict_zone]: mean speed over agent-steps [m/s]
 - acceleration[_in_conflict_zone]: mean |applied acceleration| over agent-steps [m/s^2]
 - arrive_steps: mean policy steps from reset to arrival over arrived vehicles (NaN if none)
@@ -34,7 +36,7 @@ PAPER_METRICS = (
     "max_conflict_zone_num", "conflict_zone_when_crash", "front_end_distance", "limited_lidar",
     "limited_lidar_in_conflict_zone", "front_end_distance_in_conflict_zone", "pair_distance",
 )
-SCENE_EXTRAS = ("success_rate", "crash_pairs", "crashed_vehicles", "timed_out")
+SCENE_EXTRAS = ("success_rate", "crash_pairs", "crashed_vehicles", "timed_out", "reversing")
 """Our metrics beside the paper's that every experiment table shows"""
 EXTRA_METRICS = SCENE_EXTRAS + tuple(f"right_of_way_{r}" for r in RULES)
 ALL_METRICS = PAPER_METRICS + EXTRA_METRICS
@@ -46,7 +48,7 @@ UNITS = {"success": "vehicles", "out_of_road": "agent-steps", "crash_vehicle": "
          "conflict_zone_when_crash": "vehicles", "front_end_distance": "lidar/range", "limited_lidar": "fraction",
          "limited_lidar_in_conflict_zone": "fraction", "front_end_distance_in_conflict_zone": "lidar/range",
          "pair_distance": "m", "success_rate": "fraction", "crash_pairs": "pair-steps",
-         "crashed_vehicles": "vehicles", "timed_out": "vehicles"}
+         "crashed_vehicles": "vehicles", "timed_out": "vehicles", "reversing": "agent-steps"}
 
 BETTER = {"success": "higher", "out_of_road": "lower", "crash_vehicle": "lower", "velocity_mean": "higher",
           "velocity_mean_in_conflict_zone": "higher", "acceleration": "lower",
@@ -54,7 +56,7 @@ BETTER = {"success": "higher", "out_of_road": "lower", "crash_vehicle": "lower",
           "mean_conflict_zone_num": "lower", "max_conflict_zone_num": "lower", "conflict_zone_when_crash": "lower",
           "front_end_distance": "higher", "limited_lidar": "higher", "limited_lidar_in_conflict_zone": "higher",
           "front_end_distance_in_conflict_zone": "higher", "pair_distance": "higher", "success_rate": "higher",
-          "crash_pairs": "lower", "crashed_vehicles": "lower", "timed_out": "lower"}
+          "crash_pairs": "lower", "crashed_vehicles": "lower", "timed_out": "lower", "reversing": "lower"}
 """Which value of each table metric is the better one (experiment tables bold it). Safety and efficiency read as
 in the paper's text: more arrivals, speed and clearance, fewer crashes, steps and vehicles crowding the conflict
 zone (the paper's Table III bolds the fewest, its Table IV the most; we keep one direction), and gentler
@@ -63,7 +65,7 @@ acceleration (the paper bolds the larger; comfort and energy favour the smaller)
 _SUMS = ("success", "out_of_road", "crash_vehicle", "crash_pairs", "agent_steps", "speed", "acceleration", "front", "limited",
          "zone_agent_steps", "zone_speed", "zone_acceleration", "zone_front", "zone_limited", "arrive_steps",
          "steps", "zone_count", "zone_max", "crash_steps", "zone_count_at_crash", "pair_distance",
-         "pair_steps", "timed_out") + tuple(f"rule_{r}" for r in RULES)
+         "pair_steps", "timed_out", "reversing") + tuple(f"rule_{r}" for r in RULES)
 _INDEX = {name: i for i, name in enumerate(_SUMS)}
 
 
@@ -97,6 +99,7 @@ class EpisodeMetrics:
         self._add("success", (arrived_now & acted).sum(1))
         self._add("out_of_road", (off_road & acted).sum(1))
         self._add("timed_out", (truncated_now & acted).sum(1))
+        self._add("reversing", (acted & (speed < 0)).sum(1))
         touched = in_contact & acted
         events = touched.sum(1)
         self._add("crash_vehicle", events)
@@ -156,6 +159,7 @@ class EpisodeMetrics:
             "pair_distance": ratio(s["pair_distance"], s["pair_steps"]),
             "success_rate": s["success"] / max(int(self.vehicles[env]), 1),
             "crash_pairs": s["crash_pairs"], "crashed_vehicles": crashed_vehicles, "timed_out": s["timed_out"],
+            "reversing": s["reversing"],
         }
         out.update({f"right_of_way_{r}": ratio(s[f"rule_{r}"], rule_total) for r in RULES})
         return {k: float(v) for k, v in out.items()}
