@@ -17,20 +17,29 @@ from optima.rl.nets import COMPILE_MIN_BUDGET, resolve_compile
 from optima.services.learner.start import compile_update
 
 SMALL = {"scenario": {"num_vehicles": 4}, "ppo": {"epochs": 2, "minibatches": 2, "target_kl": 0.0,
-                                                 "constraint": "pid", "cost_limit": 1.0}}
+                                                 "constraint": "pid", "cost_limit": 1.0},
+         "learner": {"precision": "fp32"}}
+"""fp32 whatever the CPU: `auto` picks bf16 where AVX-512 bf16 or AMX exists, and the compiled graph rounds its
+bf16 products in another order than the eager one (float32 rounding is what these tests hold it to)"""
 
 
-@pytest.mark.parametrize("policy, cost_critic, entropy_scale, travel_limit", [
-    ("ctde", "shared", "fixed", 0.0), ("ctce", "shared", "fixed", 0.0), ("ctde", "separate", "advantage", 0.0),
-    ("ctde", "shared", "fixed", 300.0), ("ctde", "separate", "fixed", 300.0)])
-def test_the_compiled_update_follows_the_uncompiled_one(policy, cost_critic, entropy_scale, travel_limit):
+TOLERANCE = {"fp32": dict(rel=1e-4, abs=1e-6), "bf16": dict(rel=2e-2, abs=1e-3)}
+"""losses within float32 rounding; bf16 products carry 8 bits of mantissa, rounded in each graph's own order"""
+
+
+@pytest.mark.parametrize("policy, cost_critic, entropy_scale, travel_limit, precision", [
+    ("ctde", "shared", "fixed", 0.0, "fp32"), ("ctce", "shared", "fixed", 0.0, "fp32"),
+    ("ctde", "separate", "advantage", 0.0, "fp32"), ("ctde", "shared", "fixed", 300.0, "fp32"),
+    ("ctde", "separate", "fixed", 300.0, "fp32"), ("ctde", "shared", "fixed", 300.0, "bf16")])
+def test_the_compiled_update_follows_the_uncompiled_one(policy, cost_critic, entropy_scale, travel_limit, precision):
     """Two learners from the same weights, one compiled (warmed up on another batch of other sizes), then the
     same update on the same batch: the same losses and parameters within float32 rounding, so the compiled
     graph did not keep the warm-up's sizes or anything of its batch, and a new multiplier (the entropy's
     weight with it) compiled nothing again."""
     config = from_dict(OptimaConfig, {**SMALL, "ppo": {**SMALL["ppo"], "cost_critic": cost_critic,
                                                        "entropy_scale": entropy_scale, "travel_limit": travel_limit},
-                                      "algo": {"policy": policy, "hidden": [32, 32]}})
+                                      "algo": {"policy": policy, "hidden": [32, 32]},
+                                      "learner": {"precision": precision}})
     torch.set_num_threads(1)
     eager, compiled = make_learner(config, "cpu", seed=0), make_learner(config, "cpu", seed=0)
     compiled.policy.load_state_dict(eager.policy.state_dict())
@@ -45,9 +54,10 @@ def test_the_compiled_update_follows_the_uncompiled_one(policy, cost_critic, ent
     assert (compiled.travel.lam > 0) if travel_limit else compiled.travel is None
     travel = ("travel_value_loss",) if travel_limit else ()
     for key in ("policy_loss", "value_loss", "cost_value_loss", *travel, "entropy", "approx_kl", "grad_norm"):
-        assert stats[1][key] == pytest.approx(stats[0][key], rel=1e-4, abs=1e-6), key
+        assert stats[1][key] == pytest.approx(stats[0][key], **TOLERANCE[precision]), key
+    rtol, atol = (1e-5, 1e-6) if precision == "fp32" else (1e-2, 1e-3)
     for a, b in zip(eager.policy.parameters(), compiled.policy.parameters()):
-        torch.testing.assert_close(b, a, rtol=1e-5, atol=1e-6)
+        torch.testing.assert_close(b, a, rtol=rtol, atol=atol)
     assert any(not torch.equal(a, b) for a, b in zip(make_learner(config, "cpu", seed=0).policy.parameters(),
                                                       compiled.policy.parameters()))  # it did update
 
