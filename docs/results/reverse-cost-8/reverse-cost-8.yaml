@@ -4,8 +4,8 @@ description: >
   300, the limit falling from 100 to 5, the constraint from half the budget) with scenario.cost_reverse: each
   step a vehicle ends moving backwards costs this much in the constraint beside its contacts. Forbidding the
   reverse (min_speed 0) halved the contacts where the policy drove, but 2 of 5 seeds stood still; priced,
-  backing out of a stop stays possible. Its baseline is cost-critic-8's shared arm (the same settings, seeds
-  0-4), merged with `optima experiment report --with`.
+  backing out of a stop stays possible. The default arm is the same settings rerun on this tree (cost-critic-8's
+  shared arm was run four days earlier).
 budget: 400K
 set:
   scenario.num_vehicles: 8
@@ -14,5 +14,6 @@ set:
   ppo.cost_limit_start: 100.0
   ppo.constraint_delay: 0.5
 variants:
+  default: {}
   reverse_cost1: {scenario.cost_reverse: 1.0}
   reverse_cost025: {scenario.cost_reverse: 0.25}
