@@ -155,12 +155,14 @@ class ScenarioConfig:
     """safety cost of a vehicle still driving when the horizon ends its episode (a timed_out vehicle), once, in
     the constraint beside the contacts and exits (0: off). Creeping is the constraint's cheapest way out of a
     contact; priced, being late costs what it loses: the arrival. At 10 on the 40-vehicle default, three seeds
-    (docs/safe-policies.md, sixteenth round): on time where the policy drove well, but a seed that drove poorly
-    when the constraint started could not meet the limit at all (the multiplier at its cap): not the default"""
+    (docs/safe-policies-2026-12-24.md, sixteenth round): on time where the policy drove well, but a seed that
+    drove poorly when the constraint started could not meet the limit at all (the multiplier at its cap): not
+    the default"""
     cost_reverse: In[float, 0, 1e4] = 0.0
     """safety cost of a step a vehicle ends moving backwards (speed below 0), in the constraint beside the
     contacts (0: off). Forbidding it (min_speed 0) halved the eight-vehicle proxy's contacts but left seeds
-    standing still (docs/safe-policies.md, twenty-first round); priced, backing out of a jam stays possible"""
+    standing still (docs/safe-policies-2026-12-24.md, twenty-first round); priced, backing out of a jam stays
+    possible"""
     safe_distance: bool = False
     """enable the safe-distance term over the front lidar beams"""
     safe_distance_beams: In[int, 1, 1024] = 10

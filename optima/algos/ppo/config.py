@@ -31,7 +31,8 @@ class PPOConfig:
     """under the constraint: fixed, ent_coef as given; advantage, ent_coef / (1 + lambda), divided as the
     advantage is, so the bonus keeps its weight against the policy's objective. Fixed, that weight grows with
     1 + lambda, since Adam's step does not shrink with the loss's scale: 53x at lambda 52. Divided, the
-    40-vehicle default's noise fell further and its contacts rose fourfold (docs/safe-policies.md, fourteenth round)"""
+    40-vehicle default's noise fell further and its contacts rose fourfold (docs/safe-policies-2026-12-24.md,
+    fourteenth round)"""
     max_grad_norm: In[float, 0, 1e6, 'open'] = 0.5
     """gradient-norm clip"""
     clip_per_network: bool = False
@@ -92,7 +93,7 @@ class PPOConfig:
     recent training vehicle-episodes that arrived) reaches this: it starts at the first update that sees it, and
     the limit's curriculum runs from there (0: at constraint_delay). At 40 vehicles the reward alone stops
     near 0.7, so a value above that waits until constraint_start_by; at 0.65 the constraint started at 8-13 %
-    and held longer: fewer contacts on two seeds of three, fewer arrivals on all (docs/safe-policies.md,
+    and held longer: fewer contacts on two seeds of three, fewer arrivals on all (docs/safe-policies-2026-12-24.md,
     seventeenth round)"""
     constraint_start_by: In[float, 0, 1] = 1.0
     """with constraint_start_success, the latest start: a policy that never reaches that success is held to the
@@ -101,7 +102,7 @@ class PPOConfig:
     """the travel multiplier's gains (pid_kp, pid_ki, pid_kd; multiplier_lr) are the cost's times this. A travel
     time cannot exceed its limit by more than horizon / limit, where the episode cost runs at 10x its limit and
     more when the constraint starts: with the cost's own gains mu stayed at 0.2-0.4 while lambda reached 5-8 on
-    the eight-vehicle proxy (docs/safe-policies.md, eighteenth round)"""
+    the eight-vehicle proxy (docs/safe-policies-2026-12-24.md, eighteenth round)"""
     multiplier_init: In[float, 0, 1e6] = 0.0
     """lambda at the start"""
     multiplier_max: In[float, 0, 1e6] = 100.0
