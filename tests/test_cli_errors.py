@@ -121,6 +121,8 @@ CASES = {
                                           "transport.router"),
     "train: a router that is not an endpoint": (["train", "--set", "transport.router=localhost"], "transport.router"),
     "train: query timeout 0": (["train", "--set", "transport.query_timeout_s=0"], "query_timeout_s"),
+    "train: services as Zenoh peers, which never receive each other's data": (
+        ["train", "--set", "transport.mode=peer"], "transport.mode peer is not supported"),
     "train: negative learning rate": (["train", "--set", "ppo.lr=-0.001"], "ppo.lr"),
     "train: negative clip": (["train", "--set", "ppo.clip=-0.2"], "ppo"),
     "train: zero threads": (["train", "--set", "inference.threads=0"], "threads"),

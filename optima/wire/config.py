@@ -41,8 +41,10 @@ class TransportConfig:
     zenoh_config: str = ""
     """a Zenoh JSON5 configuration file every session starts from (shared memory, timeouts, mTLS, ...); the
     settings above are applied on top of it (docs/deployment.md lists which)"""
-    mode: Literal["client", "peer"] = "client"
-    """Zenoh mode of the services"""
+    mode: Literal["client"] = "client"
+    """Zenoh mode of the services: client, each connected to the router only. Not peer: multicast scouting is
+    off and services listen on no endpoint, so peers behind the router never receive each other's data (a
+    training run made no sample in two minutes, with or without credentials)"""
     max_message_bytes: In[int, 1024, 2**31 - 1] = 64 * 1024 * 1024
     """largest message a service sends or accepts; larger received ones are dropped and counted"""
     block_wait_before_close_ms: In[int, 0, 3_600_000] = 60_000
@@ -64,6 +66,9 @@ class TransportConfig:
         return self.credentials != "open"
 
     def __post_init__(self) -> None:
+        if self.mode == "peer":
+            raise ConfigError("transport.mode peer is not supported: services behind the router exchange data as "
+                              "its clients only (peers would receive nothing); use client")
         check_types(self)
         check_endpoint("transport.router", self.router)
         for endpoint in self.listen:
