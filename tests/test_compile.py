@@ -23,8 +23,10 @@ SMALL = {"scenario": {"num_vehicles": 4}, "ppo": {"epochs": 2, "minibatches": 2,
 bf16 products in another order than the eager one (float32 rounding is what these tests hold it to)"""
 
 
-TOLERANCE = {"fp32": dict(rel=1e-4, abs=1e-6), "bf16": dict(rel=2e-2, abs=1e-3)}
-"""losses within float32 rounding; bf16 products carry 8 bits of mantissa, rounded in each graph's own order"""
+TOLERANCE = {"fp32": {"loss": dict(rel=1e-4, abs=1e-6), "parameter": dict(rtol=1e-5, atol=1e-6)},
+             "bf16": {"loss": dict(rel=2e-2, abs=1e-3), "parameter": dict(rtol=1e-2, atol=1e-3)}}
+"""losses and updated parameters within float32 rounding; bf16 products carry 8 bits of mantissa, rounded in each
+graph's own order"""
 
 
 @pytest.mark.parametrize("policy, cost_critic, entropy_scale, travel_limit, precision", [
@@ -33,7 +35,7 @@ TOLERANCE = {"fp32": dict(rel=1e-4, abs=1e-6), "bf16": dict(rel=2e-2, abs=1e-3)}
     ("ctde", "separate", "fixed", 300.0, "fp32"), ("ctde", "shared", "fixed", 300.0, "bf16")])
 def test_the_compiled_update_follows_the_uncompiled_one(policy, cost_critic, entropy_scale, travel_limit, precision):
     """Two learners from the same weights, one compiled (warmed up on another batch of other sizes), then the
-    same update on the same batch: the same losses and parameters within float32 rounding, so the compiled
+    same update on the same batch: the same losses and parameters within the precision's rounding, so the compiled
     graph did not keep the warm-up's sizes or anything of its batch, and a new multiplier (the entropy's
     weight with it) compiled nothing again."""
     config = from_dict(OptimaConfig, {**SMALL, "ppo": {**SMALL["ppo"], "cost_critic": cost_critic,
@@ -54,10 +56,9 @@ def test_the_compiled_update_follows_the_uncompiled_one(policy, cost_critic, ent
     assert (compiled.travel.lam > 0) if travel_limit else compiled.travel is None
     travel = ("travel_value_loss",) if travel_limit else ()
     for key in ("policy_loss", "value_loss", "cost_value_loss", *travel, "entropy", "approx_kl", "grad_norm"):
-        assert stats[1][key] == pytest.approx(stats[0][key], **TOLERANCE[precision]), key
-    rtol, atol = (1e-5, 1e-6) if precision == "fp32" else (1e-2, 1e-3)
+        assert stats[1][key] == pytest.approx(stats[0][key], **TOLERANCE[precision]["loss"]), key
     for a, b in zip(eager.policy.parameters(), compiled.policy.parameters()):
-        torch.testing.assert_close(b, a, rtol=rtol, atol=atol)
+        torch.testing.assert_close(b, a, **TOLERANCE[precision]["parameter"])
     assert any(not torch.equal(a, b) for a, b in zip(make_learner(config, "cpu", seed=0).policy.parameters(),
                                                       compiled.policy.parameters()))  # it did update
 
