@@ -58,6 +58,13 @@ class Budget:
         return f"{self.samples:,.0f} samples" if self.in_samples else f"{self.seconds / 60:g} minutes"
 
 
+def schedule_fraction(budget: Budget, horizon: Budget | None, elapsed_s: float, samples: float) -> float:
+    """How far the schedules (learning rate, the constraint's stages) are, in [0, 1]: the budget's fraction, or
+    the horizon's (run.schedule) where that is spent first; past the horizon they stay at their end."""
+    spent = budget.fraction(elapsed_s, samples)
+    return spent if horizon is None else max(spent, horizon.fraction(elapsed_s, samples))
+
+
 def parse_budget(text: str) -> Budget:
     """'8M' / '500K samples' -> a sample budget; anything parse_duration takes -> a time budget."""
     match = _SAMPLES.match(str(text))

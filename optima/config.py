@@ -254,6 +254,11 @@ class RunConfig:
     budget: str = "60m"
     """training budget: wall-clock (90s, 20m, 1h) or samples consumed by the learners (500K, 8M; upper-case
     K/M/G), which makes runs comparable whatever the machine's load"""
+    schedule: str = ""
+    """what the schedules (the learning rate's decay, the constraint's delay and limit curriculum) run over:
+    the budget, or this horizon (in the budget's syntax, e.g. 29M) where it is spent first, after which they
+    stay at their end. A recipe chosen at one sample budget then keeps its stages where they were when a faster
+    machine's hour buys more samples; a slower one's shorter run compresses them as before ('': the budget)"""
     seed: In[int, 0, 2**32 - 1] = 0
     """seed of model initialization and evaluation"""
     eval_episodes: In[int, 1, 100_000] = 100
@@ -277,6 +282,11 @@ class RunConfig:
     def __post_init__(self) -> None:
         check_types(self)
         parse_budget(self.budget)
+        if self.schedule:
+            try:
+                parse_budget(self.schedule)
+            except ConfigError as error:
+                raise ConfigError(f"run.schedule: {error}") from None
         if not _RUN_NAME.match(self.name):
             raise ConfigError(f"run.name {self.name!r} must be letters, digits, '-' or '_' (it names a folder under "
                               "run.runs_dir and a Zenoh key chunk)")

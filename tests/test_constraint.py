@@ -14,12 +14,14 @@ from optima.algos.ppo.constraint import Multiplier, combine
 from optima.algos.ppo.store import EpisodeMeasures
 from optima.algos.schema import Dims, Measured, SegmentRecorder, step_values
 from optima.app.train import stats_line
-from optima.budget import parse_budget
+from optima.budget import parse_budget, schedule_fraction
 from optima.config import ConfigError, OptimaConfig, from_dict
 from optima.rl.checkpoint import CheckpointError, latest_checkpoint, load_module, restore, save_checkpoint
 from optima.sim.core import IntersectionVecEnv
 from optima.sim.costs import cost_bound
 from optima.sim.scripted import route_follower
+from services.learner.main import Progress
+from services.learner.start import Start
 
 
 def test_a_scenes_cost_summed_over_an_episode_is_its_crash_vehicle_plus_its_weighted_exits_timeouts_reverses():
@@ -353,6 +355,30 @@ def test_a_budget_is_time_or_samples(text, seconds, samples):
 def test_a_bad_budget_is_named(text):
     with pytest.raises(ConfigError, match="budget"):
         from_dict(OptimaConfig, {"run": {"budget": text}})
+    with pytest.raises(ConfigError, match="^run.schedule: budget"):
+        from_dict(OptimaConfig, {"run": {"schedule": text}})
+
+
+def test_a_schedule_horizon_keeps_the_stages_at_its_samples():
+    budget, horizon = parse_budget("60M"), parse_budget("29M")
+    assert schedule_fraction(budget, None, 0.0, 5.8e6) == pytest.approx(5.8 / 60)  # no horizon: the budget's
+    assert schedule_fraction(budget, horizon, 0.0, 5.8e6) == pytest.approx(0.2)
+    assert schedule_fraction(budget, horizon, 0.0, 40e6) == 1.0  # past the horizon: at the end
+    # a time budget that a slow machine spends before the horizon: the clock leads, as without one
+    assert schedule_fraction(parse_budget("60m"), horizon, 1800.0, 10e6) == pytest.approx(0.5)
+    # the learner's clock and count, resumed from a checkpoint at 5.8M samples
+    progress = Progress(Start(samples=5.8e6), publishes=True, world=1)
+    assert progress.schedule_fraction(budget, horizon) == pytest.approx(0.2)
+    assert progress.schedule_fraction(budget, None) == pytest.approx(5.8 / 60)
+    # the default's stages on a 60M budget: the constraint acts from 5.8M, at its limit from 10.15M
+    m = Multiplier(PPOConfig(constraint="pid", constraint_delay=0.2, cost_limit_anneal=0.15,
+                             cost_limit_start=1000.0, cost_limit=25.0))
+    assert m.update(500.0, schedule_fraction(budget, horizon, 0.0, 5.7e6)) == 0.0
+    assert not math.isfinite(float(m.smoothed))  # not begun: nothing measured against a limit
+    m.update(500.0, schedule_fraction(budget, horizon, 0.0, 5.9e6))
+    assert math.isfinite(float(m.smoothed))
+    assert m.limit(schedule_fraction(budget, horizon, 0.0, 10.2e6)) == 25.0
+    assert m.limit(schedule_fraction(budget, None, 0.0, 10.2e6)) > 900.0  # stretched: not begun
 
 
 @pytest.mark.parametrize("key, value", [("cost_limit", 0.0), ("cost_limit", math.inf), ("pid_ema", 1.0),

@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 
 # the launcher's algorithm-neutral learner curves (curves.csv, the plots); an algorithm maps the ones it has.
 # The constraint's: the episode cost and training success the buffer measured, the limit, the multiplier and
-# the budget fraction the constraint started at; the lateness constraint's travel time, limit and multiplier.
+# the schedule's fraction the constraint started at; the lateness constraint's travel time, limit and multiplier.
 # The last seven are what a collapse or a stall is diagnosed by: how far each update moves the policy
 # (approximate KL, clipped fraction), its exploration (log-std), how well the critic predicts the reward's, the
 # cost's and the travel time's returns (explained variance of each head), its step.

@@ -16,6 +16,7 @@ import torch
 from optima.algos import make_learner, make_store, record_schema
 from optima.algos.common import batch_from_arrays
 from optima.algos.schema import Measured, SegmentRecorder, step_values
+from optima.budget import Budget, parse_budget, schedule_fraction
 from optima.config import OptimaConfig
 from optima.rl.nets import act_on_arrays
 from optima.sim.core import IntersectionVecEnv
@@ -38,6 +39,7 @@ def train_sync(config: OptimaConfig, max_samples: int, on_update=None):
     store, schema = make_store(config), record_schema(config)
     res = env.reset(seed=config.run.seed)
     samples, version = 0, 0
+    budget, horizon = Budget(samples=max_samples), parse_budget(config.run.schedule) if config.run.schedule else None
     finished: list[float] = []
     while samples < max_samples:
         acting.load_state_dict(learner.policy.state_dict())
@@ -56,8 +58,9 @@ def train_sync(config: OptimaConfig, max_samples: int, on_update=None):
         store.learner_version = version
         while (taken := store.take_batch()) is not None:
             agent, env_rows, info = taken
-            learner.update(batch_from_arrays(agent, env_rows, torch.device("cpu")), min(1.0, samples / max_samples),
-                           info.get("measured", Measured()))  # the budget's schedules, as a learner
+            learner.update(batch_from_arrays(agent, env_rows, torch.device("cpu")),
+                           schedule_fraction(budget, horizon, 0.0, samples),  # the schedules, as a learner
+                           info.get("measured", Measured()))
             samples += len(agent["env_row"])
             version += 1
             store.learner_version = version

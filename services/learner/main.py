@@ -23,7 +23,7 @@ import torch.distributed as dist
 from optima.algos import batch_schema, make_learner
 from optima.algos.common import batch_from_arrays
 from optima.algos.schema import Dims, Measured, parse_batch
-from optima.budget import parse_budget
+from optima.budget import parse_budget, schedule_fraction
 from optima.config import OptimaConfig
 from optima.runtime import Backoff, PhaseClock, ServiceContext
 from .outputs import RankZero
@@ -130,9 +130,10 @@ class Progress:
             return {"updates": int(self.counters["updates"]), "samples": self.counters["samples"] * self.world,
                     "seconds": round(time.monotonic() - self.started, 3)}
 
-    def budget_fraction(self, budget) -> float:
+    def schedule_fraction(self, budget, horizon) -> float:
         with self.lock:
-            return budget.fraction(time.monotonic() - self.started, self.counters["samples"] * self.world)
+            return schedule_fraction(budget, horizon, time.monotonic() - self.started,
+                                     self.counters["samples"] * self.world)
 
     def published(self, version: int) -> None:
         with self.lock:
@@ -150,6 +151,7 @@ def train(config: OptimaConfig, ctx: ServiceContext, learner, device, progress: 
     world = config.learner.instances
     schema, dims = batch_schema(config), Dims.of(config.scenario)
     budget = parse_budget(config.run.budget)
+    horizon = parse_budget(config.run.schedule) if config.run.schedule else None
     retry = Backoff(ctx.stop)
     # the next batch is asked for as soon as one is taken: the buffer assembles and sends it, and a thread here
     # decodes it, while this one trains (one batch ahead, so one more version of gap)
@@ -166,8 +168,8 @@ def train(config: OptimaConfig, ctx: ServiceContext, learner, device, progress: 
             continue
         retry.reset()
         agent, env, gap, measured = fetched
-        # the learning-rate schedule follows the budget: wall-clock, or the samples all ranks consumed
-        fraction = torch.tensor([progress.budget_fraction(budget)])
+        # the schedules follow the budget (wall-clock, or the samples all ranks consumed) or run.schedule
+        fraction = torch.tensor([progress.schedule_fraction(budget, horizon)])
         if world > 1:
             dist.broadcast(fraction, src=0)  # rank 0's clock, so the ranks stay identical
         updating = time.monotonic()

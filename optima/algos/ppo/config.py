@@ -44,7 +44,8 @@ class PPOConfig:
     target_kl: In[float, 0, 100] = 0.02
     """stop a batch's epochs early once an epoch's mean approximate KL exceeds this (0 disables)"""
     anneal_lr: bool = True
-    """decay the learning rate linearly to 10% over the run's budget (wall-clock or samples, as run.budget says)"""
+    """decay the learning rate linearly to 10% over the run's schedule (its budget, wall-clock or samples, or
+    run.schedule)"""
     lr_kl_target: In[float, 0, 100] = 0.0
     """adapt the step to the policy's change (rl_games' adaptive schedule): after an update whose mean
     approximate KL is over twice this, the learning rate's factor is divided by 1.5, under half of it
@@ -72,8 +73,8 @@ class PPOConfig:
     on training episodes) plus scenario.cost_out_of_road per out-of-road step"""
     cost_limit_anneal: In[float, 0, 1] = 0.0
     """a curriculum on the limit: it starts at cost_limit_start and moves linearly to cost_limit over this
-    fraction of the run's budget (0: cost_limit from the start). A policy that cannot drive yet leaves the road
-    and touches; held to the final limit then, it learns to stand still"""
+    fraction of the run's schedule (run.schedule; 0: cost_limit from the start). A policy that cannot drive
+    yet leaves the road and touches; held to the final limit then, it learns to stand still"""
     cost_limit_start: In[float, 0, 1e9, 'open'] = 200.0
     """the limit at the start of the curriculum (cost_limit_anneal > 0)"""
     travel_limit: In[float, 0, 1e5] = 0.0
@@ -85,7 +86,7 @@ class PPOConfig:
     multipliers, and every lever that cut contacts made the last vehicles late (docs/safe-policies.md). 0: off.
     Needs a constraint"""
     constraint_delay: In[float, 0, 1] = 0.0
-    """the constraint waits this fraction of the run's budget before it acts: until then the multiplier stays
+    """the constraint waits this fraction of the run's schedule (its budget or run.schedule) before it acts: until then the multiplier stays
     at multiplier_init (the reward alone trains when that is 0) and the limit's curriculum has not begun, so a
     policy learns to drive first and is held to the limit once it does (0: from the start)"""
     constraint_start_success: In[float, 0, 1] = 0.0
@@ -97,7 +98,7 @@ class PPOConfig:
     seventeenth round)"""
     constraint_start_by: In[float, 0, 1] = 1.0
     """with constraint_start_success, the latest start: a policy that never reaches that success is held to the
-    constraint from this fraction of the budget all the same"""
+    constraint from this fraction of the schedule all the same"""
     travel_gain: In[float, 0, 1e4, 'open'] = 10.0
     """the travel multiplier's gains (pid_kp, pid_ki, pid_kd; multiplier_lr) are the cost's times this. A travel
     time cannot exceed its limit by more than horizon / limit, where the episode cost runs at 10x its limit and
@@ -132,4 +133,4 @@ class PPOConfig:
                               "(ppo.constraint lagrangian or pid)")
         if self.constraint_delay + self.cost_limit_anneal > 1:
             raise ConfigError(f"ppo.constraint_delay + ppo.cost_limit_anneal must be <= 1 (fractions of one "
-                              f"budget), got {self.constraint_delay} + {self.cost_limit_anneal}")
+                              f"schedule), got {self.constraint_delay} + {self.cost_limit_anneal}")

@@ -11,9 +11,9 @@ references read for this):
   rise, which damps the oscillation.
 
 The violation is relative, episode cost / limit - 1, so one set of gains fits every limit; the limit may follow
-a curriculum from a loose start to ppo.cost_limit over part of the budget. The constraint starts at
-ppo.constraint_delay, or later, once the training success reaches ppo.constraint_start_success (by
-ppo.constraint_start_by at the latest). The state is a module's buffers, so checkpoints carry it and a resumed
+a curriculum from a loose start to ppo.cost_limit over part of the schedule (the budget, or run.schedule). The
+constraint starts at ppo.constraint_delay, or later, once the training success reaches
+ppo.constraint_start_success (by ppo.constraint_start_by at the latest). The state is a module's buffers, so checkpoints carry it and a resumed
 learner continues with the same lambda and start.
 
 A second multiplier mu, learned the same way on a fixed limit with its gains times ppo.travel_gain, bounds the
@@ -44,7 +44,7 @@ class Multiplier(nn.Module):
                                                    dtype=torch.float64))
         self.register_buffer("integral", torch.tensor(float(cfg.multiplier_init), dtype=torch.float64))
         self.register_buffer("smoothed", torch.tensor(math.nan, dtype=torch.float64))  # EMA of cost / limit
-        self.register_buffer("started", torch.tensor(math.nan, dtype=torch.float64))  # budget fraction; NaN: not yet
+        self.register_buffer("started", torch.tensor(math.nan, dtype=torch.float64))  # schedule fraction; NaN: not yet
 
     @property
     def lam(self) -> float:
@@ -52,8 +52,8 @@ class Multiplier(nn.Module):
 
     @property
     def start(self) -> float:
-        """The budget fraction the constraint starts at: constraint_delay, or where the training success first
-        reached constraint_start_success (NaN: not yet)."""
+        """The schedule's fraction the constraint starts at: constraint_delay, or where the training success
+        first reached constraint_start_success (NaN: not yet)."""
         cfg = self.cfg
         return cfg.constraint_delay if cfg.constraint_start_success <= 0 else float(self.started)
 
