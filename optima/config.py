@@ -279,14 +279,17 @@ class RunConfig:
     restarted after restart_backoff_s every time, one that exits max_restarts + 1 times within this ends the
     run (systemd's start limit, Kubernetes' back-off reset after 10 minutes)"""
 
+    def horizon(self) -> Budget | None:
+        """run.schedule as a budget (None: the schedules follow the budget alone)."""
+        return parse_budget(self.schedule) if self.schedule else None
+
     def __post_init__(self) -> None:
         check_types(self)
         parse_budget(self.budget)
-        if self.schedule:
-            try:
-                parse_budget(self.schedule)
-            except ConfigError as error:
-                raise ConfigError(f"run.schedule: {error}") from None
+        try:
+            self.horizon()
+        except ConfigError as error:
+            raise ConfigError(f"run.schedule: {error}") from None
         if not _RUN_NAME.match(self.name):
             raise ConfigError(f"run.name {self.name!r} must be letters, digits, '-' or '_' (it names a folder under "
                               "run.runs_dir and a Zenoh key chunk)")

@@ -16,7 +16,7 @@ import torch
 from optima.algos import make_learner, make_store, record_schema
 from optima.algos.common import batch_from_arrays
 from optima.algos.schema import Measured, SegmentRecorder, step_values
-from optima.budget import Budget, parse_budget, schedule_fraction
+from optima.budget import Budget, schedule_fraction
 from optima.config import OptimaConfig
 from optima.rl.nets import act_on_arrays
 from optima.sim.core import IntersectionVecEnv
@@ -39,7 +39,7 @@ def train_sync(config: OptimaConfig, max_samples: int, on_update=None):
     store, schema = make_store(config), record_schema(config)
     res = env.reset(seed=config.run.seed)
     samples, version = 0, 0
-    budget, horizon = Budget(samples=max_samples), parse_budget(config.run.schedule) if config.run.schedule else None
+    budget, horizon = Budget(samples=max_samples), config.run.horizon()
     finished: list[float] = []
     while samples < max_samples:
         acting.load_state_dict(learner.policy.state_dict())

@@ -151,7 +151,7 @@ def train(config: OptimaConfig, ctx: ServiceContext, learner, device, progress: 
     world = config.learner.instances
     schema, dims = batch_schema(config), Dims.of(config.scenario)
     budget = parse_budget(config.run.budget)
-    horizon = parse_budget(config.run.schedule) if config.run.schedule else None
+    horizon = config.run.horizon()
     retry = Backoff(ctx.stop)
     # the next batch is asked for as soon as one is taken: the buffer assembles and sends it, and a thread here
     # decodes it, while this one trains (one batch ahead, so one more version of gap)

@@ -86,9 +86,10 @@ class PPOConfig:
     multipliers, and every lever that cut contacts made the last vehicles late (docs/safe-policies.md). 0: off.
     Needs a constraint"""
     constraint_delay: In[float, 0, 1] = 0.0
-    """the constraint waits this fraction of the run's schedule (its budget or run.schedule) before it acts: until then the multiplier stays
-    at multiplier_init (the reward alone trains when that is 0) and the limit's curriculum has not begun, so a
-    policy learns to drive first and is held to the limit once it does (0: from the start)"""
+    """the constraint waits this fraction of the run's schedule (its budget or run.schedule) before it acts:
+    until then the multiplier stays at multiplier_init (the reward alone trains when that is 0) and the limit's
+    curriculum has not begun, so a policy learns to drive first and is held to the limit once it does (0: from
+    the start)"""
     constraint_start_success: In[float, 0, 1] = 0.0
     """past constraint_delay, the constraint also waits until the training success (the fraction of the buffer's
     recent training vehicle-episodes that arrived) reaches this: it starts at the first update that sees it, and

@@ -13,8 +13,8 @@ references read for this):
 The violation is relative, episode cost / limit - 1, so one set of gains fits every limit; the limit may follow
 a curriculum from a loose start to ppo.cost_limit over part of the schedule (the budget, or run.schedule). The
 constraint starts at ppo.constraint_delay, or later, once the training success reaches
-ppo.constraint_start_success (by ppo.constraint_start_by at the latest). The state is a module's buffers, so checkpoints carry it and a resumed
-learner continues with the same lambda and start.
+ppo.constraint_start_success (by ppo.constraint_start_by at the latest). The state is a module's buffers, so
+checkpoints carry it and a resumed learner continues with the same lambda and start.
 
 A second multiplier mu, learned the same way on a fixed limit with its gains times ppo.travel_gain, bounds the
 travel time (ppo.travel_limit): the advantage is then (A_reward - lambda A_cost - mu A_travel) / (1 + lambda +
