@@ -254,11 +254,11 @@ class RunConfig:
     budget: str = "60m"
     """training budget: wall-clock (90s, 20m, 1h) or samples consumed by the learners (500K, 8M; upper-case
     K/M/G), which makes runs comparable whatever the machine's load"""
-    schedule: str = ""
+    schedule: str = "budget"
     """what the schedules (the learning rate's decay, the constraint's delay and limit curriculum) run over:
-    the budget, or this horizon (in the budget's syntax, e.g. 29M) where it is spent first, after which they
-    stay at their end. A recipe chosen at one sample budget then keeps its stages where they were when a faster
-    machine's hour buys more samples; a slower one's shorter run compresses them as before ('': the budget)"""
+    the budget ('budget'), or this horizon (in the budget's syntax, e.g. 29M) where it is spent first, after
+    which they stay at their end. A recipe chosen at one sample budget then keeps its stages where they were
+    when a faster machine's hour buys more samples; a slower one's shorter run compresses them as before"""
     seed: In[int, 0, 2**32 - 1] = 0
     """seed of model initialization and evaluation"""
     eval_episodes: In[int, 1, 100_000] = 100
@@ -281,7 +281,7 @@ class RunConfig:
 
     def horizon(self) -> Budget | None:
         """run.schedule as a budget (None: the schedules follow the budget alone)."""
-        return parse_budget(self.schedule) if self.schedule else None
+        return None if self.schedule == "budget" else parse_budget(self.schedule)
 
     def __post_init__(self) -> None:
         check_types(self)
@@ -289,7 +289,8 @@ class RunConfig:
         try:
             self.horizon()
         except ConfigError as error:
-            raise ConfigError(f"run.schedule: {error}") from None
+            raise ConfigError(f"run.schedule: 'budget' (the schedules follow the budget) or a horizon: "
+                              f"{error}") from None
         if not _RUN_NAME.match(self.name):
             raise ConfigError(f"run.name {self.name!r} must be letters, digits, '-' or '_' (it names a folder under "
                               "run.runs_dir and a Zenoh key chunk)")

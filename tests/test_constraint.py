@@ -15,7 +15,7 @@ from optima.algos.ppo.store import EpisodeMeasures
 from optima.algos.schema import Dims, Measured, SegmentRecorder, step_values
 from optima.app.train import stats_line
 from optima.budget import parse_budget, schedule_fraction
-from optima.config import ConfigError, OptimaConfig, from_dict
+from optima.config import ConfigError, OptimaConfig, from_dict, load_config
 from optima.rl.checkpoint import CheckpointError, latest_checkpoint, load_module, restore, save_checkpoint
 from optima.sim.core import IntersectionVecEnv
 from optima.sim.costs import cost_bound
@@ -355,7 +355,7 @@ def test_a_budget_is_time_or_samples(text, seconds, samples):
 def test_a_bad_budget_is_named(text):
     with pytest.raises(ConfigError, match="budget"):
         from_dict(OptimaConfig, {"run": {"budget": text}})
-    with pytest.raises(ConfigError, match="^run.schedule: budget"):
+    with pytest.raises(ConfigError, match="^run.schedule: 'budget' .* or a horizon: budget"):
         from_dict(OptimaConfig, {"run": {"schedule": text}})
 
 
@@ -370,9 +370,11 @@ def test_a_schedule_horizon_keeps_the_stages_at_its_samples():
     progress = Progress(Start(samples=5.8e6), publishes=True, world=1)
     assert progress.schedule_fraction(budget, horizon) == pytest.approx(0.2)
     assert progress.schedule_fraction(budget, None) == pytest.approx(5.8 / 60)
-    # the default's stages on a 60M budget: the constraint acts from 5.8M, at its limit from 10.15M
-    m = Multiplier(PPOConfig(constraint="pid", constraint_delay=0.2, cost_limit_anneal=0.15,
-                             cost_limit_start=1000.0, cost_limit=25.0))
+    # the embedded default's stages on a 60M budget: the constraint acts from 5.8M, at its limit from 10.15M
+    default = load_config(None, ["run.budget=60M"])
+    assert default.run.horizon() == horizon
+    assert load_config(None, ["run.schedule=budget"]).run.horizon() is None  # stretched over any budget
+    m = Multiplier(default.ppo)
     assert m.update(500.0, schedule_fraction(budget, horizon, 0.0, 5.7e6)) == 0.0
     assert not math.isfinite(float(m.smoothed))  # not begun: nothing measured against a limit
     m.update(500.0, schedule_fraction(budget, horizon, 0.0, 5.9e6))

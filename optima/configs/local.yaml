@@ -7,8 +7,10 @@
 # The training recipe is the staged safe one (docs/safe-policies.md): the crash penalty on a
 # contact's onset with the paper's safe distance and right-of-way drive alone for the first 20 % of the budget,
 # then PPO's PID Lagrangian holds crash vehicle-steps plus 10 per out-of-road step to a limit falling from 1000
-# to 25 over the next 15 % (docs/safe-policies-2026-12-22.md, twelfth round). The model's defaults are the paper's
-# baseline reward; the experiments vary these.
+# to 25 over the next 15 % (docs/safe-policies-2026-12-22.md, twelfth round). Those stages and the learning
+# rate's decay run over at most 29M samples, what the recipe was chosen at: a faster machine's longer hour trains
+# on at their end values instead of stretching them (docs/safe-policies.md, twenty-seventh round). The model's
+# defaults are the paper's baseline reward; the experiments vary these.
 scenario:
   out_of_road_terminal: true   # MetaDrive's multi-agent default; the paper's authors keep such vehicles (docs/training.md)
   crash_penalty_unit: onset    # per-step, it drives vehicles off the road rather than into a jam
@@ -20,6 +22,8 @@ ppo:
   constraint_delay: 0.2        # the constraint waits until the policy drives; from the start it teaches creeping
   cost_limit_start: 1000.0
   cost_limit_anneal: 0.15
+run:
+  schedule: 29M                # the stages above sit where the 29M-sample runs had them, however long the budget
 actor:
   num_envs: 8
 inference:

@@ -10,5 +10,6 @@ set:
   scenario.crash_penalty_unit: onset
   scenario.safe_distance: true
   scenario.right_of_way: true
+  run.schedule: budget         # its stages stretched with the budget, as the default had them when it ran
 variants:
   delay20_limit25: {ppo.constraint: pid, ppo.cost_limit: 25.0, ppo.cost_limit_start: 1000.0, ppo.cost_limit_anneal: 0.15, ppo.constraint_delay: 0.2, scenario.cost_out_of_road: 10.0}
