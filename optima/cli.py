@@ -179,6 +179,7 @@ def cmd_eval(args) -> int:
     from rich.console import Console
 
     from optima.app.evaluate import evaluate, load_mix, summarize, table
+    from optima.app.selection import choose_in
     from optima.policies import load_policy
     from optima.rl.checkpoint import resolve_checkpoint
 
@@ -188,12 +189,13 @@ def cmd_eval(args) -> int:
         raise SystemExit(f"error: --record {args.record}: folder {args.record.parent} does not exist")
     if (args.checkpoint is None) == (not args.mix):
         raise SystemExit("error: give --checkpoint, or --mix PATH=VEHICLES for each policy of a mixed scene")
-    groups: tuple = ()
+    groups, selection = (), None
     if args.mix:
         model, groups, config = load_mix(args.mix, tuple(args.set))
         path, meta = " + ".join(f"{name}={count}" for name, count in groups), {"version": "mixed"}
     else:
-        path = resolve_checkpoint(args.checkpoint)
+        path, selection = (choose_in(args.checkpoint, tuple(args.set)) if args.select
+                           else (resolve_checkpoint(args.checkpoint), None))
         model, meta, config = load_policy(path, overrides=tuple(args.set))
     recorder = None
     if args.record:
@@ -210,7 +212,7 @@ def cmd_eval(args) -> int:
     summary = summarize(results)
     if args.json:
         print(json.dumps({"checkpoint": str(path), "version": meta["version"], "stochastic": args.stochastic,
-                          "summary": summary}))
+                          "summary": summary, **({"selection": selection} if selection else {})}))
     else:
         kind = "stochastic" if args.stochastic else "deterministic"
         Console().print(table(summary, f"{path} (version {meta['version']}), {args.episodes} {kind} episodes"))
@@ -383,6 +385,8 @@ def eval_args(evaluate: argparse.ArgumentParser) -> None:
                           help="environments stepped together (default: all episodes at once)")
     evaluate.add_argument("--json", action="store_true")
     evaluate.add_argument("--record", type=Path, default=None, help="write the first episode to this MCAP file")
+    evaluate.add_argument("--select", action="store_true",
+                          help="evaluate the best of the run's late checkpoints, as optima train does (run.select_*)")
     evaluate.add_argument("--stochastic", action="store_true",
                           help="sample the policy's actions (exploration noise) instead of its mean action")
     evaluate.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE")

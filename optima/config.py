@@ -266,8 +266,18 @@ class RunConfig:
     eval_envs: In[int, 1, 1000] = 100
     """environments stepped together during evaluation (one forward pass per step for all of them)"""
     evaluate: bool = True
-    """end the run with the evaluation of its latest checkpoint (`optima experiment` turns it off: it picks the
-    best checkpoint on episodes of its own, then evaluates that one)"""
+    """end the run with the evaluation of its chosen checkpoint (select_checkpoints; `optima experiment` turns
+    it off: its jobs choose and evaluate by its own --candidates and --selection-episodes)"""
+    select_checkpoints: In[int, 1, 100] = 5
+    """the final evaluation's policy: the best of this many checkpoints, evenly spaced over the last
+    select_window of the run's (the last among them), on select_episodes deterministic episodes each from seeds
+    of their own; best: within the constraint's limit, then the most arrivals, then the fewest crash
+    vehicle-steps (optima/app/selection.py). 1: the latest checkpoint"""
+    select_window: In[float, 0, 1, 'open'] = 0.2
+    """the fraction of the run's checkpoints, its last, that the candidates are spread over (here and in
+    `optima experiment`)"""
+    select_episodes: In[int, 1, 10_000] = 10
+    """episodes each candidate checkpoint drives (select_checkpoints)"""
     max_restarts: In[int, 0, 1000] = 3
     """restarts of one service instance (by the local launcher) within restart_window_s before the run ends;
     0: the first exit ends it"""

@@ -36,7 +36,8 @@ def optima(*args, timeout=600):
 
 def test_train_writes_every_output(tmp_path):
     proc = optima("train", "--budget", "25s", "--name", "short", "--set", f"run.runs_dir={tmp_path}",
-                  "--set", "run.eval_episodes=2", *TINY)
+                  "--set", "run.eval_episodes=2", "--set", "run.select_checkpoints=3", "--set",
+                  "run.select_window=1.0", "--set", "run.select_episodes=1", *TINY)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     run = tmp_path / "short"
     for name in ("config.yaml", "curves.csv", "eval.json", "eval.md", "eval.gif", "learning_curves.png",
@@ -48,8 +49,13 @@ def test_train_writes_every_output(tmp_path):
     assert updated, "no curves.csv row after an update"
     for curve in ("approx_kl", "clip_fraction", "log_std", "explained_variance", "lr", "entropy"):
         assert math.isfinite(float(updated[-1][curve])), curve
-    summary = json.loads((run / "eval.json").read_text())["summary"]
-    assert set(PAPER_METRICS) <= set(summary)
+    report = json.loads((run / "eval.json").read_text())
+    assert set(PAPER_METRICS) <= set(report["summary"])
+    # the evaluated checkpoint is the best of up to 3 over the whole run (select_window 1), the last among them
+    written = sorted(p.name for p in (run / "checkpoints").glob("update-*"))
+    selection = [r["checkpoint"] for r in report["run"]["selection"]]
+    assert len(selection) == min(3, len(written)) and selection[-1] == written[-1]
+    assert report["run"]["checkpoint"] in selection
     assert "success" in proc.stdout and "episode_steps" in proc.stdout  # the evaluation table is printed
 
 

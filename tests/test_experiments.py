@@ -15,7 +15,6 @@ from rich.console import Console
 
 from optima.config import ConfigError
 from optima.experiments import report, spec
-from optima.experiments.job import EVAL_SEED, SELECTION_SEED, candidates
 from optima.experiments.runner import Settings, choose_dir, collect, fingerprint, plan
 from optima.sim.metrics import BETTER, TABLE_METRICS
 
@@ -231,16 +230,6 @@ def test_an_evaluation_older_than_an_extra_metric_still_reports(tmp_path):
     assert row_of(report.markdown(results), "timed_out")[3:] == ["–", "1.00 [1.00, 1.00]"]
     del results["runs"][0]["summary"]["success"]
     assert "runs[0].summary.success.mean" in report.check(results)
-
-
-def test_selection_and_evaluation_episodes_differ_and_candidates_span_the_run(tmp_path):
-    assert SELECTION_SEED != EVAL_SEED
-    for v in range(0, 100, 10):
-        (tmp_path / f"update-{v:07d}").mkdir()
-        (tmp_path / f"update-{v:07d}" / "meta.json").write_text("{}")
-    picked = [p.name for p in candidates(tmp_path, 4)]
-    assert picked[0] == "update-0000000" and picked[-1] == "update-0000090" and len(picked) == 4
-    assert len(candidates(tmp_path, 50)) == 10
 
 
 @pytest.mark.parametrize("text, expected", [

@@ -20,11 +20,12 @@ from optima.config import ALGORITHM_NAMES, ConfigError, OptimaConfig, load_confi
 from optima.app.evaluate import evaluate, mixed_actions, policy_actions, summarize, write_reports
 from optima.app.launcher import LocalDeployment, ServiceFailed, free_port
 from optima.app.monitor import Monitor
+from optima.app.selection import EVAL_SEED, candidates, choose
 from optima.app.curves import CurveLog, plot_curves
 from optima.process import Interrupts
 from optima.wire.keys import instance_index
 from optima.wire.telemetry import RUN_VIEW
-from optima.policies import load_policy, with_partners
+from optima.policies import with_partners
 from optima.rl.checkpoint import latest_checkpoint, read_meta
 from optima.sim.core import IntersectionVecEnv
 from optima.sim.render import record_episode
@@ -133,8 +134,10 @@ def train(config: OptimaConfig, resume: bool = False, console: Console | None = 
                    "units": {"seconds": "s", **{t.key: t.unit for t in RUN_VIEW}}}
     (run_dir / "run.json").write_text(json.dumps(run_summary, indent=2))
     if config.run.evaluate:
+        # interrupted or failed: the newest checkpoint, without a choice
         finish(config, run_dir, console, run_summary, episodes=config.run.eval_episodes if not interrupted else
-               min(config.run.eval_episodes, 10))
+               min(config.run.eval_episodes, 10),
+               choose_among=1 if interrupted or failure else config.run.select_checkpoints)
     if failure:
         raise ServiceFailed(failure)
     return run_dir
@@ -268,17 +271,23 @@ def stats_line(s: dict, rate: float, config: OptimaConfig) -> str:
     return line
 
 
-def finish(config: OptimaConfig, run_dir: Path, console: Console, run_summary: dict, episodes: int) -> None:
-    checkpoint = latest_checkpoint(run_dir / "checkpoints")
-    if checkpoint is None:
+def finish(config: OptimaConfig, run_dir: Path, console: Console, run_summary: dict, episodes: int,
+           choose_among: int) -> None:
+    """The evaluation of the best of `choose_among` late checkpoints (optima/app/selection.py): eval.json,
+    eval.md, the recorded episode."""
+    picks = candidates(run_dir / "checkpoints", choose_among, config.run.select_window)
+    if not picks:
         console.print("[red]no checkpoint was written; see the learner log[/red]")
         return
-    model, meta, _ = load_policy(checkpoint)
-    policies, groups = with_partners(model, config)  # in the scene it trained in: beside its partners, if any
+    if len(picks) > 1:
+        console.print(f"choosing the best of {len(picks)} checkpoints on {config.run.select_episodes} episodes each")
+    chosen, (policies, groups), rows = choose(config, picks, config.run.select_episodes)
+    model = policies[0] if groups else policies
     results = evaluate(policies, config.scenario, episodes, num_envs=config.run.eval_envs,
-                       seed=config.run.seed + 1000, groups=groups)
-    title = f"{config.run.name} @ version {meta['version']}, {episodes} evaluation episodes"
-    write_reports(summarize(results), results, run_dir, title, console, run=run_summary)
+                       seed=config.run.seed + EVAL_SEED, groups=groups)
+    title = f"{config.run.name} @ version {rows[chosen]['version']}, {episodes} evaluation episodes"
+    write_reports(summarize(results), results, run_dir, title, console,
+                  run={**run_summary, "checkpoint": picks[chosen].name, "selection": rows})
     env = IntersectionVecEnv(config.scenario, num_envs=1)
     env.policy_groups = groups
     drive = (lambda e, r: mixed_actions(policies, e, r, True)) if groups else (lambda e, r: policy_actions(model, r))

@@ -7,9 +7,10 @@ run.runs_dir/run.name; a folder with a checkpoint, left by an interrupted attemp
 atomically: a run is finished exactly when that file exists. Its phase goes to JOB_DIR/phase.json for the
 runner's display, what it prints to JOB_DIR/job.log.
 
-"Best": the checkpoints the learner wrote (at most `candidates` of them, evenly spaced, the last always among
-them) each drive `selection_episodes` episodes from seeds of their own (run.seed + SELECTION_SEED); the one with
-the highest mean success wins, ties to fewer crash_vehicle, then to the later one. The winner alone is then
+"Best": as `optima train` chooses (optima/app/selection.py), by the job's own counts: at most `candidates`
+checkpoints, evenly spaced over the last run.select_window of the run's (the last always among them), each drive
+`selection_episodes` episodes from seeds of their own (run.seed + SELECTION_SEED); the best within the
+constraint's limit, then by arrivals, then by fewer crash_vehicle, then the later one. The winner alone is then
 evaluated on `eval_episodes` episodes from run.seed + EVAL_SEED, the seeds `optima train` evaluates on, which
 no selection episode shares.
 """
@@ -20,41 +21,21 @@ import json
 import sys
 from pathlib import Path
 
-import numpy as np
 from rich.console import Console
 
 from optima.app.evaluate import evaluate, summarize
+from optima.app.selection import EVAL_SEED, candidates, choose, spread
 from optima.config import load_config
 from optima.experiments.report import CURVE_KEYS, DIAGNOSTIC_PANELS
 from optima.experiments.spec import evaluation_scenario
 from optima.files import write_atomic
-from optima.policies import load_policy, with_partners
 from optima.rl.checkpoint import latest_checkpoint
 
-SELECTION_SEED = 500_000
-EVAL_SEED = 1000
 CURVE_POINTS = 200
 
 
 def write_json(path: Path, data: dict) -> None:
     write_atomic(path, json.dumps(data, indent=2))
-
-
-def spread(items: list, count: int) -> list:
-    """At most `count` of `items`, evenly spaced, the first and the last always among them, in order."""
-    if len(items) <= count:
-        return list(items)
-    return [items[i] for i in np.unique(np.linspace(0, len(items) - 1, count).round().astype(int))]
-
-
-def candidates(checkpoints: Path, count: int) -> list[Path]:
-    """Up to `count` checkpoints, evenly spaced over the run, the last one always included."""
-    return spread(sorted(p for p in checkpoints.glob("update-*") if (p / "meta.json").is_file()), count)
-
-
-def score(entry: dict) -> tuple[float, float]:
-    """Larger is better: mean success, then fewer crash vehicle-steps."""
-    return entry["success"], -entry["crash_vehicle"]
 
 
 def curve(csv_path: Path) -> dict[str, list[float]]:
@@ -88,31 +69,21 @@ def run_job(job_dir: Path, console: Console) -> int:
     trained = json.loads((run_dir / "run.json").read_text())
     if trained["interrupted"]:
         return 130
-    picks = candidates(run_dir / "checkpoints", job["candidates"])
+    picks = candidates(run_dir / "checkpoints", job["candidates"], config.run.select_window)
     if not picks:
         console.print("no checkpoint was written; see logs/learner-0.log")
         return 1
-    selection, models = [], []
-    for i, path in enumerate(picks):
-        phase(f"selecting {i + 1}/{len(picks)}")
-        model, meta, _ = load_policy(path)
-        scene, groups = with_partners(model, config)  # the scene it trained in: beside its partners, if any
-        summary = summarize(evaluate(scene, config.scenario, job["selection_episodes"], progress=False,
-                                     num_envs=min(config.run.eval_envs, job["selection_episodes"]),
-                                     seed=config.run.seed + SELECTION_SEED, groups=groups))
-        models.append(model)
-        selection.append({"checkpoint": path.name, "version": int(meta["version"]),
-                          "success": summary["success"]["mean"], "crash_vehicle": summary["crash_vehicle"]["mean"]})
-    best = max(range(len(picks)), key=lambda i: (score(selection[i]), i))
+    best, (scene, groups), selection = choose(config, picks, job["selection_episodes"],
+                                              on_each=lambda i: phase(f"selecting {i + 1}/{len(picks)}"))
+    model = scene[0] if groups else scene
     phase("evaluating")
-    scene, groups = with_partners(models[best], config)
     episodes = evaluate(scene, config.scenario, job["eval_episodes"], num_envs=config.run.eval_envs,
                         seed=config.run.seed + EVAL_SEED, progress=False, groups=groups)
     evaluations = {}
     for name, overrides in job.get("evaluate_on", {}).items():  # the same policy on other scenes, same seeds
         phase(f"evaluating on {name}")
         scenario = evaluation_scenario(config, overrides, f"evaluate_on {name!r}")
-        evaluations[name] = summarize(evaluate(models[best], scenario, job["eval_episodes"],
+        evaluations[name] = summarize(evaluate(model, scenario, job["eval_episodes"],
                                                num_envs=config.run.eval_envs, seed=config.run.seed + EVAL_SEED,
                                                progress=False))
     write_json(job_dir / "result.json", {

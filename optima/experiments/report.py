@@ -228,7 +228,7 @@ def headline(results: dict) -> str:
                        for key, values in results.get("scenario", {}).items())
     return (f"{e['title']}{scenario}: {s['budget']} of training per run, seeds {seeds or 'none finished'}, "
             f"each run's best "
-            f"of {s['candidates']} checkpoints (by success on {s['selection_episodes']} episodes of their own) "
+            f"of {s['candidates']} checkpoints (on {s['selection_episodes']} selection episodes of their own) "
             f"evaluated on {s['eval_episodes']} episodes; mean over seeds [95 % bootstrap interval]{paper}")
 
 

@@ -28,10 +28,11 @@ from rich.live import Live
 from rich.table import Table
 from rich.text import Text
 
+from optima.app.selection import EVAL_SEED
 from optima.budget import parse_budget
 from optima.config import ConfigError, OptimaConfig, dump_config
 from optima.experiments import mixes, report
-from optima.experiments.job import EVAL_SEED, write_json
+from optima.experiments.job import write_json
 from optima.experiments.spec import Experiment, paper_table, resolve
 from optima.process import Interrupts
 from optima.rl.checkpoint import latest_checkpoint
