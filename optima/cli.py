@@ -11,7 +11,7 @@ import sys
 from pathlib import Path
 
 from optima.algos import algorithm_of
-from optima.config import ALGORITHM_NAMES, parse_value
+from optima.config import ALGORITHM_NAMES, RunConfig, parse_value
 
 
 def _single_thread() -> None:
@@ -409,10 +409,14 @@ def experiment_args(experiment: argparse.ArgumentParser) -> None:
     experiment.add_argument("--with", dest="merge", action="append", default=[], type=Path, metavar="DIR",
                             help="report: merge this run folder's variants into the table (same settings)")
     experiment.add_argument("--out", type=Path, default=None, help="report: where the table goes (default: DIR)")
-    experiment.add_argument("--eval-episodes", type=int, default=100, help="evaluation episodes of each best model")
-    experiment.add_argument("--selection-episodes", type=int, default=10,
-                            help="episodes (seeds of their own) each candidate checkpoint drives to pick the best")
-    experiment.add_argument("--candidates", type=int, default=5, help="checkpoints that compete for best")
+    experiment.add_argument("--eval-episodes", type=int, default=RunConfig.eval_episodes,
+                            help="evaluation episodes of each best model (default: run.eval_episodes, %(default)s)")
+    experiment.add_argument("--selection-episodes", type=int, default=RunConfig.select_episodes,
+                            help="episodes (seeds of their own) each candidate checkpoint drives to pick the best "
+                                 "(default: run.select_episodes, %(default)s)")
+    experiment.add_argument("--candidates", type=int, default=RunConfig.select_checkpoints,
+                            help="late checkpoints that compete for best "
+                                 "(default: run.select_checkpoints, %(default)s)")
     experiment.add_argument("--dir", type=Path, default=Path("experiments"),
                             help="your declarations (<name>.yaml) and the runs' output (<name>/<timestamp>/)")
 

@@ -30,7 +30,7 @@ from rich.text import Text
 
 from optima.app.selection import EVAL_SEED
 from optima.budget import parse_budget
-from optima.config import ConfigError, OptimaConfig, dump_config
+from optima.config import ConfigError, OptimaConfig, RunConfig, dump_config
 from optima.experiments import mixes, report
 from optima.experiments.job import write_json
 from optima.experiments.spec import Experiment, paper_table, resolve
@@ -54,12 +54,13 @@ class Settings:
     """--set overrides for every variant (keys the variants set are refused)"""
     base: tuple[str, ...] = ()
     """--config files under everything (default: the embedded local config)"""
-    eval_episodes: int = 100
+    eval_episodes: int = RunConfig.eval_episodes
     """episodes of the final evaluation of each run's best checkpoint"""
-    selection_episodes: int = 10
+    selection_episodes: int = RunConfig.select_episodes
     """episodes, on seeds of their own, each candidate checkpoint drives to pick the best"""
-    candidates: int = 5
-    """checkpoints (evenly spaced, the last always among them) that compete for best"""
+    candidates: int = RunConfig.select_checkpoints
+    """checkpoints (evenly spaced over the run's last run.select_window, the last always among them) that
+    compete for best"""
 
     def __post_init__(self) -> None:
         parse_budget(self.budget)
