@@ -104,7 +104,9 @@ def test_an_actor_never_outruns_a_starved_buffer(tmp_path):
         successor = buffer_on(cfg, session, "buffer-2-t")
         successor.publish()  # another instance: the window is sent again, headers unchanged
         assert until(lambda: successor.work.pending_segments == FLOW_WINDOW * ENVS)
-        assert actor.counters["segments_resent"] == FLOW_WINDOW * ENVS and actor.boundaries == FLOW_WINDOW
+        # counted once the resend loop is done, which can be after the successor has them all
+        assert until(lambda: actor.counters["segments_resent"] == FLOW_WINDOW * ENVS)
+        assert actor.boundaries == FLOW_WINDOW
         deadline = time.monotonic() + 30
         while actor.boundaries < 2 * FLOW_WINDOW and time.monotonic() < deadline:
             successor.step(timeout=0.05)  # what it takes, it acknowledges: the actor goes on
