@@ -2,6 +2,7 @@
 
 import json
 
+import numpy as np
 import pytest
 import torch
 
@@ -10,6 +11,7 @@ from optima.app.selection import EVAL_SEED, SELECTION_SEED, best, candidates, co
 from optima.config import OptimaConfig, dump_config, from_dict
 from optima.rl.checkpoint import save_checkpoint
 from optima.sim.config import ScenarioConfig
+from optima.sim.costs import cost_of
 
 
 def written(folder, updates):
@@ -36,6 +38,9 @@ def test_the_episode_cost_prices_what_the_constraint_prices():
     assert episode_cost(means, ScenarioConfig()) == 12.5  # the model's scenario: contacts and exits at 1
     priced = ScenarioConfig(cost_out_of_road=10.0, cost_timeout=3.0, cost_reverse=0.01)
     assert episode_cost(means, priced) == pytest.approx(12.0 + 5.0 + 6.0 + 1.0)
+    # the same sum as the learner's per-step cost over the episode's steps
+    steps = [np.array([12.0]), np.array([0.5]), np.array([2.0]), np.array([100.0])]
+    assert episode_cost(means, priced) == pytest.approx(float(cost_of(priced, *steps)[0]))
 
 
 def row(success, crash, cost=None):

@@ -20,7 +20,7 @@ from optima.config import ALGORITHM_NAMES, ConfigError, OptimaConfig, load_confi
 from optima.app.evaluate import evaluate, mixed_actions, policy_actions, summarize, write_reports
 from optima.app.launcher import LocalDeployment, ServiceFailed, free_port
 from optima.app.monitor import Monitor
-from optima.app.selection import EVAL_SEED, candidates, choose
+from optima.app.selection import EVAL_SEED, candidates, choose, cost_limit
 from optima.app.curves import CurveLog, plot_curves
 from optima.process import Interrupts
 from optima.wire.keys import instance_index
@@ -224,7 +224,7 @@ def metrics_ports(monitor: Monitor, deployment: LocalDeployment) -> str:
 
 
 def constrained(config: OptimaConfig) -> bool:
-    return getattr(config.algorithm, "constraint", "off") != "off"  # only an algorithm with one has the key
+    return cost_limit(config) is not None
 
 
 def late_constrained(config: OptimaConfig) -> bool:
