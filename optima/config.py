@@ -90,6 +90,13 @@ class InferenceConfig:
     """auto (CUDA when present, else CPU), cpu, cuda, cuda:N"""
     threads: In[int, 1, 1024] = 1
     """torch intra-op threads on CPU"""
+    precision: Literal["auto", "fp32", "bf16"] = "fp32"
+    """matrix products of the forward pass: fp32, or bf16 (torch.autocast on rows padded to a multiple of
+    nets.BF16_ROWS; weights and every output stay fp32; PPO only), or auto: bf16 for PPO where the replica's
+    device has bf16 matrix units, as learner.precision decides. fp32 by default: at a replica's pass sizes bf16
+    was no faster on an AVX-512 bf16 EPYC (docs/performance.md, 2026-12-25). The replica logs which; train_sync
+    acts the same way; `optima eval` acts in fp32 either way. The learning test's setting with both in bf16
+    reached 100 % arrivals on seeds 0-5, as in fp32 (docs/training.md)"""
     partners: tuple[str, ...] = ()
     """policies that drive beside the learning one, each `PATH=VEHICLES` (a run, checkpoints or update-N
     folder, and how many of each scene's policy vehicles it drives; frozen, any algorithm and policy kind that
@@ -344,9 +351,10 @@ class _Composed:
         if self.learner.compile == "on" and not algorithm_of(self).compiled:
             with_compile = ", ".join(name for name, a in ALGORITHMS.items() if a.compiled)
             raise ConfigError(f"learner.compile on is implemented for {with_compile} only, not {self.algo.name}")
-        if self.learner.precision == "bf16" and not algorithm_of(self).bf16:
-            with_bf16 = ", ".join(name for name, a in ALGORITHMS.items() if a.bf16)
-            raise ConfigError(f"learner.precision bf16 is implemented for {with_bf16} only, not {self.algo.name}")
+        for key, precision in (("learner", self.learner.precision), ("inference", self.inference.precision)):
+            if precision == "bf16" and not algorithm_of(self).bf16:
+                with_bf16 = ", ".join(name for name, a in ALGORITHMS.items() if a.bf16)
+                raise ConfigError(f"{key}.precision bf16 is implemented for {with_bf16} only, not {self.algo.name}")
 
     @property
     def policy_groups(self) -> tuple[tuple[str, int], ...]:

@@ -18,14 +18,15 @@ from optima.algos.ppo.learner import LR_FACTOR_RANGE, LR_FACTOR_STEP, adapted_lr
 from optima.algos.sac.learner import actor_loss, critic_loss, critic_target, temperature_loss
 from optima.algos.schema import Dims
 from optima.config import OptimaConfig, from_dict
+from optima.configtools import ConfigError
 from optima.process import keep_freed_memory
 from optima.rl.checkpoint import latest_checkpoint, restore, save_checkpoint
-from optima.rl.nets import (ActorBody, Critic, PolicySpec, Rows, Tanh, act_active, cpu_has_bf16_units, polyak,
-                            resolve_precision, rows_from_arrays)
+from optima.rl.nets import (BF16_ROWS, ActorBody, Critic, PolicySpec, Rows, Tanh, act_active, act_rows,
+                            cpu_has_bf16_units, matmul_precision, polyak, resolve_precision, rows_from_arrays)
 from optima.sim.core import IntersectionVecEnv
 from optima.wire.codec import Sender, VersionGate
 from optima.services.actor.main import expected_outputs, observation_request, parse_reply
-from optima.services.inference.main import batch_rows, parse_request, replies
+from optima.services.inference.main import batch_rows, forward, parse_request, replies, serving_precision
 
 
 def test_sac_critic_target_by_hand():
@@ -347,6 +348,70 @@ def test_auto_precision_is_bf16_for_ppo_where_the_cpu_has_bf16_units():
     fp32 = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 4}, "algo": {"hidden": [8]},
                                     "learner": {"precision": "fp32"}})
     assert make_learner(fp32, "cpu").precision == "fp32"
+
+
+def test_a_bf16_inference_pass_answers_what_the_fp32_one_does():
+    """inference.precision=bf16: the same request's actions (the same noise drawn), log-probabilities and values
+    as the fp32 pass within bf16's rounding, every output fp32; fp32 by default, auto the learner's rule for PPO
+    and fp32 for an algorithm without bf16, which refuses an explicit bf16 naming the key."""
+    config = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 8}})
+    env = IntersectionVecEnv(config.scenario, num_envs=3)
+    res = env.reset(seed=5)
+    for _ in range(40):  # vehicles near one another: the neighbours' and global state's parts not all zero
+        res = env.step(np.tile([0.0, 0.5], (*res.active.shape, 1)))
+    payload = observation_request(Sender("actor", "r").header(), res, 1 << 24)
+    rows, _, who = batch_rows([parse_request(payload, Dims.of(config.scenario), 1 << 24, "r").arrays], "cpu")
+    torch.manual_seed(0)
+    policy = make_policy(config).eval()
+    with torch.no_grad():  # a mean that moves with the input, as a trained policy's does
+        policy.actor.head[-1].weight.mul_(100.0)
+    out = {}
+    for precision in ("fp32", "bf16"):
+        torch.manual_seed(1)
+        with matmul_precision(precision, torch.device("cpu")):
+            out[precision] = forward([policy], rows, who)
+    assert out["fp32"].keys() == out["bf16"].keys() and len(who) > 8
+    for name, value in out["bf16"].items():
+        reference = out["fp32"][name]
+        assert value.dtype == np.float32 and value.shape == reference.shape, name
+        scale = float(np.abs(reference).max())
+        assert float(np.abs(value - reference).max()) <= 0.03 * scale + 1e-3, name
+    # the pass did run in bf16 (the log-probability of a drawn action depends on its noise alone)
+    assert not np.array_equal(out["bf16"]["action"], out["fp32"]["action"])
+    assert not np.array_equal(out["bf16"]["value"], out["fp32"]["value"])
+    cpu = torch.device("cpu")
+    assert serving_precision(config, cpu) == "fp32"
+    auto = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 8}, "inference": {"precision": "auto"}})
+    assert serving_precision(auto, cpu) == resolve_precision("auto", cpu)
+    sac = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 4}, "algo": {"name": "sac"},
+                                   "inference": {"precision": "auto"}})
+    assert serving_precision(sac, cpu) == "fp32"
+    with pytest.raises(ConfigError, match="inference.precision bf16 is implemented for ppo only"):
+        from_dict(OptimaConfig, {"algo": {"name": "sac"}, "inference": {"precision": "bf16"}})
+
+
+@pytest.mark.parametrize("policy_kind", ["ctde", "ctce"])
+def test_a_bf16_pass_on_padded_rows_answers_what_the_unpadded_pass_does(policy_kind):
+    """Under bf16 autocast act_rows runs a multiple of BF16_ROWS rows; the zero rows it appends join no CTCE pool
+    and their outputs are dropped, so each row's outputs are the unpadded pass's (to bf16's rounding)."""
+    config = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 8}, "algo": {"policy": policy_kind}})
+    env = IntersectionVecEnv(config.scenario, num_envs=3)
+    res = env.reset(seed=2)
+    for _ in range(30):
+        res = env.step(np.tile([0.0, 0.5], (*res.active.shape, 1)))
+    rows = rows_from_arrays(res.observation, res.neighbours, res.global_state, res.active)
+    rows = rows.select(rows.active.nonzero().squeeze(-1))
+    assert len(rows) % BF16_ROWS, len(rows)  # padding happens
+    torch.manual_seed(0)
+    policy = make_policy(config).eval()
+    with torch.no_grad():
+        policy.actor.head[-1].weight.mul_(100.0)
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        padded, plain = act_rows(policy, rows, deterministic=True), policy.act(rows, deterministic=True)
+    for name in plain:
+        assert padded[name].shape == plain[name].shape, name
+        scale = float(plain[name].abs().max())
+        assert float((padded[name] - plain[name]).abs().max()) <= 0.01 * scale + 1e-4, name
 
 
 def test_freed_memory_is_kept_for_reuse():

@@ -160,6 +160,9 @@ CASES = {
     "health: no fixed port to probe": (["health"], "metrics.port"),
     "train: bf16 for an algorithm that does not have it": (["train", "--algo", "sac", "--set",
                                                             "learner.precision=bf16"], "learner.precision"),
+    "train: bf16 inference for an algorithm that does not have it": (["train", "--algo", "ddpg", "--set",
+                                                                      "inference.precision=bf16"],
+                                                                     "inference.precision"),
 }
 
 

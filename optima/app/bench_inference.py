@@ -26,8 +26,9 @@ from optima.algos import make_policy, policy_outputs
 from optima.algos.schema import Dims
 from optima.app.launcher import LocalDeployment, free_port
 from optima.config import OptimaConfig
+from optima.rl.nets import matmul_precision
 from optima.services.actor.main import expected_outputs, observation_request, parse_reply
-from optima.services.inference.main import batch_rows, forward, parse_request, replies
+from optima.services.inference.main import batch_rows, forward, parse_request, replies, serving_precision
 from optima.sim.core import IntersectionVecEnv
 from optima.weights import weights_messages
 from optima.wire.codec import Sender, VersionGate, encode
@@ -55,6 +56,8 @@ def in_process_parts(config: OptimaConfig, requests: int = 200) -> dict[str, flo
     """Median milliseconds of each part of one request's life outside the transport."""
     torch.set_num_threads(1)
     policy = make_policy(config).eval()
+    cpu = torch.device("cpu")
+    precision = serving_precision(config, cpu)
     dims, limit, run = Dims.of(config.scenario), config.transport.max_message_bytes, config.run.name
     actor, inference = Sender("actor", run), Sender("inference", run)
     scenes, times, outputs = Scenes(config), {part: [] for part in PARTS}, policy_outputs(config)
@@ -66,7 +69,8 @@ def in_process_parts(config: OptimaConfig, requests: int = 200) -> dict[str, flo
         request = parse_request(payload, dims, limit, run)
         t2 = time.perf_counter()
         rows, layouts, who = batch_rows([request.arrays], "cpu")
-        computed = forward([policy], rows, who)
+        with matmul_precision(precision, cpu):
+            computed = forward([policy], rows, who)
         t3 = time.perf_counter()
         (answer,) = replies(inference, 0, computed, layouts, limit)
         t4 = time.perf_counter()

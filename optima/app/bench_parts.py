@@ -26,17 +26,21 @@ from optima.algos.common import batch_from_arrays
 from optima.algos.schema import SegmentRecorder, step_values
 from optima.config import OptimaConfig
 from optima.budget import parse_budget
-from optima.rl.nets import COMPILE_MIN_BUDGET, act_on_arrays, cpu_has_bf16_units, resolve_compile
+from optima.rl.nets import COMPILE_MIN_BUDGET, act_on_arrays, cpu_has_bf16_units, matmul_precision, resolve_compile
 from optima.process import keep_freed_memory
+from optima.services.inference.main import serving_precision
 from optima.sim.core import IntersectionVecEnv
 
 
 def acting_alone(config: OptimaConfig, seconds: float) -> dict[str, float]:
-    """CPU-seconds per active agent-step of the simulation and of the forward pass over the active vehicles,
-    the actor's environments stepping under the policy's actions; one thread."""
+    """CPU-seconds per active agent-step of the simulation and of the forward pass over the active vehicles (in
+    the precision an inference replica on the CPU runs), the actor's environments stepping under the policy's
+    actions; one thread."""
     torch.set_num_threads(1)
     env = IntersectionVecEnv(config.scenario, num_envs=config.actor.num_envs)
     policy = make_policy(config).eval()
+    cpu = torch.device("cpu")
+    precision = serving_precision(config, cpu)
     res = env.reset(seed=0)
     for _ in range(20):  # warm-up: kernels compiled or loaded, caches filled
         res = env.step(np.zeros((*res.active.shape, 2)))
@@ -45,7 +49,8 @@ def acting_alone(config: OptimaConfig, seconds: float) -> dict[str, float]:
     started = time.perf_counter()
     while time.perf_counter() - started < seconds:
         t0 = time.thread_time()
-        action = act_on_arrays(policy, res.observation, res.neighbours, res.global_state, res.active)["action"]
+        with matmul_precision(precision, cpu):
+            action = act_on_arrays(policy, res.observation, res.neighbours, res.global_state, res.active)["action"]
         t1 = time.thread_time()
         samples, steps = samples + int(res.active.sum()), steps + 1
         res = env.step(np.clip(action, -1, 1))

@@ -18,7 +18,8 @@ from optima.algos.common import batch_from_arrays
 from optima.algos.schema import Measured, SegmentRecorder, step_values
 from optima.budget import Budget, schedule_fraction
 from optima.config import OptimaConfig
-from optima.rl.nets import act_on_arrays
+from optima.rl.nets import act_on_arrays, matmul_precision
+from optima.services.inference.main import serving_precision
 from optima.sim.core import IntersectionVecEnv
 
 
@@ -36,6 +37,9 @@ def train_sync(config: OptimaConfig, max_samples: int, on_update=None):
     env = IntersectionVecEnv(config.scenario, num_envs=config.actor.num_envs)
     learner = make_learner(config, torch.device("cpu"), seed=config.run.seed)
     acting = copy.deepcopy(learner.policy)  # what inference would hold; a copy keeps the RNG stream as it was
+    cpu = torch.device("cpu")
+    precision = serving_precision(config, cpu)  # and in the precision a replica here would run
+    act = lambda r: act_on_arrays(acting, r.observation, r.neighbours, r.global_state, r.active)
     store, schema = make_store(config), record_schema(config)
     res = env.reset(seed=config.run.seed)
     samples, version = 0, 0
@@ -45,13 +49,14 @@ def train_sync(config: OptimaConfig, max_samples: int, on_update=None):
         acting.load_state_dict(learner.policy.state_dict())
         recorder = SegmentRecorder(schema)
         for _ in range(config.actor.segment_horizon):
-            outputs = act_on_arrays(acting, res.observation, res.neighbours, res.global_state, res.active)
+            with matmul_precision(precision, cpu):
+                outputs = act(res)
             after = env.step(np.clip(outputs["action"], -1.0, 1.0))
             recorder.record(step_values(res, outputs, version, after))
             finished += [m["success_rate"] for m in after.episode_metrics.values()]
             res = after
-        tail = step_values(res, act_on_arrays(acting, res.observation, res.neighbours, res.global_state,
-                                              res.active), version)
+        with matmul_precision(precision, cpu):
+            tail = step_values(res, act(res), version)
         for e, steps, tail_e in recorder.segments(tail):
             store.add(("sync", e), {f.name: steps[f.name] for f in schema.of("agent")},
                       {f.name: steps[f.name] for f in schema.of("env")}, tail_e)

@@ -219,8 +219,9 @@ def cpu_has_bf16_units() -> bool:
 
 
 def resolve_precision(precision: str, device: torch.device) -> str:
-    """learner.precision as an update that implements bf16 runs it: auto picks bf16 on a device with bf16
-    matrix units (an algorithm without bf16 runs fp32, and its config refuses an explicit bf16)."""
+    """learner.precision (or inference.precision) as an algorithm that implements bf16 runs it: auto picks bf16
+    on a device with bf16 matrix units (an algorithm without bf16 runs fp32, and its config refuses an explicit
+    bf16)."""
     if precision != "auto":
         return precision
     if device.type == "cuda":
@@ -253,8 +254,9 @@ def resolve_compile(setting: str, implemented: bool, budget: Budget, device: tor
 
 
 def matmul_precision(precision: str, device: torch.device):
-    """The context a learner's forward pass runs in: fp32, or bf16 matrix products (AMX / AVX-512 bf16 on these
-    CPUs, tensor cores on GPUs) with fp32 weights, optimizer state and losses (torch.autocast)."""
+    """The context a learner's or an inference replica's forward pass runs in: fp32, or bf16 matrix products
+    (AMX / AVX-512 bf16 on these CPUs, tensor cores on GPUs) with fp32 weights, optimizer state, losses and
+    outputs (torch.autocast)."""
     if precision == "fp32":
         return contextlib.nullcontext()
     return torch.autocast(device.type, dtype=torch.bfloat16)
@@ -285,6 +287,25 @@ def act_on_arrays(policy: nn.Module, observation: np.ndarray, neighbours: np.nda
     return {k: v.float().cpu().numpy().reshape(e, n, *v.shape[1:]) for k, v in out.items()}
 
 
+BF16_ROWS = 64
+"""a forward pass under bf16 autocast runs on a multiple of this many rows: oneDNN builds its bf16 kernels per
+shape, and an inference replica's passes come in every size from one vehicle to a batch of requests
+(tools/forward_rows.py; docs/performance.md, 2026-12-25)"""
+
+
+def act_rows(policy: nn.Module, rows: Rows, deterministic: bool = False) -> dict[str, torch.Tensor]:
+    """`policy.act`; under bf16 autocast on rows padded to a multiple of BF16_ROWS, zero rows out of every pool
+    (inactive) whose outputs are dropped."""
+    device = rows.observation.device.type
+    extra = -len(rows) % BF16_ROWS
+    if not extra or not torch.is_autocast_enabled(device) or torch.get_autocast_dtype(device) != torch.bfloat16:
+        return policy.act(rows, deterministic)
+    pad = lambda t: torch.cat([t, t.new_zeros((extra, *t.shape[1:]))])
+    out = policy.act(Rows(pad(rows.observation), pad(rows.neighbours), pad(rows.env_row), pad(rows.active),
+                          rows.global_state), deterministic)
+    return {k: v[:len(rows)] for k, v in out.items()}
+
+
 def act_active(policy: nn.Module, rows: Rows, deterministic: bool = False) -> dict[str, torch.Tensor]:
     """`policy.act` on the active rows only; zeros in the others' places. A slot whose vehicle is not acting
     (not yet spawned, arrived, left the road) needs no action and none of its outputs is read (the buffer
@@ -292,6 +313,6 @@ def act_active(policy: nn.Module, rows: Rows, deterministic: bool = False) -> di
     already reads only active rows, so every active row's outputs are those of the full pass."""
     index = rows.active.nonzero().squeeze(-1)
     if len(index) == len(rows):
-        return policy.act(rows, deterministic)
-    out = policy.act(rows.select(index), deterministic)
+        return act_rows(policy, rows, deterministic)
+    out = act_rows(policy, rows.select(index), deterministic)
     return {k: v.new_zeros((len(rows), *v.shape[1:])).index_copy_(0, index, v) for k, v in out.items()}

@@ -24,11 +24,11 @@ import numpy as np
 import prometheus_client as prom
 import torch
 
-from optima.algos import make_policy
+from optima.algos import algorithm_of, make_policy
 from optima.algos.schema import GLOBAL_STATE, NEIGHBOURS, OBSERVATION, Dims, Field, check_array, encode_fields
 from optima.config import OptimaConfig
 from optima.policies import load_partners
-from optima.rl.nets import Rows, resolve_device
+from optima.rl.nets import Rows, act_rows, matmul_precision, resolve_device, resolve_precision
 from optima.runtime import Backoff, PhaseClock, ServiceContext
 from optima.weights import check_digest, load_weights
 from optima.wire.codec import VersionGate, WireError, array, decode, encode, messages_pb2
@@ -181,9 +181,16 @@ def first_weights(config: OptimaConfig, ctx: ServiceContext, slot: PolicySlot, o
             retry.wait()  # no learner yet (or no router): ask again, never in a busy loop
 
 
+def serving_precision(config: OptimaConfig, device: torch.device) -> str:
+    """inference.precision as a replica on `device` runs it: the learner's rule (resolve_precision) for an
+    algorithm that implements bf16, fp32 for the others."""
+    return resolve_precision(config.inference.precision, device) if algorithm_of(config).bf16 else "fp32"
+
+
 def main(config: OptimaConfig, ctx: ServiceContext) -> None:
     cfg = config.inference
     device = resolve_device(cfg.device)
+    precision = serving_precision(config, device)
     if device.type == "cpu":
         torch.set_num_threads(cfg.threads)
     slot = PolicySlot(make_policy(config).to(device).eval(), config.transport.max_version_jump)
@@ -199,7 +206,7 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
     ctx.every(config.transport.status_interval_s,
               lambda: ctx.publish_status("serving" if slot.ready.is_set() else "starting", dict(counters),
                                          policy_version=max(slot.version, 0)))
-    log.info("device %s, waiting for weights", device)
+    log.info("device %s, %s forward, waiting for weights", device, precision)
     first_weights(config, ctx, slot, on_weights)
     log.info("serving policy version %d on %s%s", slot.version, ctx.keys.infer(ctx.index),
              "".join(f", beside partner {name} ({count} vehicles)" for name, count in config.policy_groups[1:]))
@@ -213,7 +220,8 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
             counters["swaps"] += 1
             counters["policy_version"] = float(slot.version)
         if batch:
-            counters["partner_rows"] += answer(ctx, [slot.policy, *partners], slot.version, batch, device, clock)
+            counters["partner_rows"] += answer(ctx, [slot.policy, *partners], slot.version, batch, device, precision,
+                                               clock)
         counters["requests"] += len(batch)
         counters["batches"] += 1
         batch_sizes.observe(len(batch))
@@ -271,11 +279,11 @@ def forward(policies: list[torch.nn.Module], rows: Rows, who: np.ndarray) -> dic
     nobody's training data."""
     learning = policies[0]
     if not who.any():
-        return {k: v.float().cpu().numpy() for k, v in learning.act(rows).items()}
+        return {k: v.float().cpu().numpy() for k, v in act_rows(learning, rows).items()}
     out: dict[str, np.ndarray] = {}
     for k in np.unique(who):
         index = np.flatnonzero(who == k)
-        part = policies[k].act(rows.select(torch.as_tensor(index, device=rows.env_row.device)), bool(k))
+        part = act_rows(policies[k], rows.select(torch.as_tensor(index, device=rows.env_row.device)), bool(k))
         for name, v in part.items():
             if k == 0 or name == "action":
                 out.setdefault(name, np.zeros((len(who), *v.shape[1:]), np.float32))[index] = v.float().cpu().numpy()
@@ -305,12 +313,13 @@ def replies(sender, version: int, outputs: dict[str, np.ndarray], layouts: list[
 
 
 def answer(ctx: ServiceContext, policies: list[torch.nn.Module], version: int, batch: list[tuple],
-           device: torch.device, clock: PhaseClock) -> int:
-    """One forward pass over the (query, Request) pairs of a batch, one reply each; returns the rows a partner
-    policy answered."""
+           device: torch.device, precision: str, clock: PhaseClock) -> int:
+    """One forward pass over the (query, Request) pairs of a batch in `precision`, one reply each; returns the
+    rows a partner policy answered."""
     with clock("forward"):
         rows, layouts, who = batch_rows([request.arrays for _, request in batch], device)
-        outputs = forward(policies, rows, who)
+        with matmul_precision(precision, device):
+            outputs = forward(policies, rows, who)
     with clock("reply"):
         for (query, _), payload in zip(batch, replies(ctx.sender, version, outputs, layouts, ctx.max_bytes)):
             query.reply(query.key_expr, payload)
