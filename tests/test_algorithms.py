@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 import torch
 
-from optima.algos import ALGORITHMS, REGISTERED, make_learner, make_policy, make_store, policy_outputs, synthetic_batch
+from optima.algos import (ALGORITHMS, REGISTERED, make_learner, make_policy, make_store, policy_outputs,
+                          serving_precision, synthetic_batch)
 from optima.algos.common import batch_from_arrays, clip_and_step
 from optima.algos.ddpg.learner import actor_loss as dpg_loss
 from optima.algos.ddpg.learner import critic_target as ddpg_target
@@ -26,7 +27,7 @@ from optima.rl.nets import (BF16_ROWS, ActorBody, Critic, PolicySpec, Rows, Tanh
 from optima.sim.core import IntersectionVecEnv
 from optima.wire.codec import Sender, VersionGate
 from optima.services.actor.main import expected_outputs, observation_request, parse_reply
-from optima.services.inference.main import batch_rows, forward, parse_request, replies, serving_precision
+from optima.services.inference.main import batch_rows, forward, parse_request, replies
 
 
 def test_sac_critic_target_by_hand():

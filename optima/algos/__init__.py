@@ -72,6 +72,14 @@ def spec_for(config):
                       policy=config.algo.policy, action_size=d.A)
 
 
+def serving_precision(config, device) -> str:
+    """inference.precision as a replica on `device` runs it: the learner's rule (resolve_precision) for an
+    algorithm that implements bf16, fp32 for the others."""
+    from optima.rl.nets import resolve_precision  # torch only where a policy is built, as in spec_for
+
+    return resolve_precision(config.inference.precision, device) if algorithm_of(config).bf16 else "fp32"
+
+
 def make_policy(config):
     """The inference-side policy (what weights messages carry): `.act(rows, deterministic) -> {name: tensor}`."""
     return _module(config, "policy").make_policy(config, spec_for(config))

@@ -22,13 +22,13 @@ import torch
 from rich.console import Console
 from rich.table import Table
 
-from optima.algos import make_policy, policy_outputs
+from optima.algos import make_policy, policy_outputs, serving_precision
 from optima.algos.schema import Dims
 from optima.app.launcher import LocalDeployment, free_port
 from optima.config import OptimaConfig
 from optima.rl.nets import matmul_precision
 from optima.services.actor.main import expected_outputs, observation_request, parse_reply
-from optima.services.inference.main import batch_rows, forward, parse_request, replies, serving_precision
+from optima.services.inference.main import batch_rows, forward, parse_request, replies
 from optima.sim.core import IntersectionVecEnv
 from optima.weights import weights_messages
 from optima.wire.codec import Sender, VersionGate, encode

@@ -21,14 +21,14 @@ import torch
 from rich.console import Console
 from rich.table import Table
 
-from optima.algos import algorithm_of, make_learner, make_policy, make_store, policy_outputs, record_schema, synthetic_batch
+from optima.algos import (algorithm_of, make_learner, make_policy, make_store, policy_outputs, record_schema,
+                          serving_precision, synthetic_batch)
 from optima.algos.common import batch_from_arrays
 from optima.algos.schema import SegmentRecorder, step_values
 from optima.config import OptimaConfig
 from optima.budget import parse_budget
 from optima.rl.nets import COMPILE_MIN_BUDGET, act_on_arrays, cpu_has_bf16_units, matmul_precision, resolve_compile
 from optima.process import keep_freed_memory
-from optima.services.inference.main import serving_precision
 from optima.sim.core import IntersectionVecEnv
 
 

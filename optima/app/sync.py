@@ -13,13 +13,12 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from optima.algos import make_learner, make_store, record_schema
+from optima.algos import make_learner, make_store, record_schema, serving_precision
 from optima.algos.common import batch_from_arrays
 from optima.algos.schema import Measured, SegmentRecorder, step_values
 from optima.budget import Budget, schedule_fraction
 from optima.config import OptimaConfig
 from optima.rl.nets import act_on_arrays, matmul_precision
-from optima.services.inference.main import serving_precision
 from optima.sim.core import IntersectionVecEnv
 
 

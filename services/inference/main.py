@@ -24,11 +24,11 @@ import numpy as np
 import prometheus_client as prom
 import torch
 
-from optima.algos import algorithm_of, make_policy
+from optima.algos import make_policy, serving_precision
 from optima.algos.schema import GLOBAL_STATE, NEIGHBOURS, OBSERVATION, Dims, Field, check_array, encode_fields
 from optima.config import OptimaConfig
 from optima.policies import load_partners
-from optima.rl.nets import Rows, act_rows, matmul_precision, resolve_device, resolve_precision
+from optima.rl.nets import Rows, act_rows, matmul_precision, resolve_device
 from optima.runtime import Backoff, PhaseClock, ServiceContext
 from optima.weights import check_digest, load_weights
 from optima.wire.codec import VersionGate, WireError, array, decode, encode, messages_pb2
@@ -179,12 +179,6 @@ def first_weights(config: OptimaConfig, ctx: ServiceContext, slot: PolicySlot, o
                 on_weights(reply.ok)
         if not slot.swap():
             retry.wait()  # no learner yet (or no router): ask again, never in a busy loop
-
-
-def serving_precision(config: OptimaConfig, device: torch.device) -> str:
-    """inference.precision as a replica on `device` runs it: the learner's rule (resolve_precision) for an
-    algorithm that implements bf16, fp32 for the others."""
-    return resolve_precision(config.inference.precision, device) if algorithm_of(config).bf16 else "fp32"
 
 
 def main(config: OptimaConfig, ctx: ServiceContext) -> None:
