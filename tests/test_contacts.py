@@ -192,10 +192,11 @@ def test_pettingzoo_missing_agents_and_bad_action_shapes_are_errors():
     env.step(actions)  # a full, well-formed step still works
 
 
-@pytest.mark.parametrize("corner_radius,clean", [(7.0, True), (5.0, False)])
-def test_the_scripted_follower_drives_every_route_alone_without_leaving_the_road(corner_radius, clean):
+@pytest.mark.parametrize("corner_radius,clean,throttle", [(7.0, True, "acceleration"), (5.0, False, "acceleration"),
+                                                          (7.0, True, "signed_speed")])
+def test_the_scripted_follower_drives_every_route_alone_without_leaving_the_road(corner_radius, clean, throttle):
     """7 m kerbs are drivable on every route; the 5 m default clips the kerb on right turns (documented)."""
-    env = IntersectionVecEnv(num_envs=1, num_vehicles=1, horizon=400, corner_radius=corner_radius)
+    env = IntersectionVecEnv(num_envs=1, num_vehicles=1, horizon=400, corner_radius=corner_radius, throttle=throttle)
     env.reset(seed=0)
     routes = env.geo.routes
     total = 0

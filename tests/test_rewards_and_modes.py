@@ -237,6 +237,33 @@ def test_a_noisy_target_speed_holds_still_where_a_noisy_acceleration_drifts():
     assert mean_abs_speed("target_speed") < 1.5 < 2.5 < mean_abs_speed("acceleration")
 
 
+@pytest.mark.parametrize("mode", ["target_speed", "signed_speed"])
+def test_target_speed_mappings_span_the_speed_caps_and_invert(mode):
+    """Both target-speed throttles reach min_speed at -1 and max_speed at 1, rise monotonically, and the scripted
+    drivers' inverse names the throttle of a speed; signed_speed's throttle 0 is a standstill, target_speed's
+    is the middle of the range."""
+    from optima.config import ScenarioConfig
+    from optima.sim.physics import speed_throttle, throttle_target_speed
+
+    cfg = ScenarioConfig(throttle=mode)
+    throttle = np.linspace(-1.0, 1.0, 201)
+    speed = throttle_target_speed(cfg, throttle)
+    assert speed[0] == pytest.approx(cfg.min_speed) and speed[-1] == pytest.approx(cfg.max_speed)
+    assert (np.diff(speed) > 0).all()
+    np.testing.assert_allclose(speed_throttle(cfg, speed), throttle, atol=1e-12)
+    middle = 0.0 if mode == "signed_speed" else (cfg.min_speed + cfg.max_speed) / 2
+    assert throttle_target_speed(cfg, np.array(0.0)) == pytest.approx(middle)
+
+
+def test_signed_speed_throttle_brakes_a_moving_vehicle_to_a_standstill_at_throttle_0(geo):
+    env = scene(geo, n=1, throttle="signed_speed")
+    r = route_id(env.geo, 0, 1, "straight")
+    env.place(0, x=[5.25], y=[-60.0], heading=[NORTH], speed=[6.0], route=[r])
+    for _ in range(60):  # at the cap for 1.2 s, then the error shrinks 1/6 a step
+        env.step(np.zeros((1, 1, 2)))
+    assert 0.0 <= env.state.speed[0, 0] < 1e-3
+
+
 def test_speed_gain_that_overshoots_within_a_step_is_refused():
     from optima.config import ConfigError, ScenarioConfig
     with pytest.raises(ConfigError, match="scenario.speed_gain"):

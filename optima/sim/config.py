@@ -55,12 +55,13 @@ class ScenarioConfig:
     max_acceleration: In[float, 0, 100, 'open'] = 5.0
     """largest acceleration [m/s^2]: throttle 1's (throttle acceleration) or the speed controller's cap
     (throttle target_speed); negative throttle brakes, then reverses below 0 m/s"""
-    throttle: Literal["acceleration", "target_speed"] = "acceleration"
+    throttle: Literal["acceleration", "target_speed", "signed_speed"] = "acceleration"
     """what the throttle action sets. acceleration: throttle x max_acceleration (highway-env's ContinuousAction);
     target_speed: a target speed, throttle -1..1 mapped linearly onto min_speed..max_speed, which highway-env's
-    speed controller (ControlledVehicle.speed_control, gain speed_gain) follows at most max_acceleration. Noise
-    on a target speed is mean-reverting; noise on an acceleration integrates into a random walk of the speed,
-    so a queued vehicle cannot hold still"""
+    speed controller (ControlledVehicle.speed_control, gain speed_gain) follows at most max_acceleration;
+    signed_speed: the same controller, throttle 0..1 onto 0..max_speed and -1..0 onto min_speed..0, so
+    throttle 0 (an untrained policy's mean) stands still. Noise on a target speed is mean-reverting; noise on
+    an acceleration integrates into a random walk of the speed, so a queued vehicle cannot hold still"""
     speed_gain: In[float, 0, 1000, 'open'] = 1 / 0.6
     """throttle target_speed: acceleration per m/s of speed error [1/s] (highway-env's KP_A)"""
     max_speed: In[float, 0, 100, 'open'] = 15.0

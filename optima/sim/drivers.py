@@ -11,6 +11,7 @@ import numpy as np
 
 from optima.sim.config import ScenarioConfig
 from optima.sim.obs import ObservationLayout
+from optima.sim.physics import speed_throttle
 
 POLICY, SCRIPTED, HUMAN = 0, 1, 2
 DRIVERS = ("policy", "scripted", "human")
@@ -56,8 +57,8 @@ def follow_route(cfg: ScenarioConfig, layout: ObservationLayout, observation: np
     lidar = o[..., layout.lidar] * cfg.lidar_range
     front = lidar[..., np.r_[0:3, cfg.lidar_beams - 2:cfg.lidar_beams]].min(axis=-1)
     target = np.where(front < brake_distance + cfg.vehicle_length / 2, 0.0, target_speed)
-    if cfg.throttle == "target_speed":
-        throttle = 2.0 * (target - cfg.min_speed) / (cfg.max_speed - cfg.min_speed) - 1.0
+    if cfg.throttle != "acceleration":
+        throttle = speed_throttle(cfg, target)
     else:
         throttle = np.clip((target - speed) / 2.0, -1.0, 1.0)
     return np.stack([steering, throttle], axis=-1)

@@ -56,11 +56,25 @@ class Geometry:
     off_road: np.ndarray
 
 
+def throttle_target_speed(cfg, throttle: np.ndarray) -> np.ndarray:
+    """The target speed a throttle in [-1, 1] names under scenario.throttle target_speed or signed_speed."""
+    if cfg.throttle == "target_speed":
+        return cfg.min_speed + (throttle + 1.0) * 0.5 * (cfg.max_speed - cfg.min_speed)
+    return np.where(throttle >= 0.0, throttle * cfg.max_speed, -throttle * cfg.min_speed)
+
+
+def speed_throttle(cfg, speed: np.ndarray) -> np.ndarray:
+    """The throttle whose target is `speed` (the inverse of throttle_target_speed), for scripted drivers."""
+    if cfg.throttle == "target_speed":
+        return 2.0 * (speed - cfg.min_speed) / (cfg.max_speed - cfg.min_speed) - 1.0
+    return np.where(speed >= 0.0, speed / cfg.max_speed, -speed / cfg.min_speed)
+
+
 def throttle_acceleration(cfg, throttle: np.ndarray, speed: np.ndarray) -> np.ndarray:
     """The acceleration a throttle action in [-1, 1] asks for (scenario.throttle), held for one policy step."""
     if cfg.throttle == "acceleration":
         return throttle * cfg.max_acceleration
-    target = cfg.min_speed + (throttle + 1.0) * 0.5 * (cfg.max_speed - cfg.min_speed)
+    target = throttle_target_speed(cfg, throttle)
     return np.clip(cfg.speed_gain * (target - speed), -cfg.max_acceleration, cfg.max_acceleration)
 
 
