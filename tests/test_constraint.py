@@ -227,6 +227,45 @@ def test_the_multiplier_is_clipped_ignores_missing_costs_and_stays_zero_when_off
     assert float(pid.integral) == 0.0 and pid.lam == 0.0  # the integral winds no lower than zero
 
 
+def jamming_loop(cfg: PPOConfig, steps=8000, lag=0.99):
+    """A plant that jams as it is pressed: its cost falls with lambda only to 100 (the limit 25 is unreachable),
+    and its training success falls as 1 / (1 + (lambda / 20)^2) (a policy slowed into standing still)."""
+    m, cost, lams, successes = Multiplier(cfg), 300.0, [], []
+    for _ in range(steps):
+        success = 1.0 / (1.0 + (m.lam / 20.0) ** 2)
+        lam = m.update(cost, episode_success=success)
+        cost = lag * cost + (1 - lag) * (100.0 + 200.0 / (1 + lam))
+        lams.append(lam)
+        successes.append(success)
+    return np.array(lams), np.array(successes)
+
+
+def test_below_its_success_floor_the_cost_multiplier_yields_instead_of_jamming_the_policy():
+    """ppo.constraint_success_floor: with an unreachable limit the multiplier of a plain PID climbs to its cap
+    and the success to nothing; with a floor of 0.9 it settles where the success holds near the floor."""
+    pressed, pressed_success = jamming_loop(PPOConfig(constraint="pid", cost_limit=25.0))
+    floored, floored_success = jamming_loop(PPOConfig(constraint="pid", cost_limit=25.0,
+                                                      constraint_success_floor=0.9))
+    assert pressed[-1] == 100.0 and pressed_success[-1] < 0.05
+    assert floored_success[-1000:].min() > 0.8 and floored[-1] < 10.0
+    assert floored.max() > 5.0  # it pressed while the success allowed
+    lagrangian, success = jamming_loop(PPOConfig(constraint="lagrangian", cost_limit=25.0,
+                                                 constraint_success_floor=0.9))
+    assert success[-1000:].min() > 0.8
+
+
+def test_the_success_floor_yields_by_the_shortfall_and_not_for_the_travel_time():
+    cfg = PPOConfig(constraint="pid", cost_limit=25.0, constraint_success_floor=0.8, travel_limit=300.0)
+    cost, travel = Multiplier(cfg), Multiplier(cfg, cfg.travel_limit, cfg.travel_gain)
+    assert cost.yielding(0.9) == 1.0 and cost.yielding(math.nan) == 1.0
+    assert cost.yielding(0.6) == pytest.approx(0.75) and travel.yielding(0.0) == 1.0
+    for _ in range(100):
+        cost.update(250.0, episode_success=0.9)
+    before = float(cost.integral)
+    cost.update(250.0, episode_success=0.4)
+    assert float(cost.integral) == pytest.approx(before * 0.5)
+
+
 def test_a_delayed_constraint_waits_then_anneals_its_limit():
     """ppo.constraint_delay: the multiplier stays at its initial value and the limit at its start until that
     fraction of the budget, then the curriculum runs its own fraction."""

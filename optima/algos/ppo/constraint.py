@@ -16,6 +16,9 @@ constraint starts at ppo.constraint_delay, or later, once the training success r
 ppo.constraint_start_success (by ppo.constraint_start_by at the latest). The state is a module's buffers, so
 checkpoints carry it and a resumed learner continues with the same lambda and start.
 
+Below ppo.constraint_success_floor of training success the cost's multiplier yields (its integral shrinks in
+proportion to the shortfall) rather than pressing a policy that is jamming further.
+
 A second multiplier mu, learned the same way on a fixed limit with its gains times ppo.travel_gain, bounds the
 travel time (ppo.travel_limit): the advantage is then (A_reward - lambda A_cost - mu A_travel) / (1 + lambda +
 mu), `combine`.
@@ -40,6 +43,7 @@ class Multiplier(nn.Module):
         super().__init__()
         self.cfg, self.gain = cfg, gain
         self.bound, self.anneal = (cfg.cost_limit, cfg.cost_limit_anneal) if limit is None else (limit, 0.0)
+        self.floor = cfg.constraint_success_floor if limit is None else 0.0  # the travel time's pushes for arrivals
         self.register_buffer("value", torch.tensor(float(cfg.multiplier_init) if cfg.constraint != "off" else 0.0,
                                                    dtype=torch.float64))
         self.register_buffer("integral", torch.tensor(float(cfg.multiplier_init), dtype=torch.float64))
@@ -76,6 +80,13 @@ class Multiplier(nn.Module):
             self.started.fill_(progress)
         return math.isfinite(self.start) and progress >= self.start
 
+    def yielding(self, episode_success: float) -> float:
+        """The share of the cost multiplier's integral kept this update: 1 - (floor - success) / floor below
+        ppo.constraint_success_floor, else 1 (it grows or shrinks with the violation as usual)."""
+        if self.floor <= 0 or not math.isfinite(episode_success) or episode_success >= self.floor:
+            return 1.0
+        return episode_success / self.floor
+
     def update(self, episode_cost: float, progress: float = 1.0, episode_success: float = math.nan) -> float:
         """One step of lambda on a new measurement of the episode cost (the travel time's multiplier: of the
         travel time; NaN: none yet, lambda unchanged) and the training success (what a start on
@@ -84,14 +95,16 @@ class Multiplier(nn.Module):
         if cfg.constraint == "off" or not math.isfinite(episode_cost) or not self.begins(progress, episode_success):
             return self.lam
         ratio = episode_cost / self.limit(progress)
-        gain = self.gain
+        gain, kept = self.gain, self.yielding(episode_success)
         if cfg.constraint == "lagrangian":
-            lam = self.lam + gain * cfg.multiplier_lr * (ratio - 1.0)
+            lam = self.lam * kept if kept < 1.0 else self.lam + gain * cfg.multiplier_lr * (ratio - 1.0)
         else:
             first = math.isnan(float(self.smoothed))
             previous = ratio if first else float(self.smoothed)
             smoothed = ratio if first else cfg.pid_ema * previous + (1 - cfg.pid_ema) * ratio
-            self.integral.fill_(max(0.0, float(self.integral) + gain * cfg.pid_ki * (ratio - 1.0)))
+            integral = float(self.integral) * kept if kept < 1.0 else float(self.integral) + gain * cfg.pid_ki * (
+                ratio - 1.0)
+            self.integral.fill_(max(0.0, integral))
             self.smoothed.fill_(smoothed)
             lam = (gain * cfg.pid_kp * (smoothed - 1.0) + float(self.integral)
                    + gain * cfg.pid_kd * max(0.0, smoothed - previous))
