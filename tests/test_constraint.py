@@ -254,16 +254,22 @@ def test_below_its_success_floor_the_cost_multiplier_yields_instead_of_jamming_t
     assert success[-1000:].min() > 0.8
 
 
-def test_the_success_floor_yields_by_the_shortfall_and_not_for_the_travel_time():
+def test_the_success_floor_is_relative_to_the_best_success_yields_by_the_shortfall_and_not_for_travel():
+    """A success climbing from the reward alone's 0.7 never yields; a fall below floor x its best does, in
+    proportion; the best travels with a checkpoint's state; the travel time's multiplier never yields."""
     cfg = PPOConfig(constraint="pid", cost_limit=25.0, constraint_success_floor=0.8, travel_limit=300.0)
     cost, travel = Multiplier(cfg), Multiplier(cfg, cfg.travel_limit, cfg.travel_gain)
-    assert cost.yielding(0.9) == 1.0 and cost.yielding(math.nan) == 1.0
-    assert cost.yielding(0.6) == pytest.approx(0.75) and travel.yielding(0.0) == 1.0
-    for _ in range(100):
-        cost.update(250.0, episode_success=0.9)
+    assert cost.yielding(math.nan) == 1.0 and math.isnan(float(cost.peak_success))
+    for success in np.linspace(0.7, 1.0, 100):
+        assert cost.update(250.0, episode_success=success) > 0 and cost.yielding(success) == 1.0
+    assert cost.yielding(0.81) == 1.0 and cost.yielding(0.6) == pytest.approx(0.75)
+    assert travel.yielding(0.0) == 1.0
     before = float(cost.integral)
     cost.update(250.0, episode_success=0.4)
     assert float(cost.integral) == pytest.approx(before * 0.5)
+    resumed = Multiplier(cfg)
+    resumed.load_state_dict(cost.state_dict())
+    assert resumed.yielding(0.6) == pytest.approx(0.75)
 
 
 def test_a_delayed_constraint_waits_then_anneals_its_limit():

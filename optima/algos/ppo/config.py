@@ -101,11 +101,12 @@ class PPOConfig:
     """with constraint_start_success, the latest start: a policy that never reaches that success is held to the
     constraint from this fraction of the schedule all the same"""
     constraint_success_floor: In[float, 0, 1] = 0.0
-    """once the constraint acts, while the training success is below this the cost's multiplier yields instead
-    of growing: its integral (lagrangian: lambda) shrinks by the fraction (floor - success) / floor per update,
-    so a policy the constraint slows into a jam gets its arrivals back before the contacts are pressed further
-    (0: off). Without it the baseline arm's lambda rose to 72-81 while its training success fell from 0.95 to 0
-    and it stood still (docs/safe-policies.md, thirtieth round)"""
+    """once the constraint acts, while the training success is below this fraction of its best since the start
+    the cost's multiplier yields instead of growing: its integral (lagrangian: lambda) keeps the share success /
+    (floor x best) per update, so a policy the constraint slows into a jam gets its arrivals back before the
+    contacts are pressed further (0: off). Relative, because the constraint itself raises the success (at 40
+    vehicles the reward alone stops near 0.7). Without it the baseline arm's lambda rose to 72-81 while its
+    training success fell from 0.95 to 0 and it stood still (docs/safe-policies.md, thirtieth round)"""
     travel_gain: In[float, 0, 1e4, 'open'] = 10.0
     """the travel multiplier's gains (pid_kp, pid_ki, pid_kd; multiplier_lr) are the cost's times this. A travel
     time cannot exceed its limit by more than horizon / limit, where the episode cost runs at 10x its limit and

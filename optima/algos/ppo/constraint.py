@@ -16,8 +16,9 @@ constraint starts at ppo.constraint_delay, or later, once the training success r
 ppo.constraint_start_success (by ppo.constraint_start_by at the latest). The state is a module's buffers, so
 checkpoints carry it and a resumed learner continues with the same lambda and start.
 
-Below ppo.constraint_success_floor of training success the cost's multiplier yields (its integral shrinks in
-proportion to the shortfall) rather than pressing a policy that is jamming further.
+Where the training success falls below ppo.constraint_success_floor x its best since the start, the cost's
+multiplier yields (its integral shrinks in proportion to the shortfall) rather than pressing a policy that is
+jamming further.
 
 A second multiplier mu, learned the same way on a fixed limit with its gains times ppo.travel_gain, bounds the
 travel time (ppo.travel_limit): the advantage is then (A_reward - lambda A_cost - mu A_travel) / (1 + lambda +
@@ -35,7 +36,7 @@ from optima.algos.ppo.config import PPOConfig
 
 
 class Multiplier(nn.Module):
-    added_state = ("started",)  # a checkpoint from before the start on success has none: it meant "not yet"
+    added_state = ("started", "peak_success")  # absent from older checkpoints: "not yet", "none measured"
 
     def __init__(self, cfg: PPOConfig, limit: float | None = None, gain: float = 1.0):
         """The safety cost's multiplier, on ppo.cost_limit and its curriculum; given `limit`, one on that fixed
@@ -49,6 +50,7 @@ class Multiplier(nn.Module):
         self.register_buffer("integral", torch.tensor(float(cfg.multiplier_init), dtype=torch.float64))
         self.register_buffer("smoothed", torch.tensor(math.nan, dtype=torch.float64))  # EMA of cost / limit
         self.register_buffer("started", torch.tensor(math.nan, dtype=torch.float64))  # schedule fraction; NaN: not yet
+        self.register_buffer("peak_success", torch.tensor(math.nan, dtype=torch.float64))  # best since the start
 
     @property
     def lam(self) -> float:
@@ -81,11 +83,12 @@ class Multiplier(nn.Module):
         return math.isfinite(self.start) and progress >= self.start
 
     def yielding(self, episode_success: float) -> float:
-        """The share of the cost multiplier's integral kept this update: 1 - (floor - success) / floor below
-        ppo.constraint_success_floor, else 1 (it grows or shrinks with the violation as usual)."""
-        if self.floor <= 0 or not math.isfinite(episode_success) or episode_success >= self.floor:
+        """The share of the cost multiplier's integral kept this update: success / (floor x the best training
+        success since the constraint started) below that, else 1 (it grows or shrinks with the violation)."""
+        peak = float(self.peak_success)
+        if self.floor <= 0 or not math.isfinite(episode_success) or not peak > 0:
             return 1.0
-        return episode_success / self.floor
+        return min(1.0, episode_success / (self.floor * peak))
 
     def update(self, episode_cost: float, progress: float = 1.0, episode_success: float = math.nan) -> float:
         """One step of lambda on a new measurement of the episode cost (the travel time's multiplier: of the
@@ -95,6 +98,8 @@ class Multiplier(nn.Module):
         if cfg.constraint == "off" or not math.isfinite(episode_cost) or not self.begins(progress, episode_success):
             return self.lam
         ratio = episode_cost / self.limit(progress)
+        if math.isfinite(episode_success) and not float(self.peak_success) >= episode_success:  # NaN: the first
+            self.peak_success.fill_(episode_success)
         gain, kept = self.gain, self.yielding(episode_success)
         if cfg.constraint == "lagrangian":
             lam = self.lam * kept if kept < 1.0 else self.lam + gain * cfg.multiplier_lr * (ratio - 1.0)
