@@ -8,7 +8,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 
+from optima.algos import make_critic, make_policy, make_store
 from optima.config import ScenarioConfig
 from optima.sim.geometry import TURN_LEFT, TURN_RIGHT, TURN_STRAIGHT, build_intersection
 
@@ -24,6 +26,13 @@ def geo():
 @pytest.fixture
 def rng():
     return np.random.default_rng(12345)
+
+
+def store_with_critic(config, seed: int = 0):
+    """The configured buffer store with its critic over a fresh policy seeded `seed` (in the services: over the
+    learner's newest weights)."""
+    torch.manual_seed(seed)
+    return make_store(config, make_critic(config, make_policy(config).eval()))
 
 
 def route_id(geo, arm: int, lane: int, turn: str) -> int:

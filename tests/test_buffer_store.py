@@ -7,6 +7,27 @@ from optima.algos.ppo.store import OnPolicyStore
 from optima.config import OptimaConfig, from_dict
 
 
+class FeatureCritic:
+    """Values read off the first observation feature (the cost's its negative, the travel time's twice it), zero
+    where a vehicle is inactive, as the real critic leaves them: what the tests can predict."""
+
+    def __init__(self):
+        self.ready, self.calls = True, []
+
+    def __call__(self, segments):
+        self.calls.append(len(segments))
+        out = []
+        for seg in segments:
+            steps = np.where(seg["agent"]["mask"], seg["agent"]["observation"][..., 0], 0.0).astype(np.float32)
+            tail = np.where(seg["tail"]["mask"], seg["tail"]["observation"][..., 0], 0.0).astype(np.float32)
+            out.append({"value": (steps, tail), "cost_value": (-steps, -tail), "travel_value": (2 * steps, 2 * tail)})
+        return out
+
+
+def store_of(cfg, critic=None):
+    return OnPolicyStore(cfg, critic or FeatureCritic())
+
+
 def config(policy="ctde", **buffer):
     return from_dict(OptimaConfig, {"buffer": {"batch_sequences": 4, "capacity_batches": 2.0, **buffer},
                                     "learner": {"instances": 2}, "algo": {"policy": policy}})
@@ -18,17 +39,18 @@ def segment(version: int, horizon=4, agents=3, active_agents=3, seed=0):
     mask[:, :active_agents] = True
     f = lambda *shape: rng.normal(size=shape).astype(np.float32)
     agent = {"observation": f(horizon, agents, 5), "neighbours": f(horizon, agents, 2, 7),
-             "action": f(horizon, agents, 2), "log_prob": f(horizon, agents), "value": f(horizon, agents),
-             "cost_value": f(horizon, agents), "travel_value": f(horizon, agents),
+             "action": f(horizon, agents, 2), "log_prob": f(horizon, agents),
              "reward": np.ones((horizon, agents), np.float32), "cost": np.zeros((horizon, agents), np.float32),
              "travel": mask.astype(np.float32), "arrived": np.zeros((horizon, agents), bool),
              "done": np.zeros((horizon, agents), bool), "mask": mask}
     env = {"global_state": f(horizon, 10), "policy_version": np.full(horizon, version, np.int64)}
-    return agent, env, {name: np.zeros(agents, np.float32) for name in ("value", "cost_value", "travel_value")}
+    tail = {"observation": f(agents, 5), "neighbours": f(agents, 2, 7), "mask": mask[-1].copy(),
+            "global_state": f(10)}
+    return agent, env, tail
 
 
 def test_each_learner_gets_a_distinct_share_and_counts_add_up():
-    store = OnPolicyStore(config())
+    store = store_of(config())
     for v in range(3):
         store.add(("actor-x", 0), *segment(v, active_agents=2))  # 2 sequences each; the idle slot is not stored
     assert store.counters["sequences_received"] == 6 and store.share == 2
@@ -40,7 +62,7 @@ def test_each_learner_gets_a_distinct_share_and_counts_add_up():
 
 
 def test_global_state_travels_once_per_environment_step():
-    store = OnPolicyStore(config())
+    store = store_of(config())
     agent, env, tail = segment(0)
     store.add(("a", 0), agent, env, tail)
     batch_agent, batch_env, _ = store.take_batch()  # 2 sequences of 4 steps, the same 4 env-steps
@@ -51,7 +73,7 @@ def test_global_state_travels_once_per_environment_step():
 
 
 def test_stale_sequences_are_discarded_and_batches_stay_fresh():
-    store = OnPolicyStore(config(max_version_gap=2.0))
+    store = store_of(config(max_version_gap=2.0))
     store.add(("a", 0), *segment(0))
     store.add(("a", 0), *segment(5))
     store.learner_version = 6
@@ -75,14 +97,14 @@ def test_gap_buckets_count_each_gap_in_the_largest_bucket_at_or_below_it():
 
 
 def test_ctce_units_are_whole_segments():
-    store = OnPolicyStore(config(policy="ctce"))
+    store = store_of(config(policy="ctce"))
     store.add(("a", 0), *segment(0))
     agent, env, _ = store.take_batch()  # a share of 2 sequences takes the whole segment of 3
     assert len(agent["env_row"]) == 12 and store.counters["sequences_served"] == 3
 
 
 def test_backpressure_flag_follows_capacity():
-    store = OnPolicyStore(config())
+    store = store_of(config())
     assert store.capacity == 8 and store.accepting
     for v in range(3):
         store.add(("a", 0), *segment(v))
@@ -93,18 +115,52 @@ def test_backpressure_flag_follows_capacity():
 
 @pytest.mark.parametrize("mode", ["off", "advantage", "reward"])
 def test_normalization_modes(mode):
-    store = OnPolicyStore(config(normalization=mode))
+    store = store_of(config(normalization=mode, batch_sequences=6))
     agent, env, tail = segment(0)
     agent["reward"] = np.random.default_rng(0).normal(5, 3, agent["reward"].shape).astype(np.float32)
-    agent["value"][:] = 1.0
+    agent["observation"][..., 0] = 1.0  # values of 1
     store.add(("a", 0), agent, env, tail)
-    adv = np.concatenate([u.segment["agent"]["advantage"][:, u.columns].ravel() for u in store.queue])
+    adv = store.take_batch()[0]["advantage"]
     if mode == "advantage":
         assert abs(adv.mean()) < 1e-3 and adv.std() == pytest.approx(1.0, rel=1e-2)
     elif mode == "off":
         assert adv.mean() > 1.0  # raw rewards of mean 5 against values of 1
     else:
         assert store.reward_scaler.stats.count > 1  # returns were tracked for the stream
-    restored = OnPolicyStore(config(normalization=mode))
+    restored = store_of(config(normalization=mode))
     restored.load_state(store.state())
     assert restored.state() == store.state()
+
+
+def test_no_batch_is_served_before_the_critic_has_weights_and_each_segment_is_valued_once():
+    critic = FeatureCritic()
+    critic.ready = False
+    store = store_of(config(), critic)
+    for v in range(3):
+        store.add(("a", 0), *segment(v, seed=v))
+    assert store.take_batch() is None and critic.calls == [] and store.queued_sequences == 9
+    critic.ready = True
+    store.take_batch()  # 2 of the first segment's 3 sequences
+    store.take_batch()  # its third and one of the second's
+    assert critic.calls == [1, 1]
+
+
+def test_the_served_advantages_are_gae_of_the_scaled_rewards_against_the_critics_values():
+    """Values read at each step and after the last (the tail bootstrap), returns = advantage + value; off
+    normalization so the numbers are GAE's own, pinned to the slow reference."""
+    from optima.rl.gae import gae_reference
+
+    cfg = config(normalization="off", batch_sequences=6)
+    store = store_of(cfg)
+    agent, env, tail = segment(0, active_agents=3, seed=4)
+    agent["reward"] = np.random.default_rng(1).normal(size=agent["reward"].shape).astype(np.float32)
+    agent["done"][2, 1] = True
+    store.add(("a", 0), {k: v.copy() for k, v in agent.items()}, env, tail)
+    batch = store.take_batch()[0]
+    value = agent["observation"][..., 0]
+    advantage, returns = gae_reference(agent["reward"], value, agent["done"], agent["mask"],
+                                       tail["observation"][:, 0], cfg.ppo.gamma, cfg.ppo.gae_lambda)
+    np.testing.assert_allclose(batch["advantage"], advantage.T.ravel(), rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(batch["returns"], returns.T.ravel(), rtol=1e-5, atol=1e-6)
+    np.testing.assert_array_equal(batch["value"], value.T.ravel())
+    np.testing.assert_array_equal(batch["cost_value"], -value.T.ravel())

@@ -113,7 +113,8 @@ def test_bench_pipeline_json(tmp_path):
     phases = result["phase_cpu_s_per_1k_samples"]
     assert {"actor.sim", "actor.request", "inference.forward", "learner.update"} <= phases.keys()
     assert phases["actor.sim"] <= per_process["actor-0"] and phases["learner.update"] <= per_process["learner-0"]
-    work = sum(result[f"{part}_cpu_s_per_sample"] for part in ("sim", "forward", "update"))
+    work = sum(result[f"{part}_cpu_s_per_sample"] for part in ("sim", "forward", "critic", "update"))
+    assert result["critic_cpu_s_per_sample"] > 0  # PPO's values, computed in the buffer
     assert abs(result["bound_samples_per_s"] - result["cores"] / work) < 1e-6 * result["bound_samples_per_s"]
     assert 0 <= result["overhead_fraction"] < 1 and 0 <= result["idle_fraction"] <= 1
     assert result["loaded_bound_samples_per_s"] > 0 and result["loaded"]["update_cpu_s_per_sample"] > 0

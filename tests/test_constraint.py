@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 import torch
 
-from optima.algos import make_learner, make_store, policy_outputs, record_schema, synthetic_batch
+from optima.algos import (make_critic, make_learner, make_policy, make_store, policy_outputs, record_schema,
+                          synthetic_batch)
 from optima.algos.common import batch_from_arrays
 from optima.algos.ppo.config import PPOConfig
 from optima.algos.ppo.constraint import Multiplier, combine
@@ -478,19 +479,21 @@ def test_the_constraints_advantage_divides_by_one_plus_every_multiplier():
 
 
 def test_the_buffer_computes_the_travel_advantage_only_for_its_constraint():
-    """With ppo.travel_limit the travel time's GAE is computed against its recorded value; without, the
+    """With ppo.travel_limit the travel time's GAE is computed against its critic's value; without, the
     batch carries zeros there (and the rest of it is the same)."""
-    batches = []
-    for travel_limit in (0.0, 300.0):
-        config = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 4, "horizon": 40},
-                                          "ppo": {"constraint": "pid", "travel_limit": travel_limit}})
-        store, schema, rng = make_store(config), record_schema(config), np.random.default_rng(0)
+    batches, configs = [], [from_dict(OptimaConfig, {"scenario": {"num_vehicles": 4, "horizon": 40},
+                                                      "ppo": {"constraint": "pid", "travel_limit": travel_limit}})
+                            for travel_limit in (0.0, 300.0)]
+    torch.manual_seed(0)
+    critic = make_critic(configs[1], make_policy(configs[1]).eval())  # one critic's values for both
+    for config in configs:
+        store, schema, rng = make_store(config, critic), record_schema(config), np.random.default_rng(0)
         agent = {f.name: rng.normal(size=(16, *f.step_shape(Dims.of(config.scenario)))).astype(f.dtype)
                  for f in schema.of("agent")}
         agent.update(mask=np.ones((16, 4), bool), done=np.zeros((16, 4), bool), arrived=np.zeros((16, 4), bool),
                      travel=np.ones((16, 4), np.float32), cost=np.zeros((16, 4), np.float32))
         env = {f.name: np.zeros((16, *f.step_shape(Dims.of(config.scenario))), f.dtype) for f in schema.of("env")}
-        tail = {f.name: np.zeros(f.step_shape(Dims.of(config.scenario)), np.float32) for f in schema.tail_fields}
+        tail = {f.name: np.zeros(f.step_shape(Dims.of(config.scenario)), f.dtype) for f in schema.tail_fields}
         while (taken := store.take_batch()) is None:
             store.add(("a", 0), agent, env, tail)
         batches.append(taken[0])

@@ -14,13 +14,15 @@ import torch
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from optima.algos import batch_schema, make_policy, make_store, policy_outputs, record_schema
+from conftest import store_with_critic
+from optima.algos import batch_schema, make_policy, policy_outputs, record_schema
 from optima.algos.common import batch_from_arrays
 from optima.algos.schema import Dims, Measured, batch_message, parse_batch, parse_segment, segment_message
 from optima.config import OptimaConfig, from_dict
+from optima.policy_slot import PolicySlot
 from optima.services.actor.main import parse_reply
 from optima.services.buffer.main import queue_slack, take_announcement, take_segment
-from optima.services.inference.main import PolicySlot, batch_rows, parse_request
+from optima.services.inference.main import batch_rows, parse_request
 from optima.weights import check_digest, load_weights, weights_to_bytes
 from optima.wire.codec import Sender, VersionGate, WireError, decode, encode, messages_pb2, tensor
 
@@ -53,7 +55,7 @@ def valid_segment(cfg: OptimaConfig) -> messages_pb2.TrajectorySegment:
 
 
 def valid_batch(cfg: OptimaConfig) -> messages_pb2.TrainingBatch:
-    store, schema, dims = make_store(cfg), record_schema(cfg), Dims.of(cfg.scenario)
+    store, schema, dims = store_with_critic(cfg), record_schema(cfg), Dims.of(cfg.scenario)
     while (taken := store.take_batch()) is None:
         msg = valid_segment(cfg)
         store.add(("a", 0), *parse_segment(msg, schema, dims, H, cfg.algo.name))
@@ -181,7 +183,7 @@ def accepts_or_rejects(receive, payload: bytes) -> None:
 @given(data=st.data())
 def test_buffer_survives_any_segment(algo, data):
     cfg = config(algo)
-    store = make_store(cfg)
+    store = store_with_critic(cfg)
     payload = draw_payload(data, valid_segment(cfg))
     accepts_or_rejects(lambda p: buffer_receives_segment(cfg, store, p), payload)
 
@@ -237,13 +239,13 @@ def test_the_cases_found_from_outside_are_rejections():
     narrow = valid_segment(cfg)
     narrow.agent["observation"].CopyFrom(tensor(np.zeros((H * 3, 5), np.float32)))
     with pytest.raises(WireError, match="observation"):
-        buffer_receives_segment(cfg, make_store(cfg), encode(narrow, MAX))
+        buffer_receives_segment(cfg, store_with_critic(cfg), encode(narrow, MAX))
     nan_reward = valid_segment(cfg)
     reward = np.zeros(tuple(nan_reward.agent["reward"].shape), np.float32)
     reward[4] = np.nan
     nan_reward.agent["reward"].CopyFrom(tensor(reward))
     with pytest.raises(WireError, match="non_finite"):
-        buffer_receives_segment(cfg, make_store(cfg), encode(nan_reward, MAX))
+        buffer_receives_segment(cfg, store_with_critic(cfg), encode(nan_reward, MAX))
     not_safetensors = valid_weights(cfg)
     not_safetensors.version = 5
     not_safetensors.safetensors = b"\x00" * 64
@@ -285,7 +287,7 @@ def test_versions_that_no_learner_could_have_produced_are_rejections():
     inference_receives_weights(cfg, slot, encode(real, MAX))
     assert slot.version == 8
 
-    store, announced = make_store(cfg), VersionGate(JUMP, "announced")
+    store, announced = store_with_critic(cfg), VersionGate(JUMP, "announced")
     announcement = messages_pb2.WeightsAnnouncement(header=Sender("learner", RUN, "l-0").header(), version=40)
     take_announcement(store, announced, announcement)
     announcement.version = 1 << 62
@@ -315,7 +317,7 @@ def test_values_beyond_what_the_scenario_can_produce_are_rejections():
     reward[0] = 1e30
     huge_reward.agent["reward"].CopyFrom(tensor(reward))
     with pytest.raises(WireError, match="out_of_range"):
-        buffer_receives_segment(cfg, make_store(cfg), encode(huge_reward, MAX))
+        buffer_receives_segment(cfg, store_with_critic(cfg), encode(huge_reward, MAX))
     huge_obs = valid_request(cfg)
     obs = np.zeros(tuple(huge_obs.observation.shape), np.float32)
     obs[0, 0] = -1e30
@@ -365,7 +367,7 @@ def test_a_producer_that_ignores_the_flow_flag_is_refused_beyond_capacity():
     """Valid segments past capacity + one boundary of every actor are rejected (counted by the service), so
     the queue's memory is bounded whatever an actor's credential sends; the queue still serves them in order."""
     cfg = config("ppo")
-    store, payload = make_store(cfg), encode(valid_segment(cfg), MAX)
+    store, payload = store_with_critic(cfg), encode(valid_segment(cfg), MAX)
     stored = 0
     for _ in range(200):
         try:
@@ -395,7 +397,7 @@ def test_one_version_forged_ahead_holds_no_receiver_for_good():
     from optima.wire.codec import RESYNC
 
     cfg = config("ppo")
-    slot, store, announced = PolicySlot(make_policy(cfg), JUMP), make_store(cfg), VersionGate(JUMP, "announced")
+    slot, store, announced = PolicySlot(make_policy(cfg), JUMP), store_with_critic(cfg), VersionGate(JUMP, "announced")
     blob, announcement = valid_weights(cfg), messages_pb2.WeightsAnnouncement(header=Sender("learner", RUN).header())
     for version in (10, 10 + JUMP - 1, *range(11, 11 + RESYNC)):
         blob.version = announcement.version = version

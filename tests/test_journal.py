@@ -5,7 +5,8 @@ run is tests/test_faults.py's drill.)"""
 import numpy as np
 import pytest
 
-from optima.algos import make_store, record_schema
+from conftest import store_with_critic
+from optima.algos import record_schema
 from optima.algos.schema import Dims, segment_message
 from optima.config import OptimaConfig, from_dict
 from optima.services.buffer.journal import Journal, read_segments
@@ -38,7 +39,7 @@ class Buffer:
     """The buffer's storing and serving steps over a store and a journal, as services/buffer/main.py runs them."""
 
     def __init__(self, cfg: OptimaConfig, folder, rotate_bytes: int = 1 << 20):
-        self.cfg, self.store = cfg, make_store(cfg)
+        self.cfg, self.store = cfg, store_with_critic(cfg)
         self.journal = Journal(folder, rotate_bytes)
         self.taken: dict[str, int] = {}
         store_again(cfg, record_schema(cfg), Dims.of(cfg.scenario), self.store, VersionGate(100, "announced"),
@@ -60,15 +61,16 @@ class Buffer:
 
 
 def served(taken) -> dict:
-    """A batch's recorded fields (the ones an actor sent; advantages depend on the store's running statistics)."""
+    """A batch's recorded fields (advantages depend on the store's running statistics; its values, checked
+    apart, on how the critic's passes grouped the segments)."""
     agent, env, _ = taken
-    return {**{k: agent[k] for k in ("observation", "action", "log_prob", "value")}, "version": env["policy_version"]}
+    return {**{k: agent[k] for k in ("observation", "action", "log_prob")}, "version": env["policy_version"]}
 
 
 def test_a_killed_buffers_queue_is_stored_again_and_serves_the_same_batches(tmp_path):
     cfg, rng = config("ppo"), np.random.default_rng(0)
     sender = Sender("actor", RUN)
-    first, twin = Buffer(cfg, tmp_path / "journal", rotate_bytes=4096), make_store(cfg)
+    first, twin = Buffer(cfg, tmp_path / "journal", rotate_bytes=4096), store_with_critic(cfg)
     for _ in range(12):
         payload = segment(cfg, sender, rng)
         first.take(payload)
@@ -84,6 +86,7 @@ def test_a_killed_buffers_queue_is_stored_again_and_serves_the_same_batches(tmp_
         got = second.batch()
         for name, value in served(expected).items():
             np.testing.assert_array_equal(served(got)[name], value, err_msg=name)
+        np.testing.assert_allclose(got[0]["value"], expected[0]["value"], rtol=1e-5, atol=1e-6)  # one critic
     assert second.store.held() == twin.held()
     # what was served is gone from the journal: a third buffer stores only what the second still holds
     third = Buffer(cfg, tmp_path / "journal", rotate_bytes=4096)

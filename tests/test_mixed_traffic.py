@@ -264,13 +264,16 @@ def test_inference_answers_each_row_with_the_policy_the_request_names(tmp_path):
     out = forward([learning, partner], rows, who)
     for k, policy in enumerate((learning, partner)):
         mine = (env.groups == k) & res.active
-        alone = policy.act(rows_from_arrays(res.observation, res.neighbours, res.global_state, mine).select(
-            torch.as_tensor(np.flatnonzero(mine.ravel()))), deterministic=True)
+        own_rows = rows_from_arrays(res.observation, res.neighbours, res.global_state, mine).select(
+            torch.as_tensor(np.flatnonzero(mine.ravel())))
         if k == 1:
+            alone = policy.act(own_rows, deterministic=True)
             np.testing.assert_allclose(out["action"][who == 1], alone["action"].numpy(), atol=1e-6)
-            assert not out["log_prob"][who == 1].any() and not out["value"][who == 1].any()
-        else:
-            np.testing.assert_allclose(out["value"][who == 0], alone["value"].numpy(), atol=1e-6)
+            assert not out["log_prob"][who == 1].any()
+        else:  # the learning rows' log-probabilities are its own policy's, of the actions it drew
+            with torch.no_grad():
+                own = policy.distribution(own_rows).log_prob(torch.as_tensor(out["action"][who == 0])).sum(-1)
+            np.testing.assert_allclose(out["log_prob"][who == 0], own.numpy(), rtol=1e-5, atol=1e-5)
     with pytest.raises(WireError, match="policy 1 named, this replica serves 1"):
         parse_request(payload, dims, 1 << 24, "r", policies=1)
     own = learning_only(res, env.groups == 0)  # what the actor records: the learning group's steps alone

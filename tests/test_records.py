@@ -4,7 +4,8 @@ decode and store, the batch a learner decodes; staggered segment groups; malform
 import numpy as np
 import pytest
 
-from optima.algos import batch_schema, make_store, policy_outputs, record_schema
+from conftest import store_with_critic
+from optima.algos import batch_schema, policy_outputs, record_schema
 from optima.algos.schema import (Dims, Field, RecordSchema, SegmentRecorder, batch_message, carried_steps,
                                  parse_batch, parse_segment, segment_message, staggered_groups, step_values)
 from optima.config import OptimaConfig, from_dict
@@ -28,7 +29,7 @@ def record_round_trip(config, schema):
         recorder.record(step_values(res, outputs, 0, after))
         res = after
     tail = step_values(res, {name: zeros for name in ppo_record.POLICY_OUTPUTS}, 0)
-    store = make_store(config)
+    store = store_with_critic(config)
     dims = Dims.of(config.scenario)
     sender = Sender("actor", "r")
     for e, steps, tail_e in recorder.segments(tail):
@@ -54,7 +55,7 @@ def test_the_learner_batch_is_the_same_from_sparse_segments_value_for_value(algo
     env = IntersectionVecEnv(config.scenario, num_envs=3)
     res, rng = env.reset(seed=5), np.random.default_rng(5)
     outputs = {name: np.zeros(res.active.shape, np.float32) for name in policy_outputs(config)}
-    dense, wired = make_store(config), make_store(config)
+    dense, wired = store_with_critic(config), store_with_critic(config)  # one critic's weights
     sender, empty_slot_steps, batches = Sender("actor", "r"), 0, 0
     for _ in range(8):
         recorder = SegmentRecorder(schema)
@@ -119,10 +120,7 @@ def test_a_recorder_of_some_environments_slices_their_steps_and_names_them_by_ac
     res = env.reset(seed=0)
     whole, part = SegmentRecorder(schema), SegmentRecorder(schema, slice(1, 3))
     outputs = {"action": np.zeros((3, config.scenario.num_vehicles, 2), np.float32),
-               "log_prob": np.zeros((3, config.scenario.num_vehicles), np.float32),
-               "value": np.arange(3 * config.scenario.num_vehicles, dtype=np.float32).reshape(3, -1)}
-    outputs["cost_value"] = -outputs["value"]
-    outputs["travel_value"] = 2 * outputs["value"]
+               "log_prob": np.arange(3 * config.scenario.num_vehicles, dtype=np.float32).reshape(3, -1)}
     for _ in range(4):
         after = env.step(np.zeros((3, config.scenario.num_vehicles, 2)))
         for recorder in (whole, part):

@@ -7,8 +7,8 @@
 
 Each folder's `__init__` declares its `ALGORITHM` (optima/algos/plugin.py); REGISTERED below is the one list
 of them, and this module is the one place that wires them: the services ask it for the selected algorithm's
-record schema, buffer store, inference policy and learner. Only `learner`/`policy` import torch, so the actor
-and buffer stay free of it.
+record schema, buffer store (with its critic), inference policy and learner. Only `learner`, `policy` and
+`critic` import torch, so the actor stays free of it.
 """
 
 from __future__ import annotations
@@ -46,7 +46,7 @@ def record_schema(config) -> RecordSchema:
 
 
 def policy_outputs(config) -> tuple[str, ...]:
-    """Names the inference reply carries besides "action" (PPO: log_prob, value)."""
+    """Names the inference reply carries besides "action" (PPO: log_prob)."""
     return _module(config, "record").POLICY_OUTPUTS
 
 
@@ -59,9 +59,17 @@ def batch_schema(config, record: RecordSchema | None = None) -> RecordSchema:
     return RecordSchema(kept + tuple(mod.DERIVED) + (ENV_ROW,))
 
 
-def make_store(config):
-    """The buffer's strategy: PPO's on-policy queue or the replay store."""
-    return _module(config, "store").make_store(config)
+def make_store(config, critic=None):
+    """The buffer's strategy: PPO's on-policy queue (which serves once its `critic` has weights) or the replay
+    store."""
+    return _module(config, "store").make_store(config, critic)
+
+
+def make_critic(config, policy, refresh=lambda: True):
+    """The buffer's critic for the algorithm's store, over `policy` (PPO's SegmentCritic), None where the
+    store needs none; `refresh()` swaps in the newest weights and says whether there are any."""
+    module = algorithm_of(config).critic
+    return importlib.import_module(module).SegmentCritic(policy, refresh) if module else None
 
 
 def spec_for(config):
@@ -113,5 +121,5 @@ def make_learner(config, device, seed: int = 0):
     return _module(config, "learner").Learner(config, spec_for(config), device, seed)
 
 
-__all__ = ["Dims", "Field", "RecordSchema", "record_schema", "batch_schema", "policy_outputs", "make_store",
+__all__ = ["Dims", "Field", "RecordSchema", "record_schema", "batch_schema", "policy_outputs", "make_store", "make_critic",
            "make_policy", "make_learner", "synthetic_batch", "spec_for", "ALGORITHMS", "REGISTERED", "Algorithm", "algorithm_of"]

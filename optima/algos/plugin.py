@@ -40,6 +40,9 @@ class Algorithm:
     updates_per_batch agent-steps per learner (replay)"""
     squashed_actions: bool
     """the recorded action lies in [-1, 1] (a tanh policy); PPO records its raw Gaussian sample instead"""
+    critic: str = ""
+    """module with SegmentCritic(policy, refresh): values the buffer computes for its store, with the weights it
+    keeps current (PPO's GAE); empty: the store needs none and the buffer no weights"""
     bf16: bool = False
     """learner.precision bf16 (and its choice under auto) is implemented"""
     compiled: bool = False

@@ -183,5 +183,6 @@ class ReplayStore:
         return 0.0
 
 
-def make_store(config) -> ReplayStore:
+def make_store(config, critic=None) -> ReplayStore:
+    """The replay store (it needs no critic: its learners evaluate their own critics)."""
     return ReplayStore(config)

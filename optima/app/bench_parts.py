@@ -1,6 +1,7 @@
-"""The training pipeline's three kinds of work, each measured alone on one thread: the simulation, the policy's
-forward pass at inference, and the learner's update. Their CPU-seconds per sample set the machine's bound
-(`optima bench pipeline`); `optima bench learner` compares the update in fp32 and bf16.
+"""The training pipeline's kinds of work, each measured alone on one thread: the simulation, the policy's
+forward pass at inference, PPO's critic pass in the buffer, and the learner's update. Their CPU-seconds per
+sample set the machine's bound (`optima bench pipeline`); `optima bench learner` compares the update in fp32
+and bf16.
 
 The sample mix is the pipeline's own: the configured actor's environments under a freshly initialized policy
 (as a run starts), the forward over their active vehicles only (what inference computes), and the update on a
@@ -21,8 +22,8 @@ import torch
 from rich.console import Console
 from rich.table import Table
 
-from optima.algos import (algorithm_of, make_learner, make_policy, make_store, policy_outputs, record_schema,
-                          serving_precision, synthetic_batch)
+from optima.algos import (algorithm_of, make_critic, make_learner, make_policy, make_store, policy_outputs,
+                          record_schema, serving_precision, synthetic_batch)
 from optima.algos.common import batch_from_arrays
 from optima.algos.schema import SegmentRecorder, step_values
 from optima.config import OptimaConfig
@@ -63,9 +64,9 @@ def simulated_batch(config: OptimaConfig, seed: int = 0) -> tuple[dict, dict]:
     """One learner's batch as the configured buffer assembles it from segments of the actor's environments
     under a fresh policy's actions (stochastic, as in training)."""
     torch.manual_seed(seed)
-    schema, store = record_schema(config), make_store(config)
+    schema, policy = record_schema(config), make_policy(config).eval()
+    store = make_store(config, make_critic(config, policy))
     env = IntersectionVecEnv(config.scenario, num_envs=config.actor.num_envs)
-    policy = make_policy(config).eval()
     res = env.reset(seed=seed)
     act = lambda r: act_on_arrays(policy, r.observation, r.neighbours, r.global_state, r.active)
     for _ in range(10_000):
@@ -114,6 +115,21 @@ def update_alone(config: OptimaConfig, updates: int = 3, batch: tuple[dict, dict
     return (time.thread_time() - start) / (updates * len(tensors))
 
 
+def critic_alone(config: OptimaConfig, batch: tuple[dict, dict], passes: int = 3) -> float:
+    """CPU-seconds per sample of the buffer's critic pass (PPO) over one learner's batch, one thread and fp32 as
+    the buffer runs it; 0 for an algorithm whose buffer values nothing."""
+    if not algorithm_of(config).critic:
+        return 0.0
+    torch.set_num_threads(1)
+    policy = make_policy(config).eval()
+    rows = batch_from_arrays(*batch, torch.device("cpu")).rows()
+    start = time.thread_time()
+    with torch.no_grad():
+        for _ in range(passes):
+            policy.values(rows)
+    return (time.thread_time() - start) / (passes * len(rows))
+
+
 def _keep_busy(config: OptimaConfig, stop) -> None:
     """A process that runs the learner's update until told to stop: the load a busy core puts on its
     neighbours (shared caches, memory bandwidth, and on SMT hosts the same physical core)."""
@@ -136,7 +152,8 @@ def parts_under_load(config: OptimaConfig, seconds: float, batch: tuple[dict, di
         process.start()
     try:
         time.sleep(3.0)  # the others built their learner and are updating
-        return {**acting_alone(config, seconds), "update_cpu_s_per_sample": update_alone(config, batch=batch)}
+        return {**acting_alone(config, seconds), "critic_cpu_s_per_sample": critic_alone(config, batch),
+                "update_cpu_s_per_sample": update_alone(config, batch=batch)}
     finally:
         stop.set()
         for process in others:

@@ -4,10 +4,10 @@ go, against the machine's bound measured in the same run.
 Every process's CPU-seconds over the measured window come from /proc (actor, inference, buffer, learner, and
 this process, which runs the router and the monitor), and the phases of each service's loop from the
 services' own clocks (runtime.PhaseClock). The bound is cores / (CPU-seconds per sample of the simulation +
-the inference forward + the learner update), each measured alone on one thread (optima/app/bench_parts.py):
-what the machine could train if it did nothing else. The loaded bound measures the same parts while every
+the inference forward + PPO's critic pass in the buffer + the learner update), each measured alone on one
+thread (optima/app/bench_parts.py): what the machine could train if it did nothing else. The loaded bound measures the same parts while every
 other core runs the update, as training keeps them: on shared or SMT cores a part costs more then, and
-that is the machine, not the pipeline. Whatever is not those three parts at their loaded cost is overhead
+that is the machine, not the pipeline. Whatever is not those parts at their loaded cost is overhead
 (serialization, the router hop, the buffer, Python glue), a fraction of the CPU-seconds spent; idle cores
 are reported apart.
 """
@@ -24,7 +24,7 @@ import numpy as np
 from rich.console import Console
 from rich.table import Table
 
-from optima.app.bench_parts import acting_alone, parts_under_load, simulated_batch, update_alone
+from optima.app.bench_parts import acting_alone, critic_alone, parts_under_load, simulated_batch, update_alone
 from optima.app.launcher import LocalDeployment, free_port
 from optima.app.monitor import Monitor
 from optima.config import OptimaConfig
@@ -129,7 +129,8 @@ def topology(config: OptimaConfig) -> dict:
 
 
 def work_per_sample(parts: dict) -> float:
-    return parts["sim_cpu_s_per_sample"] + parts["forward_cpu_s_per_sample"] + parts["update_cpu_s_per_sample"]
+    return (parts["sim_cpu_s_per_sample"] + parts["forward_cpu_s_per_sample"] + parts["critic_cpu_s_per_sample"]
+            + parts["update_cpu_s_per_sample"])
 
 
 def accounting(e2e: dict, parts: dict, loaded: dict) -> dict:
@@ -154,7 +155,8 @@ def bench_pipeline(config: OptimaConfig, seconds: float = 60.0, split: bool = Tr
         split_config = paper_split(config)
         split_e2e = {**end_to_end(split_config, seconds, console), "config": topology(split_config)}
     batch = simulated_batch(config)
-    parts = {**acting_alone(config, min(seconds, 15.0)), "update_cpu_s_per_sample": update_alone(config, batch=batch)}
+    parts = {**acting_alone(config, min(seconds, 15.0)), "critic_cpu_s_per_sample": critic_alone(config, batch),
+             "update_cpu_s_per_sample": update_alone(config, batch=batch)}
     loaded = parts_under_load(config, min(seconds, 15.0), batch)
     parts["sim_plus_inference_samples_per_s"] = 1 / (parts["sim_cpu_s_per_sample"] + parts["forward_cpu_s_per_sample"])
     parts["learner_alone_samples_per_s"] = config.learner.instances / parts["update_cpu_s_per_sample"]

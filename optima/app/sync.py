@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from optima.algos import make_learner, make_store, record_schema, serving_precision
+from optima.algos import make_critic, make_learner, make_store, record_schema, serving_precision
 from optima.algos.common import batch_from_arrays
 from optima.algos.schema import Measured, SegmentRecorder, step_values
 from optima.budget import Budget, schedule_fraction
@@ -39,7 +39,7 @@ def train_sync(config: OptimaConfig, max_samples: int, on_update=None):
     cpu = torch.device("cpu")
     precision = serving_precision(config, cpu)  # and in the precision a replica here would run
     act = lambda r: act_on_arrays(acting, r.observation, r.neighbours, r.global_state, r.active)
-    store, schema = make_store(config), record_schema(config)
+    store, schema = make_store(config, make_critic(config, learner.policy)), record_schema(config)  # the newest
     res = env.reset(seed=config.run.seed)
     samples, version = 0, 0
     budget, horizon = Budget(samples=max_samples), config.run.horizon()

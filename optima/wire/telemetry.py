@@ -65,7 +65,8 @@ TELEMETRY: tuple[Metric, ...] = (
     _m("requests", "inference", COUNTER, "requests", "observation batches answered"),
     _m("batches", "inference", COUNTER, "passes", "forward passes (each answers one or more requests)"),
     _m("swaps", "inference", COUNTER, "swaps", "policy weights swapped in"),
-    _m("weights_not_newer", "inference", COUNTER, "blobs", "weights received that were not newer than in use"),
+    _m("weights_not_newer", ("inference", "buffer"), COUNTER, "blobs",
+       "weights received that were not newer than in use (the buffer's: its critic's, PPO)"),
     _m("partner_rows", "inference", COUNTER, "rows", "vehicle rows answered by inference.partners' policies"),
     # buffer (its own, then its store's: optima/algos/ppo/store.py, optima/algos/replay.py)
     _m("batch_bytes", "buffer", COUNTER, "bytes", "encoded bytes of the training batches served"),
@@ -78,6 +79,8 @@ TELEMETRY: tuple[Metric, ...] = (
        "agent-steps this buffer stored again from the journal of the one before it"),
     _m("discarded_fraction", "buffer", GAUGE, "fraction", "agent-steps received that were too stale to serve"),
     _m("learner_version", "buffer", GAUGE, "version", "latest learner version announced to the buffer"),
+    _m("critic_version", "buffer", GAUGE, "version",
+       "version of the weights PPO's buffer values segments with (-1: none yet, no batch served)"),
     _m("accepting", "buffer", GAUGE, "flag", "1 while actors may send segments (the flow flag)"),
     _m("segments_received", "buffer", COUNTER, "segments", "segments accepted"),
     _m("sequences_received", "buffer", COUNTER, "sequences", "on-policy: agent-sequences accepted"),

@@ -1,5 +1,6 @@
 """Buffer: receives segments, keeps the algorithm's store (PPO: the on-policy queue with freshness, GAE and
-central normalization; SAC, DDPG, TD3: the replay store), serves each learner its share.
+central normalization, its critic's values over the learner's newest weights; SAC, DDPG, TD3: the replay
+store), serves each learner its share.
 
 Segments arrive on a queue and are processed on this loop; learner requests wait (deferred replies) until
 the store can serve them. The buffer publishes a flow flag: actors hold back while it is not accepting. It owns
@@ -21,11 +22,13 @@ from collections import OrderedDict
 from pathlib import Path
 
 import numpy as np
+import torch
 
-from optima.algos import make_store, record_schema
+from optima.algos import algorithm_of, make_critic, make_policy, make_store, record_schema
 from optima.algos.schema import Dims, RecordSchema, batch_message, parse_segment
 from optima.config import OptimaConfig
 from optima.files import write_atomic
+from optima.policy_slot import PolicySlot, ask_latest, weights_receiver
 from optima.runtime import PhaseClock, ServiceContext
 from optima.wire.codec import VersionGate, WireError, decode, encode, messages_pb2
 from optima.wire.keys import FLOW_WINDOW, publisher
@@ -92,6 +95,36 @@ class Ledger:
         if run_ending:
             self.values[:2] = 0.0
         self.values.flush()
+
+
+CRITIC_THREADS = 1  # the critic's passes run beside the learner's update, which the cores are for
+
+
+class CriticWeights:
+    """The learner's newest weights for the store's critic (PPO): subscribed, asked for while none have
+    arrived, swapped in by the loop before it values a batch's segments."""
+
+    def __init__(self, config: OptimaConfig, ctx: ServiceContext, counters: dict):
+        torch.set_num_threads(CRITIC_THREADS)
+        self.config, self.ctx, self.counters = config, ctx, counters
+        self.slot = PolicySlot(make_policy(config).eval(), config.transport.max_version_jump)
+        counters.update(weights_not_newer=0.0, critic_version=-1.0)
+        self.on_weights = weights_receiver(config, ctx, self.slot, counters)
+        self.subscription = ctx.session.declare_subscriber(ctx.keys.key("weights"), self.on_weights)
+
+    def refresh(self) -> bool:
+        """Swap in what arrived; whether the critic has weights (what the store serves a batch with)."""
+        if self.slot.swap():
+            self.counters["critic_version"] = float(self.slot.version)
+        return self.slot.ready.is_set()
+
+    def ask_if_missing(self) -> None:
+        """Periodic: a buffer started after the learner published asks for its latest weights."""
+        if not self.slot.ready.is_set():
+            ask_latest(self.config, self.ctx, self.on_weights)
+
+    def close(self) -> None:
+        self.subscription.undeclare()
 
 
 def take_segment(config: OptimaConfig, schema: RecordSchema, dims: Dims, store, versions: VersionGate,
@@ -308,10 +341,13 @@ class Buffer:
 
     def __init__(self, config: OptimaConfig, ctx: ServiceContext):
         self.config, self.ctx = config, ctx
-        self.store = make_store(config)
+        self.counters = {"batch_bytes": 0.0}
+        self.weights = CriticWeights(config, ctx, self.counters) if algorithm_of(config).critic else None
+        self.store = make_store(config, self.weights and make_critic(config, self.weights.slot.policy,
+                                                                     self.weights.refresh))
         self.schema, self.dims = record_schema(config), Dims.of(config.scenario)
         self.path = state_path(config)
-        self.counters = {"batch_bytes": 0.0, "state_restored": float(load_state(self.path, self.store))}
+        self.counters["state_restored"] = float(load_state(self.path, self.store))
         self.clock = PhaseClock(self.counters, "segment", "batch")
         if self.counters["state_restored"]:
             log.info("statistics restored from %s", self.path)
@@ -406,6 +442,8 @@ class Buffer:
         if self.journal is not None:
             self.journal.close(keep=orphaned)
         self.ledger.close(run_ending=not orphaned)
+        if self.weights is not None:
+            self.weights.close()
 
 
 def main(config: OptimaConfig, ctx: ServiceContext) -> None:
@@ -415,6 +453,8 @@ def main(config: OptimaConfig, ctx: ServiceContext) -> None:
                 ctx.session.declare_subscriber(ctx.keys.key("announce"), buffer.on_announce)]
     ctx.every(config.transport.status_interval_s, buffer.publish)
     ctx.every(config.buffer.state_every_s, buffer.save)
+    if buffer.weights is not None:
+        ctx.every(1.0, buffer.weights.ask_if_missing)
     ctx.health.ready()  # subscribed and answering batch requests
     while not ctx.stop.is_set():
         ctx.health.beat()

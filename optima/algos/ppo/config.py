@@ -22,7 +22,7 @@ class PPOConfig:
     clip: In[float, 0, 10, 'open'] = 0.2
     """ratio clip of the surrogate objective"""
     value_clip: In[float, 0, 1e6, 'open'] = 10.0
-    """value-function clip around the behaviour value"""
+    """value-function clip around the value the buffer's critic gave the step (its anchor)"""
     vf_coef: In[float, 0, 1000] = 0.5
     """value-loss coefficient (the authors': 0.1)"""
     ent_coef: In[float, 0, 100] = 2e-3

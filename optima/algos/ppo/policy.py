@@ -3,9 +3,10 @@ the value of the reward and the value of the safety cost (ppo.cost_critic separa
 for the cost's value); with the lateness constraint (ppo.travel_limit) a third head, the travel time's value,
 beside the cost's.
 
-Inference loads both: the values of every step at acting time are what GAE in the buffer and the clipped
-value losses need, and computing them where the observation already is saves a second pass over the data.
-The cost head is what a constrained update (ppo.constraint) needs; one trunk keeps it nearly free.
+Inference runs the actor alone (`act`); the buffer runs the critic (`values`) over each segment it serves, for
+GAE and the clipped value losses' anchors (critic.py): on the acting path the values were 55-60 % of a
+replica's forward (docs/performance.md). The cost head is what a constrained update (ppo.constraint) needs;
+one trunk keeps it nearly free.
 """
 
 from __future__ import annotations
@@ -55,12 +56,10 @@ class PPOPolicy(nn.Module):
 
     @torch.no_grad()
     def act(self, rows: Rows, deterministic: bool = False) -> dict[str, torch.Tensor]:
-        """The raw Gaussian sample (the environment clips it), its log-probability and the values."""
+        """The raw Gaussian sample (the environment clips it) and its log-probability."""
         dist = self.distribution(rows)
         action = dist.mean if deterministic else dist.sample()
-        value, cost_value, travel_value = self.values(rows)
-        return {"action": action, "log_prob": dist.log_prob(action).sum(-1), "value": value,
-                "cost_value": cost_value, "travel_value": travel_value}
+        return {"action": action, "log_prob": dist.log_prob(action).sum(-1)}
 
 
 def make_policy(config, spec: PolicySpec) -> PPOPolicy:

@@ -1,9 +1,11 @@
 """The buffer's on-policy queue for PPO: segments in, fresh training batches out.
 
-GAE and normalization are computed here, centrally, over every actor's data (the buffer has the behaviour
-values). The unit of freshness is the agent-sequence (one vehicle over one segment; a whole segment for CTCE,
-whose pool needs every vehicle of an environment-step): a unit whose mean policy-version gap to the learner
-exceeds `buffer.max_version_gap` is discarded. The global state is stored once per environment-step and a
+GAE and normalization are computed here, centrally, over every actor's data: the rewards, costs and travel
+times are scaled as segments arrive (the running returns follow each stream in order), and a segment's values
+(the `critic`, critic.py) and advantages are computed when its first unit is served, in one pass over the
+batch's new segments. The unit of freshness is the agent-sequence (one vehicle over one segment; a whole
+segment for CTCE, whose pool needs every vehicle of an environment-step): a unit whose mean policy-version gap
+to the learner exceeds `buffer.max_version_gap` is discarded. The global state is stored once per environment-step and a
 batch carries only the environment rows its agent-steps use. Every sequence received is, at any time,
 exactly one of queued, served or discarded; the counters add up.
 """
@@ -12,6 +14,7 @@ from __future__ import annotations
 
 from collections import deque
 from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
 
@@ -44,7 +47,7 @@ def gap_bucket_counts(gaps: np.ndarray) -> np.ndarray:
 class Unit:
     """Queued data: some vehicle columns of one stored segment."""
 
-    segment: dict  # {"agent": {name: [H, N, ...]}, "env": {name: [H, ...]}}
+    segment: dict  # {"agent": {name: [H, N, ...]}, "env": {name: [H, ...]}, "tail"/"scaled" until valued}
     columns: np.ndarray  # vehicle slots of this unit
     versions: np.ndarray  # policy version of each active agent-step
     sequences: int
@@ -52,9 +55,15 @@ class Unit:
     tag: int | None = None  # the buffer's journal entry of its segment
 
 
+SIGNALS = (("reward", "value", "advantage", "returns"), ("cost", "cost_value", "cost_advantage", "cost_returns"),
+           ("travel", "travel_value", "travel_advantage", "travel_returns"))
+"""each per-step signal with its value column and the advantage and returns derived from them"""
+
+
 @dataclass
 class OnPolicyStore:
     config: object  # OptimaConfig
+    critic: Callable | None = None  # segments -> their values (critic.SegmentCritic); `.ready`: weights are in
     queue: deque = field(default_factory=deque)
     learner_version: int = 0
     counters: dict = field(default_factory=lambda: {k: 0.0 for k in (
@@ -102,18 +111,9 @@ class OnPolicyStore:
         """Queue a segment's agent-sequences; the units made of it (what `released` will name under `tag`)."""
         mask, done = agent["mask"], agent["done"]
         self.episodes.add(source, agent["cost"], agent["travel"], done, mask, agent["arrived"])
-        advantage, returns = self._advantage(source, agent, tail, "reward", "value", self.reward_scaler,
-                                             self.advantage_stats)
-        cost_advantage, cost_returns = self._advantage(source, agent, tail, "cost", "cost_value", self.cost_scaler,
-                                                       self.cost_advantage_stats)
-        if self.travel:
-            travel_advantage, travel_returns = self._advantage(source, agent, tail, "travel", "travel_value",
-                                                               self.travel_scaler, self.travel_advantage_stats)
-        else:
-            travel_advantage = travel_returns = np.zeros_like(advantage)
-        segment = {"agent": {**agent, "advantage": advantage, "returns": returns, "cost_advantage": cost_advantage,
-                             "cost_returns": cost_returns, "travel_advantage": travel_advantage,
-                             "travel_returns": travel_returns}, "env": env}
+        scalers = {"reward": self.reward_scaler, "cost": self.cost_scaler, "travel": self.travel_scaler}
+        scaled = {signal: self._scaled(source, agent, signal, scalers[signal]) for signal, *_ in self._signals}
+        segment = {"agent": dict(agent), "env": env, "tail": tail, "scaled": scaled}  # valuing adds to its agent
         self.counters["segments_received"] += 1
         active = np.flatnonzero(mask.any(axis=0))
         groups = [active] if self.grouped and active.size else [np.array([n]) for n in active]
@@ -128,20 +128,38 @@ class OnPolicyStore:
             self.counters["sequences_queued"] += unit.sequences
         return len(groups)
 
-    def _advantage(self, source: tuple, agent: dict, tail: dict, signal_key: str, value_key: str,
-                   scaler: RewardScaler, stats: RunningMeanStd) -> tuple[np.ndarray, np.ndarray]:
-        """(advantage, returns) of one per-step signal column (the reward, the cost, the travel time) against its
-        recorded value column: scaled by its running return's std and its advantage standardized, as
-        buffer.normalization says, each signal with its own statistics."""
+    @property
+    def _signals(self) -> tuple:
+        """The signals whose advantages are computed: the travel time's only for its constraint."""
+        return SIGNALS if self.travel else SIGNALS[:2]
+
+    def _scaled(self, source: tuple, agent: dict, signal: str, scaler: RewardScaler) -> np.ndarray:
+        """A per-step signal scaled by its stream's running return's std, as buffer.normalization says."""
+        if self.config.buffer.normalization in ("reward", "reward_and_advantage"):
+            return scaler.scale(source, agent[signal], agent["done"], agent["mask"])
+        return agent[signal]
+
+    def _value(self, segments: list[dict]) -> None:
+        """The critic's values, then each signal's (advantage, returns) of the segments not yet valued, in place:
+        advantages standardized by running statistics as buffer.normalization says, each signal with its own."""
         cfg, ppo = self.config.buffer, self.config.ppo
-        mask, done, signal = agent["mask"], agent["done"], agent[signal_key]
-        value, tail_value = agent[value_key], tail[value_key]
-        if cfg.normalization in ("reward", "reward_and_advantage"):
-            signal = scaler.scale(source, signal, done, mask)
-        advantage, returns = gae(signal, value, done, mask, tail_value, ppo.gamma, ppo.gae_lambda)
-        if cfg.normalization in ("advantage", "reward_and_advantage"):
-            advantage = standardize(stats, advantage, mask)
-        return advantage, returns
+        stats = {"reward": self.advantage_stats, "cost": self.cost_advantage_stats,
+                 "travel": self.travel_advantage_stats}
+        for segment, values in zip(segments, self.critic(segments)):
+            agent = segment["agent"]
+            mask, done = agent["mask"], agent["done"]
+            for signal, value_name, advantage_name, returns_name in SIGNALS:
+                value, tail_value = values[value_name]
+                agent[value_name] = value
+                if signal not in segment["scaled"]:
+                    agent[advantage_name] = agent[returns_name] = np.zeros_like(value)
+                    continue
+                advantage, returns = gae(segment["scaled"][signal], value, done, mask, tail_value, ppo.gamma,
+                                         ppo.gae_lambda)
+                if cfg.normalization in ("advantage", "reward_and_advantage"):
+                    advantage = standardize(stats[signal], advantage, mask)
+                agent[advantage_name], agent[returns_name] = advantage, returns
+            del segment["tail"], segment["scaled"]  # valued: what is left is what batches carry
 
     def _release(self, unit: Unit) -> None:
         if unit.tag is not None:
@@ -166,9 +184,12 @@ class OnPolicyStore:
         The learner version is read once: announcements arrive on another thread, and the freshness check and
         the reported gap must both be against the same version.
         """
+        if self.critic is None:
+            raise RuntimeError("PPO's on-policy store serves batches valued by its critic: make_store(config, "
+                               "make_critic(config, policy))")
         learner_version = self.learner_version
         self.evict_stale(learner_version)
-        if self.queued_sequences < self.share:
+        if self.queued_sequences < self.share or not self.critic.ready:
             return None
         chosen, sequences = [], 0
         while sequences < self.share:
@@ -176,6 +197,9 @@ class OnPolicyStore:
             chosen.append(unit)
             sequences += unit.sequences
             self._release(unit)
+        fresh = {id(u.segment): u.segment for u in chosen if "tail" in u.segment}
+        if fresh:
+            self._value(list(fresh.values()))
         agent, env = assemble(chosen)
         gaps = learner_version - env["policy_version"][agent["env_row"]]
         for b, count in zip(GAP_BUCKETS, gap_bucket_counts(gaps)):
@@ -295,8 +319,9 @@ def assemble(units: list[Unit]) -> tuple[dict, dict]:
     return agent, {k: v[used] for k, v in env.items()}
 
 
-def make_store(config) -> OnPolicyStore:
-    return OnPolicyStore(config)
+def make_store(config, critic: Callable | None = None) -> OnPolicyStore:
+    """PPO's queue; it serves no batch until it has a `critic` whose weights are in (critic.SegmentCritic)."""
+    return OnPolicyStore(config, critic)
 
 
 __all__ = ["OnPolicyStore", "make_store", "version_gap", "is_stale", "assemble"]
