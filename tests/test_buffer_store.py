@@ -1,10 +1,15 @@
-"""The buffer's on-policy queue: freshness rule, accounting, shares, per-environment rows; no transport."""
+"""The buffer's on-policy queue: freshness rule, accounting, shares, per-environment rows, the critic's values and
+GAE; no transport."""
 
 import numpy as np
 import pytest
+import torch
 
+from optima.algos import make_critic, make_policy
 from optima.algos.ppo.store import OnPolicyStore
 from optima.config import OptimaConfig, from_dict
+from optima.rl.nets import Rows
+from optima.sim.core import IntersectionVecEnv
 
 
 class FeatureCritic:
@@ -164,3 +169,46 @@ def test_the_served_advantages_are_gae_of_the_scaled_rewards_against_the_critics
     np.testing.assert_allclose(batch["returns"], returns.T.ravel(), rtol=1e-5, atol=1e-6)
     np.testing.assert_array_equal(batch["value"], value.T.ravel())
     np.testing.assert_array_equal(batch["cost_value"], -value.T.ravel())
+
+
+@pytest.mark.parametrize("policy", ["ctde", "ctce"])
+def test_the_buffers_critic_values_each_active_row_as_the_policy_does_and_zero_elsewhere(policy):
+    """SegmentCritic's one pass over several segments and their tails equals `policy.values` on each environment
+    step's active rows alone (a CTCE pool reads only those); inactive slots get 0."""
+    config = from_dict(OptimaConfig, {"scenario": {"num_vehicles": 8}, "algo": {"policy": policy},
+                                      "ppo": {"constraint": "pid", "travel_limit": 100.0}})  # all three heads
+    torch.manual_seed(0)
+    model = make_policy(config).eval()
+    critic = make_critic(config, model)
+    env = IntersectionVecEnv(config.scenario, num_envs=2)
+    res, steps = env.reset(seed=3), []
+    for _ in range(7):
+        steps.append(res)
+        res = env.step(np.tile([0.0, 0.6], (*res.active.shape, 1)))
+    segments = []
+    for e in range(2):
+        stack = lambda name: np.stack([getattr(r, name)[e] for r in steps])
+        segments.append({"agent": {"observation": stack("observation"), "neighbours": stack("neighbours"),
+                                   "mask": stack("active")}, "env": {"global_state": stack("global_state")},
+                         "tail": {"observation": res.observation[e], "neighbours": res.neighbours[e],
+                                  "mask": res.active[e], "global_state": res.global_state[e]}})
+    segments[0]["agent"]["mask"][2:, 3] = False  # as if it arrived: no row of it is read
+    segments[1]["tail"]["mask"][5] = False
+    out = critic(segments)
+    assert critic.ready
+    for seg, values in zip(segments, out):
+        for t in range(8):
+            part = seg["agent"] if t < 7 else seg["tail"]
+            pick = (lambda a: a[t]) if t < 7 else (lambda a: a)
+            gs = seg["env"]["global_state"][t] if t < 7 else seg["tail"]["global_state"]
+            active = pick(part["mask"])
+            index = np.flatnonzero(active)
+            rows = Rows(torch.as_tensor(pick(part["observation"])[index]),
+                        torch.as_tensor(pick(part["neighbours"])[index]), torch.zeros(len(index), dtype=torch.long),
+                        torch.ones(len(index), dtype=torch.bool), torch.as_tensor(gs[None]))
+            with torch.no_grad():
+                reference = [v.numpy() for v in model.values(rows)]
+            for name, ref in zip(("value", "cost_value", "travel_value"), reference):
+                got = values[name][0][t] if t < 7 else values[name][1]
+                np.testing.assert_allclose(got[index], ref, rtol=1e-5, atol=1e-6)
+                assert not got[~active].any()
