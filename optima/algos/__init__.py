@@ -121,5 +121,5 @@ def make_learner(config, device, seed: int = 0):
     return _module(config, "learner").Learner(config, spec_for(config), device, seed)
 
 
-__all__ = ["Dims", "Field", "RecordSchema", "record_schema", "batch_schema", "policy_outputs", "make_store", "make_critic",
-           "make_policy", "make_learner", "synthetic_batch", "spec_for", "ALGORITHMS", "REGISTERED", "Algorithm", "algorithm_of"]
+__all__ = ["Dims", "Field", "RecordSchema", "record_schema", "batch_schema", "policy_outputs", "make_store",
+           "make_critic", "make_policy", "make_learner", "synthetic_batch", "spec_for", "ALGORITHMS", "REGISTERED", "Algorithm", "algorithm_of"]

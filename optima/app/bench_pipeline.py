@@ -5,11 +5,11 @@ Every process's CPU-seconds over the measured window come from /proc (actor, inf
 this process, which runs the router and the monitor), and the phases of each service's loop from the
 services' own clocks (runtime.PhaseClock). The bound is cores / (CPU-seconds per sample of the simulation +
 the inference forward + PPO's critic pass in the buffer + the learner update), each measured alone on one
-thread (optima/app/bench_parts.py): what the machine could train if it did nothing else. The loaded bound measures the same parts while every
-other core runs the update, as training keeps them: on shared or SMT cores a part costs more then, and
-that is the machine, not the pipeline. Whatever is not those parts at their loaded cost is overhead
-(serialization, the router hop, the buffer, Python glue), a fraction of the CPU-seconds spent; idle cores
-are reported apart.
+thread (optima/app/bench_parts.py): what the machine could train if it did nothing else. The loaded bound
+measures the same parts while every other core runs the update, as training keeps them: on shared or SMT
+cores a part costs more then, and that is the machine, not the pipeline. Whatever is not those parts at their
+loaded cost is overhead (serialization, the router hop, the buffer, Python glue), a fraction of the
+CPU-seconds spent; idle cores are reported apart.
 """
 
 from __future__ import annotations

@@ -119,8 +119,9 @@ class CriticWeights:
         return self.slot.ready.is_set()
 
     def ask_if_missing(self) -> None:
-        """Periodic: a buffer started after the learner published asks for its latest weights."""
-        if not self.slot.ready.is_set():
+        """Periodic: a buffer started after the learner published asks for its latest weights, until some
+        arrived (swapped in or waiting for the loop's next swap)."""
+        if self.slot.gate.newest is None:
             ask_latest(self.config, self.ctx, self.on_weights)
 
     def close(self) -> None:
@@ -343,8 +344,8 @@ class Buffer:
         self.config, self.ctx = config, ctx
         self.counters = {"batch_bytes": 0.0}
         self.weights = CriticWeights(config, ctx, self.counters) if algorithm_of(config).critic else None
-        self.store = make_store(config, self.weights and make_critic(config, self.weights.slot.policy,
-                                                                     self.weights.refresh))
+        critic = None if self.weights is None else make_critic(config, self.weights.slot.policy, self.weights.refresh)
+        self.store = make_store(config, critic)
         self.schema, self.dims = record_schema(config), Dims.of(config.scenario)
         self.path = state_path(config)
         self.counters["state_restored"] = float(load_state(self.path, self.store))

@@ -9,7 +9,8 @@ from optima.algos.ppo.config import PPOConfig
 ALGORITHM = Algorithm(
     name="ppo", config=PPOConfig, summary="PPO (on-policy queue, GAE in the buffer; constraint: Lagrangian or PID)",
     record="optima.algos.ppo.record", store="optima.algos.ppo.store", policy="optima.algos.ppo.policy",
-    learner="optima.algos.ppo.learner", critic="optima.algos.ppo.critic", on_policy=True, squashed_actions=False, bf16=True, compiled=True,
+    learner="optima.algos.ppo.learner", critic="optima.algos.ppo.critic", on_policy=True, squashed_actions=False,
+    bf16=True, compiled=True,
     curves={"policy_loss": "policy_loss", "critic_loss": "value_loss", "entropy": "entropy",
             "episode_cost": "episode_cost", "episode_success": "episode_success", "cost_limit": "cost_limit",
             "cost_multiplier": "cost_multiplier", "constraint_start": "constraint_start",
