@@ -7,7 +7,7 @@ import pytest
 
 from optima.sim.core import IntersectionVecEnv
 from optima.sim.geometry import TURN_LEFT, TURN_STRAIGHT
-from optima.sim.metrics import PAPER_METRICS
+from optima.sim.metrics import _SUMS, PAPER_METRICS, EpisodeMetrics, record_step_reference
 from optima.sim.obs import NEIGHBOUR_FEATURES
 from optima.configtools import ConfigError
 from optima.sim.config import ScenarioConfig
@@ -183,3 +183,36 @@ def test_observed_priority_is_what_the_rules_would_say_if_the_two_touched_now(ge
     kinematic = without.place(0, x=[1.75, b_x], y=[-10.0, 1.75], heading=[NORTH, WEST], speed=0.0,
                               route=[route_id(env.geo, 0, 0, "straight"), route_id(env.geo, 1, 0, "straight")])
     np.testing.assert_array_equal(res.neighbours[..., :-1], kinematic.neighbours)
+
+
+def random_step(rng: np.random.Generator, envs: int, vehicles: int) -> dict:
+    """One step's record_step arrays with every flag mixed: absent, present, acting, arriving, touching."""
+    present = rng.random((envs, vehicles)) < 0.8
+    acted = present & (rng.random((envs, vehicles)) < 0.8)
+    flag = lambda p: rng.random((envs, vehicles)) < p
+    distance = rng.uniform(0.0, 80.0, (envs, vehicles, vehicles))
+    distance[~(present[:, :, None] & present[:, None, :])] = np.inf  # absent vehicles are at no distance
+    return dict(acted=acted, speed=rng.normal(3.0, 4.0, (envs, vehicles)),
+                acceleration=rng.normal(0.0, 2.0, (envs, vehicles)), in_zone=flag(0.4) & present, present=present,
+                front=rng.random((envs, vehicles)), limited=rng.random((envs, vehicles)), in_contact=flag(0.2),
+                crash_pairs=rng.integers(0, 4, envs), off_road=flag(0.05), arrived_now=flag(0.05),
+                truncated_now=flag(0.02), steps_now=rng.integers(1, 1000, envs), distance=distance,
+                rule_counts=rng.integers(0, 3, (envs, len(RULES))).astype(float))
+
+
+def test_the_compiled_metrics_equal_their_numpy_reference():
+    """EpisodeMetrics' one-pass kernel against record_step_reference, column by column, over many steps (the
+    zone_max column is a running maximum, the others sums)."""
+    rng = np.random.default_rng(7)
+    for envs, vehicles in ((1, 1), (3, 7), (8, 40)):
+        metrics = EpisodeMetrics(envs, vehicles)
+        sums, crashed = np.zeros_like(metrics.sums), np.zeros_like(metrics.crashed)
+        for _ in range(25):
+            step = random_step(rng, envs, vehicles)
+            metrics.record_step(**step)
+            record_step_reference(sums, crashed, **step)
+        for k, name in enumerate(_SUMS):
+            np.testing.assert_allclose(metrics.sums[:, k], sums[:, k], rtol=1e-12, atol=1e-9, err_msg=name)
+        np.testing.assert_array_equal(metrics.crashed, crashed)
+        if vehicles > 1:  # the draws reached the pair and crash columns
+            assert (sums[:, _SUMS.index("pair_steps")] > 0).all() and (sums[:, _SUMS.index("crash_steps")] > 0).all()

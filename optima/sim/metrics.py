@@ -27,6 +27,7 @@ agent acted; "in the conflict zone" means the vehicle's centre is inside the int
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 from optima.sim.rules import RULES
 
@@ -87,50 +88,14 @@ class EpisodeMetrics:
             self.sums[env] = 0.0
             self.crashed[env] = False
 
-    def _add(self, name: str, value) -> None:
-        self.sums[:, _INDEX[name]] += value
-
     def record_step(self, *, acted, speed, acceleration, in_zone, present, front, limited, in_contact,
                     crash_pairs, off_road, arrived_now, truncated_now, steps_now, distance, rule_counts) -> None:
         """Per-vehicle arrays [E, N] after the step (`acted` masks agent-steps; front/limited normalized);
         in_contact: the vehicle touched another during the step; truncated_now: the horizon cut it off;
-        crash_pairs [E]: contacting pairs."""
-        zone = acted & in_zone
-        self._add("success", (arrived_now & acted).sum(1))
-        self._add("out_of_road", (off_road & acted).sum(1))
-        self._add("timed_out", (truncated_now & acted).sum(1))
-        self._add("reversing", (acted & (speed < 0)).sum(1))
-        touched = in_contact & acted
-        events = touched.sum(1)
-        self._add("crash_vehicle", events)
-        self._add("crash_pairs", crash_pairs)
-        self.crashed |= touched
-        self._add("agent_steps", acted.sum(1))
-        self._add("speed", np.where(acted, speed, 0).sum(1))
-        self._add("acceleration", np.where(acted, np.abs(acceleration), 0).sum(1))
-        self._add("front", np.where(acted, front, 0).sum(1))
-        self._add("limited", np.where(acted, limited, 0).sum(1))
-        self._add("zone_agent_steps", zone.sum(1))
-        self._add("zone_speed", np.where(zone, speed, 0).sum(1))
-        self._add("zone_acceleration", np.where(zone, np.abs(acceleration), 0).sum(1))
-        self._add("zone_front", np.where(zone, front, 0).sum(1))
-        self._add("zone_limited", np.where(zone, limited, 0).sum(1))
-        self._add("arrive_steps", np.where(arrived_now & acted, steps_now[:, None], 0).sum(1))
-        self._add("steps", 1)
-        zone_count = (present & in_zone).sum(1)
-        self._add("zone_count", zone_count)
-        idx = _INDEX["zone_max"]
-        self.sums[:, idx] = np.maximum(self.sums[:, idx], zone_count)
-        crashed = events > 0
-        self._add("crash_steps", crashed)
-        self._add("zone_count_at_crash", np.where(crashed, zone_count, 0))
-        pair_mask = present[:, :, None] & present[:, None, :] & ~np.eye(present.shape[1], dtype=bool)
-        pairs = pair_mask.sum((1, 2))
-        mean_dist = np.where(pair_mask, distance, 0).sum((1, 2)) / np.maximum(pairs, 1)
-        self._add("pair_distance", np.where(pairs > 0, mean_dist, 0))
-        self._add("pair_steps", pairs > 0)
-        for r, name in enumerate(RULES):
-            self._add(f"rule_{name}", rule_counts[:, r])
+        crash_pairs [E]: contacting pairs. One compiled pass (`_accumulate`), pinned to `record_step_reference`."""
+        _accumulate(self.sums, self.crashed, acted, speed, acceleration, in_zone, present, front, limited,
+                    in_contact, np.asarray(crash_pairs, dtype=np.float64), off_road, arrived_now, truncated_now,
+                    np.asarray(steps_now, dtype=np.float64), distance, np.asarray(rule_counts, dtype=np.float64))
 
     def finish(self, env: int) -> dict[str, float]:
         s = dict(zip(_SUMS, self.sums[env]))
@@ -163,6 +128,109 @@ class EpisodeMetrics:
         }
         out.update({f"right_of_way_{r}": ratio(s[f"rule_{r}"], rule_total) for r in RULES})
         return {k: float(v) for k, v in out.items()}
+
+
+
+def record_step_reference(sums: np.ndarray, crashed: np.ndarray, *, acted, speed, acceleration, in_zone, present,
+                          front, limited, in_contact, crash_pairs, off_road, arrived_now, truncated_now, steps_now,
+                          distance, rule_counts) -> None:
+    """The definition `EpisodeMetrics.record_step` compiles, in numpy over [E, N] (tests pin the kernel to it):
+    each step's increments of the running sums `sums` [E, len(_SUMS)] and `crashed` [E, N]."""
+    def add(name: str, value) -> None:
+        sums[:, _INDEX[name]] += value
+
+    zone = acted & in_zone
+    add("success", (arrived_now & acted).sum(1))
+    add("out_of_road", (off_road & acted).sum(1))
+    add("timed_out", (truncated_now & acted).sum(1))
+    add("reversing", (acted & (speed < 0)).sum(1))
+    touched = in_contact & acted
+    events = touched.sum(1)
+    add("crash_vehicle", events)
+    add("crash_pairs", crash_pairs)
+    crashed |= touched
+    add("agent_steps", acted.sum(1))
+    add("speed", np.where(acted, speed, 0).sum(1))
+    add("acceleration", np.where(acted, np.abs(acceleration), 0).sum(1))
+    add("front", np.where(acted, front, 0).sum(1))
+    add("limited", np.where(acted, limited, 0).sum(1))
+    add("zone_agent_steps", zone.sum(1))
+    add("zone_speed", np.where(zone, speed, 0).sum(1))
+    add("zone_acceleration", np.where(zone, np.abs(acceleration), 0).sum(1))
+    add("zone_front", np.where(zone, front, 0).sum(1))
+    add("zone_limited", np.where(zone, limited, 0).sum(1))
+    add("arrive_steps", np.where(arrived_now & acted, steps_now[:, None], 0).sum(1))
+    add("steps", 1)
+    zone_count = (present & in_zone).sum(1)
+    add("zone_count", zone_count)
+    idx = _INDEX["zone_max"]
+    sums[:, idx] = np.maximum(sums[:, idx], zone_count)
+    crash_step = events > 0
+    add("crash_steps", crash_step)
+    add("zone_count_at_crash", np.where(crash_step, zone_count, 0))
+    pair_mask = present[:, :, None] & present[:, None, :] & ~np.eye(present.shape[1], dtype=bool)
+    pairs = pair_mask.sum((1, 2))
+    mean_dist = np.where(pair_mask, distance, 0).sum((1, 2)) / np.maximum(pairs, 1)
+    add("pair_distance", np.where(pairs > 0, mean_dist, 0))
+    add("pair_steps", pairs > 0)
+    for r, name in enumerate(RULES):
+        add(f"rule_{name}", rule_counts[:, r])
+
+
+_RULE0 = _INDEX[f"rule_{RULES[0]}"]
+assert [_INDEX[f"rule_{r}"] for r in RULES] == list(range(_RULE0, _RULE0 + len(RULES)))
+
+
+@njit(cache=True)
+def _accumulate(sums, crashed, acted, speed, acceleration, in_zone, present, front, limited, in_contact,
+                crash_pairs, off_road, arrived_now, truncated_now, steps_now, distance, rule_counts):
+    """record_step_reference in one pass; the columns are _SUMS' positions, named beside each."""
+    num_envs, num_vehicles = acted.shape
+    for e in range(num_envs):
+        row = sums[e]
+        events, zone_count, pairs, distance_sum = 0, 0, 0, 0.0
+        for i in range(num_vehicles):
+            if present[e, i]:
+                zone_count += in_zone[e, i]
+                for j in range(num_vehicles):
+                    if j != i and present[e, j]:
+                        pairs += 1
+                        distance_sum += distance[e, i, j]
+            if not acted[e, i]:
+                continue
+            touched = in_contact[e, i]
+            crashed[e, i] |= touched
+            events += touched
+            row[0] += arrived_now[e, i]                      # success
+            row[1] += off_road[e, i]                         # out_of_road
+            row[4] += 1                                      # agent_steps
+            row[5] += speed[e, i]                            # speed
+            row[6] += abs(acceleration[e, i])                # acceleration
+            row[7] += front[e, i]                            # front
+            row[8] += limited[e, i]                          # limited
+            if in_zone[e, i]:
+                row[9] += 1                                  # zone_agent_steps
+                row[10] += speed[e, i]                       # zone_speed
+                row[11] += abs(acceleration[e, i])           # zone_acceleration
+                row[12] += front[e, i]                       # zone_front
+                row[13] += limited[e, i]                     # zone_limited
+            if arrived_now[e, i]:
+                row[14] += steps_now[e]                      # arrive_steps
+            row[22] += truncated_now[e, i]                   # timed_out
+            row[23] += speed[e, i] < 0                       # reversing
+        row[2] += events                                     # crash_vehicle
+        row[3] += crash_pairs[e]                             # crash_pairs
+        row[15] += 1                                         # steps
+        row[16] += zone_count                                # zone_count
+        row[17] = max(row[17], zone_count)                   # zone_max
+        if events > 0:
+            row[18] += 1                                     # crash_steps
+            row[19] += zone_count                            # zone_count_at_crash
+        if pairs > 0:
+            row[20] += distance_sum / pairs                  # pair_distance
+            row[21] += 1                                     # pair_steps
+        for r in range(rule_counts.shape[1]):
+            row[_RULE0 + r] += rule_counts[e, r]
 
 
 CLASSES = ("cav", "human")
