@@ -176,20 +176,41 @@ def test_neighbour_kernel_matches_numpy_reference(rng):
 
 
 def test_nearest_neighbours_kernel_matches_a_stable_sort(rng):
-    """Nearest first, ties in index order (rounded distances make many), only within the radius, -1 padded."""
+    """Nearest first, ties in index order (rounded distances make many), only present ones within the radius,
+    -1 padded."""
     from optima.sim import kernels
 
     e, n, k, radius = 4, 40, 6, 20.0
     distance = np.round(rng.uniform(0.0, 30.0, (e, n, n)))
     distance[:, np.arange(n), np.arange(n)] = np.inf
     distance[0, 3] = np.inf  # an agent with no one in reach
+    present = rng.random((e, n)) < 0.9  # the absent are no one's neighbours and have none
     out = np.empty((e, n, k), dtype=np.int64)
-    kernels.nearest_neighbours(distance, radius, out)
+    kernels.nearest_neighbours(distance, present, radius, out)
     for env in range(e):
         for i in range(n):
-            order = [j for j in np.argsort(distance[env, i], kind="stable") if distance[env, i, j] <= radius][:k]
+            order = [j for j in np.argsort(distance[env, i], kind="stable")
+                     if distance[env, i, j] <= radius and present[env, j] and present[env, i]][:k]
             assert out[env, i].tolist() == order + [-1] * (k - len(order))
+    assert (out[~present] == -1).all() and (out[present] >= 0).any()
 
+
+
+def test_contact_pairs_kernel_lists_what_numpy_lists(rng):
+    """The touching pairs i < j with an acting member, in np.nonzero's order (the fault and penalty sums
+    follow that order)."""
+    from optima.sim import kernels
+
+    for e, n in ((1, 1), (3, 9), (8, 40)):
+        upper = rng.random((e, n, n)) < 0.1
+        contact = np.triu(upper, 1) | np.triu(upper, 1).transpose(0, 2, 1)  # symmetric, as pairwise fills it
+        acted = rng.random((e, n)) < 0.7
+        ee, ii, jj = np.nonzero(np.triu(contact, 1))
+        keep = acted[ee, ii] | acted[ee, jj]
+        got = kernels.contact_pairs(contact, acted)
+        for a, b in zip(got, (ee[keep], ii[keep], jj[keep])):
+            np.testing.assert_array_equal(a, b)
+        assert n == 1 or len(got[0]) > 0
 
 def test_fewer_vehicles_spawn_in_the_nearest_slots_and_count_as_the_episode():
     """spawn_vehicles (the vehicle-count curriculum) fills the nearest slots of every lane, leaves the rest

@@ -256,9 +256,10 @@ class IntersectionVecEnv:
 
         result = self._observe(geo, acted, terminated=terminated, truncated=truncated, env_done=env_done)
         lidar_norm = self._lidar_normalized
+        front = lidar_norm[..., self._front].min(axis=-1)  # the nearest reading ahead, normalized
         exited = leaving & ~arrived  # left the road for good
         terms = self._rewards(geo, previous_s, acted, arrived, off_road, exited, crash_penalty,
-                             lidar_norm * cfg.lidar_range, change)
+                              front * cfg.lidar_range, change)
         self._earned += terms["progress"]
         result.reward_terms = {k: v.astype(np.float32) for k, v in terms.items()}
         result.reward = sum(terms.values()).astype(np.float32)
@@ -266,7 +267,7 @@ class IntersectionVecEnv:
         result.travel = travel_of(cfg, acted, terminated & ~arrived, self.steps)
         measured = dict(
             acted=acted, speed=st.speed, acceleration=st.acceleration, in_zone=in_zone, present=st.present | leaving,
-            front=lidar_norm[..., self._front].min(axis=-1), limited=(lidar_norm >= 1.0).mean(axis=-1),
+            front=front, limited=(lidar_norm >= 1.0).mean(axis=-1),
             in_contact=crash_events > 0, crash_pairs=crash_pairs, off_road=off_road, arrived_now=arrived,
             truncated_now=truncated, steps_now=self.steps, distance=geo.distance, rule_counts=rule_counts)
         self.metrics.record_step(**measured)
@@ -388,9 +389,7 @@ class IntersectionVecEnv:
         per_unit = {"vehicle_step": events > 0, "pair": events, "onset": onset.sum(axis=-1)}[cfg.crash_penalty_unit]
         penalty = per_unit * cfg.penalty_crash
         rule_counts = np.zeros((self.num_envs, len(RULES)))
-        e, i, j = np.nonzero(np.triu(contact, 1))
-        keep = acted[e, i] | acted[e, j]
-        e, i, j = e[keep], i[keep], j[keep]
+        e, i, j = kernels.contact_pairs(contact, acted)
         pair_count = np.bincount(e, minlength=self.num_envs)
         if e.size:
             fault, rule = assign_fault(self._pairs(e, i, j, geo), cfg.lane_width, cfg.vehicle_width,
@@ -428,7 +427,7 @@ class IntersectionVecEnv:
             out[e, i, k] = np.where(fault == 0, 1.0, np.where(fault == 1, -1.0, 0.0))
         return out
 
-    def _rewards(self, geo: Geometry, previous_s, acted, arrived, off_road, exited, crash_penalty, lidar,
+    def _rewards(self, geo: Geometry, previous_s, acted, arrived, off_road, exited, crash_penalty, ahead_m,
                  action_change) -> dict[str, np.ndarray]:
         cfg, st = self.config, self.state
         limit = progress_limit(cfg)
@@ -445,9 +444,8 @@ class IntersectionVecEnv:
             "svo": np.zeros_like(progress),
         }
         if cfg.safe_distance:
-            d = lidar[..., self._front].min(axis=-1)
-            close = d < cfg.safe_distance_threshold
-            terms["safe_distance"] = np.where(close, -cfg.safe_distance_coef * (cfg.safe_distance_threshold - d)
+            close = ahead_m < cfg.safe_distance_threshold  # ahead_m: metres to the nearest reading ahead
+            terms["safe_distance"] = np.where(close, -cfg.safe_distance_coef * (cfg.safe_distance_threshold - ahead_m)
                                               / cfg.safe_distance_threshold, 0.0)
         terms = {k: np.where(acted, v, 0.0) for k, v in terms.items()}
         if cfg.svo:
@@ -473,9 +471,8 @@ class IntersectionVecEnv:
             turn=routes.turn[st.route], s_route=s, route_length=routes.length[st.route], route_px=px, route_py=py,
             x=st.x, y=st.y, lidar=lidar)
         observation[~(st.alive | observers)] = 0.0  # agents that finished now keep their last observation
-        dist = np.where(st.present[:, :, None] & st.present[:, None, :], geo.distance, np.inf)
         index = np.empty((self.num_envs, self.num_vehicles, cfg.neighbours), dtype=np.int64)
-        kernels.nearest_neighbours(dist, cfg.neighbour_radius, index)
+        kernels.nearest_neighbours(geo.distance, st.present, cfg.neighbour_radius, index)
         index[~st.alive] = -1
         neighbours = np.empty(index.shape + (len(obs.neighbour_features(cfg)),), dtype=np.float32)
         kernels.neighbour_features(index, st.x, st.y, st.heading, st.speed, cfg.neighbour_radius, cfg.max_speed,

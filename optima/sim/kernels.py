@@ -260,17 +260,18 @@ def pairwise(x, y, heading, solid, length, width, out_contact, out_distance):
 
 
 @njit(cache=True)
-def nearest_neighbours(distance, radius, out_index):
-    """Indices of the k nearest others within radius, nearest first (ties in index order), -1 padded."""
+def nearest_neighbours(distance, present, radius, out_index):
+    """Indices of the k nearest other present vehicles within radius of each present one, nearest first (ties
+    in index order), -1 padded (all -1 for an absent one)."""
     num_envs, num_vehicles, k_max = out_index.shape
     best_d, best_j = np.empty(k_max), np.empty(k_max, np.int64)  # the k best so far, sorted
     for e in range(num_envs):
         for i in range(num_vehicles):
             row = distance[e, i]
             count = 0
-            for j in range(num_vehicles):
+            for j in range(num_vehicles if present[e, i] else 0):
                 d = row[j]
-                if d > radius or (count == k_max and d >= best_d[k_max - 1]):
+                if not present[e, j] or d > radius or (count == k_max and d >= best_d[k_max - 1]):
                     continue
                 pos = count if count < k_max else k_max - 1  # a full list drops its last
                 while pos > 0 and best_d[pos - 1] > d:
@@ -470,3 +471,20 @@ def resolve_contacts(x, y, heading, speed, solid, length, width, restitution, fr
                             listed = False
             if not moved:
                 break
+
+
+@njit(cache=True)
+def contact_pairs(contact, acted):
+    """(e, i, j) of every touching pair i < j with at least one of the two acting, in row-major order: what
+    np.nonzero(np.triu(contact, 1)) filtered by acted[e, i] | acted[e, j] lists (the reference it is tested
+    against), without the [E, N, N] temporaries."""
+    num_envs, num_vehicles = acted.shape
+    found = np.empty((3, num_envs * num_vehicles * (num_vehicles - 1) // 2), np.int64)
+    count = 0
+    for e in range(num_envs):
+        for i in range(num_vehicles):
+            for j in range(i + 1, num_vehicles):
+                if contact[e, i, j] and (acted[e, i] or acted[e, j]):
+                    found[0, count], found[1, count], found[2, count] = e, i, j
+                    count += 1
+    return found[0, :count], found[1, :count], found[2, :count]
