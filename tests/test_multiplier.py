@@ -94,6 +94,29 @@ def test_the_success_floor_is_relative_to_the_best_success_yields_by_the_shortfa
     assert resumed.yielding(0.6) == pytest.approx(0.75)
 
 
+
+def test_the_floor_yields_at_its_pace_by_how_deep_and_how_long_the_shortfall_is():
+    """ppo.constraint_floor_updates: a shallow dip (0.864 under a floor of 0.877) held 183 updates costs a
+    paced integral a few percent where the per-update yield (1) takes almost all of it; a standstill yields
+    about exp(-1) per pace, never all at once; pace 1 is the share success / (floor x best) per update."""
+    def dipped(pace: int, success: float, updates: int) -> float:
+        m = Multiplier(PPOConfig(constraint="pid", cost_limit=25.0, constraint_success_floor=0.9,
+                                 constraint_floor_updates=pace))
+        for _ in range(400):
+            m.update(100.0, episode_success=0.974)  # pressed while driving: the integral grows
+        before = float(m.integral)
+        for _ in range(updates):
+            m.update(100.0, episode_success=success)
+        return float(m.integral) / before
+
+    assert dipped(1, 0.864, 183) < 0.1
+    assert 0.95 < dipped(122, 0.864, 183) < 1.0
+    assert dipped(122, 0.0, 1) == pytest.approx(1 - 1 / 122)
+    assert dipped(122, 0.0, 122) == pytest.approx(math.exp(-1), rel=0.01)
+    assert dipped(1, 0.5, 1) == pytest.approx(0.5 / (0.9 * 0.974))
+    with pytest.raises(ConfigError, match="constraint_floor_updates"):
+        from_dict(OptimaConfig, {"ppo": {"constraint_floor_updates": 0}})
+
 def test_a_delayed_constraint_waits_then_anneals_its_limit():
     """ppo.constraint_delay: the multiplier stays at its initial value and the limit at its start until that
     fraction of the budget, then the curriculum runs its own fraction."""

@@ -102,11 +102,18 @@ class PPOConfig:
     constraint from this fraction of the schedule all the same"""
     constraint_success_floor: In[float, 0, 1] = 0.0
     """once the constraint acts, while the training success is below this fraction of its best since the start
-    the cost's multiplier yields instead of growing: its integral (lagrangian: lambda) keeps the share success /
-    (floor x best) per update, so a policy the constraint slows into a jam gets its arrivals back before the
-    contacts are pressed further (0: off). Relative, because the constraint itself raises the success (at 40
+    the cost's multiplier yields instead of growing: its integral (lagrangian: lambda) shrinks by the shortfall
+    at the pace of constraint_floor_updates, so a policy the constraint slows into a jam gets its arrivals back
+    before the contacts are pressed further (0: off). Relative, because the constraint itself raises the success (at 40
     vehicles the reward alone stops near 0.7). Without it the baseline arm's lambda rose to 72-81 while its
     training success fell from 0.95 to 0 and it stood still (docs/safe-policies.md, thirtieth round)"""
+    constraint_floor_updates: In[int, 1, 1_000_000] = 1
+    """the pace of the floor's yield: below it each update takes shortfall / this off the integral's share
+    (shortfall = 1 - success / (floor x best)), so a slide yields in proportion to how deep and how long it is
+    (a shortfall s held this many updates keeps about exp(-s)). 1, all of it each update, is how the
+    thirty-first round ran: there a dip to 0.864 against 0.877 for 1.5M samples took lambda from 46 to 0.65
+    and the training cost from 48 to 261 (docs/safe-policies.md, thirty-second round). 122 updates of 8,192
+    agent-steps are 1M samples"""
     travel_gain: In[float, 0, 1e4, 'open'] = 10.0
     """the travel multiplier's gains (pid_kp, pid_ki, pid_kd; multiplier_lr) are the cost's times this. A travel
     time cannot exceed its limit by more than horizon / limit, where the episode cost runs at 10x its limit and

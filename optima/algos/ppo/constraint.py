@@ -17,8 +17,8 @@ ppo.constraint_start_success (by ppo.constraint_start_by at the latest). The sta
 checkpoints carry it and a resumed learner continues with the same lambda and start.
 
 Where the training success falls below ppo.constraint_success_floor x its best since the start, the cost's
-multiplier yields (its integral shrinks in proportion to the shortfall) rather than pressing a policy that is
-jamming further.
+multiplier yields (its integral shrinks in proportion to the shortfall, at the pace ppo.constraint_floor_updates
+sets) rather than pressing a policy that is jamming further.
 
 A second multiplier mu, learned the same way on a fixed limit with its gains times ppo.travel_gain, bounds the
 travel time (ppo.travel_limit): the advantage is then (A_reward - lambda A_cost - mu A_travel) / (1 + lambda +
@@ -83,12 +83,14 @@ class Multiplier(nn.Module):
         return math.isfinite(self.start) and progress >= self.start
 
     def yielding(self, episode_success: float) -> float:
-        """The share of the cost multiplier's integral kept this update: success / (floor x the best training
-        success since the constraint started) below that, else 1 (it grows or shrinks with the violation)."""
+        """The share of the cost multiplier's integral kept this update: below floor x the best training success
+        since the constraint started, 1 - shortfall / ppo.constraint_floor_updates with shortfall 1 - success /
+        (floor x best), else 1 (it grows or shrinks with the violation)."""
         peak = float(self.peak_success)
         if self.floor <= 0 or not math.isfinite(episode_success) or not peak > 0:
             return 1.0
-        return min(1.0, episode_success / (self.floor * peak))
+        shortfall = max(0.0, 1.0 - episode_success / (self.floor * peak))
+        return 1.0 - shortfall / self.cfg.constraint_floor_updates
 
     def update(self, episode_cost: float, progress: float = 1.0, episode_success: float = math.nan) -> float:
         """One step of lambda on a new measurement of the episode cost (the travel time's multiplier: of the
