@@ -12,6 +12,7 @@ from pathlib import Path
 
 from optima.algos import algorithm_of
 from optima.config import ALGORITHM_NAMES, RunConfig, parse_value
+from optima.process import cpu_list, pin_process
 
 
 def _single_thread() -> None:
@@ -112,6 +113,8 @@ def cmd_serve(args) -> int:
 
     from optima.runtime import run_service
 
+    if args.cpus is not None:  # the threads imports started, and every later one by inheritance
+        pin_process(args.cpus)
     config = _config(args)
     if args.service == "router":
         from optima.runtime import run_router
@@ -357,6 +360,8 @@ def serve_args(serve: argparse.ArgumentParser) -> None:
                        help="replica / rank / actor index; auto: a number from the host name (replicas of a "
                             "Kubernetes Deployment or a compose --scale)")
     serve.add_argument("--resume", action="store_true", help="learner: continue from the run's last checkpoint")
+    serve.add_argument("--cpus", type=cpu_list, default=None, metavar="LIST",
+                       help="run on these CPUs only, e.g. 0,1 (the local launcher's run.cores)")
     serve.add_argument("--parent", type=int, default=None, metavar="PID",
                        help="exit (as on SIGTERM) when process PID, the launcher that started this one, dies")
 

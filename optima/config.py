@@ -291,6 +291,11 @@ class RunConfig:
     restart_backoff_s: In[float, 0, 3600] = 1.0
     """wait before restarting a service that exited; doubled for each further exit of it within
     restart_window_s, at most 30 s"""
+    cores: Literal["shared", "learner_apart"] = "shared"
+    """the local deployment's CPUs: shared (the kernel places every process on every core) or learner_apart
+    (each learner rank pinned to a core of its own, the last ones; the actors, inference, buffer and this
+    process's router to the others), so that the update's caches are not the actor chain's; shared where the
+    cores are no more than the learner ranks"""
     restart_window_s: In[float, 1, 1e7] = 600.0
     """how long an exit counts against max_restarts and the backoff: an instance that exits once an hour is
     restarted after restart_backoff_s every time, one that exits max_restarts + 1 times within this ends the

@@ -3,6 +3,7 @@ die with, logging, the allocator."""
 
 from __future__ import annotations
 
+import argparse
 import logging
 import os
 import signal
@@ -97,3 +98,33 @@ def keep_freed_memory() -> bool:
         return False
     m_trim_threshold, m_mmap_threshold = -1, -3
     return bool(mallopt(m_mmap_threshold, 32 << 20)) and bool(mallopt(m_trim_threshold, 1 << 30))
+
+
+def core_plan(mode: str, learners: int, cores: list[int]) -> tuple[list[int], list[int]] | None:
+    """run.cores as (the learner ranks' cores, one each, and every other process's), from the CPUs this
+    process may use; None to leave the placement to the kernel (shared, or no core to spare)."""
+    cores = sorted(cores)
+    if mode == "shared" or len(cores) <= learners:
+        return None
+    return cores[len(cores) - learners:], cores[:len(cores) - learners]
+
+
+def pin_process(cores: list[int]) -> None:
+    """Every thread of this process onto `cores` (threads started later inherit it)."""
+    for task in os.listdir("/proc/self/task"):
+        try:
+            os.sched_setaffinity(int(task), cores)
+        except ProcessLookupError:  # a thread that ended meanwhile
+            pass
+
+
+def cpu_list(text: str) -> list[int]:
+    """--cpus: CPU numbers this process may run on (os.sched_getaffinity), comma-separated."""
+    allowed = sorted(os.sched_getaffinity(0))
+    try:
+        cpus = sorted({int(part) for part in text.split(",")})
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be CPU numbers separated by commas, e.g. 0,1, got {text!r}") from None
+    if not cpus or not set(cpus) <= set(allowed):
+        raise argparse.ArgumentTypeError(f"CPUs {text!r}: this process may use only {','.join(map(str, allowed))}")
+    return cpus

@@ -1,4 +1,5 @@
-"""Signals for a foreground job (optima.process.Interrupts): a Ctrl-C or SIGTERM is raised only where the job
+"""Process placement (run.cores: which CPUs each local service runs on), and signals for a foreground job
+(optima.process.Interrupts): a Ctrl-C or SIGTERM is raised only where the job
 asks, never inside a lock's handling (before: a SIGINT that landed in `threading.Event.wait` became
 `RuntimeError: release unlocked lock` and the launcher died without its final checkpoint)."""
 
@@ -48,3 +49,67 @@ def test_a_signal_is_raised_where_the_job_asks_and_later_ones_are_counted():
         if child.poll() is None:
             child.kill()
     assert child.returncode == 0 and out.strip() == "heard [1] then 2 restored True", out
+
+
+def test_the_core_plan_gives_each_learner_rank_a_core_of_its_own_or_leaves_placement_to_the_kernel():
+    from optima.process import core_plan
+
+    assert core_plan("learner_apart", 1, [1, 0]) == ([1], [0])
+    assert core_plan("learner_apart", 2, [0, 1, 2, 3]) == ([2, 3], [0, 1])
+    assert core_plan("learner_apart", 2, [0, 1]) is None  # no core left for the actor chain
+    assert core_plan("shared", 1, [0, 1, 2]) is None
+
+
+def _allowed(pid: int) -> set[frozenset[int]]:
+    """The CPUs each thread of process `pid` may run on (their Cpus_allowed_list: "0-2,5")."""
+    from pathlib import Path
+
+    def cpus(text: str) -> frozenset[int]:
+        spans = [part.split("-") for part in text.split(",")]
+        return frozenset(c for span in spans for c in range(int(span[0]), int(span[-1]) + 1))
+
+    return {cpus(next(line.split()[1] for line in (task / "status").read_text().splitlines()
+                      if line.startswith("Cpus_allowed_list"))) for task in Path(f"/proc/{pid}/task").iterdir()}
+
+
+def test_a_served_process_runs_every_thread_on_the_cpus_it_is_given(tmp_path):
+    """`optima serve --cpus` (what the launcher passes under run.cores=learner_apart) pins the process before
+    its transport's threads start, so they all inherit it; a CPU it may not use is a one-line error."""
+    import os
+
+    from optima.app.launcher import free_port
+
+    cpu = min(os.sched_getaffinity(0))
+    proc = subprocess.Popen([sys.executable, "-m", "optima.cli", "serve", "router", "--cpus", str(cpu), "--set",
+                             f"transport.router=tcp/127.0.0.1:{free_port()}", "--set", "transport.credentials=open"],
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        assert "router listening" in proc.stderr.readline()
+        assert _allowed(proc.pid) == {frozenset({cpu})} and len(list(os.scandir(f"/proc/{proc.pid}/task"))) > 1
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=30) == 0
+    bad = subprocess.run([sys.executable, "-m", "optima.cli", "serve", "router", "--cpus", "4096"],
+                         capture_output=True, text=True)
+    assert bad.returncode == 2 and "this process may use only" in bad.stderr.strip().splitlines()[-1]
+
+
+def test_the_local_deployment_pins_its_router_apart_from_the_learner_and_gives_the_cores_back(tmp_path):
+    import os
+
+    from optima.app.launcher import LocalDeployment, free_port
+    from optima.config import load_config
+    from optima.process import core_plan
+
+    before = os.sched_getaffinity(0)
+    plan = core_plan("learner_apart", 1, sorted(before))
+    config = load_config(None, [f"run.runs_dir={tmp_path}", "run.cores=learner_apart",
+                                f"transport.router=tcp/127.0.0.1:{free_port()}"])
+    deployment = LocalDeployment(config, tmp_path / "run")
+    try:
+        assert deployment.cores == plan
+        if plan is not None:
+            assert _allowed(os.getpid()) == {frozenset(plan[1])}  # the router's threads too
+    finally:
+        deployment.close()
+    assert _allowed(os.getpid()) == {frozenset(before)}

@@ -21,6 +21,7 @@ from pathlib import Path
 import zenoh
 
 from optima.config import ConfigError, OptimaConfig, save_config
+from optima.process import core_plan, pin_process
 from optima.wire.access import generate_credentials
 from optima.wire.session import open_router
 
@@ -71,6 +72,11 @@ class LocalDeployment:
         """the run's resolved config (with its credentials folder): what services and monitors must use"""
         self.config_path = self.run_dir / "config.yaml"
         save_config(self.config_path, config)
+        self._cpus = sorted(os.sched_getaffinity(0))  # this process's, given back at close()
+        self.cores = core_plan(config.run.cores, config.learner.instances, self._cpus)
+        """run.cores: (the learner ranks' cores, every other process's), None where the kernel places them"""
+        if self.cores is not None:
+            pin_process(self.cores[1])  # the router's threads, which this process runs
         try:
             self.router = open_router(config.transport, config.run.name)
         except zenoh.ZError as exc:
@@ -98,6 +104,9 @@ class LocalDeployment:
         if self.config.metrics.port > 0:  # one host: the k-th process in start order gets metrics.port + k
             slots = [(s, i) for s in START_ORDER for i in range(self.counts()[s])]
             cmd += ["--set", f"metrics.port={self.config.metrics.port + slots.index((service, index))}"]
+        if self.cores is not None:
+            learner_cores, others = self.cores
+            cmd += ["--cpus", ",".join(map(str, [learner_cores[index]] if service == "learner" else others))]
         env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "PYTHONUNBUFFERED": "1"}
         with open(log_path, "a") as log_file:
             popen = subprocess.Popen(cmd, stdout=log_file, stderr=subprocess.STDOUT, env=env,
@@ -177,3 +186,5 @@ class LocalDeployment:
     def close(self) -> None:
         self.stop_all()
         self.router.close()
+        if self.cores is not None:
+            pin_process(self._cpus)  # the evaluation after training has every core again
