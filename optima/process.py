@@ -110,21 +110,26 @@ def core_plan(mode: str, learners: int, cores: list[int]) -> tuple[list[int], li
 
 
 def pin_process(cores: list[int]) -> None:
-    """Every thread of this process onto `cores` (threads started later inherit it)."""
+    """Every thread of this process onto `cores` (threads started later inherit it); raises SystemExit naming
+    them where this process may not run there (a container's cpuset)."""
     for task in os.listdir("/proc/self/task"):
         try:
             os.sched_setaffinity(int(task), cores)
         except ProcessLookupError:  # a thread that ended meanwhile
             pass
+        except OSError as exc:
+            raise SystemExit(f"error: CPUs {','.join(map(str, cores))}: {exc.strerror} (this process may use "
+                             f"{','.join(map(str, sorted(os.sched_getaffinity(0))))})") from None
 
 
 def cpu_list(text: str) -> list[int]:
-    """--cpus: CPU numbers this process may run on (os.sched_getaffinity), comma-separated."""
-    allowed = sorted(os.sched_getaffinity(0))
+    """--cpus: CPU numbers, comma-separated, of this machine's (a launcher pinned apart from them may still
+    place its children there)."""
     try:
         cpus = sorted({int(part) for part in text.split(",")})
     except ValueError:
         raise argparse.ArgumentTypeError(f"must be CPU numbers separated by commas, e.g. 0,1, got {text!r}") from None
-    if not cpus or not set(cpus) <= set(allowed):
-        raise argparse.ArgumentTypeError(f"CPUs {text!r}: this process may use only {','.join(map(str, allowed))}")
+    count = os.cpu_count() or 1
+    if not cpus or cpus[0] < 0 or cpus[-1] >= count:
+        raise argparse.ArgumentTypeError(f"CPUs {text!r}: this machine has CPUs 0-{count - 1}")
     return cpus

@@ -79,10 +79,11 @@ def test_a_served_process_runs_every_thread_on_the_cpus_it_is_given(tmp_path):
 
     from optima.app.launcher import free_port
 
-    cpu = min(os.sched_getaffinity(0))
+    first, cpu = min(os.sched_getaffinity(0)), max(os.sched_getaffinity(0))
+    # started from a process pinned elsewhere, as the launcher's children are (their parent is on the others)
     proc = subprocess.Popen([sys.executable, "-m", "optima.cli", "serve", "router", "--cpus", str(cpu), "--set",
                              f"transport.router=tcp/127.0.0.1:{free_port()}", "--set", "transport.credentials=open"],
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True, preexec_fn=lambda: os.sched_setaffinity(0, {first}))
     try:
         assert "router listening" in proc.stderr.readline()
         assert _allowed(proc.pid) == {frozenset({cpu})} and len(list(os.scandir(f"/proc/{proc.pid}/task"))) > 1
@@ -91,7 +92,7 @@ def test_a_served_process_runs_every_thread_on_the_cpus_it_is_given(tmp_path):
         assert proc.wait(timeout=30) == 0
     bad = subprocess.run([sys.executable, "-m", "optima.cli", "serve", "router", "--cpus", "4096"],
                          capture_output=True, text=True)
-    assert bad.returncode == 2 and "this process may use only" in bad.stderr.strip().splitlines()[-1]
+    assert bad.returncode == 2 and "this machine has CPUs" in bad.stderr.strip().splitlines()[-1]
 
 
 def test_the_local_deployment_pins_its_router_apart_from_the_learner_and_gives_the_cores_back(tmp_path):
