@@ -66,6 +66,7 @@ def end_to_end(config: OptimaConfig, seconds: float, console: Console) -> dict:
         learner=dataclasses.replace(config.learner, dist_port=free_port(), checkpoint_every=10**9),
         run=dataclasses.replace(config.run, name="bench", runs_dir=str(runs)),
         metrics=dataclasses.replace(config.metrics, port=0))
+    cores = usable_cores()  # before the deployment: run.cores=learner_apart pins this process to the others
     deployment = LocalDeployment(config, runs / "bench")
     monitor = Monitor(deployment.config)
     try:
@@ -88,7 +89,6 @@ def end_to_end(config: OptimaConfig, seconds: float, console: Console) -> dict:
         served = monitor.total("buffer", "agent_steps_served")
         consumed = last["samples"] - first["samples"]
         spent = {name: cpu_at_end[name] - cpu_at_start.get(name, 0.0) for name in cpu_at_end}
-        cores = usable_cores()
         return {"cpu_s_per_1k_samples": {name: 1000 * s / max(consumed, 1) for name, s in spent.items()},
                 "phase_cpu_s_per_1k_samples": {f"{service}.{counter[6:]}": 1000 * grown(service, counter) /
                                                max(consumed, 1) for service, counter in clocked},
