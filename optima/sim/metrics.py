@@ -177,14 +177,34 @@ def record_step_reference(sums: np.ndarray, crashed: np.ndarray, *, acted, speed
         add(f"rule_{name}", rule_counts[:, r])
 
 
+_KINEMATICS = ("agent_steps", "speed", "acceleration", "front", "limited")
+"""the sums kept twice, over agent-steps and over agent-steps in the zone (zone_ + each), in this order"""
+_ALL, _ZONE = _INDEX["agent_steps"], _INDEX["zone_agent_steps"]
+assert [_INDEX[k] for k in _KINEMATICS] == list(range(_ALL, _ALL + 5))
+assert [_INDEX["zone_" + k] for k in _KINEMATICS] == list(range(_ZONE, _ZONE + 5))
+(_SUCCESS, _OUT_OF_ROAD, _CRASH_VEHICLE, _CRASH_PAIRS, _ARRIVE_STEPS, _STEPS, _ZONE_COUNT, _ZONE_MAX, _CRASH_STEPS,
+ _ZONE_COUNT_AT_CRASH, _PAIR_DISTANCE, _PAIR_STEPS, _TIMED_OUT, _REVERSING) = (
+    _INDEX[k] for k in ("success", "out_of_road", "crash_vehicle", "crash_pairs", "arrive_steps", "steps",
+                        "zone_count", "zone_max", "crash_steps", "zone_count_at_crash", "pair_distance",
+                        "pair_steps", "timed_out", "reversing"))
 _RULE0 = _INDEX[f"rule_{RULES[0]}"]
 assert [_INDEX[f"rule_{r}"] for r in RULES] == list(range(_RULE0, _RULE0 + len(RULES)))
+
+
+@njit(cache=True, inline="always")
+def _add_kinematics(row, at, speed, acceleration, front, limited):
+    """One agent-step into the five _KINEMATICS sums from column `at`."""
+    row[at] += 1
+    row[at + 1] += speed
+    row[at + 2] += abs(acceleration)
+    row[at + 3] += front
+    row[at + 4] += limited
 
 
 @njit(cache=True)
 def _accumulate(sums, crashed, acted, speed, acceleration, in_zone, present, front, limited, in_contact,
                 crash_pairs, off_road, arrived_now, truncated_now, steps_now, distance, rule_counts):
-    """record_step_reference in one pass; the columns are _SUMS' positions, named beside each."""
+    """record_step_reference in one pass over each environment's vehicles and their pairs."""
     num_envs, num_vehicles = acted.shape
     for e in range(num_envs):
         row = sums[e]
@@ -201,37 +221,28 @@ def _accumulate(sums, crashed, acted, speed, acceleration, in_zone, present, fro
             touched = in_contact[e, i]
             crashed[e, i] |= touched
             events += touched
-            row[0] += arrived_now[e, i]                      # success
-            row[1] += off_road[e, i]                         # out_of_road
-            row[4] += 1                                      # agent_steps
-            row[5] += speed[e, i]                            # speed
-            row[6] += abs(acceleration[e, i])                # acceleration
-            row[7] += front[e, i]                            # front
-            row[8] += limited[e, i]                          # limited
+            row[_SUCCESS] += arrived_now[e, i]
+            row[_OUT_OF_ROAD] += off_road[e, i]
+            _add_kinematics(row, _ALL, speed[e, i], acceleration[e, i], front[e, i], limited[e, i])
             if in_zone[e, i]:
-                row[9] += 1                                  # zone_agent_steps
-                row[10] += speed[e, i]                       # zone_speed
-                row[11] += abs(acceleration[e, i])           # zone_acceleration
-                row[12] += front[e, i]                       # zone_front
-                row[13] += limited[e, i]                     # zone_limited
+                _add_kinematics(row, _ZONE, speed[e, i], acceleration[e, i], front[e, i], limited[e, i])
             if arrived_now[e, i]:
-                row[14] += steps_now[e]                      # arrive_steps
-            row[22] += truncated_now[e, i]                   # timed_out
-            row[23] += speed[e, i] < 0                       # reversing
-        row[2] += events                                     # crash_vehicle
-        row[3] += crash_pairs[e]                             # crash_pairs
-        row[15] += 1                                         # steps
-        row[16] += zone_count                                # zone_count
-        row[17] = max(row[17], zone_count)                   # zone_max
+                row[_ARRIVE_STEPS] += steps_now[e]
+            row[_TIMED_OUT] += truncated_now[e, i]
+            row[_REVERSING] += speed[e, i] < 0
+        row[_CRASH_VEHICLE] += events
+        row[_CRASH_PAIRS] += crash_pairs[e]
+        row[_STEPS] += 1
+        row[_ZONE_COUNT] += zone_count
+        row[_ZONE_MAX] = max(row[_ZONE_MAX], zone_count)
         if events > 0:
-            row[18] += 1                                     # crash_steps
-            row[19] += zone_count                            # zone_count_at_crash
+            row[_CRASH_STEPS] += 1
+            row[_ZONE_COUNT_AT_CRASH] += zone_count
         if pairs > 0:
-            row[20] += distance_sum / pairs                  # pair_distance
-            row[21] += 1                                     # pair_steps
+            row[_PAIR_DISTANCE] += distance_sum / pairs
+            row[_PAIR_STEPS] += 1
         for r in range(rule_counts.shape[1]):
             row[_RULE0 + r] += rule_counts[e, r]
-
 
 CLASSES = ("cav", "human")
 """The classes of a scene with human drivers: the policy's vehicles, and the humans"""
